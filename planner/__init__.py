@@ -1,0 +1,1 @@
+"""Pure planning: potentials' values and gradients, and (later) fields, lanes and missions."""

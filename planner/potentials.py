@@ -1,0 +1,204 @@
+"""Values and analytic gradients of the potential specs in `protocol.potentials`.
+
+Everything here is plain float arithmetic: the controller evaluates a gradient every control
+tick, and for 3-vectors the math module is several times faster than numpy.
+
+A pose is chi = (x, y, theta); a gradient is dU/dchi = (dU/dx, dU/dy, dU/dtheta) in the N
+frame. `Layout` is the wheel layout as ((kappa_1, gamma_1), ..., (kappa_4, gamma_4)).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from protocol.geometry import wrap_angle
+from protocol.potentials import (
+    ArcPotential,
+    LinePotential,
+    PointPotential,
+    Potential,
+    SumPotential,
+)
+from protocol.vehicle import VehicleParams
+
+Pose = tuple[float, float, float]
+Gradient = tuple[float, float, float]
+Layout = tuple[tuple[float, float], ...]
+
+TWO_PI = 2.0 * math.pi
+
+
+def layout_of(params: VehicleParams) -> Layout:
+    """The wheel layout of `params` as plain tuples."""
+    return tuple((w.kappa, w.gamma) for w in params.wheels)
+
+
+def evaluate(spec: Potential, pose: Sequence[float], layout: Layout) -> tuple[float, Gradient]:
+    """Value U(chi) and gradient dU/dchi of `spec` at `pose`.
+
+    An arc whose `start_angle` is None is evaluated as if it started at the pose's own angle
+    about the centre; runners resolve it once when the leg begins.
+    """
+    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
+    if isinstance(spec, LinePotential):
+        return _line(spec, x, y, th, layout)
+    if isinstance(spec, ArcPotential):
+        return _arc(spec, x, y, th, layout)
+    if isinstance(spec, PointPotential):
+        return _point(spec, x, y, th)
+    if isinstance(spec, SumPotential):
+        u = gx = gy = gt = 0.0
+        for term in spec.terms:
+            ui, (ax, ay, at) = evaluate(term, (x, y, th), layout)
+            u += ui
+            gx += ax
+            gy += ay
+            gt += at
+        return u, (gx, gy, gt)
+    raise TypeError(f"unknown potential {type(spec).__name__}")
+
+
+def gradient(spec: Potential, pose: Sequence[float], layout: Layout) -> Gradient:
+    """dU/dchi of `spec` at `pose`, shape (3,)."""
+    return evaluate(spec, pose, layout)[1]
+
+
+def progress(spec: Potential, pose: Sequence[float]) -> float:
+    """Distance travelled along a path potential's path [m] (0 at its start).
+
+    For a point potential: minus the remaining distance to the target.
+    """
+    x, y = float(pose[0]), float(pose[1])
+    if isinstance(spec, LinePotential):
+        h = spec.heading
+        return math.cos(h) * (x - spec.origin.x) + math.sin(h) * (y - spec.origin.y)
+    if isinstance(spec, ArcPotential):
+        return spec.radius * _arc_angle(spec, x - spec.center.x, y - spec.center.y)
+    if isinstance(spec, PointPotential):
+        return -math.hypot(x - spec.target.x, y - spec.target.y)
+    if isinstance(spec, SumPotential):
+        return progress(spec.terms[0], pose)
+    raise TypeError(f"unknown potential {type(spec).__name__}")
+
+
+def path_length(spec: Potential) -> float:
+    """Length of a path potential's path [m]; 0 for a point."""
+    if isinstance(spec, LinePotential):
+        return spec.length
+    if isinstance(spec, ArcPotential):
+        return spec.length
+    if isinstance(spec, SumPotential):
+        return path_length(spec.terms[0])
+    return 0.0
+
+
+def _pull(s: float, ka: float, length: float, stop: bool, fade: float) -> tuple[float, float]:
+    """Potential A(s) along a path and its derivative dA/ds.
+
+    A constant pull -ka; when the leg must stop, over the last `fade` metres the pull fades
+    linearly to zero at s = length and the potential becomes the well (ka/2f)(s - length)^2.
+    """
+    if not stop:
+        return -ka * s, -ka
+    s_f = length - fade
+    if s <= s_f:
+        return -ka * s, -ka
+    e = s - length
+    return -ka * s_f + 0.5 * ka / fade * (e * e - fade * fade), ka / fade * e
+
+
+def _line(spec: LinePotential, x: float, y: float, th: float, layout: Layout) -> tuple[float, Gradient]:
+    h = spec.heading
+    ch, sh = math.cos(h), math.sin(h)
+    dx, dy = x - spec.origin.x, y - spec.origin.y
+    s = ch * dx + sh * dy
+    lateral = -sh * dx + ch * dy
+    kc = spec.kc
+    u = 0.0
+    esum = 0.0
+    gth = 0.0
+    for (kappa, gamma), delta in zip(layout, spec.lane_offsets, strict=True):
+        a = th + gamma - h
+        e = lateral + kappa * math.sin(a) - delta
+        u += e * e
+        esum += e
+        gth += e * kappa * math.cos(a)
+    a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
+    u = 0.5 * kc * u + a_val
+    gx = kc * esum * (-sh) + a_der * ch
+    gy = kc * esum * ch + a_der * sh
+    return u, (gx, gy, kc * gth)
+
+
+def _arc_margin(spec: ArcPotential) -> float:
+    # Half the angle not covered by the arc lies "before" its start, half "after" its end.
+    return max(TWO_PI - spec.sweep, 0.5) / 2.0
+
+
+def _arc_angle(spec: ArcPotential, rx: float, ry: float) -> float:
+    """Angle travelled along the arc from its start, in [-margin, 2 pi - margin)."""
+    psi = math.atan2(ry, rx)
+    start = psi if spec.start_angle is None else spec.start_angle
+    m = _arc_margin(spec)
+    d = spec.direction * (psi - start)
+    return math.fmod(math.fmod(d + m, TWO_PI) + TWO_PI, TWO_PI) - m
+
+
+def _arc(spec: ArcPotential, x: float, y: float, th: float, layout: Layout) -> tuple[float, Gradient]:
+    rx, ry = x - spec.center.x, y - spec.center.y
+    r2 = rx * rx + ry * ry
+    if r2 < 1e-12:
+        # The centre is the potential's singular point (thesis 7.5.1): no defined direction.
+        return 0.0, (0.0, 0.0, 0.0)
+    r = math.sqrt(r2)
+    r0 = spec.radius
+    dpsi_x, dpsi_y = -ry / r2, rx / r2
+    u = 0.0
+    gx = gy = gth = 0.0
+    kc = spec.kc_value
+    if spec.form == "inter_row":
+        for (kappa, gamma), delta in zip(layout, spec.offsets, strict=True):
+            a = th + gamma
+            wx, wy = rx + kappa * math.cos(a), ry + kappa * math.sin(a)
+            w = math.hypot(wx, wy)
+            if w < 1e-12:
+                continue
+            e = w - (r0 + delta)
+            u += 0.5 * kc * e * e
+            gx += kc * e * wx / w
+            gy += kc * e * wy / w
+            gth += kc * e * kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
+    else:
+        psi = math.atan2(ry, rx)
+        er = r - r0
+        u += 0.5 * kc * er * er
+        gx += kc * er * rx / r
+        gy += kc * er * ry / r
+        tangent = psi + spec.direction * 0.5 * math.pi + spec.heading_offset
+        eth = wrap_angle(th - tangent)
+        u += 0.5 * spec.kth * eth * eth
+        gx -= spec.kth * eth * dpsi_x
+        gy -= spec.kth * eth * dpsi_y
+        gth += spec.kth * eth
+    s = r0 * _arc_angle(spec, rx, ry)
+    a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
+    ds = a_der * r0 * spec.direction
+    return u + a_val, (gx + ds * dpsi_x, gy + ds * dpsi_y, gth)
+
+
+def _point(spec: PointPotential, x: float, y: float, th: float) -> tuple[float, Gradient]:
+    kx, ky, kt = spec.kp
+    ex, ey = x - spec.target.x, y - spec.target.y
+    et = wrap_angle(th - spec.target.theta)
+    rho2 = kx * ex * ex + ky * ey * ey
+    scale = 1.0
+    u_t = 0.5 * rho2
+    if spec.max_pull is not None:
+        # Huber in the Kp metric: the pull never exceeds max_pull.
+        rho0 = spec.max_pull / math.sqrt(max(kx, ky))
+        rho = math.sqrt(rho2)
+        if rho > rho0:
+            scale = rho0 / rho
+            u_t = rho0 * rho - 0.5 * rho0 * rho0
+    return u_t + 0.5 * kt * et * et, (scale * kx * ex, scale * ky * ey, kt * et)

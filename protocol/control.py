@@ -1,0 +1,39 @@
+"""Controller settings a mission leg carries (thesis chapter 7)."""
+
+from __future__ import annotations
+
+from typing import Self
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class ControllerSettings(BaseModel):
+    """Gains of the passivity-based controller for one leg.
+
+    kd: damping injection per wheel [N m s/rad], net of the motor's own D2 (7.5.3 start value).
+    ki: integral gain k_I of (7.17); 0 turns integral action off.
+    integral_p1_bound: integral action switches on once |p1| falls below this (anti-windup), and
+        stays on for the rest of the leg.
+    v_ref: reference speed [m/s] of the adaptive damping (7.5.3); None keeps kd constant.
+    td: integration time T_d of the adaptive damping [s].
+    kd_min / kd_max: bounds of the adaptive damping (kd_min > 0 keeps the loop passive).
+    friction_compensation: fraction of the estimated static friction fed forward along the
+        energy-shaping force (0 = the thesis's controller as printed).
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    kd: float = Field(default=8.0, gt=0.0, allow_inf_nan=False)
+    ki: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
+    integral_p1_bound: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
+    v_ref: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
+    td: float = Field(default=0.2, gt=0.0, allow_inf_nan=False)
+    kd_min: float = Field(default=4.0, gt=0.0, allow_inf_nan=False)
+    kd_max: float = Field(default=400.0, gt=0.0, allow_inf_nan=False)
+    friction_compensation: float = Field(default=0.0, ge=0.0, le=1.5, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _bounds(self) -> Self:
+        if self.kd_min > self.kd_max:
+            raise ValueError("kd_min must not exceed kd_max")
+        return self

@@ -1,0 +1,1 @@
+"""The vehicle: model, controller, simulator, estimation and (later) runtime and links."""

@@ -1,0 +1,194 @@
+"""Energy shaping, damping injection, integral action and adaptive damping (thesis ch. 7).
+
+Pure: `pbc_step(measured, potential, settings, state, params, dt)` returns the four
+propulsion voltages, the steering command (the two wheels that define the ICR and their
+reference angles) and the controller's next state. With g = dU/dchi at the estimated pose,
+Sigma from the measured steering angles and X = C2 Sigma (7.7):
+
+    tau_es = -X r_w (Sigma^T R g) / (Sigma^T C2^T X)           (7.4 with 7.7)
+    tau_di = -k_d phidot                                         (7.1, damping injection)
+    tau_I  = -k_d k_I (Upsilon X / r_w)(p1 - p_I),  p_Idot = -Upsilon Sigma^T R g   (7.16-7.17)
+    k_d'   = (v - v_ref) / T_d,  k_d >= k_d,min                  (7.5.3)
+    beta_i = angle(g_xy + kappa_i g_theta e_i) - theta  nearest modulo pi      (7.13)
+    V      = (tau + D2_est phidot) / D1, saturated              (the voltage trick, 5.10)
+
+Integral action starts once |p1| <= integral_p1_bound and stays on (anti-windup: the thesis
+neither updates p_I nor feeds it back before). The optional friction compensation feeds the
+estimated static friction forward (see `ControllerSettings`); at 0 this is the thesis's law.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from planner.potentials import layout_of
+from planner.potentials import gradient as potential_gradient
+from protocol.control import ControllerSettings
+from protocol.potentials import Potential
+from protocol.vehicle import VehicleParams
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    Kin,
+    choose_pair,
+    geometry_of,
+    kin_at,
+    nearest_mod_pi,
+)
+
+Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
+
+# Below this |p1| [sqrt(J)] the friction compensation acts along the pull, not the motion.
+_P1_MOVING = 0.05
+_GRAD_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class Measured:
+    """What the controller is given each tick: the estimated pose and speed, and the steering
+    encoders and wheel tachometers as measured. beta, phidot: shape (4,)."""
+
+    x: float
+    y: float
+    theta: float
+    speed: float
+    beta: Vec4
+    phidot: Vec4
+
+
+@dataclass(frozen=True)
+class ControllerState:
+    """kd: present damping; p_i: integral state; integral_on: latched anti-windup switch;
+    sigma: the twist direction's sign reference; pair: wheels defining the ICR."""
+
+    kd: float
+    p_i: float = 0.0
+    integral_on: bool = False
+    sigma: Vec3 = (1.0, 0.0, 0.0)
+    pair: tuple[int, int] = PAIR_12
+
+
+@dataclass(frozen=True)
+class Command:
+    """The controller's output for one tick.
+
+    volts (4,) propulsion voltages; pair and pair_refs: the steering command, the two wheels
+    that define the ICR and their reference angles; beta_ref (4,) all four references (7.13);
+    tau (4,) the torques asked for; p1 the momentum estimate; grad the potential's gradient.
+    """
+
+    volts: Vec4
+    pair: tuple[int, int]
+    pair_refs: tuple[float, float]
+    beta_ref: Vec4
+    tau: Vec4
+    p1: float
+    grad: Vec3
+
+
+def initial_state(settings: ControllerSettings, beta: Sequence[float] | None = None,
+                  params: VehicleParams | None = None) -> ControllerState:
+    """A fresh controller state for a leg; with `beta` and `params`, the pair and the sign
+    reference are taken from the present steering configuration."""
+    if beta is None or params is None:
+        return ControllerState(kd=settings.kd)
+    pair = choose_pair(beta, PAIR_12, params)
+    kin = kin_at(list(beta), pair, geometry_of(params), None)
+    return ControllerState(kd=settings.kd, sigma=kin.sigma, pair=pair)
+
+
+def steering_references(grad: Sequence[float], theta: float, beta_now: Sequence[float],
+                        params: VehicleParams) -> Vec4:
+    """(7.13): each wheel along g_xy + kappa_i g_theta e_i, nearest modulo pi to its present
+    angle; with no gradient the wheels hold their angles."""
+    gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
+    out = []
+    for i, w in enumerate(params.wheels):
+        a = theta + w.gamma
+        vx = gx - w.kappa * math.sin(a) * gt
+        vy = gy + w.kappa * math.cos(a) * gt
+        if vx * vx + vy * vy < _GRAD_EPS:
+            out.append(float(beta_now[i]))
+        else:
+            out.append(nearest_mod_pi(math.atan2(vy, vx) - theta, float(beta_now[i])))
+    return (out[0], out[1], out[2], out[3])
+
+
+def pbc_step(
+    m: Measured,
+    potential: Potential,
+    settings: ControllerSettings,
+    state: ControllerState,
+    params: VehicleParams,
+    dt: float,
+    *,
+    d2_estimate: float | None = None,
+    tau_s0_estimate: float | None = None,
+) -> tuple[Command, ControllerState]:
+    """One control tick. See the module docstring for the law."""
+    geom = geometry_of(params)
+    grad = potential_gradient(potential, (m.x, m.y, m.theta), layout_of(params))
+    gx, gy, gt = grad
+    pair = choose_pair(m.beta, state.pair, params)
+    kin: Kin = kin_at(m.beta, pair, geom, state.sigma)
+    sx, sy, st = kin.sigma
+    ups = kin.upsilon
+    xs = kin.x
+    r_w = params.r_w
+    c, s = math.cos(m.theta), math.sin(m.theta)
+    # Sigma^T R g: the gradient's component along the allowed motion.
+    sig_rg = sx * (c * gx + s * gy) + sy * (-s * gx + c * gy) + st * gt
+    xx = sum(xi * xi for xi in xs)
+    xphi = sum(xi * w for xi, w in zip(xs, m.phidot, strict=True))
+    # p1 from the tachometers: phidot = X Upsilon p1 / r_w, least squares.
+    p1 = r_w * xphi / (ups * xx)
+
+    kd = state.kd
+    es = -r_w * sig_rg / xx
+    tau = [es * xi - kd * w for xi, w in zip(xs, m.phidot, strict=True)]
+
+    p_i, on = state.p_i, state.integral_on
+    if settings.ki > 0.0:
+        if not on and abs(p1) <= settings.integral_p1_bound:
+            on = True
+        if on:
+            p_i += dt * (-ups * sig_rg)
+            k = -kd * settings.ki * ups / r_w * (p1 - p_i)
+            tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
+
+    if settings.friction_compensation > 0.0:
+        ts0 = params.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
+        if abs(p1) > _P1_MOVING:
+            direction = 1.0 if p1 > 0.0 else -1.0
+        else:
+            # At rest: along the pull, faded in over the last 5 % of the breakaway force.
+            pull = -ups * sig_rg
+            breakaway = ups * ts0 * sum(abs(xi) for xi in xs) / r_w
+            direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
+        f = settings.friction_compensation * ts0 * direction
+        tau = [t + f * math.copysign(1.0, xi) * min(1.0, abs(xi) * 1e3) for t, xi in zip(tau, xs, strict=True)]
+
+    if settings.v_ref is not None:
+        kd += dt * (m.speed - settings.v_ref) / settings.td
+        kd = min(settings.kd_max, max(settings.kd_min, kd))
+
+    d2 = params.d2 if d2_estimate is None else d2_estimate
+    vmax = params.voltage_max
+    volts = []
+    for t, w in zip(tau, m.phidot, strict=True):
+        v = (t + d2 * w) / params.d1
+        volts.append(vmax if v > vmax else (-vmax if v < -vmax else v))
+
+    refs = steering_references(grad, m.theta, m.beta, params)
+    cmd = Command(
+        volts=(volts[0], volts[1], volts[2], volts[3]),
+        pair=pair,
+        pair_refs=(refs[pair[0]], refs[pair[1]]),
+        beta_ref=refs,
+        tau=(tau[0], tau[1], tau[2], tau[3]),
+        p1=p1,
+        grad=grad,
+    )
+    return cmd, ControllerState(kd=kd, p_i=p_i, integral_on=on, sigma=kin.sigma, pair=pair)

@@ -1,0 +1,51 @@
+"""The thesis's vehicle model: kinematics (chapter 3) and reduced dynamics (5.6)."""
+
+from vehicle_agent.model.dynamics import (
+    ExternalForces,
+    generalized_force,
+    kinetic_energy_full,
+    motor_torques,
+    reduced_dynamics,
+    slope_force,
+)
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    PAIR_14,
+    Geometry,
+    Kin,
+    c1_matrix,
+    c2_matrix,
+    choose_pair,
+    geometry_of,
+    icr_steering,
+    kinematics,
+    mbar_matrix,
+    pair_conditioning,
+    sigma_thesis,
+    steering_for_twist,
+    wheel_speeds,
+)
+
+__all__ = [
+    "PAIR_12",
+    "PAIR_14",
+    "ExternalForces",
+    "Geometry",
+    "Kin",
+    "c1_matrix",
+    "c2_matrix",
+    "choose_pair",
+    "generalized_force",
+    "geometry_of",
+    "icr_steering",
+    "kinematics",
+    "kinetic_energy_full",
+    "mbar_matrix",
+    "motor_torques",
+    "pair_conditioning",
+    "reduced_dynamics",
+    "sigma_thesis",
+    "slope_force",
+    "steering_for_twist",
+    "wheel_speeds",
+]

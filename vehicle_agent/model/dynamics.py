@@ -1,0 +1,225 @@
+"""Reduced dynamics (5.6), the propulsion motor model (5.10) and external generalised forces.
+
+State: chi = (x, y, theta) in N, the scalar momentum p1 (the thesis's p~1), and the steering
+configuration beta. With Sigma a unit twist direction and Upsilon = 1/sqrt(Sigma^T Mbar Sigma):
+
+    chidot = R^T Sigma Upsilon p1
+    p1dot  = Upsilon Sigma^T C2^T tau / r_w + Upsilon Sigma^T R F_ext
+    phidot = C2 Sigma Upsilon p1 / r_w
+
+Kinetic energy is p1^2/2; steering (the kinematic input) does no work.
+
+Static friction (section 5.2). The thesis states it per wheel for its straight-line and
+spin experiments: while at rest the wheels stick unless sum D1 V_i >= 4 tau_s0, and while moving
+each wheel loses tau_s0 against its rotation. The wheels are kinematically tied to one degree
+of freedom, so here the same law acts on p1: moving, the friction's generalised force is
+-Upsilon (tau_s0/r_w) sum|X_i| sign(p1) (each wheel's tau_s0 against sign(phidot_i), phidot_i
+having the sign of X_i p1); at rest the vehicle sticks while the driving generalised force
+is no larger than that breakaway value. For straight driving (all X_i equal) this is exactly
+the thesis's rule. A dragged anchor (section 8.2) is Coulomb friction on the translation:
+a force F_drag against the velocity, which in p1 is -Upsilon F_drag |Sigma_xy| sign(p1), and
+which holds the vehicle at rest up to the same magnitude.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.vehicle import VehicleParams
+from vehicle_agent.model.kinematics import PAIR_12, Kin, geometry_of, kinematics
+
+Array = NDArray[np.float64]
+GRAVITY = 9.81
+
+
+@dataclass(frozen=True)
+class ExternalForces:
+    """External generalised forces on the body.
+
+    slope: a plane tilted by `slope_rad`, falling towards `downhill_heading` (N frame, rad).
+    drag_n: Coulomb drag magnitude [N] against the direction of travel (0 = none).
+    """
+
+    slope_rad: float = 0.0
+    downhill_heading: float = 0.0
+    drag_n: float = 0.0
+
+
+def slope_force(slope_rad: float, downhill_heading: float, params: VehicleParams) -> Array:
+    """Gravity's generalised force on a sloped field, shape (3,): minus the gradient of m g h.
+
+    h falls by sin(slope) per metre towards `downhill_heading`; 5 deg gives about 194 N.
+    """
+    f = params.mass * GRAVITY * math.sin(slope_rad)
+    return np.array([f * math.cos(downhill_heading), f * math.sin(downhill_heading), 0.0])
+
+
+def motor_torques(volts: Sequence[float], phidot: Sequence[float], params: VehicleParams) -> Array:
+    """Propulsion torques (5.10) without static friction: tau = D1 V - D2 phidot, shape (4,)."""
+    return np.array(
+        [params.d1 * float(v) - params.d2 * float(w) for v, w in zip(volts, phidot, strict=True)]
+    )
+
+
+def static_friction_thesis(
+    volts: Sequence[float], phidot: Sequence[float], params: VehicleParams
+) -> Array:
+    """The thesis's per-wheel static friction tau_s,i of section 5.2, shape (4,).
+
+    Printed with sign(phi_i) in the moving case; read as sign(phidot_i), the only reading
+    that opposes rotation.
+    """
+    drive = [params.d1 * float(v) for v in volts]
+    moving = any(float(w) != 0.0 for w in phidot)
+    out = []
+    for d, w in zip(drive, phidot, strict=True):
+        if not moving and sum(drive) < 4.0 * params.tau_s0:
+            out.append(d)
+        elif not moving:
+            out.append(math.copysign(params.tau_s0, d) if d != 0.0 else 0.0)
+        else:
+            out.append(math.copysign(params.tau_s0, float(w)) if w != 0.0 else 0.0)
+    return np.array(out)
+
+
+def generalized_force(kin: Kin, theta: float, f_n: Sequence[float]) -> float:
+    """Upsilon Sigma^T R(theta) F for a generalised force F in N, shape (3,)."""
+    c, s = math.cos(theta), math.sin(theta)
+    fbx = c * f_n[0] + s * f_n[1]
+    fby = -s * f_n[0] + c * f_n[1]
+    sx, sy, st = kin.sigma
+    return kin.upsilon * (sx * fbx + sy * fby + st * f_n[2])
+
+
+def reduced_dynamics(
+    chi: Sequence[float],
+    p1: float,
+    beta: Sequence[float],
+    tau: Sequence[float],
+    f_ext: Sequence[float],
+    params: VehicleParams,
+    *,
+    pair: tuple[int, int] = PAIR_12,
+    sigma_ref: Sequence[float] | None = None,
+) -> tuple[Array, float, Array]:
+    """The reduced Hamiltonian model (5.6) as a pure function.
+
+    chi (3,), beta (4,) a consistent steering configuration, tau (4,) wheel torques [N m],
+    f_ext (3,) an external generalised force in N. Returns (chidot (3,), p1dot, phidot (4,)).
+    """
+    kin = kinematics(beta, params, pair=pair, sigma_ref=sigma_ref)
+    th = float(chi[2])
+    c, s = math.cos(th), math.sin(th)
+    sx, sy, st = kin.sigma
+    k = kin.upsilon * p1
+    chidot = np.array([k * (c * sx - s * sy), k * (s * sx + c * sy), k * st])
+    phidot = np.array([xi * k / params.r_w for xi in kin.x])
+    p1dot = kin.upsilon / params.r_w * sum(
+        xi * float(t) for xi, t in zip(kin.x, tau, strict=True)
+    ) + generalized_force(kin, th, f_ext)
+    return chidot, p1dot, phidot
+
+
+def kinetic_energy_full(beta: Sequence[float], chi: Sequence[float], chidot: Sequence[float], params: VehicleParams) -> float:
+    """T = 1/2 chidot^T R^T Mbar(beta) R chidot of the unreduced Lagrangian (section 3.3)."""
+    from vehicle_agent.model.kinematics import mbar_matrix
+
+    th = float(chi[2])
+    c, s = math.cos(th), math.sin(th)
+    r = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    vb = r @ np.asarray(chidot, dtype=float)
+    return 0.5 * float(vb @ mbar_matrix(beta, params) @ vb)
+
+
+@dataclass(frozen=True)
+class MotorConsts:
+    """Plain-float constants of the plant's rate function."""
+
+    d1: float
+    d2: float
+    tau_s0: float
+    r_w: float
+    v_max: float
+
+
+def motor_consts(params: VehicleParams, *, static_friction: bool) -> MotorConsts:
+    return MotorConsts(
+        params.d1, params.d2, params.tau_s0 if static_friction else 0.0, params.r_w, params.voltage_max
+    )
+
+
+def plant_rates(
+    theta: float,
+    p1: float,
+    kin: Kin,
+    volts: Sequence[float],
+    fx: float,
+    fy: float,
+    drag: float,
+    mc: MotorConsts,
+) -> tuple[float, float, float, float]:
+    """(xdot, ydot, thetadot, p1dot) under voltages `volts` (4,), saturated at +-v_max.
+
+    (5.6) with (5.10) and the static friction and drag described in the module docstring;
+    (fx, fy) is a translational generalised force in N (the slope).
+    """
+    sx, sy, st = kin.sigma
+    ups = kin.upsilon
+    c, s = math.cos(theta), math.sin(theta)
+    xv = 0.0
+    xx = 0.0
+    xabs = 0.0
+    vm = mc.v_max
+    for xi, v in zip(kin.x, volts, strict=True):
+        v = vm if v > vm else (-vm if v < -vm else v)
+        xv += xi * v
+        xx += xi * xi
+        xabs += abs(xi)
+    drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
+    coulomb = ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)
+    if p1 != 0.0:
+        p1dot = drive - ups * ups * mc.d2 * xx / (mc.r_w * mc.r_w) * p1 - math.copysign(coulomb, p1)
+    elif abs(drive) <= coulomb:
+        p1dot = 0.0
+    else:
+        p1dot = drive - math.copysign(coulomb, drive)
+    k = ups * p1
+    return (k * (c * sx - s * sy), k * (s * sx + c * sy), k * st, p1dot)
+
+
+def breakaway_margin(theta: float, kin: Kin, volts: Sequence[float], fx: float, fy: float, drag: float, mc: MotorConsts) -> float:
+    """|driving force| - breakaway force at rest: positive means a resting vehicle starts moving."""
+    sx, sy, _ = kin.sigma
+    ups = kin.upsilon
+    c, s = math.cos(theta), math.sin(theta)
+    vm = mc.v_max
+    xv = 0.0
+    xabs = 0.0
+    for xi, v in zip(kin.x, volts, strict=True):
+        v = vm if v > vm else (-vm if v < -vm else v)
+        xv += xi * v
+        xabs += abs(xi)
+    drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
+    return abs(drive) - ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)
+
+
+__all__ = [
+    "GRAVITY",
+    "ExternalForces",
+    "MotorConsts",
+    "breakaway_margin",
+    "generalized_force",
+    "geometry_of",
+    "kinetic_energy_full",
+    "motor_consts",
+    "motor_torques",
+    "plant_rates",
+    "reduced_dynamics",
+    "slope_force",
+    "static_friction_thesis",
+]

@@ -1,0 +1,296 @@
+"""Kinematics of the 4WS4WD vehicle (thesis chapter 3, chapter 5 step 2).
+
+Wheel i at polar (kappa_i, gamma_i), i.e. at (px_i, py_i) in the body frame B, steered to beta_i
+relative to B. Free rolling (3.6): C1 rows [-sin b, cos b, kappa cos(b - gamma)];
+rolling without slip (3.7): C2 rows [cos b, sin b, kappa sin(b - gamma)]; C1 R chidot = 0 and
+C2 R chidot = r_w phidot.
+
+The thesis lets wheels 1 and 2 define the instantaneous centre of rotation (ICR) and steers 3
+and 4 to match. The twist direction Sigma spans ker C1; for the pair (1, 2) it is exactly the
+thesis's Sigma(beta1, beta2) (= row2 x row1 of C1). It vanishes when the two rows coincide
+(both wheels perpendicular to the line joining them: beta1 = beta2 = +-pi/2 on the square),
+where the pair no longer fixes the ICR. Then:
+- if the pair's wheels are parallel, the twist is the translation along them (the sideways crab
+  of thesis figure 5.7);
+- in closed loop the steering uses another pair, (1, 4), near that set (thesis remark p. 43):
+  `choose_pair` switches with hysteresis, and wheels outside the pair follow the ICR.
+Sigma's sign is kept continuous against a reference (its previous value), so the momentum p1
+never changes sign because of a change of basis.
+
+Internals use plain floats (this runs inside the simulator's integration step); the public
+functions documented with shapes accept and return numpy arrays.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from protocol.vehicle import VehicleParams
+
+PAIR_12 = (0, 1)
+PAIR_14 = (0, 3)
+_PAIRS = (PAIR_12, PAIR_14)
+
+# Conditioning (sine of the angle between the pair's C1 rows) below which a pair is switched
+# away from, and the margin the other pair must beat it by (hysteresis).
+SWITCH_BELOW = 0.35
+SWITCH_MARGIN = 0.15
+_PARALLEL_TOL = 1e-12
+_ICR_AT_WHEEL_TOL = 1e-9
+
+Vec3 = tuple[float, float, float]
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Constants derived once from VehicleParams for the hot path."""
+
+    px: tuple[float, float, float, float]
+    py: tuple[float, float, float, float]
+    kappa: tuple[float, float, float, float]
+    gamma: tuple[float, float, float, float]
+    m: float  # m_f + 4 m_w
+    m13: float  # M[0, 2] = -m_w sum kappa sin gamma
+    m23: float  # M[1, 2] =  m_w sum kappa cos gamma
+    m33: float  # j_f + m_w sum kappa^2
+    jr2: float  # j_w_phi / r_w^2
+    r_w: float
+
+    @property
+    def inertia(self) -> Array:
+        """The constant inertia matrix M of section 3.3, shape (3, 3)."""
+        return np.array(
+            [[self.m, 0.0, self.m13], [0.0, self.m, self.m23], [self.m13, self.m23, self.m33]]
+        )
+
+
+@functools.lru_cache(maxsize=64)
+def geometry_of(params: VehicleParams) -> Geometry:
+    kap = tuple(w.kappa for w in params.wheels)
+    gam = tuple(w.gamma for w in params.wheels)
+    px = tuple(k * math.cos(g) for k, g in zip(kap, gam, strict=True))
+    py = tuple(k * math.sin(g) for k, g in zip(kap, gam, strict=True))
+    mw = params.m_w
+    return Geometry(
+        px=px,  # type: ignore[arg-type]
+        py=py,  # type: ignore[arg-type]
+        kappa=kap,  # type: ignore[arg-type]
+        gamma=gam,  # type: ignore[arg-type]
+        m=params.m_f + 4.0 * mw,
+        m13=-mw * sum(py),
+        m23=mw * sum(px),
+        m33=params.j_f + mw * sum(k * k for k in kap),
+        jr2=params.j_w_phi / params.r_w**2,
+        r_w=params.r_w,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Kin:
+    """Kinematic quantities at one steering configuration.
+
+    sigma: unit twist direction in B, sign-aligned with the reference it was computed against.
+    upsilon: 1 / sqrt(Sigma^T Mbar Sigma) for this (unit) Sigma, so chidot_B = sigma*upsilon*p1.
+    x: C2 Sigma, shape (4,): the power-minimising torque distribution (7.7); also
+       phidot = x * upsilon * p1 / r_w.
+    sxy: |(Sigma_x, Sigma_y)|, the translational part of the unit twist.
+    """
+
+    sigma: Vec3
+    upsilon: float
+    x: tuple[float, float, float, float]
+    sxy: float
+
+
+def _c1_row(b: float, i: int, g: Geometry) -> Vec3:
+    c, s = math.cos(b), math.sin(b)
+    return (-s, c, g.px[i] * c + g.py[i] * s)
+
+
+def _cross(a: Vec3, b: Vec3) -> Vec3:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _pair_sigma(beta: Sequence[float], pair: tuple[int, int], g: Geometry) -> tuple[Vec3, float]:
+    """Raw twist direction of `pair` (row_j x row_i of C1) and its conditioning."""
+    i, j = pair
+    ri = _c1_row(beta[i], i, g)
+    rj = _c1_row(beta[j], j, g)
+    s = _cross(rj, ri)
+    n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+    ni = math.sqrt(ri[0] * ri[0] + ri[1] * ri[1] + ri[2] * ri[2])
+    nj = math.sqrt(rj[0] * rj[0] + rj[1] * rj[1] + rj[2] * rj[2])
+    return s, n / (ni * nj)
+
+
+def unit_sigma(
+    beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
+) -> Vec3:
+    """Unit twist direction defined by `pair`, sign-aligned with `ref`."""
+    s, cond = _pair_sigma(beta, pair, g)
+    if cond < _PARALLEL_TOL:
+        # The pair's rows coincide: the wheels are parallel and both perpendicular to the line
+        # joining them. Take the translation along them (the crab).
+        b = beta[pair[0]]
+        s = (math.cos(b), math.sin(b), 0.0)
+    n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+    sx, sy, st = s[0] / n, s[1] / n, s[2] / n
+    if ref is not None and sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
+        sx, sy, st = -sx, -sy, -st
+    return (sx, sy, st)
+
+
+def kin_from_sigma(sig: Vec3, beta: Sequence[float], g: Geometry) -> Kin:
+    sx, sy, st = sig
+    xs = []
+    xx = 0.0
+    for i in range(4):
+        c, s = math.cos(beta[i]), math.sin(beta[i])
+        xi = c * sx + s * sy + (g.px[i] * s - g.py[i] * c) * st
+        xs.append(xi)
+        xx += xi * xi
+    sms = g.m * (sx * sx + sy * sy) + 2.0 * st * (g.m13 * sx + g.m23 * sy) + g.m33 * st * st
+    ups = 1.0 / math.sqrt(sms + g.jr2 * xx)
+    return Kin(sig, ups, (xs[0], xs[1], xs[2], xs[3]), math.hypot(sx, sy))
+
+
+def kin_at(
+    beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
+) -> Kin:
+    return kin_from_sigma(unit_sigma(beta, pair, g, ref), beta, g)
+
+
+def nearest_mod_pi(angle: float, current: float) -> float:
+    """The angle equal to `angle` modulo pi that lies nearest to `current`."""
+    return current + (angle - current) - math.pi * round((angle - current) / math.pi)
+
+
+def _wheel_angle(sig: Vec3, i: int, current: float, g: Geometry) -> float:
+    vx = sig[0] - g.py[i] * sig[2]
+    vy = sig[1] + g.px[i] * sig[2]
+    if vx * vx + vy * vy < _ICR_AT_WHEEL_TOL:
+        return current  # the ICR is at this wheel: any angle rolls freely
+    return nearest_mod_pi(math.atan2(vy, vx), current)
+
+
+def follow_icr(
+    beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
+) -> tuple[list[float], Vec3]:
+    """Steer the wheels outside `pair` to the ICR the pair defines.
+
+    Returns the consistent four angles (the pair's own unchanged) and the unit Sigma.
+    """
+    sig = unit_sigma(beta, pair, g, ref)
+    out = [float(b) for b in beta]
+    for i in range(4):
+        if i not in pair:
+            out[i] = _wheel_angle(sig, i, out[i], g)
+    return out, sig
+
+
+def choose_pair(beta: Sequence[float], current: tuple[int, int], params: VehicleParams) -> tuple[int, int]:
+    """The wheel pair that should define the ICR at `beta`, with hysteresis."""
+    g = geometry_of(params)
+    cond_now = _pair_sigma(beta, current, g)[1]
+    if cond_now >= SWITCH_BELOW:
+        return current
+    best, best_cond = current, cond_now
+    for p in _PAIRS:
+        if p != current:
+            c = _pair_sigma(beta, p, g)[1]
+            if c > best_cond + SWITCH_MARGIN:
+                best, best_cond = p, c
+    return best
+
+
+def pair_conditioning(beta: Sequence[float], pair: tuple[int, int], params: VehicleParams) -> float:
+    """Sine of the angle between the pair's C1 rows: 0 on the pair's singular set, at most 1."""
+    return _pair_sigma(beta, pair, geometry_of(params))[1]
+
+
+def steering_for_twist(twist_b: Sequence[float], beta_now: Sequence[float], params: VehicleParams) -> Array:
+    """Wheel angles, shape (4,), that realise a body twist direction `twist_b` (3,).
+
+    Each angle is chosen modulo pi nearest to the present one in `beta_now` (4,).
+    """
+    g = geometry_of(params)
+    n = math.sqrt(sum(float(t) ** 2 for t in twist_b))
+    if n == 0.0:
+        return np.asarray(beta_now, dtype=float).copy()
+    sig = (float(twist_b[0]) / n, float(twist_b[1]) / n, float(twist_b[2]) / n)
+    return np.array([_wheel_angle(sig, i, float(beta_now[i]), g) for i in range(4)])
+
+
+# --- public numpy API (tests, analysis, replay set-up) ---------------------------------------
+
+
+def c1_matrix(beta: Sequence[float], params: VehicleParams) -> Array:
+    """Free-rolling rows (3.6) for all four wheels, shape (4, 3); the thesis's C1 is rows 0-1."""
+    g = geometry_of(params)
+    return np.array([_c1_row(float(beta[i]), i, g) for i in range(4)])
+
+
+def c2_matrix(beta: Sequence[float], params: VehicleParams) -> Array:
+    """Rolling-without-slip matrix C2 (3.7), shape (4, 3)."""
+    g = geometry_of(params)
+    rows = []
+    for i in range(4):
+        c, s = math.cos(beta[i]), math.sin(beta[i])
+        rows.append((c, s, g.px[i] * s - g.py[i] * c))
+    return np.array(rows)
+
+
+def mbar_matrix(beta: Sequence[float], params: VehicleParams) -> Array:
+    """Augmented inertia Mbar = M + (j_w_phi / r_w^2) C2^T C2, shape (3, 3)."""
+    g = geometry_of(params)
+    c2 = c2_matrix(beta, params)
+    return g.inertia + g.jr2 * c2.T @ c2
+
+
+def sigma_thesis(beta1: float, beta2: float, params: VehicleParams) -> Array:
+    """The thesis's Sigma(beta1, beta2) of chapter 5, step 2, exactly as printed, shape (3,)."""
+    w1, w2 = params.wheels[0], params.wheels[1]
+    a1 = w1.kappa * math.cos(beta1 - w1.gamma)
+    a2 = w2.kappa * math.cos(beta2 - w2.gamma)
+    return np.array(
+        [
+            math.cos(beta2) * a1 - math.cos(beta1) * a2,
+            math.sin(beta2) * a1 - math.sin(beta1) * a2,
+            math.sin(beta1 - beta2),
+        ]
+    )
+
+
+def icr_steering(beta1: float, beta2: float, params: VehicleParams, beta_now: Sequence[float] | None = None) -> Array:
+    """All four wheel angles, shape (4,), with 3 and 4 steered to the ICR of wheels 1 and 2.
+
+    Generalises (3.2)/(3.3) to any layout; angles of 3 and 4 are chosen modulo pi nearest to
+    `beta_now` (default: nearest to beta1).
+    """
+    start = [beta1, beta2, beta1, beta1] if beta_now is None else [beta1, beta2, beta_now[2], beta_now[3]]
+    out, _ = follow_icr(start, PAIR_12, geometry_of(params), None)
+    return np.array(out)
+
+
+def kinematics(
+    beta: Sequence[float],
+    params: VehicleParams,
+    *,
+    pair: tuple[int, int] = PAIR_12,
+    sigma_ref: Sequence[float] | None = None,
+) -> Kin:
+    """Sigma, Upsilon and X = C2 Sigma at a consistent steering configuration `beta` (4,)."""
+    return kin_at([float(b) for b in beta], pair, geometry_of(params), sigma_ref)
+
+
+def wheel_speeds(kin: Kin, p1: float, params: VehicleParams) -> Array:
+    """phidot = C2 Sigma Upsilon p1 / r_w, shape (4,) [rad/s]."""
+    k = kin.upsilon * p1 / params.r_w
+    return np.array([xi * k for xi in kin.x])

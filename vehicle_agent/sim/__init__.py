@@ -1,0 +1,1 @@
+"""The simulator: plant integration, steering motors, sensors, disturbances, scenarios."""

@@ -1,0 +1,216 @@
+"""Fixed-step integration of the reduced model (5.6) with motors, friction and steering.
+
+One `advance` call moves the plant over one zero-order-hold interval: the four voltages and
+the external forces are held, and the steering follows a given trajectory of the two wheels
+that define the ICR (the others follow the ICR at every instant, the thesis's assumption for
+wheels 3 and 4). The momentum and the pose are integrated with classical RK4, the steering
+configuration being evaluated exactly at the RK4 stage times. Static friction and drag are
+discontinuous at rest, so a step in which p1 reaches zero is split there, and a step that
+starts at rest is split where the driving force first exceeds the breakaway force.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+from protocol.vehicle import VehicleParams
+from vehicle_agent.model.dynamics import (
+    MotorConsts,
+    breakaway_margin,
+    motor_consts,
+    plant_rates,
+)
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    Geometry,
+    Kin,
+    follow_icr,
+    geometry_of,
+    kin_from_sigma,
+)
+
+MasterPath = Callable[[float], tuple[float, float]]
+_MAX_EVENTS = 6
+
+
+@dataclass
+class PlantState:
+    """True state of the simulated vehicle.
+
+    beta: the four steering angles (always ICR-consistent); pair: the two wheels whose angles
+    define the ICR; sigma: the unit twist direction, the sign reference that keeps p1
+    continuous; phi: integrated wheel angles (for tachometer/encoder simulation).
+    """
+
+    x: float = 0.0
+    y: float = 0.0
+    theta: float = 0.0
+    p1: float = 0.0
+    beta: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
+    pair: tuple[int, int] = PAIR_12
+    sigma: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    kin: Kin | None = None
+
+    def copy(self) -> PlantState:
+        return PlantState(
+            self.x, self.y, self.theta, self.p1, list(self.beta), self.pair, self.sigma, self.kin
+        )
+
+
+@dataclass(frozen=True)
+class Loads:
+    """Held external loads over a step: slope force (fx, fy) [N] and Coulomb drag [N]."""
+
+    fx: float = 0.0
+    fy: float = 0.0
+    drag: float = 0.0
+
+
+@dataclass
+class _Config:
+    beta: list[float]
+    sigma: tuple[float, float, float]
+    kin: Kin
+
+
+class Plant:
+    """The simulated vehicle body; holds the constants, not the state."""
+
+    def __init__(self, params: VehicleParams, *, static_friction: bool = True) -> None:
+        self.params = params
+        self.geom: Geometry = geometry_of(params)
+        self.mc: MotorConsts = motor_consts(params, static_friction=static_friction)
+
+    def settle(self, state: PlantState) -> PlantState:
+        """Make `state` consistent: wheels outside the pair on the ICR, Sigma and kin cached."""
+        beta, sig = follow_icr(state.beta, state.pair, self.geom, state.sigma)
+        state.beta = beta
+        state.sigma = sig
+        state.kin = kin_from_sigma(sig, beta, self.geom)
+        return state
+
+    def _config(self, masters: tuple[float, float], prev: _Config, pair: tuple[int, int]) -> _Config:
+        beta = list(prev.beta)
+        beta[pair[0]], beta[pair[1]] = masters
+        beta, sig = follow_icr(beta, pair, self.geom, prev.sigma)
+        return _Config(beta, sig, kin_from_sigma(sig, beta, self.geom))
+
+    def advance(
+        self,
+        state: PlantState,
+        h: float,
+        volts: Sequence[float],
+        loads: Loads,
+        masters: MasterPath,
+    ) -> PlantState:
+        """The state after `h` seconds; `masters(t)` gives the pair's angles for t in [0, h]."""
+        if state.kin is None:
+            self.settle(state)
+        assert state.kin is not None
+        v = [float(u) for u in volts]
+        cfg = _Config(list(state.beta), state.sigma, state.kin)
+        y = (state.x, state.y, state.theta, state.p1)
+        t = 0.0
+        pair = state.pair
+        coulomb_on = self.mc.tau_s0 > 0.0 or loads.drag > 0.0
+        for _ in range(_MAX_EVENTS):
+            if t >= h:
+                break
+            if y[3] == 0.0 and coulomb_on:
+                m0 = breakaway_margin(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, self.mc)
+                if m0 <= 0.0:
+                    end = self._config(masters(h), cfg, pair)
+                    m1 = breakaway_margin(y[2], end.kin, v, loads.fx, loads.fy, loads.drag, self.mc)
+                    if m1 <= 0.0:
+                        cfg, t = end, h  # stuck for the rest of the step; only the wheels turn
+                        break
+                    tb = t + (h - t) * m0 / (m0 - m1)
+                    cfg, t = self._config(masters(tb), cfg, pair), tb
+            mid = self._config(masters(0.5 * (t + h)), cfg, pair)
+            end = self._config(masters(h), mid, pair)
+            y1 = self._rk4(y, cfg.kin, mid.kin, end.kin, h - t, v, loads)
+            p0, p1 = y[3], y1[3]
+            if coulomb_on and p0 != 0.0 and (p1 == 0.0 or (p1 > 0.0) != (p0 > 0.0)):
+                # p1 reached zero inside the step: integrate to that instant, stop there.
+                tc = t + (h - t) * p0 / (p0 - p1)
+                mid = self._config(masters(0.5 * (t + tc)), cfg, pair)
+                end = self._config(masters(tc), mid, pair)
+                yc = self._rk4(y, cfg.kin, mid.kin, end.kin, tc - t, v, loads)
+                y = (yc[0], yc[1], yc[2], 0.0)
+                cfg, t = end, tc
+                continue
+            y, cfg, t = y1, end, h
+        if t < h:  # event budget used up: finish without splitting further
+            mid = self._config(masters(0.5 * (t + h)), cfg, pair)
+            end = self._config(masters(h), mid, pair)
+            y = self._rk4(y, cfg.kin, mid.kin, end.kin, h - t, v, loads)
+            cfg = end
+        return PlantState(y[0], y[1], y[2], y[3], cfg.beta, pair, cfg.sigma, cfg.kin)
+
+    def _rk4(
+        self,
+        y: tuple[float, float, float, float],
+        k0: Kin,
+        km: Kin,
+        k1: Kin,
+        h: float,
+        v: list[float],
+        loads: Loads,
+    ) -> tuple[float, float, float, float]:
+        if h <= 0.0:
+            return y
+        mc, fx, fy, dr = self.mc, loads.fx, loads.fy, loads.drag
+        x0, y0, t0, p0 = y
+        a = plant_rates(t0, p0, k0, v, fx, fy, dr, mc)
+        hh = 0.5 * h
+        b = plant_rates(t0 + hh * a[2], p0 + hh * a[3], km, v, fx, fy, dr, mc)
+        c = plant_rates(t0 + hh * b[2], p0 + hh * b[3], km, v, fx, fy, dr, mc)
+        d = plant_rates(t0 + h * c[2], p0 + h * c[3], k1, v, fx, fy, dr, mc)
+        h6 = h / 6.0
+        return (
+            x0 + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
+            y0 + h6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
+            t0 + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
+            p0 + h6 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
+        )
+
+
+def steer_motor(beta0: float, ref: float, t: float, gain: float, rate: float) -> float:
+    """Angle after t seconds of a proportional velocity loop with a rate limit.
+
+    betadot = sat(gain (ref - beta), +-rate): linear at the limit, then exponential.
+    """
+    e = ref - beta0
+    ae = abs(e)
+    knee = rate / gain  # below this error the loop is out of saturation
+    if ae <= knee:
+        return ref - e * math.exp(-gain * t)
+    t_sat = (ae - knee) / rate
+    sgn = 1.0 if e > 0.0 else -1.0
+    if t <= t_sat:
+        return beta0 + sgn * rate * t
+    return ref - sgn * knee * math.exp(-gain * (t - t_sat))
+
+
+def motor_masters(
+    b0: tuple[float, float], refs: tuple[float, float], gain: float, rate: float, time_scale: float = 1.0
+) -> MasterPath:
+    """Master-wheel trajectories of two steering motors tracking `refs` from `b0`."""
+
+    def at(t: float) -> tuple[float, float]:
+        ts = t * time_scale
+        return (steer_motor(b0[0], refs[0], ts, gain, rate), steer_motor(b0[1], refs[1], ts, gain, rate))
+
+    return at
+
+
+def linear_masters(b0: tuple[float, float], b1: tuple[float, float], h: float) -> MasterPath:
+    """Master-wheel angles imposed linearly in time from b0 (t=0) to b1 (t=h)."""
+
+    def at(t: float) -> tuple[float, float]:
+        f = t / h
+        return (b0[0] + f * (b1[0] - b0[0]), b0[1] + f * (b1[1] - b0[1]))
+
+    return at
