@@ -93,6 +93,21 @@ def path_length(spec: Potential) -> float:
     return 0.0
 
 
+def path_end(spec: Potential) -> tuple[float, float, float] | None:
+    """End point (x, y, travel heading) of a line or arc with a resolved start; else None."""
+    if isinstance(spec, LinePotential):
+        h = spec.heading
+        return (spec.origin.x + spec.length * math.cos(h), spec.origin.y + spec.length * math.sin(h), h)
+    if isinstance(spec, ArcPotential) and spec.start_angle is not None:
+        psi = spec.start_angle + spec.direction * spec.sweep
+        return (
+            spec.center.x + spec.radius * math.cos(psi),
+            spec.center.y + spec.radius * math.sin(psi),
+            psi + spec.direction * 0.5 * math.pi,
+        )
+    return None
+
+
 def _pull(s: float, ka: float, length: float, stop: bool, fade: float) -> tuple[float, float]:
     """Potential A(s) along a path and its derivative dA/ds.
 
@@ -106,6 +121,11 @@ def _pull(s: float, ka: float, length: float, stop: bool, fade: float) -> tuple[
         return -ka * s, -ka
     e = s - length
     return -ka * s_f + 0.5 * ka / fade * (e * e - fade * fade), ka / fade * e
+
+
+def _pull_curvature(s: float, ka: float, length: float, stop: bool, fade: float) -> float:
+    """d2A/ds2 of `_pull`."""
+    return ka / fade if stop and s > length - fade else 0.0
 
 
 def _line(spec: LinePotential, x: float, y: float, th: float, layout: Layout) -> tuple[float, Gradient]:
@@ -169,20 +189,33 @@ def _arc(spec: ArcPotential, x: float, y: float, th: float, layout: Layout) -> t
             gx += kc * e * wx / w
             gy += kc * e * wy / w
             gth += kc * e * kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
-    else:
+    s = r0 * _arc_angle(spec, rx, ry)
+    a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
+    if spec.form == "heading":
         psi = math.atan2(ry, rx)
         er = r - r0
         u += 0.5 * kc * er * er
         gx += kc * er * rx / r
         gy += kc * er * ry / r
-        tangent = psi + spec.direction * 0.5 * math.pi + spec.heading_offset
+        d = spec.direction
+        tangent = psi + d * 0.5 * math.pi + spec.heading_offset
+        # d(theta_ref)/dx, d(theta_ref)/dy
+        tx, ty = dpsi_x, dpsi_y
+        kth = spec.kth
+        if spec.curvature_feedforward and kth > 0.0:
+            ff = -d * a_der * r0 / (kth * r2)
+            tangent += ff
+            dff_dr = -2.0 * ff / r
+            # d(a_der)/ds is ka/fade inside the fade, 0 elsewhere; ds/dpsi = r0 * d.
+            a2 = _pull_curvature(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
+            dff_dpsi = -d * a2 * r0 * d * r0 / (kth * r2)
+            tx += dff_dr * rx / r + dff_dpsi * dpsi_x
+            ty += dff_dr * ry / r + dff_dpsi * dpsi_y
         eth = wrap_angle(th - tangent)
-        u += 0.5 * spec.kth * eth * eth
-        gx -= spec.kth * eth * dpsi_x
-        gy -= spec.kth * eth * dpsi_y
-        gth += spec.kth * eth
-    s = r0 * _arc_angle(spec, rx, ry)
-    a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
+        u += 0.5 * kth * eth * eth
+        gx -= kth * eth * tx
+        gy -= kth * eth * ty
+        gth += kth * eth
     ds = a_der * r0 * spec.direction
     return u + a_val, (gx + ds * dpsi_x, gy + ds * dpsi_y, gth)
 

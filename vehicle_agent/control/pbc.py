@@ -60,12 +60,14 @@ class Measured:
 
 @dataclass(frozen=True)
 class ControllerState:
-    """kd: present damping; p_i: integral state; integral_on: latched anti-windup switch;
+    """kd: present damping; p_i: the thesis's integral state (7.16); z: the N-frame gradient
+    integral ("gradient" mode); integral_on: latched anti-windup switch;
     sigma: the twist direction's sign reference; pair: wheels defining the ICR."""
 
     kd: float
     p_i: float = 0.0
     integral_on: bool = False
+    z: Vec3 = (0.0, 0.0, 0.0)
     sigma: Vec3 = (1.0, 0.0, 0.0)
     pair: tuple[int, int] = PAIR_12
 
@@ -146,17 +148,23 @@ def pbc_step(
     p1 = r_w * xphi / (ups * xx)
 
     kd = state.kd
+    p_i, on, z = state.p_i, state.integral_on, state.z
+    if settings.ki > 0.0 and not on:
+        on = abs(p1) <= settings.integral_p1_bound and abs(sig_rg) <= settings.integral_force_bound
+    if on and settings.integral_mode == "gradient":
+        k = dt * settings.ki
+        z = (z[0] + k * gx, z[1] + k * gy, z[2] + k * gt)
+        # The shaping force now includes the integral; the steering keeps following g.
+        zx, zy, zt = z
+        sig_rg += sx * (c * zx + s * zy) + sy * (-s * zx + c * zy) + st * zt
+
     es = -r_w * sig_rg / xx
     tau = [es * xi - kd * w for xi, w in zip(xs, m.phidot, strict=True)]
 
-    p_i, on = state.p_i, state.integral_on
-    if settings.ki > 0.0:
-        if not on and abs(p1) <= settings.integral_p1_bound:
-            on = True
-        if on:
-            p_i += dt * (-ups * sig_rg)
-            k = -kd * settings.ki * ups / r_w * (p1 - p_i)
-            tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
+    if on and settings.integral_mode == "thesis":
+        p_i += dt * (-ups * sig_rg)
+        k = -kd * settings.ki * ups / r_w * (p1 - p_i)
+        tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
 
     if settings.friction_compensation > 0.0:
         ts0 = params.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
@@ -191,4 +199,4 @@ def pbc_step(
         p1=p1,
         grad=grad,
     )
-    return cmd, ControllerState(kd=kd, p_i=p_i, integral_on=on, sigma=kin.sigma, pair=pair)
+    return cmd, ControllerState(kd=kd, p_i=p_i, integral_on=on, z=z, sigma=kin.sigma, pair=pair)

@@ -1,0 +1,201 @@
+"""Simulated sensors as on the thesis's vehicle (chapter 2, tables 2.2-2.7).
+
+`ideal`: every quantity exact at every control tick, no latency, no bias.
+`realistic` (defaults below, per the tables): RTK GPS at 10 Hz, 15 mm per axis, 50 ms latency,
+velocity 2 cm/s; compass 0.5 deg at 20 Hz; fibre-optic gyro at 10 Hz, 0.014 deg/s noise and a
+bias drawn once (0.2 deg/s std, a fraction of the table's 0.4 deg/s full-temperature stability)
+drifting as a random walk; steering encoders quantised to 0.0144 deg; tachometers at the
+control rate with 0.5 % scale noise and up to 0.005 rad/s noise (none at rest); ground-speed radar at 10 Hz with 5 %
+(below 0.9 m/s) or 3 % error; tilt sensor at 20 Hz with 1 deg noise (the table's +-4 deg is an
+accuracy bound). GPS drop-outs can be scheduled as [t0, t1] windows. Deterministic given the seed.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+
+from protocol.vehicle import VehicleParams
+from vehicle_agent.sim.plant import PlantState
+
+DEG = math.pi / 180.0
+
+
+class SensorConfig(BaseModel):
+    """Sensor rates, noise and latency; `mode` selects ideal or realistic behaviour."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    mode: Literal["ideal", "realistic"] = "realistic"
+    gps_hz: float = Field(default=10.0, gt=0)
+    gps_sigma_m: float = Field(default=0.015, ge=0)
+    gps_latency_s: float = Field(default=0.05, ge=0)
+    gps_vel_sigma: float = Field(default=0.02, ge=0)
+    compass_hz: float = Field(default=20.0, gt=0)
+    compass_sigma_deg: float = Field(default=0.5, ge=0)
+    gyro_hz: float = Field(default=10.0, gt=0)
+    gyro_noise_deg_s: float = Field(default=0.014, ge=0)
+    gyro_bias_deg_s: float = Field(default=0.2, ge=0)
+    gyro_bias_walk_deg_s_sqrt_s: float = Field(default=0.002, ge=0)
+    encoder_resolution_deg: float = Field(default=0.0144, ge=0)
+    tacho_scale_sigma: float = Field(default=0.005, ge=0)
+    tacho_sigma_rad_s: float = Field(default=0.005, ge=0)
+    radar_hz: float = Field(default=10.0, gt=0)
+    tilt_hz: float = Field(default=20.0, gt=0)
+    tilt_sigma_deg: float = Field(default=1.0, ge=0)
+    gps_outages: list[tuple[float, float]] = Field(default_factory=list)
+
+    @property
+    def ideal(self) -> bool:
+        return self.mode == "ideal"
+
+
+@dataclass(frozen=True)
+class GpsFix:
+    """A position/velocity fix valid at time `t_valid` (earlier than delivery by the latency)."""
+
+    t_valid: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+
+
+@dataclass(frozen=True)
+class Readings:
+    """Sensor outputs at one control tick; None where a sensor gave no new sample."""
+
+    t: float
+    gps: GpsFix | None
+    gps_available: bool
+    compass: float | None
+    gyro: float | None
+    beta: tuple[float, float, float, float]
+    phidot: tuple[float, float, float, float]
+    radar: float | None
+    tilt: tuple[float, float] | None
+
+
+class _Noise:
+    """Standard normal samples drawn in blocks (one generator call per 4096 samples)."""
+
+    def __init__(self, rng: np.random.Generator) -> None:
+        self._rng = rng
+        self._buf = rng.standard_normal(4096).tolist()
+        self._i = 0
+
+    def __call__(self) -> float:
+        if self._i >= len(self._buf):
+            self._buf = self._rng.standard_normal(4096).tolist()
+            self._i = 0
+        v = self._buf[self._i]
+        self._i += 1
+        return float(v)
+
+
+class _Schedule:
+    """Fires at a fixed rate on a control-tick clock."""
+
+    def __init__(self, hz: float) -> None:
+        self.period = 1.0 / hz
+        self.next = 0.0
+
+    def due(self, t: float) -> bool:
+        if t + 1e-9 >= self.next:
+            self.next += self.period
+            if self.next <= t:
+                self.next = t + self.period
+            return True
+        return False
+
+
+class SensorSuite:
+    """Samples the true plant state into `Readings`."""
+
+    def __init__(self, config: SensorConfig, params: VehicleParams, *, seed: int, tilt: tuple[float, float] = (0.0, 0.0)) -> None:
+        self.cfg = config
+        self.params = params
+        self.n = _Noise(np.random.default_rng(seed))
+        self.tilt_true = tilt
+        self._gps = _Schedule(config.gps_hz)
+        self._compass = _Schedule(config.compass_hz)
+        self._gyro = _Schedule(config.gyro_hz)
+        self._radar = _Schedule(config.radar_hz)
+        self._tilt = _Schedule(config.tilt_hz)
+        self.gyro_bias = 0.0 if config.ideal else config.gyro_bias_deg_s * DEG * self.n()
+        self._last_t = 0.0
+        # (t, x, y, vx, vy) history for the GPS latency
+        self._hist: deque[tuple[float, float, float, float, float]] = deque(maxlen=256)
+
+    def gps_available(self, t: float) -> bool:
+        return not any(a <= t < b for a, b in self.cfg.gps_outages)
+
+    def sample(self, t: float, s: PlantState) -> Readings:
+        cfg = self.cfg
+        kin = s.kin
+        assert kin is not None
+        ups_p = kin.upsilon * s.p1
+        c, si = math.cos(s.theta), math.sin(s.theta)
+        sx, sy, st = kin.sigma
+        vx = ups_p * (c * sx - si * sy)
+        vy = ups_p * (si * sx + c * sy)
+        omega = ups_p * st
+        phidot = [xi * ups_p / self.params.r_w for xi in kin.x]
+        self._hist.append((t, s.x, s.y, vx, vy))
+        avail = self.gps_available(t)
+        if cfg.ideal:
+            return Readings(
+                t, GpsFix(t, s.x, s.y, vx, vy), avail if cfg.gps_outages else True,
+                s.theta, omega, tuple(s.beta), tuple(phidot),  # type: ignore[arg-type]
+                ups_p * sx, self.tilt_true,
+            )
+        n = self.n
+        dt = t - self._last_t
+        self._last_t = t
+        if dt > 0.0:
+            self.gyro_bias += cfg.gyro_bias_walk_deg_s_sqrt_s * DEG * math.sqrt(dt) * n()
+        gps = None
+        if self._gps.due(t) and avail:
+            tv, hx, hy, hvx, hvy = self._delayed(t - cfg.gps_latency_s)
+            sg, sv = cfg.gps_sigma_m, cfg.gps_vel_sigma
+            gps = GpsFix(tv, hx + sg * n(), hy + sg * n(), hvx + sv * n(), hvy + sv * n())
+        compass = None
+        if self._compass.due(t):
+            compass = s.theta + cfg.compass_sigma_deg * DEG * n()
+        gyro = None
+        if self._gyro.due(t):
+            gyro = omega + self.gyro_bias + cfg.gyro_noise_deg_s * DEG * n()
+        q = cfg.encoder_resolution_deg * DEG
+        beta = tuple(round(b / q) * q if q > 0 else b for b in s.beta)
+        # A resting wheel gives no tachometer pulses: the additive noise fades in with speed.
+        tach = tuple(
+            w * (1.0 + cfg.tacho_scale_sigma * n()) + cfg.tacho_sigma_rad_s * min(1.0, abs(w)) * n()
+            for w in phidot
+        )
+        radar = None
+        if self._radar.due(t):
+            v_long = abs(ups_p * sx)
+            rel = 0.05 if v_long < 0.9 else 0.03
+            radar = max(0.0, v_long * (1.0 + rel / 2.0 * n()))
+        tilt = None
+        if self._tilt.due(t):
+            ts = cfg.tilt_sigma_deg * DEG
+            tilt = (self.tilt_true[0] + ts * n(), self.tilt_true[1] + ts * n())
+        return Readings(t, gps, avail, compass, gyro, beta, tach, radar, tilt)  # type: ignore[arg-type]
+
+    def _delayed(self, t: float) -> tuple[float, float, float, float, float]:
+        h = self._hist
+        if t <= h[0][0]:
+            return h[0]
+        for k in range(len(h) - 1, 0, -1):
+            t0 = h[k - 1][0]
+            if t0 <= t:
+                a, b = h[k - 1], h[k]
+                f = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 0.0
+                return (t, *(a[i] + f * (b[i] - a[i]) for i in range(1, 5)))  # type: ignore[return-value]
+        return h[0]

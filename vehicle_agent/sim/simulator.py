@@ -1,0 +1,241 @@
+"""Closed-loop simulation: plant, sensors, estimator and the PBC under a zero-order hold.
+
+Each control tick (default 50 Hz): sample the sensors, update the estimate, advance the leg
+sequence, run the controller, then integrate the plant over the tick with the voltages held and
+the steering motors tracking the command. Deterministic given the scenario's seed.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from planner.potentials import path_end, path_length, progress
+from protocol.geometry import wrap_angle
+from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
+from protocol.vehicle import VehicleParams
+from vehicle_agent.control.pbc import (
+    Command,
+    ControllerState,
+    Measured,
+    initial_state,
+    pbc_step,
+)
+from vehicle_agent.estimation.simple import Estimate, EstimatorConfig, SimpleEstimator
+from vehicle_agent.model.dynamics import slope_force
+from vehicle_agent.model.kinematics import follow_icr
+from vehicle_agent.sim.plant import Loads, MasterPath, Plant, PlantState, motor_masters
+from vehicle_agent.sim.scenario import Scenario, ScenarioLeg, final_leg_stops
+from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
+
+TELEMETRY_COLUMNS = (
+    "t", "x", "y", "theta", "v", "omega", "beta1", "beta2", "beta3", "beta4",
+    "kd", "p1", "p_i", "leg", "x_est", "y_est", "theta_est",
+)
+DIAGNOSTIC_COLUMNS = (
+    "t", "V1", "V2", "V3", "V4", "tau1", "tau2", "tau3", "tau4",
+    "beta_ref1", "beta_ref2", "beta_ref3", "beta_ref4", "gx", "gy", "gtheta", "p1_est", "speed_est",
+)
+Array = NDArray[np.float64]
+
+
+@dataclass
+class LegRecord:
+    index: int
+    kind: str
+    start_s: float
+    end_s: float | None = None
+
+
+@dataclass
+class SimResult:
+    """telemetry: (n, 17) in TELEMETRY_COLUMNS order; diagnostics: (n, 18)."""
+
+    scenario: Scenario
+    params: VehicleParams
+    legs: list[ScenarioLeg]
+    telemetry: Array
+    diagnostics: Array
+    leg_records: list[LegRecord]
+    final_state: PlantState
+    wall_s: float = 0.0
+    controller_us: list[float] = field(default_factory=list)
+
+    def column(self, name: str) -> Array:
+        return self.telemetry[:, TELEMETRY_COLUMNS.index(name)]
+
+
+def steering_path(plant: Plant, state: PlantState, pair: tuple[int, int], refs: tuple[float, float], dt: float) -> MasterPath:
+    """The pair's motors tracking `refs`, slowed as a whole if a following wheel would have to
+    turn faster than the steering rate limit."""
+    p = plant.params
+    b0 = (state.beta[pair[0]], state.beta[pair[1]])
+    path = motor_masters(b0, refs, p.steer_gain, p.steer_rate_max)
+    end = list(state.beta)
+    end[pair[0]], end[pair[1]] = path(dt)
+    end, _ = follow_icr(end, pair, plant.geom, state.sigma)
+    worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
+    limit = p.steer_rate_max * dt
+    if worst > limit * 1.001:
+        return motor_masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
+    return path
+
+
+class LegSequencer:
+    """Which leg is active; resolves arcs that start where the vehicle is."""
+
+    def __init__(self, legs: list[ScenarioLeg]) -> None:
+        self.legs = legs
+        self.index = 0
+        self.potential: Potential = legs[0].potential
+        self._arc_travel = 0.0
+        self._arc_prev: float | None = None
+
+    @property
+    def leg(self) -> ScenarioLeg:
+        return self.legs[self.index]
+
+    def begin(self, est: Estimate) -> None:
+        pot = self.leg.potential
+        if isinstance(pot, ArcPotential) and pot.start_angle is None:
+            pot = pot.model_copy(update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)})
+        self.potential = pot
+        self._arc_travel = 0.0
+        self._arc_prev = None
+
+    def reached(self, est: Estimate) -> bool:
+        pot = self.potential
+        if isinstance(pot, PointPotential):
+            tol = self.leg.tolerance
+            d = math.hypot(est.x - pot.target.x, est.y - pot.target.y)
+            e = abs(wrap_angle(est.theta - pot.target.theta))
+            return d <= tol.position and e <= tol.heading and est.speed <= tol.speed
+        if isinstance(pot, ArcPotential):
+            psi = math.atan2(est.y - pot.center.y, est.x - pot.center.x)
+            if self._arc_prev is not None:
+                self._arc_travel += pot.direction * wrap_angle(psi - self._arc_prev)
+            self._arc_prev = psi
+            return self._arc_travel >= pot.sweep
+        if isinstance(pot, LinePotential):
+            return progress(pot, (est.x, est.y, est.theta)) >= path_length(pot)
+        return False
+
+    def outside_hold(self, est: Estimate) -> bool:
+        """True once a holding vehicle is more than twice its tolerance away from the end."""
+        pot = self.potential
+        tol = self.leg.tolerance
+        if isinstance(pot, PointPotential):
+            target = (pot.target.x, pot.target.y, pot.target.theta)
+        elif isinstance(pot, LinePotential | ArcPotential):
+            target = path_end(pot)
+            if target is None:
+                return False
+        else:
+            return False
+        d = math.hypot(est.x - target[0], est.y - target[1])
+        e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
+        return d > 2.0 * tol.position or e > 2.0 * tol.heading
+
+    def advance(self) -> bool:
+        if self.index + 1 >= len(self.legs):
+            return False
+        self.index += 1
+        return True
+
+
+def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> SimResult:
+    """Run `scenario` to its duration and return the logs."""
+    import time
+
+    params = params or VehicleParams()
+    dt = 1.0 / scenario.control_hz
+    n = int(round(scenario.duration_s * scenario.control_hz)) + 1
+    dist = scenario.disturbances
+    legs = final_leg_stops(list(scenario.legs))
+    plant = Plant(params, static_friction=scenario.static_friction)
+    st = scenario.start
+    state = plant.settle(PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4))
+    sens_cfg = SensorConfig(mode=scenario.sensors, gps_outages=list(dist.gps_outages))
+    sensors = SensorSuite(sens_cfg, params, seed=scenario.seed,
+                          tilt=(0.0, math.radians(dist.slope_deg)))
+    est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
+    estimator = SimpleEstimator(params, est_cfg, x=st.x, y=st.y, theta=st.theta)
+    f_slope = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
+    seq = LegSequencer(legs)
+    records = [LegRecord(0, legs[0].potential.type, 0.0)]
+    ctrl: ControllerState | None = None
+    tel = np.empty((n, len(TELEMETRY_COLUMNS)))
+    diag = np.empty((n, len(DIAGNOSTIC_COLUMNS)))
+    ctrl_us: list[float] = []
+    finished = False
+    holding = False
+    wall0 = time.perf_counter()
+    for k in range(n):
+        t = k * dt
+        est = estimator.update(sensors.sample(t, state))
+        if ctrl is None:
+            seq.begin(est)
+            ctrl = initial_state(seq.leg.controller, est.beta, params)
+        elif not finished and seq.reached(est):
+            records[-1].end_s = t
+            prev = seq.leg.controller
+            if seq.advance():
+                seq.begin(est)
+                new = seq.leg.controller
+                kd = ctrl.kd if (prev.v_ref is not None and new.v_ref is not None) else new.kd
+                ctrl = ControllerState(kd=kd, sigma=ctrl.sigma, pair=ctrl.pair)
+                records.append(LegRecord(seq.index, seq.leg.potential.type, t))
+            else:
+                finished = holding = True
+        elif holding and seq.outside_hold(est):
+            holding = False  # pushed away: the last leg's potential takes over again
+        elif finished and not holding and seq.reached(est):
+            holding = True
+        m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot)
+        c0 = time.perf_counter()
+        cmd, ctrl = pbc_step(m, seq.potential, seq.leg.controller, ctrl, params, dt)
+        ctrl_us.append((time.perf_counter() - c0) * 1e6)
+        if holding:
+            # Stopped at the end (thesis 8.1): no drive, steering where it is; the motors'
+            # back-EMF and static friction hold the vehicle.
+            cmd = hold_command(cmd, state)
+        kin = state.kin
+        assert kin is not None
+        ups_p = kin.upsilon * state.p1
+        c, s = math.cos(state.theta), math.sin(state.theta)
+        sx, sy, sth = kin.sigma
+        tel[k] = (
+            t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy, ups_p * sth,
+            *state.beta, ctrl.kd, state.p1, ctrl.p_i, seq.index, est.x, est.y, est.theta,
+        )
+        diag[k] = (t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed)
+        if k == n - 1:
+            break
+        state = _apply(plant, state, cmd, dt, Loads(
+            float(f_slope[0]), float(f_slope[1]),
+            dist.drag_n if (dist.drag_n > 0.0 and t >= dist.drag_start_s) else 0.0,
+        ))
+    wall = time.perf_counter() - wall0
+    return SimResult(scenario, params, legs, tel, diag, records, state, wall, ctrl_us)
+
+
+def hold_command(cmd: Command, state: PlantState) -> Command:
+    """`cmd` with zero voltage and the steering held at its present angles."""
+    pair = state.pair
+    return Command(
+        volts=(0.0, 0.0, 0.0, 0.0), pair=pair,
+        pair_refs=(state.beta[pair[0]], state.beta[pair[1]]),
+        beta_ref=(state.beta[0], state.beta[1], state.beta[2], state.beta[3]),
+        tau=(0.0, 0.0, 0.0, 0.0), p1=cmd.p1, grad=cmd.grad,
+    )
+
+
+def _apply(plant: Plant, state: PlantState, cmd: Command, dt: float, loads: Loads) -> PlantState:
+    if cmd.pair != state.pair:
+        state = state.copy()
+        state.pair = cmd.pair
+    path = steering_path(plant, state, cmd.pair, cmd.pair_refs, dt)
+    return plant.advance(state, dt, cmd.volts, loads, path)
