@@ -49,7 +49,7 @@ class _PathSpec(_Spec):
     stop_at_end: bool = False
     # Over the last fade_length metres the pull fades linearly to zero at the end point and
     # becomes a restoring well around it (C1: the gradient is continuous).
-    fade_length: Positive = 5.0
+    fade_length: Positive = 2.0
 
 
 class LinePotential(_PathSpec):

@@ -35,14 +35,23 @@ LEG_DEFAULTS: dict[str, dict[str, Any]] = {
         "integral_mode": "thesis", "integral_p1_bound": 1.0,
         "tolerance": {"position": 0.01, "heading": 0.005, "speed": 0.02},
     },
-    "line": {"kd": 7.0, "v_ref": 1.0, "td": 0.05, "kd_min": 4.0},
-    "arc": {"kd": 8.0, "v_ref": 1.0, "td": 0.05, "kd_min": 4.0, "curvature_feedforward": True},
+    "line": {
+        "kd": 7.0, "v_ref": 1.0, "td": 0.05, "kd_min": 4.0, "friction_compensation": 0.9,
+        "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
+    },
+    "arc": {
+        "kd": 8.0, "v_ref": 1.0, "td": 0.05, "kd_min": 4.0, "friction_compensation": 0.9,
+        "curvature_feedforward": True,
+        "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
+    },
 }
 
 
 class Tolerance(BaseModel):
     """When a point leg counts as reached: within `position` [m] and `heading` [rad] of the
-    target and slower than `speed` [m/s]."""
+    target and slower than `speed` [m/s]. A path leg that stops at its end is reached when its
+    length is travelled, or when it has come to rest within `position` of its end (static
+    friction stops it a little short of the fading pull's minimum)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 

@@ -14,6 +14,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from planner.potentials import path_end, path_length, progress
+from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
@@ -91,6 +92,7 @@ class LegSequencer:
         self.legs = legs
         self.index = 0
         self.potential: Potential = legs[0].potential
+        self._fading = [leg.controller.model_copy(update={"v_ref": None}) for leg in legs]
         self._arc_travel = 0.0
         self._arc_prev: float | None = None
 
@@ -118,10 +120,31 @@ class LegSequencer:
             if self._arc_prev is not None:
                 self._arc_travel += pot.direction * wrap_angle(psi - self._arc_prev)
             self._arc_prev = psi
-            return self._arc_travel >= pot.sweep
+            return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
         if isinstance(pot, LinePotential):
-            return progress(pot, (est.x, est.y, est.theta)) >= path_length(pot)
+            return progress(pot, (est.x, est.y, est.theta)) >= path_length(pot) or self._stopped_near_end(est)
         return False
+
+    def _stopped_near_end(self, est: Estimate) -> bool:
+        pot = self.potential
+        if not isinstance(pot, LinePotential | ArcPotential) or not pot.stop_at_end:
+            return False
+        end = path_end(pot)
+        tol = self.leg.tolerance
+        return (end is not None and est.speed <= tol.speed
+                and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position)
+
+    def settings(self, est: Estimate) -> ControllerSettings:
+        """The leg's controller settings; inside the fading pull of a leg that stops, the
+        adaptive damping is frozen (holding v_ref there would fight the fade)."""
+        pot = self.potential
+        if (isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
+                and self.leg.controller.v_ref is not None):
+            remaining = path_length(pot) - (progress(pot, (est.x, est.y, est.theta))
+                                            if isinstance(pot, LinePotential) else pot.radius * self._arc_travel)
+            if remaining <= pot.fade_length:
+                return self._fading[self.index]
+        return self.leg.controller
 
     def outside_hold(self, est: Estimate) -> bool:
         """True once a holding vehicle is more than twice its tolerance away from the end."""
@@ -196,7 +219,7 @@ def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> Sim
             holding = True
         m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot)
         c0 = time.perf_counter()
-        cmd, ctrl = pbc_step(m, seq.potential, seq.leg.controller, ctrl, params, dt)
+        cmd, ctrl = pbc_step(m, seq.potential, seq.settings(est), ctrl, params, dt)
         ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if holding:
             # Stopped at the end (thesis 8.1): no drive, steering where it is; the motors'

@@ -1,0 +1,1 @@
+"""The `agbot` command line: one entry point for the whole system."""

@@ -1,0 +1,3 @@
+from agbot.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,177 @@
+"""`agbot` subcommands. Each reports a bad input as one line naming the problem, exit code 2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from protocol.vehicle import VehicleParams
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+DEMO_SCENARIO = REPO_ROOT / "scenarios" / "fig7_17_four_rows.json"
+
+
+class CliError(Exception):
+    """A user-facing error: printed as `agbot: <message>`, exit code 2."""
+
+
+def _params(path: str | None) -> VehicleParams:
+    if path is None:
+        return VehicleParams()
+    try:
+        return VehicleParams.from_file(path)
+    except FileNotFoundError:
+        raise CliError(f"--params: {path}: no such file") from None
+    except (ValueError, ValidationError) as e:
+        raise CliError(f"--params: {path}: {_describe(e)}") from None
+
+
+def _describe(e: Exception) -> str:
+    if isinstance(e, ValidationError):
+        parts = []
+        for err in e.errors()[:3]:
+            loc = ".".join(str(x) for x in err["loc"])
+            parts.append(f"{loc}: {err['msg']}")
+        return "; ".join(parts)
+    return str(e)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from vehicle_agent.sim.replay import OUTPUT_COLUMNS, ReplayInputError, read_inputs, replay, write_csv
+
+    params = _params(args.params)
+    try:
+        inp = read_inputs(args.inputs)
+    except ReplayInputError as e:
+        raise CliError(str(e)) from None
+    out = replay(inp, params, static_friction=args.static_friction == "on", max_step=args.max_step)
+    write_csv(args.out, OUTPUT_COLUMNS, out)
+    print(f"replayed {len(out)} rows over {out[-1, 0] - out[0, 0]:.2f} s -> {args.out}")
+    return 0
+
+
+def _load_scenario(path: str):  # type: ignore[no-untyped-def]
+    from vehicle_agent.sim.scenario import Scenario
+
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise CliError(f"{path}: no such file") from None
+    except json.JSONDecodeError as e:
+        raise CliError(f"{path}: not valid JSON: line {e.lineno} column {e.colno}: {e.msg}") from None
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        raise CliError(f"{path}: {_describe(e)}") from None
+
+
+def run_sim(scenario_path: str, out: Path, *, plot: bool, params: VehicleParams, quiet: bool = False) -> dict[str, object]:
+    from vehicle_agent.sim.analysis import summarize
+    from vehicle_agent.sim.replay import write_csv
+    from vehicle_agent.sim.simulator import DIAGNOSTIC_COLUMNS, TELEMETRY_COLUMNS, run_scenario
+
+    scenario = _load_scenario(scenario_path)
+    if not quiet:
+        print(f"simulating {scenario_path}: {scenario.duration_s:g} s at {scenario.control_hz:g} Hz, "
+              f"{len(scenario.legs)} legs, {scenario.sensors} sensors", flush=True)
+    res = run_scenario(scenario, params)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, res.telemetry)
+    write_csv(out / "diagnostics.csv", DIAGNOSTIC_COLUMNS, res.diagnostics)
+    summary = summarize(res)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    if plot:
+        from vehicle_agent.sim.plots import plot_path, plot_timeseries
+
+        plot_path(res, out / "path.png")
+        plot_timeseries(res, out / "timeseries.png")
+    return summary
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    summary = run_sim(args.scenario, Path(args.out), plot=args.plot, params=_params(args.params))
+    print(format_summary(summary))
+    print(f"wrote {args.out}/telemetry.csv, summary.json" + (", path.png, timeseries.png" if args.plot else ""))
+    return 0
+
+
+def format_summary(s: dict[str, object]) -> str:
+    lines = []
+    for leg in s["legs"]:  # type: ignore[attr-defined]
+        end = leg["end_s"]
+        head = f"  leg {leg['index']} {leg['type']:5s} {leg['start_s']:7.2f} s -> " + (f"{end:7.2f} s" if end is not None else "   (not reached)")
+        extra = []
+        if "lane_offset_all_m" in leg:
+            lo = leg["lane_offset_all_m"]
+            extra.append(f"wheel lane offset RMS {lo['rms'] * 100:.2f} cm, p95 {lo['p95'] * 100:.2f} cm")
+        if "radial_error_m" in leg:
+            extra.append(f"radial RMS {leg['radial_error_m']['rms'] * 100:.2f} cm, heading RMS {leg['heading_error_deg']['rms']:.2f} deg")
+        if "speed_mps" in leg:
+            sp = leg["speed_mps"]
+            extra.append(f"speed {sp['mean']:.3f} m/s (ref {sp['v_ref']:g})")
+        if "error_at_end" in leg:
+            e = leg["error_at_end"]
+            extra.append(f"error {e['position_m'] * 100:.2f} cm, {e['heading_deg']:.2f} deg")
+        lines.append(head + ("  " + "; ".join(extra) if extra else ""))
+    fp = s["final_pose"]
+    lines.append(f"  final pose x={fp['x']:.3f} y={fp['y']:.3f} theta={fp['theta']:.4f}")  # type: ignore[index]
+    if "drag_recovery_s" in s:
+        lines.append(f"  speed back within 2 % of v_ref {s['drag_recovery_s']} s after the drag started")
+    lines.append(f"  path {s['path_length_m']:.1f} m; {s['realtime_factor']:.0f}x real time; controller step median {s['controller_step_us_median']:.0f} us")
+    return "\n".join(lines)
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    print("agbot demo: the thesis's four-row example (figure 7.17) on the simulated vehicle")
+    summary = run_sim(str(args.scenario), out, plot=True, params=VehicleParams())
+    print(format_summary(summary))
+    print(f"figures: {out / 'path.png'}, {out / 'timeseries.png'}; telemetry: {out / 'telemetry.csv'}")
+    if not summary["all_legs_completed"]:
+        print("agbot demo: not every leg was completed", file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="agbot", description="Autonomous weed-mapping robot: model, control, simulation.")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("replay", help="open-loop model run of recorded inputs (thesis figure 5.5)")
+    r.add_argument("inputs", help="CSV with columns t,V1,V2,V3,V4,beta1,beta2 [x,y,theta on row 1]")
+    r.add_argument("--out", required=True, help="output CSV")
+    r.add_argument("--static-friction", choices=("on", "off"), default="on")
+    r.add_argument("--params", help="vehicle parameters, TOML or JSON")
+    r.add_argument("--max-step", type=float, default=0.01, help="largest integration step [s] (default 0.01)")
+    r.set_defaults(func=cmd_replay)
+
+    s = sub.add_parser("sim", help="closed-loop simulation of a scenario")
+    s.add_argument("scenario", help="scenario JSON")
+    s.add_argument("--out", required=True, help="output directory")
+    s.add_argument("--plot", action="store_true", help="also write PNG figures")
+    s.add_argument("--params", help="vehicle parameters, TOML or JSON")
+    s.set_defaults(func=cmd_sim)
+
+    d = sub.add_parser("demo", help="run the demonstration")
+    d.add_argument("--out", default="artifacts/demo")
+    d.add_argument("--scenario", default=str(DEMO_SCENARIO))
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "max_step", 1.0) <= 0:
+        print("agbot: --max-step must be positive", file=sys.stderr)
+        return 2
+    try:
+        return int(args.func(args))
+    except CliError as e:
+        print(f"agbot: {e}", file=sys.stderr)
+        return 2
