@@ -29,9 +29,19 @@ Layout = tuple[tuple[float, float], ...]
 TWO_PI = 2.0 * math.pi
 
 
+_LAYOUTS: dict[int, tuple[VehicleParams, Layout]] = {}
+
+
 def layout_of(params: VehicleParams) -> Layout:
-    """The wheel layout of `params` as plain tuples."""
-    return tuple((w.kappa, w.gamma) for w in params.wheels)
+    """The wheel layout of `params` as plain tuples (cached per params object)."""
+    hit = _LAYOUTS.get(id(params))
+    if hit is not None and hit[0] is params:
+        return hit[1]
+    layout = tuple((w.kappa, w.gamma) for w in params.wheels)
+    if len(_LAYOUTS) > 256:
+        _LAYOUTS.clear()
+    _LAYOUTS[id(params)] = (params, layout)
+    return layout
 
 
 def evaluate(spec: Potential, pose: Sequence[float], layout: Layout) -> tuple[float, Gradient]:
@@ -203,12 +213,16 @@ def _arc(spec: ArcPotential, x: float, y: float, th: float, layout: Layout) -> t
         tx, ty = dpsi_x, dpsi_y
         kth = spec.kth
         if spec.curvature_feedforward and kth > 0.0:
-            ff = -d * a_der * r0 / (kth * r2)
+            # The twist follows (g_x, g_y, g_theta) (7.13): turning at v/r needs
+            # g_theta = g_t / r, with g_t = (P r0 - Kth ff) / r the tangential gradient of the
+            # pull and of this term itself, whence ff = P r0 / (Kth (r^2 + 1)).
+            den = kth * (r2 + 1.0)
+            ff = -d * a_der * r0 / den
             tangent += ff
-            dff_dr = -2.0 * ff / r
+            dff_dr = -2.0 * r * ff / (r2 + 1.0)
             # d(a_der)/ds is ka/fade inside the fade, 0 elsewhere; ds/dpsi = r0 * d.
             a2 = _pull_curvature(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
-            dff_dpsi = -d * a2 * r0 * d * r0 / (kth * r2)
+            dff_dpsi = -d * a2 * r0 * d * r0 / den
             tx += dff_dr * rx / r + dff_dpsi * dpsi_x
             ty += dff_dr * ry / r + dff_dpsi * dpsi_y
         eth = wrap_angle(th - tangent)

@@ -74,9 +74,9 @@ class ArcPotential(_PathSpec):
     form "heading" (8.2): U = 1/2 Kc (r - r0)^2 + 1/2 Kth (theta - theta_t)^2 + Ka psi, with
     theta_t the tangent direction of travel plus `heading_offset` (the thesis's printed (8.2),
     theta_t = psi + pi/2 when clockwise, is heading_offset = pi: it drives backwards).
-    `curvature_feedforward` shifts theta_t by dir * P * r0 / (Kth r^2), P the present pull:
-    (8.2) needs a heading error of Ka/(Kth r0) to make the vehicle turn at v/r, and the shift
-    makes the tangent itself the equilibrium (off = the thesis's form).
+    `curvature_feedforward` shifts theta_t by dir * P * r0 / (Kth (r^2 + 1)), P the present
+    pull: (8.2) needs a heading error of about Ka/(Kth r0) to make the vehicle turn at v/r, and
+    the shift makes the tangent itself the equilibrium (off = the thesis's form).
     `start_angle` is psi where the arc starts; None means "where the vehicle is when the leg
     begins" (a runner resolves it). `sweep` is the angle to travel [rad].
     lane_offsets default to the thesis's +-0.5 with the left wheels outside when clockwise and

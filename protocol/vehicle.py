@@ -116,11 +116,12 @@ class VehicleParams(BaseModel):
     def from_file(cls, path: str | Path) -> VehicleParams:
         """Load from a TOML or JSON file; omitted keys keep the thesis's values."""
         p = Path(path)
-        text = p.read_text(encoding="utf-8")
-        if p.suffix.lower() == ".toml":
-            data = tomllib.loads(text)
-        elif p.suffix.lower() == ".json":
-            data = json.loads(text)
-        else:
+        suffix = p.suffix.lower()
+        if suffix not in (".toml", ".json"):
             raise ValueError(f"{p}: vehicle parameters must be a .toml or .json file")
+        text = p.read_text(encoding="utf-8")
+        try:
+            data = tomllib.loads(text) if suffix == ".toml" else json.loads(text)
+        except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
+            raise ValueError(f"{p}: not valid {suffix[1:].upper()}: {e}") from None
         return cls.model_validate(data)

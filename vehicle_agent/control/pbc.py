@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from planner.potentials import layout_of
 from planner.potentials import gradient as potential_gradient
@@ -45,10 +45,13 @@ _P1_MOVING = 0.05
 _GRAD_EPS = 1e-9
 
 
-@dataclass(frozen=True)
-class Measured:
+class Measured(NamedTuple):
     """What the controller is given each tick: the estimated pose and speed, and the steering
-    encoders and wheel tachometers as measured. beta, phidot: shape (4,)."""
+    encoders and wheel tachometers as measured. beta, phidot: shape (4,).
+
+    kin and pair, if given, are the kinematics the estimator already derived from these
+    encoder readings (so they are not computed twice); the controller aligns their sign.
+    """
 
     x: float
     y: float
@@ -56,10 +59,11 @@ class Measured:
     speed: float
     beta: Vec4
     phidot: Vec4
+    kin: Kin | None = None
+    pair: tuple[int, int] | None = None
 
 
-@dataclass(frozen=True)
-class ControllerState:
+class ControllerState(NamedTuple):
     """kd: present damping; p_i: the thesis's integral state (7.16); z: the N-frame gradient
     integral ("gradient" mode); integral_on: latched anti-windup switch;
     sigma: the twist direction's sign reference; pair: wheels defining the ICR."""
@@ -72,8 +76,7 @@ class ControllerState:
     pair: tuple[int, int] = PAIR_12
 
 
-@dataclass(frozen=True)
-class Command:
+class Command(NamedTuple):
     """The controller's output for one tick.
 
     volts (4,) propulsion voltages; pair and pair_refs: the steering command, the two wheels
@@ -106,11 +109,16 @@ def steering_references(grad: Sequence[float], theta: float, beta_now: Sequence[
     """(7.13): each wheel along g_xy + kappa_i g_theta e_i, nearest modulo pi to its present
     angle; with no gradient the wheels hold their angles."""
     gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
+    g = geometry_of(params)
+    c, s = math.cos(theta), math.sin(theta)
     out = []
-    for i, w in enumerate(params.wheels):
-        a = theta + w.gamma
-        vx = gx - w.kappa * math.sin(a) * gt
-        vy = gy + w.kappa * math.cos(a) * gt
+    for i in range(4):
+        # kappa_i e_i = kappa_i (-sin(theta + gamma_i), cos(theta + gamma_i)) from the wheel's
+        # body position (px, py) rotated by theta.
+        ex = -(s * g.px[i] + c * g.py[i])
+        ey = c * g.px[i] - s * g.py[i]
+        vx = gx + ex * gt
+        vy = gy + ey * gt
         if vx * vx + vy * vy < _GRAD_EPS:
             out.append(float(beta_now[i]))
         else:
@@ -133,8 +141,15 @@ def pbc_step(
     geom = geometry_of(params)
     grad = potential_gradient(potential, (m.x, m.y, m.theta), layout_of(params))
     gx, gy, gt = grad
-    pair = choose_pair(m.beta, state.pair, params)
-    kin: Kin = kin_at(m.beta, pair, geom, state.sigma)
+    if m.kin is not None and m.pair is not None:
+        pair, kin = m.pair, m.kin
+        ref = state.sigma
+        if kin.sigma[0] * ref[0] + kin.sigma[1] * ref[1] + kin.sigma[2] * ref[2] < 0.0:
+            sg, kx = kin.sigma, kin.x
+            kin = Kin((-sg[0], -sg[1], -sg[2]), kin.upsilon, (-kx[0], -kx[1], -kx[2], -kx[3]), kin.sxy)
+    else:
+        pair = choose_pair(m.beta, state.pair, params)
+        kin = kin_at(m.beta, pair, geom, state.sigma)
     sx, sy, st = kin.sigma
     ups = kin.upsilon
     xs = kin.x
@@ -142,8 +157,10 @@ def pbc_step(
     c, s = math.cos(m.theta), math.sin(m.theta)
     # Sigma^T R g: the gradient's component along the allowed motion.
     sig_rg = sx * (c * gx + s * gy) + sy * (-s * gx + c * gy) + st * gt
-    xx = sum(xi * xi for xi in xs)
-    xphi = sum(xi * w for xi, w in zip(xs, m.phidot, strict=True))
+    x0, x1, x2, x3 = xs
+    w0, w1, w2, w3 = m.phidot
+    xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
+    xphi = x0 * w0 + x1 * w1 + x2 * w2 + x3 * w3
     # p1 from the tachometers: phidot = X Upsilon p1 / r_w, least squares.
     p1 = r_w * xphi / (ups * xx)
 
@@ -159,7 +176,7 @@ def pbc_step(
         sig_rg += sx * (c * zx + s * zy) + sy * (-s * zx + c * zy) + st * zt
 
     es = -r_w * sig_rg / xx
-    tau = [es * xi - kd * w for xi, w in zip(xs, m.phidot, strict=True)]
+    tau = [es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3]
 
     if on and settings.integral_mode == "thesis":
         p_i += dt * (-ups * sig_rg)

@@ -13,13 +13,20 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from protocol.geometry import wrap_angle
 from protocol.vehicle import VehicleParams
-from vehicle_agent.model.kinematics import PAIR_12, choose_pair, geometry_of, kin_at
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    Kin,
+    geometry_of,
+    kin_from_sigma,
+    select_pair,
+    unit_sigma,
+)
 from vehicle_agent.sim.sensors import Readings
 
 
@@ -46,8 +53,7 @@ class EstimatorConfig(BaseModel):
         return cls(gps_sigma_m=0.0, compass_gain=1.0, bias_gain=0.0)
 
 
-@dataclass(frozen=True)
-class Estimate:
+class Estimate(NamedTuple):
     """The estimated state. beta, phidot (4,) are the encoder and tachometer readings."""
 
     t: float
@@ -65,6 +71,8 @@ class Estimate:
     gps_age: float
     gyro_bias: float
     position_sigma: float
+    kin: Kin | None = None
+    pair: tuple[int, int] = PAIR_12
 
 
 class SimpleEstimator:
@@ -90,8 +98,8 @@ class SimpleEstimator:
     def update(self, r: Readings) -> Estimate:
         dt = 0.0 if self._t_prev is None else r.t - self._t_prev
         self._t_prev = r.t
-        self._pair = choose_pair(r.beta, self._pair, self.params)
-        kin = kin_at(r.beta, self._pair, self.geom, self._sigma)
+        self._pair, raw = select_pair(r.beta, self._pair, self.geom)
+        kin = kin_from_sigma(unit_sigma(r.beta, self._pair, self.geom, self._sigma, raw), r.beta, self.geom)
         self._sigma = kin.sigma
         xx = sum(xi * xi for xi in kin.x)
         xphi = sum(xi * w for xi, w in zip(kin.x, r.phidot, strict=True))
@@ -131,7 +139,7 @@ class SimpleEstimator:
             t=r.t, x=self._raw_x + self._ox, y=self._raw_y + self._oy, theta=self.theta, vx=vx, vy=vy, omega=omega,
             speed=math.hypot(vx, vy), p1=p1, beta=r.beta, phidot=r.phidot,
             gps_ok=r.gps_available, gps_age=r.t - self._last_fix, gyro_bias=self.bias,
-            position_sigma=math.sqrt(self._var),
+            position_sigma=math.sqrt(self._var), kin=kin, pair=self._pair,
         )
 
     def _at(self, t: float) -> tuple[float, float]:

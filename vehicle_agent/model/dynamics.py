@@ -162,38 +162,43 @@ def plant_rates(
     fy: float,
     drag: float,
     mc: MotorConsts,
+    direction: float,
 ) -> tuple[float, float, float, float]:
     """(xdot, ydot, thetadot, p1dot) under voltages `volts` (4,), saturated at +-v_max.
 
-    (5.6) with (5.10) and the static friction and drag described in the module docstring;
-    (fx, fy) is a translational generalised force in N (the slope).
+    (5.6) with (5.10); (fx, fy) is a translational generalised force in N (the slope). The
+    Coulomb terms (static friction while rolling, drag) act against `direction`, the sign of
+    the motion over the integration segment (0: none), which the integrator holds fixed so
+    that each segment's right-hand side is smooth.
     """
     sx, sy, st = kin.sigma
     ups = kin.upsilon
     c, s = math.cos(theta), math.sin(theta)
-    xv = 0.0
-    xx = 0.0
-    xabs = 0.0
     vm = mc.v_max
-    for xi, v in zip(kin.x, volts, strict=True):
-        v = vm if v > vm else (-vm if v < -vm else v)
-        xv += xi * v
-        xx += xi * xi
-        xabs += abs(xi)
-    drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
-    coulomb = ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)
-    if p1 != 0.0:
-        p1dot = drive - ups * ups * mc.d2 * xx / (mc.r_w * mc.r_w) * p1 - math.copysign(coulomb, p1)
-    elif abs(drive) <= coulomb:
-        p1dot = 0.0
-    else:
-        p1dot = drive - math.copysign(coulomb, drive)
+    x0, x1, x2, x3 = kin.x
+    v0, v1, v2, v3 = volts
+    v0 = vm if v0 > vm else (-vm if v0 < -vm else v0)
+    v1 = vm if v1 > vm else (-vm if v1 < -vm else v1)
+    v2 = vm if v2 > vm else (-vm if v2 < -vm else v2)
+    v3 = vm if v3 > vm else (-vm if v3 < -vm else v3)
+    xv = x0 * v0 + x1 * v1 + x2 * v2 + x3 * v3
+    xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
+    p1dot = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
+    p1dot -= ups * ups * mc.d2 * xx / (mc.r_w * mc.r_w) * p1
+    if direction != 0.0:
+        coulomb = ups * (mc.tau_s0 * (abs(x0) + abs(x1) + abs(x2) + abs(x3)) / mc.r_w + drag * kin.sxy)
+        p1dot -= direction * coulomb
     k = ups * p1
     return (k * (c * sx - s * sy), k * (s * sx + c * sy), k * st, p1dot)
 
 
-def breakaway_margin(theta: float, kin: Kin, volts: Sequence[float], fx: float, fy: float, drag: float, mc: MotorConsts) -> float:
-    """|driving force| - breakaway force at rest: positive means a resting vehicle starts moving."""
+def drive_at_rest(
+    theta: float, kin: Kin, volts: Sequence[float], fx: float, fy: float, drag: float, mc: MotorConsts
+) -> tuple[float, float]:
+    """(driving generalised force, breakaway force) on a vehicle at rest (p1 = 0).
+
+    It stays at rest while |drive| <= breakaway, else starts moving with the sign of drive.
+    """
     sx, sy, _ = kin.sigma
     ups = kin.upsilon
     c, s = math.cos(theta), math.sin(theta)
@@ -205,14 +210,14 @@ def breakaway_margin(theta: float, kin: Kin, volts: Sequence[float], fx: float, 
         xv += xi * v
         xabs += abs(xi)
     drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
-    return abs(drive) - ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)
+    return drive, ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)
 
 
 __all__ = [
     "GRAVITY",
     "ExternalForces",
     "MotorConsts",
-    "breakaway_margin",
+    "drive_at_rest",
     "generalized_force",
     "geometry_of",
     "kinetic_energy_full",

@@ -27,6 +27,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -71,8 +72,24 @@ class Geometry:
         )
 
 
-@functools.lru_cache(maxsize=64)
+_GEOM_CACHE: dict[int, tuple[VehicleParams, Geometry]] = {}
+
+
 def geometry_of(params: VehicleParams) -> Geometry:
+    """The hot-path constants of `params` (cached per params object: hashing a pydantic
+    model costs more than the kinematics it serves)."""
+    hit = _GEOM_CACHE.get(id(params))
+    if hit is not None and hit[0] is params:
+        return hit[1]
+    geom = _geometry(params)
+    if len(_GEOM_CACHE) > 256:
+        _GEOM_CACHE.clear()
+    _GEOM_CACHE[id(params)] = (params, geom)
+    return geom
+
+
+@functools.lru_cache(maxsize=64)
+def _geometry(params: VehicleParams) -> Geometry:
     kap = tuple(w.kappa for w in params.wheels)
     gam = tuple(w.gamma for w in params.wheels)
     px = tuple(k * math.cos(g) for k, g in zip(kap, gam, strict=True))
@@ -92,8 +109,7 @@ def geometry_of(params: VehicleParams) -> Geometry:
     )
 
 
-@dataclass(frozen=True, slots=True)
-class Kin:
+class Kin(NamedTuple):
     """Kinematic quantities at one steering configuration.
 
     sigma: unit twist direction in B, sign-aligned with the reference it was computed against.
@@ -121,20 +137,26 @@ def _cross(a: Vec3, b: Vec3) -> Vec3:
 def _pair_sigma(beta: Sequence[float], pair: tuple[int, int], g: Geometry) -> tuple[Vec3, float]:
     """Raw twist direction of `pair` (row_j x row_i of C1) and its conditioning."""
     i, j = pair
-    ri = _c1_row(beta[i], i, g)
-    rj = _c1_row(beta[j], j, g)
-    s = _cross(rj, ri)
+    ci, si = math.cos(beta[i]), math.sin(beta[i])
+    cj, sj = math.cos(beta[j]), math.sin(beta[j])
+    ai = g.px[i] * ci + g.py[i] * si
+    aj = g.px[j] * cj + g.py[j] * sj
+    # row_i = (-si, ci, ai), row_j = (-sj, cj, aj); both have |(-s, c)| = 1
+    s = (cj * ai - aj * ci, aj * (-si) - (-sj) * ai, (-sj) * ci - cj * (-si))
     n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
-    ni = math.sqrt(ri[0] * ri[0] + ri[1] * ri[1] + ri[2] * ri[2])
-    nj = math.sqrt(rj[0] * rj[0] + rj[1] * rj[1] + rj[2] * rj[2])
-    return s, n / (ni * nj)
+    return s, n / math.sqrt((1.0 + ai * ai) * (1.0 + aj * aj))
 
 
 def unit_sigma(
-    beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
+    beta: Sequence[float],
+    pair: tuple[int, int],
+    g: Geometry,
+    ref: Sequence[float] | None,
+    raw: tuple[Vec3, float] | None = None,
 ) -> Vec3:
-    """Unit twist direction defined by `pair`, sign-aligned with `ref`."""
-    s, cond = _pair_sigma(beta, pair, g)
+    """Unit twist direction defined by `pair`, sign-aligned with `ref` (`raw`: the pair's
+    already computed `_pair_sigma`)."""
+    s, cond = _pair_sigma(beta, pair, g) if raw is None else raw
     if cond < _PARALLEL_TOL:
         # The pair's rows coincide: the wheels are parallel and both perpendicular to the line
         # joining them. Take the translation along them (the crab).
@@ -149,16 +171,18 @@ def unit_sigma(
 
 def kin_from_sigma(sig: Vec3, beta: Sequence[float], g: Geometry) -> Kin:
     sx, sy, st = sig
-    xs = []
-    xx = 0.0
-    for i in range(4):
-        c, s = math.cos(beta[i]), math.sin(beta[i])
-        xi = c * sx + s * sy + (g.px[i] * s - g.py[i] * c) * st
-        xs.append(xi)
-        xx += xi * xi
+    px, py = g.px, g.py
+    cos, sin = math.cos, math.sin
+    c0, s0, c1, s1 = cos(beta[0]), sin(beta[0]), cos(beta[1]), sin(beta[1])
+    c2, s2, c3, s3 = cos(beta[2]), sin(beta[2]), cos(beta[3]), sin(beta[3])
+    x0 = c0 * sx + s0 * sy + (px[0] * s0 - py[0] * c0) * st
+    x1 = c1 * sx + s1 * sy + (px[1] * s1 - py[1] * c1) * st
+    x2 = c2 * sx + s2 * sy + (px[2] * s2 - py[2] * c2) * st
+    x3 = c3 * sx + s3 * sy + (px[3] * s3 - py[3] * c3) * st
+    xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
     sms = g.m * (sx * sx + sy * sy) + 2.0 * st * (g.m13 * sx + g.m23 * sy) + g.m33 * st * st
     ups = 1.0 / math.sqrt(sms + g.jr2 * xx)
-    return Kin(sig, ups, (xs[0], xs[1], xs[2], xs[3]), math.hypot(sx, sy))
+    return Kin(sig, ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
 
 
 def kin_at(
@@ -195,19 +219,74 @@ def follow_icr(
     return out, sig
 
 
+def icr_config(
+    beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
+) -> tuple[list[float], Kin]:
+    """`follow_icr` and `kin_from_sigma` in one pass (the simulator's hot path).
+
+    The followers' cosines and sines come from their velocity directions, not from trig.
+    """
+    i, j = pair
+    px, py = g.px, g.py
+    ci, si = math.cos(beta[i]), math.sin(beta[i])
+    cj, sj = math.cos(beta[j]), math.sin(beta[j])
+    ai = px[i] * ci + py[i] * si
+    aj = px[j] * cj + py[j] * sj
+    sx, sy, st = cj * ai - aj * ci, sj * ai - aj * si, cj * si - sj * ci
+    n = math.sqrt(sx * sx + sy * sy + st * st)
+    if n < _PARALLEL_TOL * math.sqrt((1.0 + ai * ai) * (1.0 + aj * aj)):
+        sx, sy, st, n = ci, si, 0.0, 1.0  # parallel pair on its singular set: the crab
+    sx, sy, st = sx / n, sy / n, st / n
+    if ref is not None and sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
+        sx, sy, st = -sx, -sy, -st
+    out = [beta[0], beta[1], beta[2], beta[3]]
+    cs = [0.0, 0.0, 0.0, 0.0]
+    ss = [0.0, 0.0, 0.0, 0.0]
+    cs[i], ss[i], cs[j], ss[j] = ci, si, cj, sj
+    for k in range(4):
+        if k == i or k == j:
+            continue
+        vx = sx - py[k] * st
+        vy = sy + px[k] * st
+        v2 = vx * vx + vy * vy
+        if v2 < _ICR_AT_WHEEL_TOL:
+            cs[k], ss[k] = math.cos(out[k]), math.sin(out[k])  # at the ICR: keep its angle
+            continue
+        a = math.atan2(vy, vx)
+        turns = round((out[k] - a) / math.pi)
+        out[k] = a + math.pi * turns
+        v = math.sqrt(v2)
+        sgn = -1.0 if turns % 2 else 1.0
+        cs[k], ss[k] = sgn * vx / v, sgn * vy / v
+    x0 = cs[0] * sx + ss[0] * sy + (px[0] * ss[0] - py[0] * cs[0]) * st
+    x1 = cs[1] * sx + ss[1] * sy + (px[1] * ss[1] - py[1] * cs[1]) * st
+    x2 = cs[2] * sx + ss[2] * sy + (px[2] * ss[2] - py[2] * cs[2]) * st
+    x3 = cs[3] * sx + ss[3] * sy + (px[3] * ss[3] - py[3] * cs[3]) * st
+    xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
+    sms = g.m * (sx * sx + sy * sy) + 2.0 * st * (g.m13 * sx + g.m23 * sy) + g.m33 * st * st
+    ups = 1.0 / math.sqrt(sms + g.jr2 * xx)
+    return out, Kin((sx, sy, st), ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
+
+
 def choose_pair(beta: Sequence[float], current: tuple[int, int], params: VehicleParams) -> tuple[int, int]:
     """The wheel pair that should define the ICR at `beta`, with hysteresis."""
-    g = geometry_of(params)
-    cond_now = _pair_sigma(beta, current, g)[1]
-    if cond_now >= SWITCH_BELOW:
-        return current
-    best, best_cond = current, cond_now
+    return select_pair(beta, current, geometry_of(params))[0]
+
+
+def select_pair(
+    beta: Sequence[float], current: tuple[int, int], g: Geometry
+) -> tuple[tuple[int, int], tuple[Vec3, float]]:
+    """`choose_pair` on a Geometry, also returning the chosen pair's raw `_pair_sigma`."""
+    raw = _pair_sigma(beta, current, g)
+    if raw[1] >= SWITCH_BELOW:
+        return current, raw
+    best, best_raw = current, raw
     for p in _PAIRS:
         if p != current:
-            c = _pair_sigma(beta, p, g)[1]
-            if c > best_cond + SWITCH_MARGIN:
-                best, best_cond = p, c
-    return best
+            r = _pair_sigma(beta, p, g)
+            if r[1] > best_raw[1] + SWITCH_MARGIN:
+                best, best_raw = p, r
+    return best, best_raw
 
 
 def pair_conditioning(beta: Sequence[float], pair: tuple[int, int], params: VehicleParams) -> float:

@@ -14,22 +14,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from protocol.vehicle import VehicleParams
-from vehicle_agent.model.dynamics import (
-    MotorConsts,
-    breakaway_margin,
-    motor_consts,
-    plant_rates,
-)
-from vehicle_agent.model.kinematics import (
-    PAIR_12,
-    Geometry,
-    Kin,
-    follow_icr,
-    geometry_of,
-    kin_from_sigma,
-)
+from vehicle_agent.model.dynamics import MotorConsts, drive_at_rest, motor_consts, plant_rates
+from vehicle_agent.model.kinematics import PAIR_12, Geometry, Kin, geometry_of, icr_config
 
 MasterPath = Callable[[float], tuple[float, float]]
 _MAX_EVENTS = 6
@@ -68,8 +57,7 @@ class Loads:
     drag: float = 0.0
 
 
-@dataclass
-class _Config:
+class _Config(NamedTuple):
     beta: list[float]
     sigma: tuple[float, float, float]
     kin: Kin
@@ -85,17 +73,17 @@ class Plant:
 
     def settle(self, state: PlantState) -> PlantState:
         """Make `state` consistent: wheels outside the pair on the ICR, Sigma and kin cached."""
-        beta, sig = follow_icr(state.beta, state.pair, self.geom, state.sigma)
+        beta, kin = icr_config(state.beta, state.pair, self.geom, state.sigma)
         state.beta = beta
-        state.sigma = sig
-        state.kin = kin_from_sigma(sig, beta, self.geom)
+        state.sigma = kin.sigma
+        state.kin = kin
         return state
 
     def _config(self, masters: tuple[float, float], prev: _Config, pair: tuple[int, int]) -> _Config:
         beta = list(prev.beta)
         beta[pair[0]], beta[pair[1]] = masters
-        beta, sig = follow_icr(beta, pair, self.geom, prev.sigma)
-        return _Config(beta, sig, kin_from_sigma(sig, beta, self.geom))
+        beta, kin = icr_config(beta, pair, self.geom, prev.sigma)
+        return _Config(beta, kin.sigma, kin)
 
     def advance(
         self,
@@ -114,67 +102,82 @@ class Plant:
         y = (state.x, state.y, state.theta, state.p1)
         t = 0.0
         pair = state.pair
-        coulomb_on = self.mc.tau_s0 > 0.0 or loads.drag > 0.0
+        mc = self.mc
+        coulomb_on = mc.tau_s0 > 0.0 or loads.drag > 0.0
         for _ in range(_MAX_EVENTS):
             if t >= h:
                 break
-            if y[3] == 0.0 and coulomb_on:
-                m0 = breakaway_margin(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, self.mc)
-                if m0 <= 0.0:
-                    end = self._config(masters(h), cfg, pair)
-                    m1 = breakaway_margin(y[2], end.kin, v, loads.fx, loads.fy, loads.drag, self.mc)
-                    if m1 <= 0.0:
-                        cfg, t = end, h  # stuck for the rest of the step; only the wheels turn
+            direction = 0.0
+            if coulomb_on:
+                if y[3] == 0.0:
+                    drive, brk = drive_at_rest(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc)
+                    if abs(drive) <= brk:
+                        end = self._config(masters(h), cfg, pair)
+                        drive1, brk1 = drive_at_rest(y[2], end.kin, v, loads.fx, loads.fy, loads.drag, mc)
+                        if abs(drive1) <= brk1:
+                            cfg, t = end, h  # at rest for the rest of the step; only the wheels turn
+                            break
+                        m0, m1 = abs(drive) - brk, abs(drive1) - brk1
+                        tb = t + (h - t) * m0 / (m0 - m1)
+                        cfg, t = self._config(masters(tb), cfg, pair), tb
+                        drive, _ = drive_at_rest(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc)
+                    direction = 1.0 if drive > 0.0 else -1.0
+                else:
+                    direction = 1.0 if y[3] > 0.0 else -1.0
+            y1, end = self._segment(y, cfg, t, h, v, loads, masters, pair, direction)
+            if direction != 0.0 and y1[3] * direction <= 0.0:
+                # Friction brought p1 to zero inside the segment: find the instant (secant on
+                # re-integrated segments) and stop there.
+                lo, plo, hi, phi = t, y[3], h, y1[3]
+                yc, cc = y1, end
+                for _ in range(4):
+                    tc = lo + (hi - lo) * plo / (plo - phi) if plo != phi else hi
+                    yc, cc = self._segment(y, cfg, t, tc, v, loads, masters, pair, direction)
+                    if abs(yc[3]) <= 1e-12 * (1.0 + abs(y[3])):
                         break
-                    tb = t + (h - t) * m0 / (m0 - m1)
-                    cfg, t = self._config(masters(tb), cfg, pair), tb
-            mid = self._config(masters(0.5 * (t + h)), cfg, pair)
-            end = self._config(masters(h), mid, pair)
-            y1 = self._rk4(y, cfg.kin, mid.kin, end.kin, h - t, v, loads)
-            p0, p1 = y[3], y1[3]
-            if coulomb_on and p0 != 0.0 and (p1 == 0.0 or (p1 > 0.0) != (p0 > 0.0)):
-                # p1 reached zero inside the step: integrate to that instant, stop there.
-                tc = t + (h - t) * p0 / (p0 - p1)
-                mid = self._config(masters(0.5 * (t + tc)), cfg, pair)
-                end = self._config(masters(tc), mid, pair)
-                yc = self._rk4(y, cfg.kin, mid.kin, end.kin, tc - t, v, loads)
-                y = (yc[0], yc[1], yc[2], 0.0)
-                cfg, t = end, tc
+                    if yc[3] * direction > 0.0:
+                        lo, plo = tc, yc[3]
+                    else:
+                        hi, phi = tc, yc[3]
+                y, cfg, t = (yc[0], yc[1], yc[2], 0.0), cc, tc
                 continue
             y, cfg, t = y1, end, h
-        if t < h:  # event budget used up: finish without splitting further
-            mid = self._config(masters(0.5 * (t + h)), cfg, pair)
-            end = self._config(masters(h), mid, pair)
-            y = self._rk4(y, cfg.kin, mid.kin, end.kin, h - t, v, loads)
-            cfg = end
+        if t < h:  # event budget used up: finish the step as one segment
+            y, cfg = self._segment(y, cfg, t, h, v, loads, masters, pair, 0.0)
         return PlantState(y[0], y[1], y[2], y[3], cfg.beta, pair, cfg.sigma, cfg.kin)
 
-    def _rk4(
+    def _segment(
         self,
         y: tuple[float, float, float, float],
-        k0: Kin,
-        km: Kin,
-        k1: Kin,
-        h: float,
+        cfg: _Config,
+        t0: float,
+        t1: float,
         v: list[float],
         loads: Loads,
-    ) -> tuple[float, float, float, float]:
+        masters: MasterPath,
+        pair: tuple[int, int],
+        direction: float,
+    ) -> tuple[tuple[float, float, float, float], _Config]:
+        """One classical RK4 step from t0 to t1, the steering evaluated at the stage times."""
+        h = t1 - t0
         if h <= 0.0:
-            return y
+            return y, cfg
+        mid = self._config(masters(0.5 * (t0 + t1)), cfg, pair)
+        end = self._config(masters(t1), mid, pair)
         mc, fx, fy, dr = self.mc, loads.fx, loads.fy, loads.drag
-        x0, y0, t0, p0 = y
-        a = plant_rates(t0, p0, k0, v, fx, fy, dr, mc)
+        x0, y0, th0, p0 = y
+        a = plant_rates(th0, p0, cfg.kin, v, fx, fy, dr, mc, direction)
         hh = 0.5 * h
-        b = plant_rates(t0 + hh * a[2], p0 + hh * a[3], km, v, fx, fy, dr, mc)
-        c = plant_rates(t0 + hh * b[2], p0 + hh * b[3], km, v, fx, fy, dr, mc)
-        d = plant_rates(t0 + h * c[2], p0 + h * c[3], k1, v, fx, fy, dr, mc)
+        b = plant_rates(th0 + hh * a[2], p0 + hh * a[3], mid.kin, v, fx, fy, dr, mc, direction)
+        c = plant_rates(th0 + hh * b[2], p0 + hh * b[3], mid.kin, v, fx, fy, dr, mc, direction)
+        d = plant_rates(th0 + h * c[2], p0 + h * c[3], end.kin, v, fx, fy, dr, mc, direction)
         h6 = h / 6.0
         return (
             x0 + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
             y0 + h6 * (a[1] + 2.0 * b[1] + 2.0 * c[1] + d[1]),
-            t0 + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
+            th0 + h6 * (a[2] + 2.0 * b[2] + 2.0 * c[2] + d[2]),
             p0 + h6 * (a[3] + 2.0 * b[3] + 2.0 * c[3] + d[3]),
-        )
+        ), end
 
 
 def steer_motor(beta0: float, ref: float, t: float, gain: float, rate: float) -> float:

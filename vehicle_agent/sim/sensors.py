@@ -14,8 +14,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
@@ -55,8 +54,7 @@ class SensorConfig(BaseModel):
         return self.mode == "ideal"
 
 
-@dataclass(frozen=True)
-class GpsFix:
+class GpsFix(NamedTuple):
     """A position/velocity fix valid at time `t_valid` (earlier than delivery by the latency)."""
 
     t_valid: float
@@ -66,8 +64,7 @@ class GpsFix:
     vy: float
 
 
-@dataclass(frozen=True)
-class Readings:
+class Readings(NamedTuple):
     """Sensor outputs at one control tick; None where a sensor gave no new sample."""
 
     t: float
@@ -171,11 +168,16 @@ class SensorSuite:
         if self._gyro.due(t):
             gyro = omega + self.gyro_bias + cfg.gyro_noise_deg_s * DEG * n()
         q = cfg.encoder_resolution_deg * DEG
-        beta = tuple(round(b / q) * q if q > 0 else b for b in s.beta)
+        b = s.beta
+        beta = (round(b[0] / q) * q, round(b[1] / q) * q, round(b[2] / q) * q, round(b[3] / q) * q) if q > 0 else tuple(b)
         # A resting wheel gives no tachometer pulses: the additive noise fades in with speed.
-        tach = tuple(
-            w * (1.0 + cfg.tacho_scale_sigma * n()) + cfg.tacho_sigma_rad_s * min(1.0, abs(w)) * n()
-            for w in phidot
+        ks, ka = cfg.tacho_scale_sigma, cfg.tacho_sigma_rad_s
+        w0, w1, w2, w3 = phidot
+        tach = (
+            w0 * (1.0 + ks * n()) + ka * min(1.0, abs(w0)) * n(),
+            w1 * (1.0 + ks * n()) + ka * min(1.0, abs(w1)) * n(),
+            w2 * (1.0 + ks * n()) + ka * min(1.0, abs(w2)) * n(),
+            w3 * (1.0 + ks * n()) + ka * min(1.0, abs(w3)) * n(),
         )
         radar = None
         if self._radar.due(t):

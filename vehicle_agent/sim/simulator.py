@@ -7,7 +7,9 @@ the steering motors tracking the command. Deterministic given the scenario's see
 
 from __future__ import annotations
 
+import gc
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -75,11 +77,14 @@ def steering_path(plant: Plant, state: PlantState, pair: tuple[int, int], refs: 
     p = plant.params
     b0 = (state.beta[pair[0]], state.beta[pair[1]])
     path = motor_masters(b0, refs, p.steer_gain, p.steer_rate_max)
+    limit = p.steer_rate_max * dt
+    m1 = path(dt)
+    if abs(m1[0] - b0[0]) + abs(m1[1] - b0[1]) < 0.05 * limit:
+        return path  # the wheels barely move: the followers cannot outrun the limit
     end = list(state.beta)
-    end[pair[0]], end[pair[1]] = path(dt)
+    end[pair[0]], end[pair[1]] = m1
     end, _ = follow_icr(end, pair, plant.geom, state.sigma)
     worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
-    limit = p.steer_rate_max * dt
     if worst > limit * 1.001:
         return motor_masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
     return path
@@ -169,80 +174,101 @@ class LegSequencer:
         return True
 
 
-def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> SimResult:
-    """Run `scenario` to its duration and return the logs."""
-    import time
+class Simulation:
+    """One closed-loop run of a scenario; `run()` steps it to its duration."""
 
-    params = params or VehicleParams()
-    dt = 1.0 / scenario.control_hz
-    n = int(round(scenario.duration_s * scenario.control_hz)) + 1
-    dist = scenario.disturbances
-    legs = final_leg_stops(list(scenario.legs))
-    plant = Plant(params, static_friction=scenario.static_friction)
-    st = scenario.start
-    state = plant.settle(PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4))
-    sens_cfg = SensorConfig(mode=scenario.sensors, gps_outages=list(dist.gps_outages))
-    sensors = SensorSuite(sens_cfg, params, seed=scenario.seed,
-                          tilt=(0.0, math.radians(dist.slope_deg)))
-    est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
-    estimator = SimpleEstimator(params, est_cfg, x=st.x, y=st.y, theta=st.theta)
-    f_slope = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
-    seq = LegSequencer(legs)
-    records = [LegRecord(0, legs[0].potential.type, 0.0)]
-    ctrl: ControllerState | None = None
-    tel = np.empty((n, len(TELEMETRY_COLUMNS)))
-    diag = np.empty((n, len(DIAGNOSTIC_COLUMNS)))
-    ctrl_us: list[float] = []
-    finished = False
-    holding = False
-    wall0 = time.perf_counter()
-    for k in range(n):
-        t = k * dt
-        est = estimator.update(sensors.sample(t, state))
-        if ctrl is None:
+    def __init__(self, scenario: Scenario, params: VehicleParams | None = None) -> None:
+        self.scenario = scenario
+        self.params = params = params or VehicleParams()
+        self.dt = 1.0 / scenario.control_hz
+        self.n = int(round(scenario.duration_s * scenario.control_hz)) + 1
+        dist = scenario.disturbances
+        self.legs = final_leg_stops(list(scenario.legs))
+        self.plant = Plant(params, static_friction=scenario.static_friction)
+        st = scenario.start
+        self.state = self.plant.settle(PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4))
+        sens_cfg = SensorConfig(mode=scenario.sensors, gps_outages=list(dist.gps_outages))
+        self.sensors = SensorSuite(sens_cfg, params, seed=scenario.seed, tilt=(0.0, math.radians(dist.slope_deg)))
+        est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
+        self.estimator = SimpleEstimator(params, est_cfg, x=st.x, y=st.y, theta=st.theta)
+        f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
+        self.loads = Loads(float(f[0]), float(f[1]), 0.0)
+        self.loads_dragged = Loads(float(f[0]), float(f[1]), dist.drag_n)
+        self.seq = LegSequencer(self.legs)
+        self.records = [LegRecord(0, self.legs[0].potential.type, 0.0)]
+        self.ctrl: ControllerState | None = None
+        self.finished = False
+        self.holding = False
+        self.tel: list[tuple[float, ...]] = []
+        self.diag: list[tuple[float, ...]] = []
+        self.ctrl_us: list[float] = []
+
+    def step(self, k: int) -> None:
+        """Control tick k: sense, estimate, sequence legs, control, log, then integrate."""
+        t = k * self.dt
+        seq, params, state = self.seq, self.params, self.state
+        est = self.estimator.update(self.sensors.sample(t, state))
+        if self.ctrl is None:
             seq.begin(est)
-            ctrl = initial_state(seq.leg.controller, est.beta, params)
-        elif not finished and seq.reached(est):
-            records[-1].end_s = t
+            self.ctrl = initial_state(seq.leg.controller, est.beta, params)
+        elif not self.finished and seq.reached(est):
+            self.records[-1].end_s = t
             prev = seq.leg.controller
             if seq.advance():
                 seq.begin(est)
                 new = seq.leg.controller
-                kd = ctrl.kd if (prev.v_ref is not None and new.v_ref is not None) else new.kd
-                ctrl = ControllerState(kd=kd, sigma=ctrl.sigma, pair=ctrl.pair)
-                records.append(LegRecord(seq.index, seq.leg.potential.type, t))
+                # Consecutive speed-controlled legs keep the adapted damping.
+                kd = self.ctrl.kd if (prev.v_ref is not None and new.v_ref is not None) else new.kd
+                self.ctrl = ControllerState(kd=kd, sigma=self.ctrl.sigma, pair=self.ctrl.pair)
+                self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
             else:
-                finished = holding = True
-        elif holding and seq.outside_hold(est):
-            holding = False  # pushed away: the last leg's potential takes over again
-        elif finished and not holding and seq.reached(est):
-            holding = True
-        m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot)
+                self.finished = self.holding = True
+        elif self.holding and seq.outside_hold(est):
+            self.holding = False  # pushed away: the last leg's potential takes over again
+        elif self.finished and not self.holding and seq.reached(est):
+            self.holding = True
+        m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair)
         c0 = time.perf_counter()
-        cmd, ctrl = pbc_step(m, seq.potential, seq.settings(est), ctrl, params, dt)
-        ctrl_us.append((time.perf_counter() - c0) * 1e6)
-        if holding:
+        cmd, self.ctrl = pbc_step(m, seq.potential, seq.settings(est), self.ctrl, params, self.dt)
+        self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
+        if self.holding:
             # Stopped at the end (thesis 8.1): no drive, steering where it is; the motors'
             # back-EMF and static friction hold the vehicle.
             cmd = hold_command(cmd, state)
         kin = state.kin
         assert kin is not None
         ups_p = kin.upsilon * state.p1
-        c, s = math.cos(state.theta), math.sin(state.theta)
-        sx, sy, sth = kin.sigma
-        tel[k] = (
-            t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy, ups_p * sth,
+        ctrl = self.ctrl
+        self.tel.append((
+            t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy, ups_p * kin.sigma[2],
             *state.beta, ctrl.kd, state.p1, ctrl.p_i, seq.index, est.x, est.y, est.theta,
-        )
-        diag[k] = (t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed)
-        if k == n - 1:
-            break
-        state = _apply(plant, state, cmd, dt, Loads(
-            float(f_slope[0]), float(f_slope[1]),
-            dist.drag_n if (dist.drag_n > 0.0 and t >= dist.drag_start_s) else 0.0,
         ))
-    wall = time.perf_counter() - wall0
-    return SimResult(scenario, params, legs, tel, diag, records, state, wall, ctrl_us)
+        self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
+        if k < self.n - 1:
+            dist = self.scenario.disturbances
+            loads = self.loads_dragged if (dist.drag_n > 0.0 and t >= dist.drag_start_s) else self.loads
+            self.state = _apply(self.plant, state, cmd, self.dt, loads)
+
+    def run(self) -> SimResult:
+        # The loop allocates many small acyclic objects, which refcounting frees; the cyclic
+        # collector only costs time here, so it is paused for the run.
+        gc_was_enabled = gc.isenabled()
+        gc.disable()
+        wall0 = time.perf_counter()
+        try:
+            for k in range(self.n):
+                self.step(k)
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+        wall = time.perf_counter() - wall0
+        return SimResult(self.scenario, self.params, self.legs, np.array(self.tel), np.array(self.diag),
+                         self.records, self.state, wall, self.ctrl_us)
+
+
+def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> SimResult:
+    """Run `scenario` to its duration and return the logs."""
+    return Simulation(scenario, params).run()
 
 
 def hold_command(cmd: Command, state: PlantState) -> Command:
