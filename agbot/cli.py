@@ -42,7 +42,13 @@ def _describe(e: Exception) -> str:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from vehicle_agent.sim.replay import OUTPUT_COLUMNS, ReplayInputError, read_inputs, replay, write_csv
+    from vehicle_agent.sim.replay import (
+        OUTPUT_COLUMNS,
+        ReplayInputError,
+        read_inputs,
+        replay,
+        write_csv,
+    )
 
     params = _params(args.params)
     try:
@@ -64,22 +70,29 @@ def _load_scenario(path: str):  # type: ignore[no-untyped-def]
     except FileNotFoundError:
         raise CliError(f"{path}: no such file") from None
     except json.JSONDecodeError as e:
-        raise CliError(f"{path}: not valid JSON: line {e.lineno} column {e.colno}: {e.msg}") from None
+        raise CliError(
+            f"{path}: not valid JSON: line {e.lineno} column {e.colno}: {e.msg}"
+        ) from None
     try:
         return Scenario.model_validate(data)
     except ValidationError as e:
         raise CliError(f"{path}: {_describe(e)}") from None
 
 
-def run_sim(scenario_path: str, out: Path, *, plot: bool, params: VehicleParams, quiet: bool = False) -> dict[str, object]:
+def run_sim(
+    scenario_path: str, out: Path, *, plot: bool, params: VehicleParams, quiet: bool = False
+) -> dict[str, object]:
     from vehicle_agent.sim.analysis import summarize
     from vehicle_agent.sim.replay import write_csv
     from vehicle_agent.sim.simulator import DIAGNOSTIC_COLUMNS, TELEMETRY_COLUMNS, run_scenario
 
     scenario = _load_scenario(scenario_path)
     if not quiet:
-        print(f"simulating {scenario_path}: {scenario.duration_s:g} s at {scenario.control_hz:g} Hz, "
-              f"{len(scenario.legs)} legs, {scenario.sensors} sensors", flush=True)
+        print(
+            f"simulating {scenario_path}: {scenario.duration_s:g} s at {scenario.control_hz:g} Hz, "
+            f"{len(scenario.legs)} legs, {scenario.sensors} sensors",
+            flush=True,
+        )
     res = run_scenario(scenario, params)
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, res.telemetry)
@@ -97,7 +110,10 @@ def run_sim(scenario_path: str, out: Path, *, plot: bool, params: VehicleParams,
 def cmd_sim(args: argparse.Namespace) -> int:
     summary = run_sim(args.scenario, Path(args.out), plot=args.plot, params=_params(args.params))
     print(format_summary(summary))
-    print(f"wrote {args.out}/telemetry.csv, summary.json" + (", path.png, timeseries.png" if args.plot else ""))
+    print(
+        f"wrote {args.out}/telemetry.csv, summary.json"
+        + (", path.png, timeseries.png" if args.plot else "")
+    )
     return 0
 
 
@@ -105,13 +121,19 @@ def format_summary(s: dict[str, object]) -> str:
     lines = []
     for leg in s["legs"]:  # type: ignore[attr-defined]
         end = leg["end_s"]
-        head = f"  leg {leg['index']} {leg['type']:5s} {leg['start_s']:7.2f} s -> " + (f"{end:7.2f} s" if end is not None else "   (not reached)")
+        head = f"  leg {leg['index']} {leg['type']:5s} {leg['start_s']:7.2f} s -> " + (
+            f"{end:7.2f} s" if end is not None else "   (not reached)"
+        )
         extra = []
         if "lane_offset_all_m" in leg:
             lo = leg["lane_offset_all_m"]
-            extra.append(f"wheel lane offset RMS {lo['rms'] * 100:.2f} cm, p95 {lo['p95'] * 100:.2f} cm")
+            extra.append(
+                f"wheel lane offset RMS {lo['rms'] * 100:.2f} cm, p95 {lo['p95'] * 100:.2f} cm"
+            )
         if "radial_error_m" in leg:
-            extra.append(f"radial RMS {leg['radial_error_m']['rms'] * 100:.2f} cm, heading RMS {leg['heading_error_deg']['rms']:.2f} deg")
+            r_rms = leg["radial_error_m"]["rms"] * 100
+            h_rms = leg["heading_error_deg"]["rms"]
+            extra.append(f"radial RMS {r_rms:.2f} cm, heading RMS {h_rms:.2f} deg")
         if "speed_mps" in leg:
             sp = leg["speed_mps"]
             extra.append(f"speed {sp['mean']:.3f} m/s (ref {sp['v_ref']:g})")
@@ -122,8 +144,13 @@ def format_summary(s: dict[str, object]) -> str:
     fp = s["final_pose"]
     lines.append(f"  final pose x={fp['x']:.3f} y={fp['y']:.3f} theta={fp['theta']:.4f}")  # type: ignore[index]
     if "drag_recovery_s" in s:
-        lines.append(f"  speed back within 2 % of v_ref {s['drag_recovery_s']} s after the drag started")
-    lines.append(f"  path {s['path_length_m']:.1f} m; {s['realtime_factor']:.0f}x real time; controller step median {s['controller_step_us_median']:.0f} us")
+        lines.append(
+            f"  speed back within 2 % of v_ref {s['drag_recovery_s']} s after the drag started"
+        )
+    rt, us = s["realtime_factor"], s["controller_step_us_median"]
+    lines.append(
+        f"  path {s['path_length_m']:.1f} m; {rt:.0f}x real time; controller step {us:.0f} µs"
+    )
     return "\n".join(lines)
 
 
@@ -132,7 +159,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print("agbot demo: the thesis's four-row example (figure 7.17) on the simulated vehicle")
     summary = run_sim(str(args.scenario), out, plot=True, params=VehicleParams())
     print(format_summary(summary))
-    print(f"figures: {out / 'path.png'}, {out / 'timeseries.png'}; telemetry: {out / 'telemetry.csv'}")
+    print(
+        f"figures: {out / 'path.png'}, {out / 'timeseries.png'}; telemetry: {out / 'telemetry.csv'}"
+    )
     if not summary["all_legs_completed"]:
         print("agbot demo: not every leg was completed", file=sys.stderr)
         return 1
@@ -140,7 +169,9 @@ def cmd_demo(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="agbot", description="Autonomous weed-mapping robot: model, control, simulation.")
+    p = argparse.ArgumentParser(
+        prog="agbot", description="Autonomous weed-mapping robot: model, control, simulation."
+    )
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("replay", help="open-loop model run of recorded inputs (thesis figure 5.5)")
@@ -148,7 +179,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, help="output CSV")
     r.add_argument("--static-friction", choices=("on", "off"), default="on")
     r.add_argument("--params", help="vehicle parameters, TOML or JSON")
-    r.add_argument("--max-step", type=float, default=0.01, help="largest integration step [s] (default 0.01)")
+    r.add_argument(
+        "--max-step", type=float, default=0.01, help="largest integration step [s] (default 0.01)"
+    )
     r.set_defaults(func=cmd_replay)
 
     s = sub.add_parser("sim", help="closed-loop simulation of a scenario")

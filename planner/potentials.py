@@ -107,7 +107,11 @@ def path_end(spec: Potential) -> tuple[float, float, float] | None:
     """End point (x, y, travel heading) of a line or arc with a resolved start; else None."""
     if isinstance(spec, LinePotential):
         h = spec.heading
-        return (spec.origin.x + spec.length * math.cos(h), spec.origin.y + spec.length * math.sin(h), h)
+        return (
+            spec.origin.x + spec.length * math.cos(h),
+            spec.origin.y + spec.length * math.sin(h),
+            h,
+        )
     if isinstance(spec, ArcPotential) and spec.start_angle is not None:
         psi = spec.start_angle + spec.direction * spec.sweep
         return (
@@ -138,7 +142,9 @@ def _pull_curvature(s: float, ka: float, length: float, stop: bool, fade: float)
     return ka / fade if stop and s > length - fade else 0.0
 
 
-def _line(spec: LinePotential, x: float, y: float, th: float, layout: Layout) -> tuple[float, Gradient]:
+def _line(
+    spec: LinePotential, x: float, y: float, th: float, layout: Layout
+) -> tuple[float, Gradient]:
     h = spec.heading
     ch, sh = math.cos(h), math.sin(h)
     dx, dy = x - spec.origin.x, y - spec.origin.y
@@ -175,7 +181,9 @@ def _arc_angle(spec: ArcPotential, rx: float, ry: float) -> float:
     return math.fmod(math.fmod(d + m, TWO_PI) + TWO_PI, TWO_PI) - m
 
 
-def _arc(spec: ArcPotential, x: float, y: float, th: float, layout: Layout) -> tuple[float, Gradient]:
+def _arc(
+    spec: ArcPotential, x: float, y: float, th: float, layout: Layout
+) -> tuple[float, Gradient]:
     rx, ry = x - spec.center.x, y - spec.center.y
     r2 = rx * rx + ry * ry
     if r2 < 1e-12:

@@ -5,7 +5,6 @@ Data only: pydantic models and constants, importing nothing else of ours.
 
 from protocol.control import ControllerSettings
 from protocol.geometry import Point2D, Pose2D, wrap_angle
-from protocol.vehicle import VehicleParams, WheelMount
 from protocol.potentials import (
     ArcPotential,
     LinePotential,
@@ -14,6 +13,7 @@ from protocol.potentials import (
     SumPotential,
     potential_adapter,
 )
+from protocol.vehicle import VehicleParams, WheelMount
 
 SCHEMA_VERSION = 1
 

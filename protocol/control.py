@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal, Self
+from typing import Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -11,13 +11,7 @@ class ControllerSettings(BaseModel):
     """Gains of the passivity-based controller for one leg.
 
     kd: damping injection per wheel [N m s/rad], net of the motor's own D2 (7.5.3 start value).
-    ki: integral gain; 0 turns integral action off. With integral_mode "thesis" it is k_I of
-        (7.16-7.17); with "gradient" it is the rate [1/s] at which the N-frame integral z of
-        the gradient grows (zdot = ki g); the energy shaping then uses g + z, the steering g.
-    integral_mode: "thesis" is the printed law: a scalar integral state along the present
-        twist direction, which assumes the steering is fixed while it acts. "gradient" keeps
-        the integral as a generalised force in N, which stays meaningful when the wheels
-        re-steer near the target (this project's default for point legs; see README).
+    ki: integral gain k_I of (7.16-7.17); 0 turns integral action off.
     integral_p1_bound: integral action switches on once |p1| falls below this (anti-windup), and
         stays on for the rest of the leg.
     integral_force_bound: ... and once the pull along the motion, |Sigma^T R g| [N], is below
@@ -34,7 +28,6 @@ class ControllerSettings(BaseModel):
 
     kd: float = Field(default=8.0, gt=0.0, allow_inf_nan=False)
     ki: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
-    integral_mode: Literal["thesis", "gradient"] = "thesis"
     integral_p1_bound: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
     integral_force_bound: float = Field(default=400.0, gt=0.0, allow_inf_nan=False)
     v_ref: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)

@@ -8,7 +8,15 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from planner.potentials import evaluate, layout_of, path_end, progress
-from protocol import ArcPotential, LinePotential, Point2D, PointPotential, Pose2D, SumPotential, VehicleParams
+from protocol import (
+    ArcPotential,
+    LinePotential,
+    Point2D,
+    PointPotential,
+    Pose2D,
+    SumPotential,
+    VehicleParams,
+)
 from protocol.vehicle import WheelMount
 
 SQUARE = layout_of(VehicleParams())
@@ -37,27 +45,68 @@ def fd_gradient(spec, pose, layout, h=1e-6):
 
 
 def assert_gradient(spec, pose, layout):
-    u, g = evaluate(spec, pose, layout)
+    _u, g = evaluate(spec, pose, layout)
     fd = fd_gradient(spec, pose, layout)
     scale = 1.0 + np.abs(fd).max()
     np.testing.assert_allclose(g, fd, atol=2e-5 * scale, rtol=1e-5)
 
 
-@given(coord, coord, angle, st.floats(-math.pi, math.pi), st.floats(1, 80), st.floats(1, 2000),
-       st.floats(0, 3000), st.booleans(), st.floats(0.5, 10), layouts())
-def test_line_gradient_matches_finite_differences(x, y, th, heading, length, kc, ka, stop, fade, layout):
-    spec = LinePotential(origin=Point2D(x=1.5, y=-2.0), heading=heading, length=length, kc=kc, ka=ka,
-                         stop_at_end=stop, fade_length=fade)
+@given(
+    coord,
+    coord,
+    angle,
+    st.floats(-math.pi, math.pi),
+    st.floats(1, 80),
+    st.floats(1, 2000),
+    st.floats(0, 3000),
+    st.booleans(),
+    st.floats(0.5, 10),
+    layouts(),
+)
+def test_line_gradient_matches_finite_differences(
+    x, y, th, heading, length, kc, ka, stop, fade, layout
+):
+    spec = LinePotential(
+        origin=Point2D(x=1.5, y=-2.0),
+        heading=heading,
+        length=length,
+        kc=kc,
+        ka=ka,
+        stop_at_end=stop,
+        fade_length=fade,
+    )
     s = progress(spec, (x, y, th))
     assume(abs(s - (length - fade)) > 1e-3)  # the fade's start is C1, not C2
     assert_gradient(spec, (x, y, th), layout)
 
 
-@given(coord, coord, angle, st.floats(0.5, 20), st.booleans(), st.sampled_from(["inter_row", "heading"]),
-       st.floats(0.2, 6.0), st.booleans(), st.booleans(), st.floats(-math.pi, math.pi), layouts())
-def test_arc_gradient_matches_finite_differences(x, y, th, r0, cw, form, sweep, stop, ff, start, layout):
-    spec = ArcPotential(center=Point2D(x=0.5, y=0.25), radius=r0, clockwise=cw, form=form, sweep=sweep,
-                        stop_at_end=stop, start_angle=start, curvature_feedforward=ff, heading_offset=0.3)
+@given(
+    coord,
+    coord,
+    angle,
+    st.floats(0.5, 20),
+    st.booleans(),
+    st.sampled_from(["inter_row", "heading"]),
+    st.floats(0.2, 6.0),
+    st.booleans(),
+    st.booleans(),
+    st.floats(-math.pi, math.pi),
+    layouts(),
+)
+def test_arc_gradient_matches_finite_differences(
+    x, y, th, r0, cw, form, sweep, stop, ff, start, layout
+):
+    spec = ArcPotential(
+        center=Point2D(x=0.5, y=0.25),
+        radius=r0,
+        clockwise=cw,
+        form=form,
+        sweep=sweep,
+        stop_at_end=stop,
+        start_angle=start,
+        curvature_feedforward=ff,
+        heading_offset=0.3,
+    )
     rx, ry = x - 0.5, y - 0.25
     assume(math.hypot(rx, ry) > 0.5)
     # away from the branch cut of the travelled angle, the fade's start and the heading wrap
@@ -67,13 +116,21 @@ def test_arc_gradient_matches_finite_differences(x, y, th, r0, cw, form, sweep, 
     assume(abs(travelled + margin) > 1e-3 and abs(travelled - (2 * math.pi - margin)) > 1e-3)
     assume(abs(travelled * r0 - (sweep * r0 - spec.fade_length)) > 1e-3)
     if form == "heading":
-        u, g = evaluate(spec, (x, y, th), layout)
+        _u, _g = evaluate(spec, (x, y, th), layout)
         tangent = psi + spec.direction * math.pi / 2 + 0.3
         assume(abs(abs(math.remainder(th - tangent, 2 * math.pi)) - math.pi) > 0.6)
     assert_gradient(spec, (x, y, th), layout)
 
 
-@given(coord, coord, angle, st.floats(1, 2000), st.floats(1, 2000), st.floats(0, 2000), st.none() | st.floats(10, 3000))
+@given(
+    coord,
+    coord,
+    angle,
+    st.floats(1, 2000),
+    st.floats(1, 2000),
+    st.floats(0, 2000),
+    st.none() | st.floats(10, 3000),
+)
 def test_point_gradient_matches_finite_differences(x, y, th, kx, ky, kt, max_pull):
     spec = PointPotential(target=Pose2D(x=3, y=-4, theta=2.0), kp=(kx, ky, kt), max_pull=max_pull)
     assume(abs(abs(math.remainder(th - 2.0, 2 * math.pi)) - math.pi) > 1e-3)
@@ -104,23 +161,38 @@ def test_line_is_the_thesis_8_2(x2, th):
     assert u == pytest.approx(0.5 * 320 * sum(v * v for v in e) - 1600 * x1)
     assert g[0] == pytest.approx(-1600)
     assert g[1] == pytest.approx(320 * sum(e))
-    assert g[2] == pytest.approx(320 * sum(v * w.kappa * math.cos(w.gamma + th) for v, w in zip(e, p.wheels, strict=True)))
+    assert g[2] == pytest.approx(
+        320 * sum(v * w.kappa * math.cos(w.gamma + th) for v, w in zip(e, p.wheels, strict=True))
+    )
 
 
 @given(st.floats(-8, 8), st.floats(-8, 8), angle)
 def test_inter_row_circle_is_the_thesis_7_19(x1, x2, th):
     r0 = 5.0
     assume(math.hypot(x1, x2) > 0.5)
-    spec = ArcPotential(center=Point2D(x=0, y=0), radius=r0, clockwise=True, form="inter_row", kc=300,
-                        ka=600, sweep=6.0, start_angle=0.0)
+    spec = ArcPotential(
+        center=Point2D(x=0, y=0),
+        radius=r0,
+        clockwise=True,
+        form="inter_row",
+        kc=300,
+        ka=600,
+        sweep=6.0,
+        start_angle=0.0,
+    )
     g = np.array(evaluate(spec, (x1, x2, th), SQUARE)[1])
     p = VehicleParams()
     expect = np.zeros(3)
     for w, dr in zip(p.wheels, (0.5, 0.5, -0.5, -0.5), strict=True):
-        wi = np.array([x1 + w.kappa * math.cos(w.gamma + th), x2 + w.kappa * math.sin(w.gamma + th)])
+        wi = np.array(
+            [x1 + w.kappa * math.cos(w.gamma + th), x2 + w.kappa * math.sin(w.gamma + th)]
+        )
         a = math.atan2(wi[1], wi[0])
-        expect += 300 * (np.linalg.norm(wi) - (r0 + dr)) * np.array(
-            [math.cos(a), math.sin(a), -w.kappa * math.sin(w.gamma + th - a)])
+        expect += (
+            300
+            * (np.linalg.norm(wi) - (r0 + dr))
+            * np.array([math.cos(a), math.sin(a), -w.kappa * math.sin(w.gamma + th - a)])
+        )
     r, psi = math.hypot(x1, x2), math.atan2(x2, x1)
     expect += 600 * r0 / r * np.array([-math.sin(psi), math.cos(psi), 0.0])  # Ka = ka r0
     np.testing.assert_allclose(g, expect, rtol=1e-9, atol=1e-9)
@@ -128,8 +200,18 @@ def test_inter_row_circle_is_the_thesis_7_19(x1, x2, th):
 
 def test_heading_circle_is_the_thesis_8_2_with_heading_offset_pi():
     """U = 1/2 Kc (r - r0)^2 + 1/2 Kth (theta - (psi + pi/2))^2 + Ka psi, Ka = ka r0 (8.2)."""
-    spec = ArcPotential(center=Point2D(x=0, y=0), radius=5, clockwise=True, form="heading", kc=1280,
-                        kth=1600, ka=1600, heading_offset=math.pi, sweep=6.0, start_angle=0.0)
+    spec = ArcPotential(
+        center=Point2D(x=0, y=0),
+        radius=5,
+        clockwise=True,
+        form="heading",
+        kc=1280,
+        kth=1600,
+        ka=1600,
+        heading_offset=math.pi,
+        sweep=6.0,
+        start_angle=0.0,
+    )
     x1, x2, th = 4.0, -3.5, 2.0  # a quarter of the way along the clockwise arc from psi = 0
     r, psi = math.hypot(x1, x2), math.atan2(x2, x1)
     u, g = evaluate(spec, (x1, x2, th), SQUARE)
@@ -139,7 +221,9 @@ def test_heading_circle_is_the_thesis_8_2_with_heading_offset_pi():
 
 
 def test_pull_fades_to_a_well_at_the_end():
-    spec = LinePotential(origin=Point2D(x=0, y=0), heading=0.0, length=10, ka=1600, stop_at_end=True, fade_length=2)
+    spec = LinePotential(
+        origin=Point2D(x=0, y=0), heading=0.0, length=10, ka=1600, stop_at_end=True, fade_length=2
+    )
     on_line = [evaluate(spec, (s, 0.0, 0.0), SQUARE)[1][0] for s in (0.0, 7.9, 9.0, 10.0, 11.0)]
     assert on_line[0] == pytest.approx(-1600) and on_line[1] == pytest.approx(-1600)
     assert on_line[2] == pytest.approx(-800)  # halfway through the fade
@@ -153,8 +237,17 @@ def test_curvature_feedforward_makes_the_tangent_an_equilibrium_heading():
     required gradient is met with the vehicle on the tangent."""
     r0 = 5.0
     for cw in (True, False):
-        spec = ArcPotential(center=Point2D(x=0, y=0), radius=r0, clockwise=cw, form="heading", kth=1600,
-                            ka=1600, curvature_feedforward=True, sweep=6.0, start_angle=0.0)
+        spec = ArcPotential(
+            center=Point2D(x=0, y=0),
+            radius=r0,
+            clockwise=cw,
+            form="heading",
+            kth=1600,
+            ka=1600,
+            curvature_feedforward=True,
+            sweep=6.0,
+            start_angle=0.0,
+        )
         psi = 0.7
         tangent = psi + spec.direction * math.pi / 2
         g = evaluate(spec, (r0 * math.cos(psi), r0 * math.sin(psi), tangent), SQUARE)[1]
@@ -173,6 +266,14 @@ def test_arc_centre_is_singular_but_finite():
 
 
 def test_wheel_mount_layout_is_general():
-    layout = layout_of(VehicleParams(wheels=(WheelMount(kappa=1.0, gamma=0.4), WheelMount(kappa=1.0, gamma=2.7),
-                                             WheelMount(kappa=1.0, gamma=3.5), WheelMount(kappa=1.0, gamma=5.9))))
+    layout = layout_of(
+        VehicleParams(
+            wheels=(
+                WheelMount(kappa=1.0, gamma=0.4),
+                WheelMount(kappa=1.0, gamma=2.7),
+                WheelMount(kappa=1.0, gamma=3.5),
+                WheelMount(kappa=1.0, gamma=5.9),
+            )
+        )
+    )
     assert layout[0] == (1.0, 0.4)

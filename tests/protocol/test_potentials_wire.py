@@ -27,17 +27,30 @@ pos = st.floats(0.01, 1e4, allow_nan=False)
 def specs(draw, depth=0):
     kind = draw(st.sampled_from(["point", "line", "arc"] + (["sum"] if depth < 2 else [])))
     if kind == "point":
-        return PointPotential(target=Pose2D(x=draw(finite), y=draw(finite), theta=draw(finite)),
-                              kp=(draw(pos), draw(pos), draw(pos)),
-                              max_pull=draw(st.none() | pos))
+        return PointPotential(
+            target=Pose2D(x=draw(finite), y=draw(finite), theta=draw(finite)),
+            kp=(draw(pos), draw(pos), draw(pos)),
+            max_pull=draw(st.none() | pos),
+        )
     if kind == "line":
-        return LinePotential(origin=Point2D(x=draw(finite), y=draw(finite)), heading=draw(finite),
-                             length=draw(pos), kc=draw(pos), ka=draw(pos), stop_at_end=draw(st.booleans()))
+        return LinePotential(
+            origin=Point2D(x=draw(finite), y=draw(finite)),
+            heading=draw(finite),
+            length=draw(pos),
+            kc=draw(pos),
+            ka=draw(pos),
+            stop_at_end=draw(st.booleans()),
+        )
     if kind == "arc":
-        return ArcPotential(center=Point2D(x=draw(finite), y=draw(finite)), radius=draw(pos),
-                            clockwise=draw(st.booleans()), sweep=draw(st.floats(0.1, 6.0)),
-                            form=draw(st.sampled_from(["inter_row", "heading"])),
-                            start_angle=draw(st.none() | finite), curvature_feedforward=draw(st.booleans()))
+        return ArcPotential(
+            center=Point2D(x=draw(finite), y=draw(finite)),
+            radius=draw(pos),
+            clockwise=draw(st.booleans()),
+            sweep=draw(st.floats(0.1, 6.0)),
+            form=draw(st.sampled_from(["inter_row", "heading"])),
+            start_angle=draw(st.none() | finite),
+            curvature_feedforward=draw(st.booleans()),
+        )
     return SumPotential(terms=draw(st.lists(specs(depth=depth + 1), min_size=1, max_size=3)))
 
 
@@ -56,7 +69,9 @@ def test_arc_form_sets_the_thesis_gains():
 
 def test_bad_specs_name_the_field():
     with pytest.raises(ValidationError) as e:
-        potential_adapter.validate_python({"type": "line", "origin": {"x": 0, "y": 0}, "heading": 0, "length": -1})
+        potential_adapter.validate_python(
+            {"type": "line", "origin": {"x": 0, "y": 0}, "heading": 0, "length": -1}
+        )
     assert "length" in str(e.value)
     with pytest.raises(ValidationError) as e:
         potential_adapter.validate_python({"type": "point", "target": {"x": math.nan, "y": 0}})
@@ -70,7 +85,12 @@ def test_controller_settings_validate_bounds():
         ControllerSettings(kd=0.0)
     with pytest.raises(ValidationError):
         ControllerSettings(kd_min=10.0, kd_max=5.0)
-    assert ControllerSettings.model_validate_json(ControllerSettings(v_ref=1.0).model_dump_json()).v_ref == 1.0
+    assert (
+        ControllerSettings.model_validate_json(
+            ControllerSettings(v_ref=1.0).model_dump_json()
+        ).v_ref
+        == 1.0
+    )
 
 
 def test_vehicle_params_defaults_are_the_thesis_tables():
@@ -89,12 +109,14 @@ def test_vehicle_params_load_from_toml_and_json(tmp_path):
     (tmp_path / "v.toml").write_text("m_f = 200.0\nvoltage_max = 5.0\n")
     p = VehicleParams.from_file(tmp_path / "v.toml")
     assert p.m_f == 200.0 and p.voltage_max == 5.0 and p.d1 == 18.2
-    (tmp_path / "v.json").write_text('{"wheels": [{"kappa": 1, "gamma": 0.5}, {"kappa": 1, "gamma": 2.6},'
-                                     ' {"kappa": 1, "gamma": 3.7}, {"kappa": 1, "gamma": 5.8}]}')
+    (tmp_path / "v.json").write_text(
+        '{"wheels": [{"kappa": 1, "gamma": 0.5}, {"kappa": 1, "gamma": 2.6},'
+        ' {"kappa": 1, "gamma": 3.7}, {"kappa": 1, "gamma": 5.8}]}'
+    )
     q = VehicleParams.from_file(tmp_path / "v.json")
     assert q.wheels[0].gamma == 0.5
     (tmp_path / "bad.toml").write_text("m_f = -1\n")
     with pytest.raises(ValidationError, match="m_f"):
         VehicleParams.from_file(tmp_path / "bad.toml")
-    with pytest.raises(ValueError, match="toml or .json"):
+    with pytest.raises(ValueError, match=r"toml or \.json"):
         VehicleParams.from_file(tmp_path / "v.yaml")

@@ -1,5 +1,6 @@
 """Reduced dynamics (5.6), the motor model (5.10), friction, energy and passivity."""
 
+import itertools
 import math
 
 import numpy as np
@@ -8,16 +9,27 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from protocol import VehicleParams
-from vehicle_agent.model import icr_steering, kinematics, reduced_dynamics, slope_force
+from vehicle_agent.model import kinematics, reduced_dynamics, slope_force
 from vehicle_agent.model.dynamics import motor_torques, static_friction_thesis
-from vehicle_agent.sim.plant import Loads, Plant, PlantState, linear_masters, motor_masters, steer_motor
+from vehicle_agent.sim.plant import (
+    Loads,
+    Plant,
+    PlantState,
+    linear_masters,
+    motor_masters,
+    steer_motor,
+)
 
 P = VehicleParams()
 M_S = P.m_f + 4 * P.m_w + 4 * P.j_w_phi / P.r_w**2
 J_R = P.j_f + (P.m_w + P.j_w_phi / P.r_w**2) * sum(w.kappa**2 for w in P.wheels)
 
 
-@given(st.floats(-math.pi, math.pi), st.lists(st.floats(-60, 60), min_size=4, max_size=4), st.floats(-3, 3))
+@given(
+    st.floats(-math.pi, math.pi),
+    st.lists(st.floats(-60, 60), min_size=4, max_size=4),
+    st.floats(-3, 3),
+)
 def test_special_case_1_m_s_vdot_is_sum_tau_over_r(b0, tau, theta):
     """(5.7): m_s vdot = sum tau_i / r_w along the wheels' direction."""
     beta = [b0] * 4
@@ -36,22 +48,25 @@ def test_special_case_1_m_s_vdot_is_sum_tau_over_r(b0, tau, theta):
 
 @given(st.lists(st.floats(-60, 60), min_size=4, max_size=4))
 def test_special_case_2_j_r_omegadot_is_sum_kappa_tau_over_r(tau):
-    """(5.9): j_r omegadot = sum kappa_i tau_i / r_w (omega positive for the wheels' positive roll)."""
+    """(5.9): j_r omegadot = sum kappa_i tau_i / r_w, each wheel's torque signed by its roll."""
     b = [3 * math.pi / 4, -3 * math.pi / 4, -math.pi / 4, math.pi / 4]
     k = kinematics(b, P)
-    chidot, p1dot, phidot = reduced_dynamics([0, 0, 0], 1.0, b, tau, [0, 0, 0], P)
+    chidot, p1dot, _phidot = reduced_dynamics([0, 0, 0], 1.0, b, tau, [0, 0, 0], P)
     assert chidot[0] == pytest.approx(0, abs=1e-12) and chidot[1] == pytest.approx(0, abs=1e-12)
     omega_dot = k.sigma[2] * k.upsilon * p1dot
     # each wheel's rolling direction relative to the rotation: sign of X_i / Sigma_theta
     signs = np.sign(np.array(k.x) / k.sigma[2])
-    assert J_R * omega_dot == pytest.approx(sum(s * w.kappa * t for s, w, t in zip(signs, P.wheels, tau, strict=True)) / P.r_w)
+    assert J_R * omega_dot == pytest.approx(
+        sum(s * w.kappa * t for s, w, t in zip(signs, P.wheels, tau, strict=True)) / P.r_w
+    )
 
 
-def run_plant(volts, beta, seconds, *, friction=True, h=0.01, loads=Loads()):
+def run_plant(volts, beta, seconds, *, friction=True, h=0.01, loads=None):
+    loads = loads or Loads()
     plant = Plant(P, static_friction=friction)
     s = plant.settle(PlantState(beta=list(beta)))
     m = motor_masters((beta[0], beta[1]), (beta[0], beta[1]), P.steer_gain, P.steer_rate_max)
-    for _ in range(int(round(seconds / h))):
+    for _ in range(round(seconds / h)):
         s = plant.advance(s, h, volts, loads, m)
     return s
 
@@ -96,22 +111,31 @@ def test_slope_force_is_m_g_sin_slope_downhill():
 
 
 @settings(max_examples=25)
-@given(st.lists(st.floats(-math.pi, math.pi), min_size=6, max_size=6), st.floats(0.5, 20), st.booleans())
+@given(
+    st.lists(st.floats(-math.pi, math.pi), min_size=6, max_size=6),
+    st.floats(0.5, 20),
+    st.booleans(),
+)
 def test_momentum_is_conserved_while_steering_through_anything(angles, p1, through_singular):
     """No torque, no force: p1^2/2 stays constant while wheels 1 and 2 are steered along any
     path, through their singular set (beta1 = beta2 = pi/2) included; nothing is NaN."""
     params = P.model_copy(update={"d2": 1e-300, "tau_s0": 0.0})
     plant = Plant(params, static_friction=False)
-    pts = [(angles[0], angles[1]), (math.pi / 2, math.pi / 2) if through_singular else (angles[2], angles[3]),
-           (angles[4], angles[5])]
+    pts = [
+        (angles[0], angles[1]),
+        (math.pi / 2, math.pi / 2) if through_singular else (angles[2], angles[3]),
+        (angles[4], angles[5]),
+    ]
     s = plant.settle(PlantState(p1=p1, beta=[pts[0][0], pts[0][1], 0.0, 0.0]))
-    for a, b in zip(pts, pts[1:], strict=False):
+    for a, b in itertools.pairwise(pts):
         n = 200
         for k in range(n):
             m0 = (a[0] + (b[0] - a[0]) * k / n, a[1] + (b[1] - a[1]) * k / n)
             m1 = (a[0] + (b[0] - a[0]) * (k + 1) / n, a[1] + (b[1] - a[1]) * (k + 1) / n)
             s = plant.advance(s, 0.01, [0, 0, 0, 0], Loads(), linear_masters(m0, m1, 0.01))
-            assert all(math.isfinite(v) for v in (s.x, s.y, s.theta, *s.beta, *s.kin.x, s.kin.upsilon))
+            assert all(
+                math.isfinite(v) for v in (s.x, s.y, s.theta, *s.beta, *s.kin.x, s.kin.upsilon)
+            )
     assert 0.5 * s.p1**2 == pytest.approx(0.5 * p1**2, rel=1e-9)
 
 
@@ -122,7 +146,11 @@ LEFT_PIVOT = (0.5, 0.0, 1.0)
 
 
 @settings(max_examples=25)
-@given(st.lists(st.floats(-1, 1), min_size=6, max_size=6), st.sampled_from([CRAB, LEFT_PIVOT]), st.floats(0.5, 20))
+@given(
+    st.lists(st.floats(-1, 1), min_size=6, max_size=6),
+    st.sampled_from([CRAB, LEFT_PIVOT]),
+    st.floats(0.5, 20),
+)
 def test_velocity_is_continuous_through_the_singular_set_with_pair_switching(ends, via, p1):
     """Steered as the controller does (the pair defining the ICR chosen by conditioning, the
     others following), a twist swept through the singular set moves the vehicle without a
@@ -145,7 +173,13 @@ def test_velocity_is_continuous_through_the_singular_set_with_pair_switching(end
         s = s.copy()
         s.pair = pair
         m0 = (s.beta[pair[0]], s.beta[pair[1]])
-        s = plant.advance(s, 0.01, [0, 0, 0, 0], Loads(), linear_masters(m0, (target[pair[0]], target[pair[1]]), 0.01))
+        s = plant.advance(
+            s,
+            0.01,
+            [0, 0, 0, 0],
+            Loads(),
+            linear_masters(m0, (target[pair[0]], target[pair[1]]), 0.01),
+        )
         v = np.array(s.kin.sigma) * s.kin.upsilon * s.p1
         if prev_v is not None:
             assert np.linalg.norm(v - prev_v) < 0.05 * np.linalg.norm(v) + 1e-9
@@ -175,7 +209,7 @@ def test_passivity_dh_dt_equals_y_dot_u():
     h0 = energy(s)
     supplied = 0.0
     b = (0.2, 0.1)
-    for seg in range(20):
+    for _seg in range(20):
         volts = list(rng.uniform(-2, 2, 4))
         b_next = (b[0] + rng.uniform(-0.3, 0.3), b[1] + rng.uniform(-0.3, 0.3))
         for k in range(100):
@@ -195,7 +229,9 @@ def test_steer_motor_closed_form_matches_the_loop():
         b, h = b0, 1e-5
         for _ in range(int(0.4 / h)):
             b += h * max(-P.steer_rate_max, min(P.steer_rate_max, P.steer_gain * (ref - b)))
-        assert steer_motor(b0, ref, 0.4, P.steer_gain, P.steer_rate_max) == pytest.approx(b, abs=1e-4)
+        assert steer_motor(b0, ref, 0.4, P.steer_gain, P.steer_rate_max) == pytest.approx(
+            b, abs=1e-4
+        )
 
 
 def test_rk4_integration_error_below_a_millimetre_over_60_s():
@@ -213,13 +249,13 @@ def test_rk4_integration_error_below_a_millimetre_over_60_s():
         s = plant.settle(PlantState(beta=[0.0, 0.0, 0.0, 0.0]))
         travelled = 0.0
         stops = 0
-        for (t0, volts, ba), (t1, _, bb) in zip(rows, rows[1:], strict=False):
-            n = int(round((t1 - t0) / h))
+        for (t0, volts, ba), (t1, _, bb) in itertools.pairwise(rows):
+            n = round((t1 - t0) / h)
             for j in range(n):
                 m0 = tuple(ba + (bb - ba) * j / n)
                 m1 = tuple(ba + (bb - ba) * (j + 1) / n)
                 prev = s
-                s = plant.advance(s, h, volts, Loads(), linear_masters(m0, m1, h))  # type: ignore[arg-type]
+                s = plant.advance(s, h, volts, Loads(), linear_masters(m0, m1, h))
                 travelled += math.hypot(s.x - prev.x, s.y - prev.y)
                 stops += s.p1 == 0.0 and prev.p1 != 0.0
         return s, travelled, stops

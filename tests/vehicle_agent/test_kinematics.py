@@ -22,7 +22,7 @@ from vehicle_agent.model import (
     sigma_thesis,
     steering_for_twist,
 )
-from vehicle_agent.model.kinematics import icr_config, geometry_of
+from vehicle_agent.model.kinematics import geometry_of, icr_config
 
 P = VehicleParams()
 ang = st.floats(-math.pi, math.pi)
@@ -32,7 +32,9 @@ ang = st.floats(-math.pi, math.pi)
 def layouts(draw):
     gam = sorted(draw(st.lists(st.floats(0, 2 * math.pi), min_size=4, max_size=4, unique=True)))
     assume(min(np.diff(gam)) > 0.4 and gam[0] + 2 * math.pi - gam[-1] > 0.4)
-    return VehicleParams(wheels=tuple(WheelMount(kappa=draw(st.floats(0.3, 1.5)), gamma=g) for g in gam))
+    return VehicleParams(
+        wheels=tuple(WheelMount(kappa=draw(st.floats(0.3, 1.5)), gamma=g) for g in gam)
+    )
 
 
 def rot(theta):
@@ -46,7 +48,9 @@ def test_sigma_of_pair_12_is_the_thesis_sigma(b1, b2):
     assume(np.linalg.norm(s) > 1e-6)
     k = kinematics(icr_steering(b1, b2, P), P)
     np.testing.assert_allclose(np.abs(np.dot(k.sigma, s / np.linalg.norm(s))), 1.0, atol=1e-9)
-    np.testing.assert_allclose(c1_matrix([b1, b2, 0, 0], P)[:2] @ s, 0.0, atol=1e-12)  # spans ker C1 (5.4)
+    np.testing.assert_allclose(
+        c1_matrix([b1, b2, 0, 0], P)[:2] @ s, 0.0, atol=1e-12
+    )  # spans ker C1 (5.4)
 
 
 @given(ang, ang)
@@ -69,8 +73,12 @@ def test_all_four_wheels_roll_freely_and_without_slip(params, b1, b2, theta, p1)
     k = kinematics(beta, params)
     chidot_b = np.array(k.sigma) * k.upsilon * p1
     chidot = rot(theta).T @ chidot_b
-    np.testing.assert_allclose(c1_matrix(beta, params) @ rot(theta) @ chidot, 0.0, atol=1e-9 * (1 + abs(p1)))
-    np.testing.assert_allclose(c2_matrix(beta, params) @ chidot_b, np.array(k.x) * k.upsilon * p1, atol=1e-9)
+    np.testing.assert_allclose(
+        c1_matrix(beta, params) @ rot(theta) @ chidot, 0.0, atol=1e-9 * (1 + abs(p1))
+    )
+    np.testing.assert_allclose(
+        c2_matrix(beta, params) @ chidot_b, np.array(k.x) * k.upsilon * p1, atol=1e-9
+    )
     t = 0.5 * chidot_b @ mbar_matrix(beta, params) @ chidot_b
     assert t == pytest.approx(0.5 * p1 * p1, rel=1e-9, abs=1e-12)
 
@@ -84,14 +92,18 @@ def test_special_case_1_straight_line(b0):
     m_s = P.m_f + 4 * P.m_w + 4 * P.j_w_phi / P.r_w**2  # the thesis prints j/r_w; units need r_w^2
     # with the thesis's unnormalised Sigma, Upsilon = 1/(|cos b0| sqrt(m_s)); ours is unit Sigma
     assert k.upsilon == pytest.approx(1 / math.sqrt(m_s))
-    np.testing.assert_allclose(np.abs(k.sigma), [abs(math.cos(b0)), abs(math.sin(b0)), 0.0], atol=1e-12)
+    np.testing.assert_allclose(
+        np.abs(k.sigma), [abs(math.cos(b0)), abs(math.sin(b0)), 0.0], atol=1e-12
+    )
 
 
 def test_special_case_2_spin_about_the_centre():
     b = [3 * math.pi / 4, -3 * math.pi / 4, -math.pi / 4, math.pi / 4]
     s = sigma_thesis(b[0], b[1], P)
     np.testing.assert_allclose(s / np.linalg.norm(s), [0, 0, -1], atol=1e-12)
-    np.testing.assert_allclose(np.remainder(icr_steering(b[0], b[1], P)[2:] - b[2:], math.pi), 0.0, atol=1e-12)
+    np.testing.assert_allclose(
+        np.remainder(icr_steering(b[0], b[1], P)[2:] - b[2:], math.pi), 0.0, atol=1e-12
+    )
     k = kinematics(b, P)
     j_r = P.j_f + (P.m_w + P.j_w_phi / P.r_w**2) * sum(w.kappa**2 for w in P.wheels)
     assert k.upsilon == pytest.approx(1 / math.sqrt(j_r))
@@ -116,7 +128,7 @@ def test_sigma_stays_continuous_through_the_crab():
     g = geometry_of(P)
     prev = None
     for b in np.linspace(0, math.pi, 2001):
-        beta, k = icr_config([b] * 4, PAIR_12, g, prev)
+        _beta, k = icr_config([b] * 4, PAIR_12, g, prev)
         if prev is not None:
             assert np.linalg.norm(np.subtract(k.sigma, prev)) < 2e-3
         prev = k.sigma
@@ -146,4 +158,7 @@ def test_steering_for_a_twist_realises_it(vx, vy, w, now):
     assume(math.sqrt(vx * vx + vy * vy + w * w) > 1e-2)
     beta = steering_for_twist([vx, vy, w], now, P)
     np.testing.assert_allclose(c1_matrix(beta, P) @ np.array([vx, vy, w]), 0.0, atol=1e-9)
-    assert np.all(np.abs(np.remainder(beta - np.array(now) + math.pi / 2, math.pi) - math.pi / 2) <= math.pi / 2 + 1e-12)
+    assert np.all(
+        np.abs(np.remainder(beta - np.array(now) + math.pi / 2, math.pi) - math.pi / 2)
+        <= math.pi / 2 + 1e-12
+    )

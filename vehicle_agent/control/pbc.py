@@ -23,8 +23,8 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from planner.potentials import layout_of
 from planner.potentials import gradient as potential_gradient
+from planner.potentials import layout_of
 from protocol.control import ControllerSettings
 from protocol.potentials import Potential
 from protocol.vehicle import VehicleParams
@@ -64,14 +64,12 @@ class Measured(NamedTuple):
 
 
 class ControllerState(NamedTuple):
-    """kd: present damping; p_i: the thesis's integral state (7.16); z: the N-frame gradient
-    integral ("gradient" mode); integral_on: latched anti-windup switch;
+    """kd: present damping; p_i: the integral state (7.16); integral_on: latched anti-windup switch;
     sigma: the twist direction's sign reference; pair: wheels defining the ICR."""
 
     kd: float
     p_i: float = 0.0
     integral_on: bool = False
-    z: Vec3 = (0.0, 0.0, 0.0)
     sigma: Vec3 = (1.0, 0.0, 0.0)
     pair: tuple[int, int] = PAIR_12
 
@@ -93,8 +91,11 @@ class Command(NamedTuple):
     grad: Vec3
 
 
-def initial_state(settings: ControllerSettings, beta: Sequence[float] | None = None,
-                  params: VehicleParams | None = None) -> ControllerState:
+def initial_state(
+    settings: ControllerSettings,
+    beta: Sequence[float] | None = None,
+    params: VehicleParams | None = None,
+) -> ControllerState:
     """A fresh controller state for a leg; with `beta` and `params`, the pair and the sign
     reference are taken from the present steering configuration."""
     if beta is None or params is None:
@@ -104,8 +105,9 @@ def initial_state(settings: ControllerSettings, beta: Sequence[float] | None = N
     return ControllerState(kd=settings.kd, sigma=kin.sigma, pair=pair)
 
 
-def steering_references(grad: Sequence[float], theta: float, beta_now: Sequence[float],
-                        params: VehicleParams) -> Vec4:
+def steering_references(
+    grad: Sequence[float], theta: float, beta_now: Sequence[float], params: VehicleParams
+) -> Vec4:
     """(7.13): each wheel along g_xy + kappa_i g_theta e_i, nearest modulo pi to its present
     angle; with no gradient the wheels hold their angles."""
     gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
@@ -146,7 +148,9 @@ def pbc_step(
         ref = state.sigma
         if kin.sigma[0] * ref[0] + kin.sigma[1] * ref[1] + kin.sigma[2] * ref[2] < 0.0:
             sg, kx = kin.sigma, kin.x
-            kin = Kin((-sg[0], -sg[1], -sg[2]), kin.upsilon, (-kx[0], -kx[1], -kx[2], -kx[3]), kin.sxy)
+            kin = Kin(
+                (-sg[0], -sg[1], -sg[2]), kin.upsilon, (-kx[0], -kx[1], -kx[2], -kx[3]), kin.sxy
+            )
     else:
         pair = choose_pair(m.beta, state.pair, params)
         kin = kin_at(m.beta, pair, geom, state.sigma)
@@ -165,20 +169,14 @@ def pbc_step(
     p1 = r_w * xphi / (ups * xx)
 
     kd = state.kd
-    p_i, on, z = state.p_i, state.integral_on, state.z
+    p_i, on = state.p_i, state.integral_on
     if settings.ki > 0.0 and not on:
         on = abs(p1) <= settings.integral_p1_bound and abs(sig_rg) <= settings.integral_force_bound
-    if on and settings.integral_mode == "gradient":
-        k = dt * settings.ki
-        z = (z[0] + k * gx, z[1] + k * gy, z[2] + k * gt)
-        # The shaping force now includes the integral; the steering keeps following g.
-        zx, zy, zt = z
-        sig_rg += sx * (c * zx + s * zy) + sy * (-s * zx + c * zy) + st * zt
 
     es = -r_w * sig_rg / xx
     tau = [es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3]
 
-    if on and settings.integral_mode == "thesis":
+    if on:
         p_i += dt * (-ups * sig_rg)
         k = -kd * settings.ki * ups / r_w * (p1 - p_i)
         tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
@@ -193,7 +191,10 @@ def pbc_step(
             breakaway = ups * ts0 * sum(abs(xi) for xi in xs) / r_w
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
         f = settings.friction_compensation * ts0 * direction
-        tau = [t + f * math.copysign(1.0, xi) * min(1.0, abs(xi) * 1e3) for t, xi in zip(tau, xs, strict=True)]
+        tau = [
+            t + f * math.copysign(1.0, xi) * min(1.0, abs(xi) * 1e3)
+            for t, xi in zip(tau, xs, strict=True)
+        ]
 
     if settings.v_ref is not None:
         kd += dt * (m.speed - settings.v_ref) / settings.td
@@ -216,4 +217,4 @@ def pbc_step(
         p1=p1,
         grad=grad,
     )
-    return cmd, ControllerState(kd=kd, p_i=p_i, integral_on=on, z=z, sigma=kin.sigma, pair=pair)
+    return cmd, ControllerState(kd=kd, p_i=p_i, integral_on=on, sigma=kin.sigma, pair=pair)

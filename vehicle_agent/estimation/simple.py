@@ -76,7 +76,9 @@ class Estimate(NamedTuple):
 
 
 class SimpleEstimator:
-    def __init__(self, params: VehicleParams, config: EstimatorConfig, *, x: float, y: float, theta: float) -> None:
+    def __init__(
+        self, params: VehicleParams, config: EstimatorConfig, *, x: float, y: float, theta: float
+    ) -> None:
         self.params = params
         self.cfg = config
         self.geom = geometry_of(params)
@@ -99,7 +101,9 @@ class SimpleEstimator:
         dt = 0.0 if self._t_prev is None else r.t - self._t_prev
         self._t_prev = r.t
         self._pair, raw = select_pair(r.beta, self._pair, self.geom)
-        kin = kin_from_sigma(unit_sigma(r.beta, self._pair, self.geom, self._sigma, raw), r.beta, self.geom)
+        kin = kin_from_sigma(
+            unit_sigma(r.beta, self._pair, self.geom, self._sigma, raw), r.beta, self.geom
+        )
         self._sigma = kin.sigma
         xx = sum(xi * xi for xi in kin.x)
         xphi = sum(xi * w for xi, w in zip(kin.x, r.phidot, strict=True))
@@ -136,10 +140,23 @@ class SimpleEstimator:
             self._oy += g * (r.gps.y - ey - self._oy)
             self._last_fix = r.gps.t_valid
         return Estimate(
-            t=r.t, x=self._raw_x + self._ox, y=self._raw_y + self._oy, theta=self.theta, vx=vx, vy=vy, omega=omega,
-            speed=math.hypot(vx, vy), p1=p1, beta=r.beta, phidot=r.phidot,
-            gps_ok=r.gps_available, gps_age=r.t - self._last_fix, gyro_bias=self.bias,
-            position_sigma=math.sqrt(self._var), kin=kin, pair=self._pair,
+            t=r.t,
+            x=self._raw_x + self._ox,
+            y=self._raw_y + self._oy,
+            theta=self.theta,
+            vx=vx,
+            vy=vy,
+            omega=omega,
+            speed=math.hypot(vx, vy),
+            p1=p1,
+            beta=r.beta,
+            phidot=r.phidot,
+            gps_ok=r.gps_available,
+            gps_age=r.t - self._last_fix,
+            gyro_bias=self.bias,
+            position_sigma=math.sqrt(self._var),
+            kin=kin,
+            pair=self._pair,
         )
 
     def _at(self, t: float) -> tuple[float, float]:

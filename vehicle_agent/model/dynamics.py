@@ -125,7 +125,9 @@ def reduced_dynamics(
     return chidot, p1dot, phidot
 
 
-def kinetic_energy_full(beta: Sequence[float], chi: Sequence[float], chidot: Sequence[float], params: VehicleParams) -> float:
+def kinetic_energy_full(
+    beta: Sequence[float], chi: Sequence[float], chidot: Sequence[float], params: VehicleParams
+) -> float:
     """T = 1/2 chidot^T R^T Mbar(beta) R chidot of the unreduced Lagrangian (section 3.3)."""
     from vehicle_agent.model.kinematics import mbar_matrix
 
@@ -149,7 +151,11 @@ class MotorConsts:
 
 def motor_consts(params: VehicleParams, *, static_friction: bool) -> MotorConsts:
     return MotorConsts(
-        params.d1, params.d2, params.tau_s0 if static_friction else 0.0, params.r_w, params.voltage_max
+        params.d1,
+        params.d2,
+        params.tau_s0 if static_friction else 0.0,
+        params.r_w,
+        params.voltage_max,
     )
 
 
@@ -186,14 +192,22 @@ def plant_rates(
     p1dot = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
     p1dot -= ups * ups * mc.d2 * xx / (mc.r_w * mc.r_w) * p1
     if direction != 0.0:
-        coulomb = ups * (mc.tau_s0 * (abs(x0) + abs(x1) + abs(x2) + abs(x3)) / mc.r_w + drag * kin.sxy)
+        coulomb = ups * (
+            mc.tau_s0 * (abs(x0) + abs(x1) + abs(x2) + abs(x3)) / mc.r_w + drag * kin.sxy
+        )
         p1dot -= direction * coulomb
     k = ups * p1
     return (k * (c * sx - s * sy), k * (s * sx + c * sy), k * st, p1dot)
 
 
 def drive_at_rest(
-    theta: float, kin: Kin, volts: Sequence[float], fx: float, fy: float, drag: float, mc: MotorConsts
+    theta: float,
+    kin: Kin,
+    volts: Sequence[float],
+    fx: float,
+    fy: float,
+    drag: float,
+    mc: MotorConsts,
 ) -> tuple[float, float]:
     """(driving generalised force, breakaway force) on a vehicle at rest (p1 = 0).
 
@@ -206,8 +220,7 @@ def drive_at_rest(
     xv = 0.0
     xabs = 0.0
     for xi, v in zip(kin.x, volts, strict=True):
-        v = vm if v > vm else (-vm if v < -vm else v)
-        xv += xi * v
+        xv += xi * (vm if v > vm else (-vm if v < -vm else v))
         xabs += abs(xi)
     drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
     return drive, ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)

@@ -244,7 +244,7 @@ def icr_config(
     ss = [0.0, 0.0, 0.0, 0.0]
     cs[i], ss[i], cs[j], ss[j] = ci, si, cj, sj
     for k in range(4):
-        if k == i or k == j:
+        if k in (i, j):
             continue
         vx = sx - py[k] * st
         vy = sy + px[k] * st
@@ -268,7 +268,9 @@ def icr_config(
     return out, Kin((sx, sy, st), ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
 
 
-def choose_pair(beta: Sequence[float], current: tuple[int, int], params: VehicleParams) -> tuple[int, int]:
+def choose_pair(
+    beta: Sequence[float], current: tuple[int, int], params: VehicleParams
+) -> tuple[int, int]:
     """The wheel pair that should define the ICR at `beta`, with hysteresis."""
     return select_pair(beta, current, geometry_of(params))[0]
 
@@ -294,7 +296,9 @@ def pair_conditioning(beta: Sequence[float], pair: tuple[int, int], params: Vehi
     return _pair_sigma(beta, pair, geometry_of(params))[1]
 
 
-def steering_for_twist(twist_b: Sequence[float], beta_now: Sequence[float], params: VehicleParams) -> Array:
+def steering_for_twist(
+    twist_b: Sequence[float], beta_now: Sequence[float], params: VehicleParams
+) -> Array:
     """Wheel angles, shape (4,), that realise a body twist direction `twist_b` (3,).
 
     Each angle is chosen modulo pi nearest to the present one in `beta_now` (4,).
@@ -347,13 +351,19 @@ def sigma_thesis(beta1: float, beta2: float, params: VehicleParams) -> Array:
     )
 
 
-def icr_steering(beta1: float, beta2: float, params: VehicleParams, beta_now: Sequence[float] | None = None) -> Array:
+def icr_steering(
+    beta1: float, beta2: float, params: VehicleParams, beta_now: Sequence[float] | None = None
+) -> Array:
     """All four wheel angles, shape (4,), with 3 and 4 steered to the ICR of wheels 1 and 2.
 
     Generalises (3.2)/(3.3) to any layout; angles of 3 and 4 are chosen modulo pi nearest to
     `beta_now` (default: nearest to beta1).
     """
-    start = [beta1, beta2, beta1, beta1] if beta_now is None else [beta1, beta2, beta_now[2], beta_now[3]]
+    start = (
+        [beta1, beta2, beta1, beta1]
+        if beta_now is None
+        else [beta1, beta2, beta_now[2], beta_now[3]]
+    )
     out, _ = follow_icr(start, PAIR_12, geometry_of(params), None)
     return np.array(out)
 

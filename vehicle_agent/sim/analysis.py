@@ -14,6 +14,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.sim.simulator import SimResult
 
 Array = NDArray[np.float64]
+Mask = NDArray[np.bool_]
 
 
 def wheel_positions(x: Array, y: Array, theta: Array, params: VehicleParams) -> tuple[Array, Array]:
@@ -24,16 +25,17 @@ def wheel_positions(x: Array, y: Array, theta: Array, params: VehicleParams) -> 
     return x[:, None] + k * np.cos(a), y[:, None] + k * np.sin(a)
 
 
-def lane_offsets(res: SimResult, line: LinePotential, mask: Array) -> Array:
+def lane_offsets(res: SimResult, line: LinePotential, mask: Mask) -> Array:
     """Each wheel's signed offset from its inter-row lane (y_i - delta_i), shape (m, 4)."""
     t = res.telemetry[mask]
     wx, wy = wheel_positions(t[:, 1], t[:, 2], t[:, 3], res.params)
     h = line.heading
     lat = -math.sin(h) * (wx - line.origin.x) + math.cos(h) * (wy - line.origin.y)
-    return lat - np.array(line.lane_offsets)[None, :]
+    out: Array = lat - np.array(line.lane_offsets)[None, :]
+    return out
 
 
-def arc_errors(res: SimResult, arc: ArcPotential, mask: Array) -> tuple[Array, Array]:
+def arc_errors(res: SimResult, arc: ArcPotential, mask: Mask) -> tuple[Array, Array]:
     """Radial error r - r0 [m] and heading error to the travel tangent [rad], each (m,)."""
     t = res.telemetry[mask]
     rx, ry = t[:, 1] - arc.center.x, t[:, 2] - arc.center.y
@@ -61,10 +63,12 @@ class Stats:
         return {"rms": self.rms, "p95": self.p95, "max": self.max}
 
 
-def leg_mask(res: SimResult, index: int, *, skip_s: float = 0.0, until_s: float | None = None) -> Array:
+def leg_mask(
+    res: SimResult, index: int, *, skip_s: float = 0.0, until_s: float | None = None
+) -> Mask:
     """Rows of leg `index`, after skipping its first `skip_s` seconds."""
     t = res.column("t")
-    m = res.column("leg") == index
+    m: Mask = np.asarray(res.column("leg") == index)
     if m.any():
         t0 = t[m][0]
         m &= t >= t0 + skip_s
@@ -73,12 +77,14 @@ def leg_mask(res: SimResult, index: int, *, skip_s: float = 0.0, until_s: float 
     return m
 
 
-def recovery_time(t: Array, v: Array, v_ref: float, t_event: float, band: float = 0.02, hold_s: float = 1.0) -> float | None:
+def recovery_time(
+    t: Array, v: Array, v_ref: float, t_event: float, band: float = 0.02, hold_s: float = 1.0
+) -> float | None:
     """Seconds after `t_event` until v stays within band*v_ref of v_ref for `hold_s`."""
     ok = np.abs(v - v_ref) <= band * v_ref
     after = np.nonzero(t >= t_event)[0]
     dt = t[1] - t[0] if len(t) > 1 else 1.0
-    need = max(1, int(round(hold_s / dt)))
+    need = max(1, round(hold_s / dt))
     run = 0
     for i in after:
         run = run + 1 if ok[i] else 0
@@ -95,14 +101,20 @@ def summarize(res: SimResult) -> dict[str, object]:
         leg = res.legs[rec.index]
         pot = leg.potential
         entry: dict[str, object] = {
-            "index": rec.index, "type": pot.type, "name": leg.name,
-            "start_s": rec.start_s, "end_s": rec.end_s, "completed": rec.end_s is not None,
+            "index": rec.index,
+            "type": pot.type,
+            "name": leg.name,
+            "start_s": rec.start_s,
+            "end_s": rec.end_s,
+            "completed": rec.end_s is not None,
         }
         end = rec.end_s if rec.end_s is not None else float(t[-1])
         mask = leg_mask(res, rec.index, skip_s=min(5.0, 0.3 * (end - rec.start_s)))
         if isinstance(pot, LinePotential) and mask.any():
             off = lane_offsets(res, pot, mask)
-            entry["lane_offset_m"] = {f"wheel{i + 1}": Stats.of(off[:, i]).as_dict() for i in range(4)}
+            entry["lane_offset_m"] = {
+                f"wheel{i + 1}": Stats.of(off[:, i]).as_dict() for i in range(4)
+            }
             entry["lane_offset_all_m"] = Stats.of(off).as_dict()
         if isinstance(pot, ArcPotential) and mask.any():
             rs = [r for r in res.leg_records if r.index == rec.index]
@@ -110,13 +122,19 @@ def summarize(res: SimResult) -> dict[str, object]:
             if arc.start_angle is None and rs:
                 i0 = int(np.searchsorted(t, rs[0].start_s))
                 row = res.telemetry[i0]
-                arc = arc.model_copy(update={"start_angle": math.atan2(row[2] - arc.center.y, row[1] - arc.center.x)})
+                arc = arc.model_copy(
+                    update={"start_angle": math.atan2(row[2] - arc.center.y, row[1] - arc.center.x)}
+                )
             er, eh = arc_errors(res, arc, mask)
             entry["radial_error_m"] = Stats.of(er).as_dict()
             entry["heading_error_deg"] = Stats.of(np.degrees(eh)).as_dict()
         if mask.any() and leg.controller.v_ref is not None:
             v = res.column("v")[mask]
-            entry["speed_mps"] = {"mean": float(v.mean()), "std": float(v.std()), "v_ref": leg.controller.v_ref}
+            entry["speed_mps"] = {
+                "mean": float(v.mean()),
+                "std": float(v.std()),
+                "v_ref": leg.controller.v_ref,
+            }
         if isinstance(pot, PointPotential):
             i = int(np.searchsorted(t, end)) if rec.end_s is not None else len(t) - 1
             i = min(i, len(t) - 1)
@@ -127,8 +145,14 @@ def summarize(res: SimResult) -> dict[str, object]:
             }
         legs_out.append(entry)
     last = res.telemetry[-1]
-    final: dict[str, object] = {"x": last[1], "y": last[2], "theta": last[3],
-                                "x_est": last[14], "y_est": last[15], "theta_est": last[16]}
+    final: dict[str, object] = {
+        "x": last[1],
+        "y": last[2],
+        "theta": last[3],
+        "x_est": last[14],
+        "y_est": last[15],
+        "theta_est": last[16],
+    }
     pot = res.legs[-1].potential
     if isinstance(pot, PointPotential):
         final["error_m"] = math.hypot(last[1] - pot.target.x, last[2] - pot.target.y)
@@ -140,16 +164,28 @@ def summarize(res: SimResult) -> dict[str, object]:
         "sensors": res.scenario.sensors,
         "static_friction": res.scenario.static_friction,
         "legs": legs_out,
-        "all_legs_completed": all(r.end_s is not None for r in res.leg_records) and len(res.leg_records) == len(res.legs),
+        "all_legs_completed": all(r.end_s is not None for r in res.leg_records)
+        and len(res.leg_records) == len(res.legs),
         "final_pose": final,
-        "path_length_m": float(np.sum(np.hypot(np.diff(res.column("x")), np.diff(res.column("y"))))),
+        "path_length_m": float(
+            np.sum(np.hypot(np.diff(res.column("x")), np.diff(res.column("y"))))
+        ),
         "wall_s": res.wall_s,
         "realtime_factor": float(t[-1]) / res.wall_s if res.wall_s > 0 else None,
-        "controller_step_us_median": float(np.median(res.controller_us)) if res.controller_us else None,
+        "controller_step_us_median": float(np.median(res.controller_us))
+        if res.controller_us
+        else None,
     }
     if dist.drag_n > 0:
-        idx = next((i for i, r in enumerate(res.leg_records)
-                    if r.start_s <= dist.drag_start_s and (r.end_s is None or r.end_s > dist.drag_start_s)), None)
+        idx = next(
+            (
+                i
+                for i, r in enumerate(res.leg_records)
+                if r.start_s <= dist.drag_start_s
+                and (r.end_s is None or r.end_s > dist.drag_start_s)
+            ),
+            None,
+        )
         if idx is not None:
             v_ref = res.legs[res.leg_records[idx].index].controller.v_ref
             if v_ref is not None:

@@ -79,7 +79,9 @@ class Plant:
         state.kin = kin
         return state
 
-    def _config(self, masters: tuple[float, float], prev: _Config, pair: tuple[int, int]) -> _Config:
+    def _config(
+        self, masters: tuple[float, float], prev: _Config, pair: tuple[int, int]
+    ) -> _Config:
         beta = list(prev.beta)
         beta[pair[0]], beta[pair[1]] = masters
         beta, kin = icr_config(beta, pair, self.geom, prev.sigma)
@@ -113,14 +115,21 @@ class Plant:
                     drive, brk = drive_at_rest(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc)
                     if abs(drive) <= brk:
                         end = self._config(masters(h), cfg, pair)
-                        drive1, brk1 = drive_at_rest(y[2], end.kin, v, loads.fx, loads.fy, loads.drag, mc)
+                        drive1, brk1 = drive_at_rest(
+                            y[2], end.kin, v, loads.fx, loads.fy, loads.drag, mc
+                        )
                         if abs(drive1) <= brk1:
-                            cfg, t = end, h  # at rest for the rest of the step; only the wheels turn
+                            cfg, t = (
+                                end,
+                                h,
+                            )  # at rest for the rest of the step; only the wheels turn
                             break
                         m0, m1 = abs(drive) - brk, abs(drive1) - brk1
                         tb = t + (h - t) * m0 / (m0 - m1)
                         cfg, t = self._config(masters(tb), cfg, pair), tb
-                        drive, _ = drive_at_rest(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc)
+                        drive, _ = drive_at_rest(
+                            y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc
+                        )
                     direction = 1.0 if drive > 0.0 else -1.0
                 else:
                     direction = 1.0 if y[3] > 0.0 else -1.0
@@ -198,13 +207,20 @@ def steer_motor(beta0: float, ref: float, t: float, gain: float, rate: float) ->
 
 
 def motor_masters(
-    b0: tuple[float, float], refs: tuple[float, float], gain: float, rate: float, time_scale: float = 1.0
+    b0: tuple[float, float],
+    refs: tuple[float, float],
+    gain: float,
+    rate: float,
+    time_scale: float = 1.0,
 ) -> MasterPath:
     """Master-wheel trajectories of two steering motors tracking `refs` from `b0`."""
 
     def at(t: float) -> tuple[float, float]:
         ts = t * time_scale
-        return (steer_motor(b0[0], refs[0], ts, gain, rate), steer_motor(b0[1], refs[1], ts, gain, rate))
+        return (
+            steer_motor(b0[0], refs[0], ts, gain, rate),
+            steer_motor(b0[1], refs[1], ts, gain, rate),
+        )
 
     return at
 

@@ -10,6 +10,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 
 from planner.potentials import evaluate, layout_of
 from protocol.potentials import ArcPotential, LinePotential, PointPotential
@@ -17,12 +18,19 @@ from vehicle_agent.sim.analysis import arc_errors, lane_offsets, leg_mask, wheel
 from vehicle_agent.sim.simulator import SimResult
 
 
-def _draw_vehicle(ax: plt.Axes, x: float, y: float, th: float, res: SimResult, alpha: float) -> None:
+def _draw_vehicle(ax: Axes, x: float, y: float, th: float, res: SimResult, alpha: float) -> None:
     wx, wy = wheel_positions(np.array([x]), np.array([y]), np.array([th]), res.params)
     order = [0, 1, 2, 3, 0]
     ax.plot(wx[0, order], wy[0, order], "-", color="tab:blue", lw=0.8, alpha=alpha)
     ax.plot(wx[0], wy[0], "s", color="k", ms=2.5, alpha=alpha)
-    ax.plot([x, x + 0.4 * math.cos(th)], [y, y + 0.4 * math.sin(th)], "-", color="tab:red", lw=0.8, alpha=alpha)
+    ax.plot(
+        [x, x + 0.4 * math.cos(th)],
+        [y, y + 0.4 * math.sin(th)],
+        "-",
+        color="tab:red",
+        lw=0.8,
+        alpha=alpha,
+    )
 
 
 def plot_path(res: SimResult, path: Path, every_s: float = 2.0) -> None:
@@ -37,12 +45,14 @@ def plot_path(res: SimResult, path: Path, every_s: float = 2.0) -> None:
     layout = layout_of(res.params)
     pot = res.legs[0].potential
     if isinstance(pot, ArcPotential) and pot.start_angle is None:
-        pot = pot.model_copy(update={"start_angle": math.atan2(y[0] - pot.center.y, x[0] - pot.center.x)})
+        pot = pot.model_copy(
+            update={"start_angle": math.atan2(y[0] - pot.center.y, x[0] - pot.center.x)}
+        )
     theta_c = float(th[-1]) if not isinstance(pot, PointPotential) else pot.target.theta
     zz = np.array([[evaluate(pot, (xx, yy, theta_c), layout)[0] for xx in xs] for yy in ys])
     ax.contour(xs, ys, zz, levels=25, colors="0.7", linestyles="dashed", linewidths=0.6)
     ax.plot(x, y, "-", color="tab:gray", lw=1.0, label="centre path")
-    step = max(1, int(round(every_s * res.scenario.control_hz)))
+    step = max(1, round(every_s * res.scenario.control_hz))
     for i in range(0, len(t), step):
         _draw_vehicle(ax, float(x[i]), float(y[i]), float(th[i]), res, 0.85)
     for leg in res.legs:
@@ -55,13 +65,21 @@ def plot_path(res: SimResult, path: Path, every_s: float = 2.0) -> None:
             ax.plot([p.origin.x, ex], [p.origin.y, ey], ":", color="tab:green", lw=1.2)
         if isinstance(p, ArcPotential):
             a = np.linspace(0, 2 * math.pi, 200)
-            ax.plot(p.center.x + p.radius * np.cos(a), p.center.y + p.radius * np.sin(a), ":", color="tab:green", lw=1.2)
+            ax.plot(
+                p.center.x + p.radius * np.cos(a),
+                p.center.y + p.radius * np.sin(a),
+                ":",
+                color="tab:green",
+                lw=1.2,
+            )
     ax.set_aspect("equal")
     ax.set_xlabel("x (east) [m]")
     ax.set_ylabel("y (north) [m]")
     import textwrap
 
-    ax.set_title("\n".join(textwrap.wrap(res.scenario.description or "closed-loop run", 90)), fontsize=9)
+    ax.set_title(
+        "\n".join(textwrap.wrap(res.scenario.description or "closed-loop run", 90)), fontsize=9
+    )
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -82,13 +100,27 @@ def plot_timeseries(res: SimResult, path: Path) -> None:
             continue
         if isinstance(pot, PointPotential):
             err[m] = np.hypot(res.column("x")[m] - pot.target.x, res.column("y")[m] - pot.target.y)
-            herr[m] = np.degrees(np.abs(np.remainder(res.column("theta")[m] - pot.target.theta + math.pi, 2 * math.pi) - math.pi))
+            herr[m] = np.degrees(
+                np.abs(
+                    np.remainder(res.column("theta")[m] - pot.target.theta + math.pi, 2 * math.pi)
+                    - math.pi
+                )
+            )
         elif isinstance(pot, LinePotential):
             err[m] = np.abs(lane_offsets(res, pot, m)).max(axis=1)
         elif isinstance(pot, ArcPotential):
             i0 = int(np.nonzero(m)[0][0])
-            arc = pot if pot.start_angle is not None else pot.model_copy(update={
-                "start_angle": math.atan2(res.column("y")[i0] - pot.center.y, res.column("x")[i0] - pot.center.x)})
+            arc = (
+                pot
+                if pot.start_angle is not None
+                else pot.model_copy(
+                    update={
+                        "start_angle": math.atan2(
+                            res.column("y")[i0] - pot.center.y, res.column("x")[i0] - pot.center.x
+                        )
+                    }
+                )
+            )
             er, eh = arc_errors(res, arc, m)
             err[m] = np.abs(er)
             herr[m] = np.degrees(np.abs(eh))

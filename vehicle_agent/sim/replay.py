@@ -24,8 +24,20 @@ from vehicle_agent.sim.plant import Loads, Plant, PlantState, linear_masters
 INPUT_COLUMNS = ("t", "V1", "V2", "V3", "V4", "beta1", "beta2")
 POSE_COLUMNS = ("x", "y", "theta")
 OUTPUT_COLUMNS = (
-    "t", "x", "y", "theta", "v", "omega", "beta1", "beta2", "beta3", "beta4",
-    "phidot1", "phidot2", "phidot3", "phidot4",
+    "t",
+    "x",
+    "y",
+    "theta",
+    "v",
+    "omega",
+    "beta1",
+    "beta2",
+    "beta3",
+    "beta4",
+    "phidot1",
+    "phidot2",
+    "phidot3",
+    "phidot4",
 )
 Array = NDArray[np.float64]
 
@@ -56,7 +68,9 @@ def read_inputs(path: str | Path) -> ReplayInput:
     header = [h.strip() for h in rows[0]]
     missing = [c for c in INPUT_COLUMNS if c not in header]
     if missing:
-        raise ReplayInputError(f"{p}: missing column(s) {', '.join(missing)} (header: {','.join(header)})")
+        raise ReplayInputError(
+            f"{p}: missing column(s) {', '.join(missing)} (header: {','.join(header)})"
+        )
     idx = {c: header.index(c) for c in header}
     if len(rows) < 3:
         raise ReplayInputError(f"{p}: need at least two data rows, got {len(rows) - 1}")
@@ -71,7 +85,9 @@ def read_inputs(path: str | Path) -> ReplayInput:
             try:
                 v = float(cell)
             except ValueError:
-                raise ReplayInputError(f"{p}: line {n}, column {c}: {cell!r} is not a number") from None
+                raise ReplayInputError(
+                    f"{p}: line {n}, column {c}: {cell!r} is not a number"
+                ) from None
             if not math.isfinite(v):
                 raise ReplayInputError(f"{p}: line {n}, column {c}: {cell!r} is not finite")
             vals.append(v)
@@ -81,23 +97,36 @@ def read_inputs(path: str | Path) -> ReplayInput:
                     try:
                         start[k] = float(row[idx[c]])
                     except ValueError:
-                        raise ReplayInputError(f"{p}: line 2, column {c}: {row[idx[c]]!r} is not a number") from None
+                        raise ReplayInputError(
+                            f"{p}: line 2, column {c}: {row[idx[c]]!r} is not a number"
+                        ) from None
         data.append(vals)
     a = np.array(data)
     dt = np.diff(a[:, 0])
     bad = np.nonzero(dt <= 0)[0]
     if bad.size:
-        raise ReplayInputError(f"{p}: line {bad[0] + 3}, column t: times must increase ({a[bad[0], 0]} then {a[bad[0] + 1, 0]})")
+        i = int(bad[0])
+        raise ReplayInputError(
+            f"{p}: line {i + 3}, column t: times must increase ({a[i, 0]} then {a[i + 1, 0]})"
+        )
     return ReplayInput(a[:, 0], a[:, 1:5], a[:, 5:7], (start[0], start[1], start[2]))
 
 
-def replay(inp: ReplayInput, params: VehicleParams, *, static_friction: bool = True, max_step: float = 0.01) -> Array:
+def replay(
+    inp: ReplayInput, params: VehicleParams, *, static_friction: bool = True, max_step: float = 0.01
+) -> Array:
     """Integrate the model through the inputs; returns (n, 14) in OUTPUT_COLUMNS order."""
     plant = Plant(params, static_friction=static_friction)
     b0 = inp.beta12[0]
-    state = plant.settle(PlantState(x=inp.start[0], y=inp.start[1], theta=inp.start[2],
-                                    beta=[float(b0[0]), float(b0[1]), float(b0[0]), float(b0[0])],
-                                    pair=PAIR_12))
+    state = plant.settle(
+        PlantState(
+            x=inp.start[0],
+            y=inp.start[1],
+            theta=inp.start[2],
+            beta=[float(b0[0]), float(b0[1]), float(b0[0]), float(b0[0])],
+            pair=PAIR_12,
+        )
+    )
     out = np.empty((len(inp.t), len(OUTPUT_COLUMNS)))
     out[0] = _row(float(inp.t[0]), state, params)
     loads = Loads()
@@ -120,8 +149,16 @@ def _row(t: float, s: PlantState, params: VehicleParams) -> tuple[float, ...]:
     kin = s.kin
     assert kin is not None
     k = kin.upsilon * s.p1
-    return (t, s.x, s.y, s.theta, abs(k) * kin.sxy, k * kin.sigma[2], *s.beta,
-            *(xi * k / params.r_w for xi in kin.x))
+    return (
+        t,
+        s.x,
+        s.y,
+        s.theta,
+        abs(k) * kin.sxy,
+        k * kin.sigma[2],
+        *s.beta,
+        *(xi * k / params.r_w for xi in kin.x),
+    )
 
 
 def write_csv(path: str | Path, columns: tuple[str, ...], rows: Array) -> None:

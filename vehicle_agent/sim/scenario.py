@@ -31,16 +31,27 @@ _CONTROLLER_KEYS = set(ControllerSettings.model_fields)
 # The project's tuned defaults per leg type (see README "Tuning"); a scenario overrides any.
 LEG_DEFAULTS: dict[str, dict[str, Any]] = {
     "point": {
-        "kp": (1600.0, 1600.0, 1600.0), "max_pull": 1000.0, "kd": 8.0, "ki": 0.1,
-        "integral_mode": "thesis", "integral_p1_bound": 1.0,
+        "kp": (1600.0, 1600.0, 1600.0),
+        "max_pull": 1000.0,
+        "kd": 8.0,
+        "ki": 0.1,
+        "integral_p1_bound": 1.0,
         "tolerance": {"position": 0.01, "heading": 0.005, "speed": 0.02},
     },
     "line": {
-        "kd": 7.0, "v_ref": 1.0, "td": 0.05, "kd_min": 4.0, "friction_compensation": 0.9,
+        "kd": 7.0,
+        "v_ref": 1.0,
+        "td": 0.05,
+        "kd_min": 4.0,
+        "friction_compensation": 0.9,
         "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
     },
     "arc": {
-        "kd": 8.0, "v_ref": 1.0, "td": 0.05, "kd_min": 4.0, "friction_compensation": 0.9,
+        "kd": 8.0,
+        "v_ref": 1.0,
+        "td": 0.05,
+        "kd_min": 4.0,
+        "friction_compensation": 0.9,
         "curvature_feedforward": True,
         "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
     },

@@ -5,9 +5,10 @@
 velocity 2 cm/s; compass 0.5 deg at 20 Hz; fibre-optic gyro at 10 Hz, 0.014 deg/s noise and a
 bias drawn once (0.2 deg/s std, a fraction of the table's 0.4 deg/s full-temperature stability)
 drifting as a random walk; steering encoders quantised to 0.0144 deg; tachometers at the
-control rate with 0.5 % scale noise and up to 0.005 rad/s noise (none at rest); ground-speed radar at 10 Hz with 5 %
-(below 0.9 m/s) or 3 % error; tilt sensor at 20 Hz with 1 deg noise (the table's +-4 deg is an
-accuracy bound). GPS drop-outs can be scheduled as [t0, t1] windows. Deterministic given the seed.
+control rate with 0.5 % scale noise and up to 0.005 rad/s noise (none at rest); ground-speed
+radar at 10 Hz with 5 % (below 0.9 m/s) or 3 % error; tilt sensor at 20 Hz with 1 deg noise
+(the table's +-4 deg is an accuracy bound). GPS drop-outs can be scheduled as [t0, t1]
+windows. Deterministic given the seed.
 """
 
 from __future__ import annotations
@@ -114,7 +115,14 @@ class _Schedule:
 class SensorSuite:
     """Samples the true plant state into `Readings`."""
 
-    def __init__(self, config: SensorConfig, params: VehicleParams, *, seed: int, tilt: tuple[float, float] = (0.0, 0.0)) -> None:
+    def __init__(
+        self,
+        config: SensorConfig,
+        params: VehicleParams,
+        *,
+        seed: int,
+        tilt: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
         self.cfg = config
         self.params = params
         self.n = _Noise(np.random.default_rng(seed))
@@ -147,9 +155,15 @@ class SensorSuite:
         avail = self.gps_available(t)
         if cfg.ideal:
             return Readings(
-                t, GpsFix(t, s.x, s.y, vx, vy), avail if cfg.gps_outages else True,
-                s.theta, omega, tuple(s.beta), tuple(phidot),  # type: ignore[arg-type]
-                ups_p * sx, self.tilt_true,
+                t,
+                GpsFix(t, s.x, s.y, vx, vy),
+                avail if cfg.gps_outages else True,
+                s.theta,
+                omega,
+                (s.beta[0], s.beta[1], s.beta[2], s.beta[3]),
+                (phidot[0], phidot[1], phidot[2], phidot[3]),
+                ups_p * sx,
+                self.tilt_true,
             )
         n = self.n
         dt = t - self._last_t
@@ -169,7 +183,11 @@ class SensorSuite:
             gyro = omega + self.gyro_bias + cfg.gyro_noise_deg_s * DEG * n()
         q = cfg.encoder_resolution_deg * DEG
         b = s.beta
-        beta = (round(b[0] / q) * q, round(b[1] / q) * q, round(b[2] / q) * q, round(b[3] / q) * q) if q > 0 else tuple(b)
+        beta = (
+            (round(b[0] / q) * q, round(b[1] / q) * q, round(b[2] / q) * q, round(b[3] / q) * q)
+            if q > 0
+            else tuple(b)
+        )
         # A resting wheel gives no tachometer pulses: the additive noise fades in with speed.
         ks, ka = cfg.tacho_scale_sigma, cfg.tacho_sigma_rad_s
         w0, w1, w2, w3 = phidot

@@ -35,12 +35,43 @@ from vehicle_agent.sim.scenario import Scenario, ScenarioLeg, final_leg_stops
 from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
 
 TELEMETRY_COLUMNS = (
-    "t", "x", "y", "theta", "v", "omega", "beta1", "beta2", "beta3", "beta4",
-    "kd", "p1", "p_i", "leg", "x_est", "y_est", "theta_est",
+    "t",
+    "x",
+    "y",
+    "theta",
+    "v",
+    "omega",
+    "beta1",
+    "beta2",
+    "beta3",
+    "beta4",
+    "kd",
+    "p1",
+    "p_i",
+    "leg",
+    "x_est",
+    "y_est",
+    "theta_est",
 )
 DIAGNOSTIC_COLUMNS = (
-    "t", "V1", "V2", "V3", "V4", "tau1", "tau2", "tau3", "tau4",
-    "beta_ref1", "beta_ref2", "beta_ref3", "beta_ref4", "gx", "gy", "gtheta", "p1_est", "speed_est",
+    "t",
+    "V1",
+    "V2",
+    "V3",
+    "V4",
+    "tau1",
+    "tau2",
+    "tau3",
+    "tau4",
+    "beta_ref1",
+    "beta_ref2",
+    "beta_ref3",
+    "beta_ref4",
+    "gx",
+    "gy",
+    "gtheta",
+    "p1_est",
+    "speed_est",
 )
 Array = NDArray[np.float64]
 
@@ -71,7 +102,9 @@ class SimResult:
         return self.telemetry[:, TELEMETRY_COLUMNS.index(name)]
 
 
-def steering_path(plant: Plant, state: PlantState, pair: tuple[int, int], refs: tuple[float, float], dt: float) -> MasterPath:
+def steering_path(
+    plant: Plant, state: PlantState, pair: tuple[int, int], refs: tuple[float, float], dt: float
+) -> MasterPath:
     """The pair's motors tracking `refs`, slowed as a whole if a following wheel would have to
     turn faster than the steering rate limit."""
     p = plant.params
@@ -108,7 +141,9 @@ class LegSequencer:
     def begin(self, est: Estimate) -> None:
         pot = self.leg.potential
         if isinstance(pot, ArcPotential) and pot.start_angle is None:
-            pot = pot.model_copy(update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)})
+            pot = pot.model_copy(
+                update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)}
+            )
         self.potential = pot
         self._arc_travel = 0.0
         self._arc_prev = None
@@ -127,7 +162,9 @@ class LegSequencer:
             self._arc_prev = psi
             return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
         if isinstance(pot, LinePotential):
-            return progress(pot, (est.x, est.y, est.theta)) >= path_length(pot) or self._stopped_near_end(est)
+            return progress(pot, (est.x, est.y, est.theta)) >= path_length(
+                pot
+            ) or self._stopped_near_end(est)
         return False
 
     def _stopped_near_end(self, est: Estimate) -> bool:
@@ -136,17 +173,26 @@ class LegSequencer:
             return False
         end = path_end(pot)
         tol = self.leg.tolerance
-        return (end is not None and est.speed <= tol.speed
-                and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position)
+        return (
+            end is not None
+            and est.speed <= tol.speed
+            and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
+        )
 
     def settings(self, est: Estimate) -> ControllerSettings:
         """The leg's controller settings; inside the fading pull of a leg that stops, the
         adaptive damping is frozen (holding v_ref there would fight the fade)."""
         pot = self.potential
-        if (isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
-                and self.leg.controller.v_ref is not None):
-            remaining = path_length(pot) - (progress(pot, (est.x, est.y, est.theta))
-                                            if isinstance(pot, LinePotential) else pot.radius * self._arc_travel)
+        if (
+            isinstance(pot, LinePotential | ArcPotential)
+            and pot.stop_at_end
+            and self.leg.controller.v_ref is not None
+        ):
+            remaining = path_length(pot) - (
+                progress(pot, (est.x, est.y, est.theta))
+                if isinstance(pot, LinePotential)
+                else pot.radius * self._arc_travel
+            )
             if remaining <= pot.fade_length:
                 return self._fading[self.index]
         return self.leg.controller
@@ -155,13 +201,12 @@ class LegSequencer:
         """True once a holding vehicle is more than twice its tolerance away from the end."""
         pot = self.potential
         tol = self.leg.tolerance
+        target: tuple[float, float, float] | None = None
         if isinstance(pot, PointPotential):
             target = (pot.target.x, pot.target.y, pot.target.theta)
         elif isinstance(pot, LinePotential | ArcPotential):
             target = path_end(pot)
-            if target is None:
-                return False
-        else:
+        if target is None:
             return False
         d = math.hypot(est.x - target[0], est.y - target[1])
         e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
@@ -181,14 +226,16 @@ class Simulation:
         self.scenario = scenario
         self.params = params = params or VehicleParams()
         self.dt = 1.0 / scenario.control_hz
-        self.n = int(round(scenario.duration_s * scenario.control_hz)) + 1
+        self.n = round(scenario.duration_s * scenario.control_hz) + 1
         dist = scenario.disturbances
         self.legs = final_leg_stops(list(scenario.legs))
         self.plant = Plant(params, static_friction=scenario.static_friction)
         st = scenario.start
         self.state = self.plant.settle(PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4))
         sens_cfg = SensorConfig(mode=scenario.sensors, gps_outages=list(dist.gps_outages))
-        self.sensors = SensorSuite(sens_cfg, params, seed=scenario.seed, tilt=(0.0, math.radians(dist.slope_deg)))
+        self.sensors = SensorSuite(
+            sens_cfg, params, seed=scenario.seed, tilt=(0.0, math.radians(dist.slope_deg))
+        )
         est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
         self.estimator = SimpleEstimator(params, est_cfg, x=st.x, y=st.y, theta=st.theta)
         f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
@@ -232,21 +279,35 @@ class Simulation:
         cmd, self.ctrl = pbc_step(m, seq.potential, seq.settings(est), self.ctrl, params, self.dt)
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if self.holding:
-            # Stopped at the end (thesis 8.1): no drive, steering where it is; the motors'
-            # back-EMF and static friction hold the vehicle.
-            cmd = hold_command(cmd, state)
+            cmd = hold_command(cmd, state)  # stopped at the end (thesis 8.1)
         kin = state.kin
         assert kin is not None
         ups_p = kin.upsilon * state.p1
         ctrl = self.ctrl
-        self.tel.append((
-            t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy, ups_p * kin.sigma[2],
-            *state.beta, ctrl.kd, state.p1, ctrl.p_i, seq.index, est.x, est.y, est.theta,
-        ))
+        self.tel.append(
+            (
+                t,
+                state.x,
+                state.y,
+                state.theta,
+                abs(ups_p) * kin.sxy,
+                ups_p * kin.sigma[2],
+                *state.beta,
+                ctrl.kd,
+                state.p1,
+                ctrl.p_i,
+                seq.index,
+                est.x,
+                est.y,
+                est.theta,
+            )
+        )
         self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         if k < self.n - 1:
             dist = self.scenario.disturbances
-            loads = self.loads_dragged if (dist.drag_n > 0.0 and t >= dist.drag_start_s) else self.loads
+            loads = (
+                self.loads_dragged if (dist.drag_n > 0.0 and t >= dist.drag_start_s) else self.loads
+            )
             self.state = _apply(self.plant, state, cmd, self.dt, loads)
 
     def run(self) -> SimResult:
@@ -262,8 +323,17 @@ class Simulation:
             if gc_was_enabled:
                 gc.enable()
         wall = time.perf_counter() - wall0
-        return SimResult(self.scenario, self.params, self.legs, np.array(self.tel), np.array(self.diag),
-                         self.records, self.state, wall, self.ctrl_us)
+        return SimResult(
+            self.scenario,
+            self.params,
+            self.legs,
+            np.array(self.tel),
+            np.array(self.diag),
+            self.records,
+            self.state,
+            wall,
+            self.ctrl_us,
+        )
 
 
 def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> SimResult:
@@ -272,13 +342,14 @@ def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> Sim
 
 
 def hold_command(cmd: Command, state: PlantState) -> Command:
-    """`cmd` with zero voltage and the steering held at its present angles."""
+    """`cmd` with the steering held where it is: at the end the wheels stop re-steering, so
+    the potential and the integral act along one fixed direction (the thesis's assumption
+    for integral action, section 7.4) instead of hunting after every small error."""
     pair = state.pair
-    return Command(
-        volts=(0.0, 0.0, 0.0, 0.0), pair=pair,
+    return cmd._replace(
+        pair=pair,
         pair_refs=(state.beta[pair[0]], state.beta[pair[1]]),
         beta_ref=(state.beta[0], state.beta[1], state.beta[2], state.beta[3]),
-        tau=(0.0, 0.0, 0.0, 0.0), p1=cmd.p1, grad=cmd.grad,
     )
 
 

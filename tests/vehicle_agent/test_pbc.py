@@ -1,0 +1,178 @@
+"""The controller's laws against the thesis's equations (7.2-7.17, 7.5.3), written here in
+numpy from the thesis's matrices, independently of the controller's float code."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from protocol import (
+    ControllerSettings,
+    LinePotential,
+    Point2D,
+    PointPotential,
+    Pose2D,
+    VehicleParams,
+)
+from vehicle_agent.control import ControllerState, Measured, pbc_step, steering_references
+from vehicle_agent.model import c1_matrix, c2_matrix, icr_steering, kinematics, sigma_thesis
+
+P = VehicleParams(voltage_max=1e6)  # no saturation unless a test asks for it
+ang = st.floats(-math.pi, math.pi)
+
+
+def rot(theta):
+    c, s = math.cos(theta), math.sin(theta)
+    return np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
+
+
+def measured(x, y, th, beta, phidot, speed=0.0):
+    return Measured(x, y, th, speed, tuple(beta), tuple(phidot))
+
+
+@given(ang, ang, ang, st.floats(-5, 5), st.floats(-5, 5), st.floats(-4, 4))
+def test_energy_shaping_is_7_4_with_the_power_minimising_distribution(b1, b2, th, x, y, p1):
+    """tau_es = -X r_w Sigma^T R g / (Sigma^T C2^T X), X = C2 Sigma, with the thesis's Sigma."""
+    s_th = sigma_thesis(b1, b2, P)
+    assume(np.linalg.norm(s_th) > 1e-2)
+    beta = icr_steering(b1, b2, P)
+    k = kinematics(beta, P)
+    phidot = np.array(k.x) * k.upsilon * p1 / P.r_w
+    pot = PointPotential(target=Pose2D(x=1.0, y=-2.0, theta=0.5), kp=(160, 80, 80))
+    settings = ControllerSettings(kd=8.0)
+    cmd, _ = pbc_step(
+        measured(x, y, th, beta, phidot),
+        pot,
+        settings,
+        ControllerState(kd=8.0, sigma=k.sigma),
+        P,
+        0.02,
+    )
+    g = np.array(cmd.grad)
+    c2 = c2_matrix(beta, P)
+    X = c2 @ s_th
+    tau_es = -X * P.r_w * (s_th @ rot(th) @ g) / (s_th @ c2.T @ X)
+    tau_di = -8.0 * phidot
+    np.testing.assert_allclose(cmd.tau, tau_es + tau_di, rtol=1e-8, atol=1e-8)
+    # (7.2): the shaping torques apply exactly the potential's force along the motion
+    ups = 1 / math.sqrt(
+        s_th @ (np.diag([227, 227, 95 + 40 * 0.5]) + P.j_w_phi / P.r_w**2 * c2.T @ c2) @ s_th
+    )
+    assert ups * s_th @ c2.T @ tau_es / P.r_w == pytest.approx(
+        -ups * s_th @ rot(th) @ g, rel=1e-8, abs=1e-8
+    )
+    # the voltage trick: V = (tau + D2 phidot) / D1
+    np.testing.assert_allclose(
+        cmd.volts, (tau_es + tau_di + P.d2 * phidot) / P.d1, rtol=1e-8, atol=1e-8
+    )
+
+
+@given(ang, ang, st.lists(st.floats(-1, 1), min_size=4, max_size=4))
+def test_x_c2_sigma_minimises_the_armature_loss_7_10(b1, b2, other):
+    s = sigma_thesis(b1, b2, P)
+    assume(np.linalg.norm(s) > 1e-2)
+    c2 = c2_matrix(icr_steering(b1, b2, P), P)
+    X = c2 @ s
+    Y = X + np.array(other)
+    assume(abs(s @ c2.T @ Y) > 1e-3)
+    assert (X @ X) / (s @ c2.T @ X) ** 2 <= (Y @ Y) / (s @ c2.T @ Y) ** 2 + 1e-12
+
+
+@given(
+    st.floats(-500, 500),
+    st.floats(-500, 500),
+    st.floats(-500, 500),
+    ang,
+    st.lists(ang, min_size=4, max_size=4),
+)
+def test_steering_references_put_the_gradient_in_the_allowed_motion_7_11(gx, gy, gt, th, now):
+    """(7.11): with beta_ref from (7.13), C1(beta) R g = 0 for every wheel: Sigma is along R g."""
+    assume(math.hypot(gx, gy) + abs(gt) > 1e-3)
+    g = np.array([gx, gy, gt])
+    beta = steering_references(g, th, now, P)
+    np.testing.assert_allclose(
+        c1_matrix(beta, P) @ rot(th) @ g, 0.0, atol=1e-9 * (1 + np.abs(g).max())
+    )
+    # each reference is the nearest, modulo pi, to the wheel's present angle
+    assert all(abs(b - n) <= math.pi / 2 + 1e-12 for b, n in zip(beta, now, strict=True))
+
+
+def test_references_hold_when_there_is_no_gradient():
+    now = (0.3, -0.2, 0.1, 0.4)
+    assert steering_references((0.0, 0.0, 0.0), 1.0, now, P) == now
+
+
+def test_integral_action_7_16_7_17_with_anti_windup():
+    beta = [0.0] * 4
+    k = kinematics(beta, P)
+    pot = PointPotential(target=Pose2D(x=1.0, y=0.0, theta=0.0), kp=(160, 160, 160))
+    s = ControllerSettings(kd=8.0, ki=0.5, integral_p1_bound=1.0, integral_force_bound=1e9)
+    state = ControllerState(kd=8.0, sigma=k.sigma)
+    fast = np.array(k.x) * k.upsilon * 3.0 / P.r_w  # |p1| = 3 > bound: integral stays off
+    _, st1 = pbc_step(measured(0, 0, 0, beta, fast), pot, s, state, P, 0.02)
+    assert not st1.integral_on and st1.p_i == 0.0
+    slow = np.array(k.x) * k.upsilon * 0.5 / P.r_w
+    cmd, st2 = pbc_step(measured(0, 0, 0, beta, slow), pot, s, st1, P, 0.02)
+    assert st2.integral_on
+    # p_I' = -Upsilon Sigma^T R g
+    g = np.array(cmd.grad)
+    assert st2.p_i == pytest.approx(0.02 * -k.upsilon * np.dot(k.sigma, g))
+    # tau_I = -k_d k_I (Upsilon X / r_w)(p1 - p_I) on top of shaping and damping
+    base, _ = pbc_step(
+        measured(0, 0, 0, beta, slow), pot, ControllerSettings(kd=8.0), state, P, 0.02
+    )
+    tau_i = -8.0 * 0.5 * k.upsilon * np.array(k.x) / P.r_w * (0.5 - st2.p_i)
+    np.testing.assert_allclose(np.array(cmd.tau) - np.array(base.tau), tau_i, rtol=1e-6, atol=1e-9)
+    # latched: it stays on when the vehicle speeds up again
+    _, st3 = pbc_step(measured(0, 0, 0, beta, fast), pot, s, st2, P, 0.02)
+    assert st3.integral_on
+
+
+def test_adaptive_damping_7_5_3():
+    beta = [0.0] * 4
+    k = kinematics(beta, P)
+    line = LinePotential(origin=Point2D(x=0, y=0), heading=0.0, length=50)
+    s = ControllerSettings(kd=10.0, v_ref=1.0, td=0.2, kd_min=8.0)
+    st0 = ControllerState(kd=10.0, sigma=k.sigma)
+    _, st1 = pbc_step(measured(0, 0, 0, beta, [0] * 4, speed=1.5), line, s, st0, P, 0.02)
+    assert st1.kd == pytest.approx(10.0 + 0.02 * (1.5 - 1.0) / 0.2)
+    _, st2 = pbc_step(
+        measured(0, 0, 0, beta, [0] * 4, speed=0.0),
+        line,
+        s,
+        ControllerState(kd=8.01, sigma=k.sigma),
+        P,
+        0.02,
+    )
+    assert st2.kd == 8.0  # saturated at kd_min
+
+
+def test_voltages_saturate():
+    beta = [0.0] * 4
+    k = kinematics(beta, P)
+    far = PointPotential(target=Pose2D(x=100.0, y=0.0, theta=0.0), kp=(1600, 1600, 1600))
+    params = VehicleParams()
+    cmd, _ = pbc_step(
+        measured(0, 0, 0, beta, [0] * 4),
+        far,
+        ControllerSettings(),
+        ControllerState(kd=8.0, sigma=k.sigma),
+        params,
+        0.02,
+    )
+    assert max(abs(v) for v in cmd.volts) == pytest.approx(params.voltage_max)
+
+
+def test_controller_is_pure():
+    beta = (0.1, 0.1, 0.1, 0.1)
+    pot = PointPotential(target=Pose2D(x=3.0, y=1.0, theta=0.2))
+    st0 = ControllerState(kd=8.0)
+    a = pbc_step(
+        measured(0, 0, 0, beta, [1, 1, 1, 1], 0.2), pot, ControllerSettings(ki=0.1), st0, P, 0.02
+    )
+    b = pbc_step(
+        measured(0, 0, 0, beta, [1, 1, 1, 1], 0.2), pot, ControllerSettings(ki=0.1), st0, P, 0.02
+    )
+    assert a == b
