@@ -170,6 +170,12 @@ def test_line_is_the_thesis_8_2(x2, th):
 def test_inter_row_circle_is_the_thesis_7_19(x1, x2, th):
     r0 = 5.0
     assume(math.hypot(x1, x2) > 0.5)
+    # (7.19) is undefined for a wheel exactly on the centre (the tip of its cone)
+    for w in VehicleParams().wheels:
+        assume(
+            math.hypot(x1 + w.kappa * math.cos(w.gamma + th), x2 + w.kappa * math.sin(w.gamma + th))
+            > 0.05
+        )
     spec = ArcPotential(
         center=Point2D(x=0, y=0),
         radius=r0,
