@@ -142,6 +142,21 @@ def _pull_curvature(s: float, ka: float, length: float, stop: bool, fade: float)
     return ka / fade if stop and s > length - fade else 0.0
 
 
+def _huber(e: float, k: float, e0: float | None) -> tuple[float, float]:
+    """(1/2 k e^2, k e), continued linearly beyond |e| = e0 (None: no cap)."""
+    if e0 is None or abs(e) <= e0:
+        return 0.5 * k * e * e, k * e
+    a = abs(e)
+    return k * e0 * (a - 0.5 * e0), math.copysign(k * e0, e)
+
+
+def _cap(spec: LinePotential | ArcPotential, k: float, terms: int) -> float | None:
+    """Error at which the pull of `terms` equal springs of stiffness k reaches the cap."""
+    if spec.lateral_pull_max is None or k <= 0.0:
+        return None
+    return spec.lateral_pull_max / (terms * k)
+
+
 def _line(
     spec: LinePotential, x: float, y: float, th: float, layout: Layout
 ) -> tuple[float, Gradient]:
@@ -151,20 +166,20 @@ def _line(
     s = ch * dx + sh * dy
     lateral = -sh * dx + ch * dy
     kc = spec.kc
+    e0 = _cap(spec, kc, len(layout))
     u = 0.0
-    esum = 0.0
+    fsum = 0.0
     gth = 0.0
     for (kappa, gamma), delta in zip(layout, spec.lane_offsets, strict=True):
         a = th + gamma - h
-        e = lateral + kappa * math.sin(a) - delta
-        u += e * e
-        esum += e
-        gth += e * kappa * math.cos(a)
+        ui, fi = _huber(lateral + kappa * math.sin(a) - delta, kc, e0)
+        u += ui
+        fsum += fi
+        gth += fi * kappa * math.cos(a)
     a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
-    u = 0.5 * kc * u + a_val
-    gx = kc * esum * (-sh) + a_der * ch
-    gy = kc * esum * ch + a_der * sh
-    return u, (gx, gy, kc * gth)
+    gx = fsum * (-sh) + a_der * ch
+    gy = fsum * ch + a_der * sh
+    return u + a_val, (gx, gy, gth)
 
 
 def _arc_margin(spec: ArcPotential) -> float:
@@ -196,43 +211,45 @@ def _arc(
     gx = gy = gth = 0.0
     kc = spec.kc_value
     if spec.form == "inter_row":
+        e0 = _cap(spec, kc, len(layout))
         for (kappa, gamma), delta in zip(layout, spec.offsets, strict=True):
             a = th + gamma
             wx, wy = rx + kappa * math.cos(a), ry + kappa * math.sin(a)
             w = math.hypot(wx, wy)
             if w < 1e-12:
                 continue
-            e = w - (r0 + delta)
-            u += 0.5 * kc * e * e
-            gx += kc * e * wx / w
-            gy += kc * e * wy / w
-            gth += kc * e * kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
+            ui, fi = _huber(w - (r0 + delta), kc, e0)
+            u += ui
+            gx += fi * wx / w
+            gy += fi * wy / w
+            gth += fi * kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
     s = r0 * _arc_angle(spec, rx, ry)
     a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
     if spec.form == "heading":
         psi = math.atan2(ry, rx)
-        er = r - r0
-        u += 0.5 * kc * er * er
-        gx += kc * er * rx / r
-        gy += kc * er * ry / r
+        ur, fr = _huber(r - r0, kc, _cap(spec, kc, 1))
+        u += ur
+        gx += fr * rx / r
+        gy += fr * ry / r
         d = spec.direction
         tangent = psi + d * 0.5 * math.pi + spec.heading_offset
         # d(theta_ref)/dx, d(theta_ref)/dy
         tx, ty = dpsi_x, dpsi_y
         kth = spec.kth
         if spec.curvature_feedforward and kth > 0.0:
-            # The twist follows (g_x, g_y, g_theta) (7.13): turning at v/r needs
-            # g_theta = g_t / r, with g_t = (P r0 - Kth ff) / r the tangential gradient of the
-            # pull and of this term itself, whence ff = P r0 / (Kth (r^2 + 1)).
-            den = kth * (r2 + 1.0)
+            # The twist follows (g_x, g_y, g_theta) (7.13): turning at v/r0 on the circle needs
+            # g_theta = g_t / r0, with g_t = (P r0 - Kth ff) / r0 the tangential gradient of
+            # the pull and of this term itself, whence ff = P r0 / (Kth (r0^2 + 1)). It is
+            # taken at r0, not r, so that it adds no radial gradient (which would shift the
+            # equilibrium off the circle).
+            den = kth * (r0 * r0 + 1.0)
             ff = -d * a_der * r0 / den
             tangent += ff
-            dff_dr = -2.0 * r * ff / (r2 + 1.0)
             # d(a_der)/ds is ka/fade inside the fade, 0 elsewhere; ds/dpsi = r0 * d.
             a2 = _pull_curvature(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
             dff_dpsi = -d * a2 * r0 * d * r0 / den
-            tx += dff_dr * rx / r + dff_dpsi * dpsi_x
-            ty += dff_dr * ry / r + dff_dpsi * dpsi_y
+            tx += dff_dpsi * dpsi_x
+            ty += dff_dpsi * dpsi_y
         eth = wrap_angle(th - tangent)
         u += 0.5 * kth * eth * eth
         gx -= kth * eth * tx

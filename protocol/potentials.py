@@ -46,6 +46,10 @@ class _PathSpec(_Spec):
     """Common fields of path potentials: the pull along the path and its fade at the end."""
 
     ka: NonNegative = 1600.0
+    # Caps the pull towards the path [N] (a Huber shape: quadratic near the path, linear far
+    # from it), so a stiff Kc tracks tightly without the sharp turn onto the path the thesis
+    # warns of (figure 7.14). None keeps the thesis's quadratic.
+    lateral_pull_max: Positive | None = None
     stop_at_end: bool = False
     # Over the last fade_length metres the pull fades linearly to zero at the end point and
     # becomes a restoring well around it (C1: the gradient is continuous).
@@ -74,7 +78,7 @@ class ArcPotential(_PathSpec):
     form "heading" (8.2): U = 1/2 Kc (r - r0)^2 + 1/2 Kth (theta - theta_t)^2 + Ka psi, with
     theta_t the tangent direction of travel plus `heading_offset` (the thesis's printed (8.2),
     theta_t = psi + pi/2 when clockwise, is heading_offset = pi: it drives backwards).
-    `curvature_feedforward` shifts theta_t by dir * P * r0 / (Kth (r^2 + 1)), P the present
+    `curvature_feedforward` shifts theta_t by dir * P * r0 / (Kth (r0^2 + 1)), P the present
     pull: (8.2) needs a heading error of about Ka/(Kth r0) to make the vehicle turn at v/r, and
     the shift makes the tangent itself the equilibrium (off = the thesis's form).
     `start_angle` is psi where the arc starts; None means "where the vehicle is when the leg

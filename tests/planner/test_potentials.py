@@ -74,6 +74,7 @@ def test_line_gradient_matches_finite_differences(
         ka=ka,
         stop_at_end=stop,
         fade_length=fade,
+        lateral_pull_max=None if stop else 900.0,
     )
     s = progress(spec, (x, y, th))
     assume(abs(s - (length - fade)) > 1e-3)  # the fade's start is C1, not C2
@@ -106,6 +107,7 @@ def test_arc_gradient_matches_finite_differences(
         start_angle=start,
         curvature_feedforward=ff,
         heading_offset=0.3,
+        lateral_pull_max=700.0 if ff else None,
     )
     rx, ry = x - 0.5, y - 0.25
     assume(math.hypot(rx, ry) > 0.5)

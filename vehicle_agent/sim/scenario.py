@@ -39,6 +39,8 @@ LEG_DEFAULTS: dict[str, dict[str, Any]] = {
         "tolerance": {"position": 0.01, "heading": 0.005, "speed": 0.02},
     },
     "line": {
+        "kc": 1280.0,
+        "lateral_pull_max": 1600.0,
         "kd": 7.0,
         "v_ref": 1.0,
         "td": 0.05,
@@ -53,6 +55,7 @@ LEG_DEFAULTS: dict[str, dict[str, Any]] = {
         "kd_min": 4.0,
         "friction_compensation": 0.9,
         "curvature_feedforward": True,
+        "lateral_pull_max": 1600.0,
         "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
     },
 }
@@ -91,6 +94,9 @@ class ScenarioLeg(BaseModel):
         if kind not in LEG_DEFAULTS:
             raise ValueError(f"leg type must be one of {sorted(LEG_DEFAULTS)}, got {kind!r}")
         merged = {**LEG_DEFAULTS[kind], **flat}
+        if kind == "arc" and "kc" not in flat:
+            # 4x the thesis's Kc, made safe far from the path by lateral_pull_max
+            merged["kc"] = 5120.0 if merged.get("form", "heading") == "heading" else 1280.0
         ctrl = {k: merged.pop(k) for k in list(merged) if k in _CONTROLLER_KEYS}
         out: dict[str, Any] = {"controller": ctrl}
         for k in ("tolerance", "name"):

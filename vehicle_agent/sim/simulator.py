@@ -10,6 +10,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -74,6 +75,11 @@ DIAGNOSTIC_COLUMNS = (
     "speed_est",
 )
 Array = NDArray[np.float64]
+# (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
+ControllerFn = Callable[
+    [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
+    tuple[Command, ControllerState],
+]
 
 
 @dataclass
@@ -222,8 +228,15 @@ class LegSequencer:
 class Simulation:
     """One closed-loop run of a scenario; `run()` steps it to its duration."""
 
-    def __init__(self, scenario: Scenario, params: VehicleParams | None = None) -> None:
+    def __init__(
+        self,
+        scenario: Scenario,
+        params: VehicleParams | None = None,
+        *,
+        controller: ControllerFn = pbc_step,
+    ) -> None:
         self.scenario = scenario
+        self.controller = controller
         self.params = params = params or VehicleParams()
         self.dt = 1.0 / scenario.control_hz
         self.n = round(scenario.duration_s * scenario.control_hz) + 1
@@ -276,7 +289,9 @@ class Simulation:
             self.holding = True
         m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair)
         c0 = time.perf_counter()
-        cmd, self.ctrl = pbc_step(m, seq.potential, seq.settings(est), self.ctrl, params, self.dt)
+        cmd, self.ctrl = self.controller(
+            m, seq.potential, seq.settings(est), self.ctrl, params, self.dt
+        )
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if self.holding:
             cmd = hold_command(cmd, state)  # stopped at the end (thesis 8.1)
@@ -336,9 +351,11 @@ class Simulation:
         )
 
 
-def run_scenario(scenario: Scenario, params: VehicleParams | None = None) -> SimResult:
+def run_scenario(
+    scenario: Scenario, params: VehicleParams | None = None, *, controller: ControllerFn = pbc_step
+) -> SimResult:
     """Run `scenario` to its duration and return the logs."""
-    return Simulation(scenario, params).run()
+    return Simulation(scenario, params, controller=controller).run()
 
 
 def hold_command(cmd: Command, state: PlantState) -> Command:
