@@ -81,6 +81,13 @@ class SimpleEstimator:
     ) -> None:
         self.params = params
         self.cfg = config
+        # plain floats for the per-tick path (pydantic attribute access is slower)
+        self._r_w = params.r_w
+        self._gps_r2 = config.gps_sigma_m**2
+        self._odo = config.odometry_scale
+        self._walk2 = config.walk_m_sqrt_s**2
+        self._k_compass = config.compass_gain
+        self._k_bias = config.bias_gain
         self.geom = geometry_of(params)
         # Position = odometry (raw) + accumulated GPS corrections (offset); the history holds
         # raw values, so comparing a delayed fix needs no rewrite of the past.
@@ -107,7 +114,7 @@ class SimpleEstimator:
         self._sigma = kin.sigma
         xx = sum(xi * xi for xi in kin.x)
         xphi = sum(xi * w for xi, w in zip(kin.x, r.phidot, strict=True))
-        p1 = self.params.r_w * xphi / (kin.upsilon * xx)
+        p1 = self._r_w * xphi / (kin.upsilon * xx)
         sx, sy, st = kin.sigma
         k = kin.upsilon * p1
         omega_odo = k * st
@@ -117,8 +124,8 @@ class SimpleEstimator:
         self.theta = wrap_angle(self.theta + dt * omega)
         if r.compass is not None:
             e = wrap_angle(r.compass - self.theta)
-            self.theta = wrap_angle(self.theta + self.cfg.compass_gain * e)
-            self.bias -= self.cfg.bias_gain * e
+            self.theta = wrap_angle(self.theta + self._k_compass * e)
+            self.bias -= self._k_bias * e
         c, s = math.cos(self.theta), math.sin(self.theta)
         vx = k * (c * sx - s * sy)
         vy = k * (s * sx + c * sy)
@@ -127,13 +134,13 @@ class SimpleEstimator:
         dy = 0.5 * dt * (self._vy + vy)
         self._raw_x += dx
         self._raw_y += dy
-        q = self.cfg.odometry_scale * math.hypot(dx, dy)
-        self._var += q * q + self.cfg.walk_m_sqrt_s**2 * dt
+        q = self._odo * math.hypot(dx, dy)
+        self._var += q * q + self._walk2 * dt
         self._vx, self._vy = vx, vy
         self._hist.append((r.t, self._raw_x, self._raw_y))
         if r.gps is not None:
             ex, ey = self._at(r.gps.t_valid)
-            r2 = self.cfg.gps_sigma_m**2
+            r2 = self._gps_r2
             g = self._var / (self._var + r2)
             self._var *= 1.0 - g
             self._ox += g * (r.gps.x - ex - self._ox)

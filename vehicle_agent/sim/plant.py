@@ -22,6 +22,22 @@ from vehicle_agent.model.kinematics import PAIR_12, Geometry, Kin, geometry_of, 
 
 MasterPath = Callable[[float], tuple[float, float]]
 _MAX_EVENTS = 6
+_SMALL_STEER = 2e-3  # [rad] of master-wheel motion in one step
+
+
+def _mean_kin(a: Kin, b: Kin) -> Kin:
+    sa, sb, xa, xb = a.sigma, b.sigma, a.x, b.x
+    return Kin(
+        (0.5 * (sa[0] + sb[0]), 0.5 * (sa[1] + sb[1]), 0.5 * (sa[2] + sb[2])),
+        0.5 * (a.upsilon + b.upsilon),
+        (
+            0.5 * (xa[0] + xb[0]),
+            0.5 * (xa[1] + xb[1]),
+            0.5 * (xa[2] + xb[2]),
+            0.5 * (xa[3] + xb[3]),
+        ),
+        0.5 * (a.sxy + b.sxy),
+    )
 
 
 @dataclass
@@ -171,8 +187,16 @@ class Plant:
         h = t1 - t0
         if h <= 0.0:
             return y, cfg
-        mid = self._config(masters(0.5 * (t0 + t1)), cfg, pair)
-        end = self._config(masters(t1), mid, pair)
+        m1 = masters(t1)
+        b0, b1 = cfg.beta[pair[0]], cfg.beta[pair[1]]
+        if abs(m1[0] - b0) + abs(m1[1] - b1) < _SMALL_STEER:
+            # The wheels barely turn in this step: the mid-step kinematics are the mean of the
+            # ends to O(dbeta^2), about 1e-6 relative here.
+            end = self._config(m1, cfg, pair)
+            mid = _Config(cfg.beta, cfg.sigma, _mean_kin(cfg.kin, end.kin))
+        else:
+            mid = self._config(masters(0.5 * (t0 + t1)), cfg, pair)
+            end = self._config(m1, mid, pair)
         mc, fx, fy, dr = self.mc, loads.fx, loads.fy, loads.drag
         x0, y0, th0, p0 = y
         a = plant_rates(th0, p0, cfg.kin, v, fx, fy, dr, mc, direction)

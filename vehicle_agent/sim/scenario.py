@@ -132,6 +132,8 @@ class Scenario(BaseModel):
 
     duration_s: float = Field(gt=0.0, le=24 * 3600)
     control_hz: float = Field(default=50.0, gt=0.0, le=2000.0)
+    # RK4 steps of the plant per control tick (the inputs are held over the tick either way)
+    plant_substeps: int = Field(default=1, ge=1, le=1000)
     seed: int = 0
     sensors: Literal["ideal", "realistic"] = "realistic"
     static_friction: bool = True

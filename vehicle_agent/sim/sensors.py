@@ -125,6 +125,9 @@ class SensorSuite:
     ) -> None:
         self.cfg = config
         self.params = params
+        self._outages = tuple(config.gps_outages)
+        self._ideal = config.ideal
+        self._r_w = params.r_w
         self.n = _Noise(np.random.default_rng(seed))
         self.tilt_true = tilt
         self._gps = _Schedule(config.gps_hz)
@@ -138,7 +141,7 @@ class SensorSuite:
         self._hist: deque[tuple[float, float, float, float, float]] = deque(maxlen=256)
 
     def gps_available(self, t: float) -> bool:
-        return not any(a <= t < b for a, b in self.cfg.gps_outages)
+        return not self._outages or not any(a <= t < b for a, b in self._outages)
 
     def sample(self, t: float, s: PlantState) -> Readings:
         cfg = self.cfg
@@ -150,10 +153,11 @@ class SensorSuite:
         vx = ups_p * (c * sx - si * sy)
         vy = ups_p * (si * sx + c * sy)
         omega = ups_p * st
-        phidot = [xi * ups_p / self.params.r_w for xi in kin.x]
+        k_w = ups_p / self._r_w
+        phidot = [xi * k_w for xi in kin.x]
         self._hist.append((t, s.x, s.y, vx, vy))
         avail = self.gps_available(t)
-        if cfg.ideal:
+        if self._ideal:
             return Readings(
                 t,
                 GpsFix(t, s.x, s.y, vx, vy),

@@ -139,6 +139,7 @@ class LegSequencer:
         self._fading = [leg.controller.model_copy(update={"v_ref": None}) for leg in legs]
         self._arc_travel = 0.0
         self._arc_prev: float | None = None
+        self._can_fade = False
 
     @property
     def leg(self) -> ScenarioLeg:
@@ -153,6 +154,12 @@ class LegSequencer:
         self.potential = pot
         self._arc_travel = 0.0
         self._arc_prev = None
+        # resolved once per leg, not per tick
+        self._can_fade = (
+            isinstance(pot, LinePotential | ArcPotential)
+            and pot.stop_at_end
+            and self.leg.controller.v_ref is not None
+        )
 
     def reached(self, est: Estimate) -> bool:
         pot = self.potential
@@ -189,11 +196,7 @@ class LegSequencer:
         """The leg's controller settings; inside the fading pull of a leg that stops, the
         adaptive damping is frozen (holding v_ref there would fight the fade)."""
         pot = self.potential
-        if (
-            isinstance(pot, LinePotential | ArcPotential)
-            and pot.stop_at_end
-            and self.leg.controller.v_ref is not None
-        ):
+        if self._can_fade and isinstance(pot, LinePotential | ArcPotential):
             remaining = path_length(pot) - (
                 progress(pot, (est.x, est.y, est.theta))
                 if isinstance(pot, LinePotential)
@@ -254,6 +257,8 @@ class Simulation:
         f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
         self.loads = Loads(float(f[0]), float(f[1]), 0.0)
         self.loads_dragged = Loads(float(f[0]), float(f[1]), dist.drag_n)
+        self._drag_from = dist.drag_start_s if dist.drag_n > 0.0 else math.inf
+        self._substeps = scenario.plant_substeps
         self.seq = LegSequencer(self.legs)
         self.records = [LegRecord(0, self.legs[0].potential.type, 0.0)]
         self.ctrl: ControllerState | None = None
@@ -319,11 +324,8 @@ class Simulation:
         )
         self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         if k < self.n - 1:
-            dist = self.scenario.disturbances
-            loads = (
-                self.loads_dragged if (dist.drag_n > 0.0 and t >= dist.drag_start_s) else self.loads
-            )
-            self.state = _apply(self.plant, state, cmd, self.dt, loads)
+            loads = self.loads_dragged if t >= self._drag_from else self.loads
+            self.state = _apply(self.plant, state, cmd, self.dt, loads, self._substeps)
 
     def run(self) -> SimResult:
         # The loop allocates many small acyclic objects, which refcounting frees; the cyclic
@@ -370,9 +372,21 @@ def hold_command(cmd: Command, state: PlantState) -> Command:
     )
 
 
-def _apply(plant: Plant, state: PlantState, cmd: Command, dt: float, loads: Loads) -> PlantState:
+def _apply(
+    plant: Plant, state: PlantState, cmd: Command, dt: float, loads: Loads, substeps: int = 1
+) -> PlantState:
     if cmd.pair != state.pair:
         state = state.copy()
         state.pair = cmd.pair
     path = steering_path(plant, state, cmd.pair, cmd.pair_refs, dt)
-    return plant.advance(state, dt, cmd.volts, loads, path)
+    if substeps == 1:
+        return plant.advance(state, dt, cmd.volts, loads, path)
+    h = dt / substeps
+    for j in range(substeps):
+        t0 = j * h
+
+        def sub_path(t: float, t0: float = t0) -> tuple[float, float]:
+            return path(t0 + t)
+
+        state = plant.advance(state, h, cmd.volts, loads, sub_path)
+    return state

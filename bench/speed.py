@@ -1,0 +1,80 @@
+"""Simulator speed and accuracy: simulated seconds per wall second (one vehicle, realistic
+sensors), the closed loop's integration error against a 16x finer plant step, and the
+controller step's median time. Goals: >= 300x real time, < 1 mm over 60 s, <= 100 us."""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from typing import Any
+
+from bench.cases import circle, line
+from protocol import ControllerSettings, LinePotential, Point2D, VehicleParams
+from vehicle_agent.control.pbc import ControllerState, Measured, pbc_step
+from vehicle_agent.sim.simulator import run_scenario
+
+REPEATS = 5
+
+
+def realtime_factor() -> dict[str, float]:
+    out = {}
+    for name, sc in (("line", line(1)), ("circle", circle(2))):
+        factors = []
+        for _ in range(REPEATS):
+            res = run_scenario(sc)
+            factors.append(sc.duration_s / res.wall_s)
+        out[name] = statistics.median(factors)
+        out[name + "_best"] = max(factors)
+    return out
+
+
+def integration_error() -> dict[str, float]:
+    out = {}
+    for name, sc in (("line", line(1)), ("circle", circle(2))):
+        a = run_scenario(sc.model_copy(update={"sensors": "ideal"}))
+        b = run_scenario(sc.model_copy(update={"sensors": "ideal", "plant_substeps": 16}))
+        d = a.telemetry[:, 1:3] - b.telemetry[:, 1:3]
+        out[name + "_mm"] = float(max(math.hypot(*row) for row in d) * 1000)
+    return out
+
+
+def controller_step_us() -> float:
+    params = VehicleParams()
+    pot = LinePotential(
+        origin=Point2D(x=0, y=0), heading=0.0, length=100, kc=1280, lateral_pull_max=1600
+    )
+    settings = ControllerSettings(kd=7.0, v_ref=1.0, td=0.05, friction_compensation=0.9)
+    state = ControllerState(kd=7.0)
+    m = Measured(3.0, 0.02, 0.01, 1.0, (0.01, 0.012, 0.011, 0.01), (4.3, 4.3, 4.4, 4.3))
+    times = []
+    for _ in range(5000):
+        t0 = time.perf_counter()
+        _, state = pbc_step(m, pot, settings, state, params, 0.02)
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times) * 1e6
+
+
+def run() -> dict[str, Any]:
+    return {
+        "realtime": realtime_factor(),
+        "integration": integration_error(),
+        "controller_us": controller_step_us(),
+    }
+
+
+def report(res: dict[str, Any]) -> str:
+    rt, ie = res["realtime"], res["integration"]
+    return "\n".join(
+        [
+            "speed (goals: >= 300x real time, < 1 mm integration error over 60 s, controller <= 100 us)",
+            f"  simulated s per wall s, median of {REPEATS}: line {rt['line']:.0f}x (best {rt['line_best']:.0f}x), "
+            f"circle {rt['circle']:.0f}x (best {rt['circle_best']:.0f}x)",
+            f"  closed-loop integration error vs 16 RK4 substeps, 60 s: line {ie['line_mm']:.4f} mm, circle {ie['circle_mm']:.4f} mm",
+            f"  controller step median: {res['controller_us']:.1f} us",
+        ]
+    )
+
+
+if __name__ == "__main__":
+    print(report(run()))
