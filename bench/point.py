@@ -38,15 +38,18 @@ def run() -> dict[str, Any]:
 
 def report(res: dict[str, Any]) -> str:
     lines = [
-        "point, 15 m, 5 deg slope, static friction, realistic sensors (goal <= 2 cm, <= 0.5 deg by 120 s)"
+        "point, 15 m, 5 deg slope, static friction, realistic sensors"
+        " (goal <= 2 cm, <= 0.5 deg by 120 s)"
     ]
     for k, r in enumerate(res["cases"]):
         s = "never" if r["settled_s"] is None else f"{r['settled_s']:.1f} s"
         lines.append(
-            f"  case {k}: final {r['final_cm']:.2f} cm {r['final_deg']:.3f} deg; inside the goal from {s}"
+            f"  case {k}: final {r['final_cm']:.2f} cm {r['final_deg']:.3f} deg;"
+            f" inside the goal from {s}"
         )
     lines.append(
-        f"  final error median {res['final_cm_median']:.2f} cm, worst {res['final_cm_max']:.2f} cm, "
+        f"  final error median {res['final_cm_median']:.2f} cm,"
+        f" worst {res['final_cm_max']:.2f} cm, "
         f"{res['final_deg_max']:.3f} deg; all within goal: {res['all_within_goal_by_120s']}"
     )
     return "\n".join(lines)

@@ -67,10 +67,14 @@ def report(res: dict[str, Any]) -> str:
     rt, ie = res["realtime"], res["integration"]
     return "\n".join(
         [
-            "speed (goals: >= 300x real time, < 1 mm integration error over 60 s, controller <= 100 us)",
-            f"  simulated s per wall s, median of {REPEATS}: line {rt['line']:.0f}x (best {rt['line_best']:.0f}x), "
-            f"circle {rt['circle']:.0f}x (best {rt['circle_best']:.0f}x)",
-            f"  closed-loop integration error vs 16 RK4 substeps, 60 s: line {ie['line_mm']:.4f} mm, circle {ie['circle_mm']:.4f} mm",
+            "speed (goals: >= 300x real time, < 1 mm integration error over 60 s,"
+            " controller <= 100 us)",
+            f"  simulated s per wall s, median of {REPEATS}: line {rt['line']:.0f}x"
+            f" (best {rt['line_best']:.0f}x), circle {rt['circle']:.0f}x"
+            f" (best {rt['circle_best']:.0f}x)",
+            f"  closed-loop integration error vs 16 RK4 substeps, 60 s:"
+            f" line {ie['line_mm']:.4f} mm,"
+            f" circle {ie['circle_mm']:.4f} mm",
             f"  controller step median: {res['controller_us']:.1f} us",
         ]
     )

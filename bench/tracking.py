@@ -63,7 +63,7 @@ def run() -> dict[str, Any]:
 
 
 def report(res: dict[str, Any]) -> str:
-    keys = list(GOALS) + ["drag_dip_pct"]
+    keys = [*GOALS, "drag_dip_pct"]
     lines = [
         f"tracking, median (worst) of {len(SEEDS)} seeds, realistic sensors, static friction on",
         f"{'figure':22s}{'goal':>8s}" + "".join(f"{n:>24s}" for n in CONTROLLERS),
