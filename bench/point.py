@@ -14,7 +14,7 @@ from vehicle_agent.sim.simulator import run_scenario
 
 
 def run() -> dict[str, Any]:
-    rows = []
+    rows: list[dict[str, Any]] = []
     for k in range(8):
         sc, (tx, ty, th) = point(k)
         res = run_scenario(sc)
