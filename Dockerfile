@@ -1,0 +1,12 @@
+# The agbot distribution on a slim Python; `docker compose up demo` runs the simulated job.
+FROM python:3.11-slim
+WORKDIR /app
+COPY pyproject.toml README.md ./
+COPY agbot ./agbot
+COPY protocol ./protocol
+COPY planner ./planner
+COPY vehicle_agent ./vehicle_agent
+COPY scenarios ./scenarios
+RUN pip install --no-cache-dir .
+ENV MPLBACKEND=Agg
+ENTRYPOINT ["agbot"]
