@@ -10,7 +10,10 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 class ControllerSettings(BaseModel):
     """Gains of the passivity-based controller for one leg.
 
-    kd: damping injection per wheel [N m s/rad], net of the motor's own D2 (7.5.3 start value).
+    kd: damping injection per wheel [N m s/rad], net of the motor's own D2 (the start value of
+        the adaptive damping). None: start where a speed-controlled leg will settle, from the
+        steady state v = Ka r_w^2 / (4 kd) (section 7.5.3; the thesis notes that a good start
+        value avoids the overshoot of figure 7.16), or 8 without v_ref.
     ki: integral gain k_I of (7.16-7.17); 0 turns integral action off.
     integral_p1_bound: integral action switches on once |p1| falls below this (anti-windup), and
         stays on for the rest of the leg.
@@ -26,7 +29,7 @@ class ControllerSettings(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    kd: float = Field(default=8.0, gt=0.0, allow_inf_nan=False)
+    kd: float | None = Field(default=8.0, gt=0.0, allow_inf_nan=False)
     ki: float = Field(default=0.0, ge=0.0, allow_inf_nan=False)
     integral_p1_bound: float = Field(default=1.0, gt=0.0, allow_inf_nan=False)
     integral_force_bound: float = Field(default=400.0, gt=0.0, allow_inf_nan=False)

@@ -18,7 +18,7 @@ from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, Potential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.pbc import Command, ControllerState, Measured
+from vehicle_agent.control.pbc import Command, ControllerState, Measured, torques_to_volts
 from vehicle_agent.model.kinematics import (
     choose_pair,
     geometry_of,
@@ -101,14 +101,10 @@ def baseline_step(
     force = sign * (K_SPEED_P * err + K_SPEED_I * integ)
     ff = sign * params.tau_s0 * settings.friction_compensation
     tau = [params.r_w * force * xi / xx + ff * math.copysign(1.0, xi) for xi in xs]
-    vmax = params.voltage_max
-    volts = [
-        max(-vmax, min(vmax, (t + params.d2 * w) / params.d1))
-        for t, w in zip(tau, m.phidot, strict=True)
-    ]
+    volts = torques_to_volts(tau, m.phidot, params)
     p1 = params.r_w * sum(xi * w for xi, w in zip(xs, m.phidot, strict=True)) / (kin.upsilon * xx)
     cmd = Command(
-        volts=(volts[0], volts[1], volts[2], volts[3]),
+        volts=volts,
         pair=pair,
         pair_refs=(float(refs[pair[0]]), float(refs[pair[1]])),
         beta_ref=(float(refs[0]), float(refs[1]), float(refs[2]), float(refs[3])),

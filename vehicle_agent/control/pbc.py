@@ -26,7 +26,7 @@ from typing import NamedTuple
 from planner.potentials import gradient as potential_gradient
 from planner.potentials import layout_of
 from protocol.control import ControllerSettings
-from protocol.potentials import Potential
+from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.kinematics import (
     PAIR_12,
@@ -91,18 +91,60 @@ class Command(NamedTuple):
     grad: Vec3
 
 
+DEFAULT_KD = 8.0
+
+
+def _pull_of(potential: Potential) -> float | None:
+    if isinstance(potential, LinePotential | ArcPotential):
+        return potential.ka
+    if isinstance(potential, SumPotential):
+        for term in potential.terms:
+            ka = _pull_of(term)
+            if ka is not None:
+                return ka
+    return None
+
+
+def starting_kd(settings: ControllerSettings, potential: Potential, params: VehicleParams) -> float:
+    """k_d to start a leg with: the settings' own, or (kd None) the steady-state damping for
+    v_ref under the potential's pull, Ka r_w^2 / (n_wheels v_ref), clamped to the bounds."""
+    if settings.kd is not None:
+        return settings.kd
+    ka = _pull_of(potential)
+    if settings.v_ref is None or ka is None or ka == 0.0:
+        return DEFAULT_KD
+    kd = ka * params.r_w**2 / (len(params.wheels) * settings.v_ref)
+    return min(settings.kd_max, max(settings.kd_min, kd))
+
+
 def initial_state(
     settings: ControllerSettings,
+    potential: Potential,
+    params: VehicleParams,
     beta: Sequence[float] | None = None,
-    params: VehicleParams | None = None,
 ) -> ControllerState:
-    """A fresh controller state for a leg; with `beta` and `params`, the pair and the sign
-    reference are taken from the present steering configuration."""
-    if beta is None or params is None:
-        return ControllerState(kd=settings.kd)
+    """A fresh controller state for a leg; with `beta`, the wheel pair and the sign reference
+    are taken from the present steering configuration."""
+    kd = starting_kd(settings, potential, params)
+    if beta is None:
+        return ControllerState(kd=kd)
     pair = choose_pair(beta, PAIR_12, params)
     kin = kin_at(list(beta), pair, geometry_of(params), None)
-    return ControllerState(kd=settings.kd, sigma=kin.sigma, pair=pair)
+    return ControllerState(kd=kd, sigma=kin.sigma, pair=pair)
+
+
+def torques_to_volts(
+    tau: Sequence[float],
+    phidot: Sequence[float],
+    params: VehicleParams,
+    d2_estimate: float | None = None,
+) -> Vec4:
+    """The voltage trick (5.10 inverted): V = (tau + D2_est phidot) / D1, saturated."""
+    d2 = params.d2 if d2_estimate is None else d2_estimate
+    vmax, d1 = params.voltage_max, params.d1
+    v = [(t + d2 * w) / d1 for t, w in zip(tau, phidot, strict=True)]
+    v = [vmax if x > vmax else (-vmax if x < -vmax else x) for x in v]
+    return (v[0], v[1], v[2], v[3])
 
 
 def steering_references(
@@ -200,16 +242,11 @@ def pbc_step(
         kd += dt * (m.speed - settings.v_ref) / settings.td
         kd = min(settings.kd_max, max(settings.kd_min, kd))
 
-    d2 = params.d2 if d2_estimate is None else d2_estimate
-    vmax = params.voltage_max
-    volts = []
-    for t, w in zip(tau, m.phidot, strict=True):
-        v = (t + d2 * w) / params.d1
-        volts.append(vmax if v > vmax else (-vmax if v < -vmax else v))
+    volts = torques_to_volts(tau, m.phidot, params, d2_estimate)
 
     refs = steering_references(grad, m.theta, m.beta, params)
     cmd = Command(
-        volts=(volts[0], volts[1], volts[2], volts[3]),
+        volts=volts,
         pair=pair,
         pair_refs=(refs[pair[0]], refs[pair[1]]),
         beta_ref=refs,

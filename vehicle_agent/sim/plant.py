@@ -21,6 +21,11 @@ from vehicle_agent.model.dynamics import MotorConsts, drive_at_rest, motor_const
 from vehicle_agent.model.kinematics import PAIR_12, Geometry, Kin, geometry_of, icr_config
 
 MasterPath = Callable[[float], tuple[float, float]]
+# The true state as logged by `agbot replay` and `agbot sim` (v: translational speed, omega:
+# yaw rate); each appends its own columns.
+STATE_COLUMNS = (
+    "t", "x", "y", "theta", "v", "omega", "beta1", "beta2", "beta3", "beta4",
+)  # fmt: skip
 _MAX_EVENTS = 6
 _SMALL_STEER = 2e-3  # [rad] of master-wheel motion in one step
 

@@ -19,26 +19,11 @@ from numpy.typing import NDArray
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.kinematics import PAIR_12
-from vehicle_agent.sim.plant import Loads, Plant, PlantState, linear_masters
+from vehicle_agent.sim.plant import STATE_COLUMNS, Loads, Plant, PlantState, linear_masters
 
 INPUT_COLUMNS = ("t", "V1", "V2", "V3", "V4", "beta1", "beta2")
 POSE_COLUMNS = ("x", "y", "theta")
-OUTPUT_COLUMNS = (
-    "t",
-    "x",
-    "y",
-    "theta",
-    "v",
-    "omega",
-    "beta1",
-    "beta2",
-    "beta3",
-    "beta4",
-    "phidot1",
-    "phidot2",
-    "phidot3",
-    "phidot4",
-)
+OUTPUT_COLUMNS = (*STATE_COLUMNS, "phidot1", "phidot2", "phidot3", "phidot4")
 Array = NDArray[np.float64]
 
 

@@ -41,7 +41,7 @@ LEG_DEFAULTS: dict[str, dict[str, Any]] = {
     "line": {
         "kc": 1280.0,
         "lateral_pull_max": 1600.0,
-        "kd": 7.0,
+        "kd": None,
         "v_ref": 1.0,
         "td": 0.05,
         "kd_min": 4.0,
@@ -49,7 +49,7 @@ LEG_DEFAULTS: dict[str, dict[str, Any]] = {
         "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
     },
     "arc": {
-        "kd": 8.0,
+        "kd": None,
         "v_ref": 1.0,
         "td": 0.05,
         "kd_min": 4.0,

@@ -27,33 +27,25 @@ from vehicle_agent.control.pbc import (
     Measured,
     initial_state,
     pbc_step,
+    starting_kd,
 )
 from vehicle_agent.estimation.simple import Estimate, EstimatorConfig, SimpleEstimator
 from vehicle_agent.model.dynamics import slope_force
 from vehicle_agent.model.kinematics import follow_icr
-from vehicle_agent.sim.plant import Loads, MasterPath, Plant, PlantState, motor_masters
+from vehicle_agent.sim.plant import (
+    STATE_COLUMNS,
+    Loads,
+    MasterPath,
+    Plant,
+    PlantState,
+    motor_masters,
+)
 from vehicle_agent.sim.scenario import Scenario, ScenarioLeg, final_leg_stops
 from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
 
 TELEMETRY_COLUMNS = (
-    "t",
-    "x",
-    "y",
-    "theta",
-    "v",
-    "omega",
-    "beta1",
-    "beta2",
-    "beta3",
-    "beta4",
-    "kd",
-    "p1",
-    "p_i",
-    "leg",
-    "x_est",
-    "y_est",
-    "theta_est",
-)
+    *STATE_COLUMNS, "kd", "p1", "p_i", "leg", "x_est", "y_est", "theta_est",
+)  # fmt: skip
 DIAGNOSTIC_COLUMNS = (
     "t",
     "V1",
@@ -275,15 +267,19 @@ class Simulation:
         est = self.estimator.update(self.sensors.sample(t, state))
         if self.ctrl is None:
             seq.begin(est)
-            self.ctrl = initial_state(seq.leg.controller, est.beta, params)
+            self.ctrl = initial_state(seq.leg.controller, seq.potential, params, est.beta)
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
             prev = seq.leg.controller
             if seq.advance():
                 seq.begin(est)
                 new = seq.leg.controller
-                # Consecutive speed-controlled legs keep the adapted damping.
-                kd = self.ctrl.kd if (prev.v_ref is not None and new.v_ref is not None) else new.kd
+                if new.kd is None and prev.v_ref is not None and new.v_ref is not None:
+                    # Speed-controlled legs in a row keep the adapted damping, rescaled to the
+                    # new speed (the steady state has kd proportional to 1 / v).
+                    kd = self.ctrl.kd * prev.v_ref / new.v_ref
+                else:
+                    kd = starting_kd(new, seq.potential, params)
                 self.ctrl = ControllerState(kd=kd, sigma=self.ctrl.sigma, pair=self.ctrl.pair)
                 self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
             else:
