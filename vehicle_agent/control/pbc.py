@@ -30,6 +30,7 @@ from protocol.potentials import ArcPotential, LinePotential, Potential, SumPoten
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.kinematics import (
     PAIR_12,
+    Geometry,
     Kin,
     choose_pair,
     geometry_of,
@@ -152,8 +153,13 @@ def steering_references(
 ) -> Vec4:
     """(7.13): each wheel along g_xy + kappa_i g_theta e_i, nearest modulo pi to its present
     angle; with no gradient the wheels hold their angles."""
+    return _steering_references(grad, theta, beta_now, geometry_of(params))
+
+
+def _steering_references(
+    grad: Sequence[float], theta: float, beta_now: Sequence[float], g: Geometry
+) -> Vec4:
     gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
-    g = geometry_of(params)
     c, s = math.cos(theta), math.sin(theta)
     out = []
     for i in range(4):
@@ -244,7 +250,7 @@ def pbc_step(
 
     volts = torques_to_volts(tau, m.phidot, params, d2_estimate)
 
-    refs = steering_references(grad, m.theta, m.beta, params)
+    refs = _steering_references(grad, m.theta, m.beta, geom)
     cmd = Command(
         volts=volts,
         pair=pair,

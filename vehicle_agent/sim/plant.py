@@ -243,13 +243,16 @@ def motor_masters(
     time_scale: float = 1.0,
 ) -> MasterPath:
     """Master-wheel trajectories of two steering motors tracking `refs` from `b0`."""
+    last: list[float] = [math.nan, 0.0, 0.0]  # the step's end is asked for more than once
 
     def at(t: float) -> tuple[float, float]:
+        if t == last[0]:
+            return (last[1], last[2])
         ts = t * time_scale
-        return (
-            steer_motor(b0[0], refs[0], ts, gain, rate),
-            steer_motor(b0[1], refs[1], ts, gain, rate),
-        )
+        a = steer_motor(b0[0], refs[0], ts, gain, rate)
+        b = steer_motor(b0[1], refs[1], ts, gain, rate)
+        last[0], last[1], last[2] = t, a, b
+        return (a, b)
 
     return at
 

@@ -82,18 +82,20 @@ class Readings(NamedTuple):
 class _Noise:
     """Standard normal samples drawn in blocks (one generator call per 4096 samples)."""
 
+    _BLOCK = 4096
+
     def __init__(self, rng: np.random.Generator) -> None:
         self._rng = rng
-        self._buf = rng.standard_normal(4096).tolist()
+        self._buf: list[float] = rng.standard_normal(self._BLOCK).tolist()
         self._i = 0
 
     def __call__(self) -> float:
-        if self._i >= len(self._buf):
-            self._buf = self._rng.standard_normal(4096).tolist()
-            self._i = 0
-        v = self._buf[self._i]
-        self._i += 1
-        return float(v)
+        i = self._i
+        if i == self._BLOCK:
+            self._buf = self._rng.standard_normal(self._BLOCK).tolist()
+            i = 0
+        self._i = i + 1
+        return self._buf[i]
 
 
 class _Schedule:

@@ -1,0 +1,130 @@
+"""Simulated sensors (thesis tables 2.2-2.7) and the simple estimator."""
+
+import math
+
+import numpy as np
+import pytest
+
+from protocol import VehicleParams
+from protocol.vehicle import WheelMount
+from vehicle_agent.estimation import EstimatorConfig, SimpleEstimator
+from vehicle_agent.sim.analysis import lane_offsets
+from vehicle_agent.sim.plant import Loads, Plant, PlantState, motor_masters
+from vehicle_agent.sim.scenario import Scenario
+from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
+from vehicle_agent.sim.simulator import run_scenario
+
+P = VehicleParams()
+
+
+def drive(seconds, volts=2.0, sensors="realistic", outages=(), dt=0.02, seed=5):
+    plant = Plant(P)
+    s = plant.settle(PlantState(beta=[0.0] * 4))
+    suite = SensorSuite(SensorConfig(mode=sensors, gps_outages=list(outages)), P, seed=seed)
+    m = motor_masters((0.0, 0.0), (0.0, 0.0), P.steer_gain, P.steer_rate_max)
+    out = []
+    for k in range(round(seconds / dt)):
+        t = k * dt
+        out.append((t, s, suite.sample(t, s)))
+        s = plant.advance(s, dt, [volts] * 4, Loads(), m)
+    return out, suite
+
+
+def test_gps_rate_noise_and_latency_are_the_rtk_receivers():
+    log, _ = drive(30.0)
+    fixes = [(t, r.gps) for t, _, r in log if r.gps is not None]
+    assert len(fixes) == pytest.approx(300, abs=2)  # 10 Hz
+    # each fix is the position 50 ms before its delivery, plus 15 mm noise per axis
+    states = {round(t, 6): s for t, s, _ in log}
+    errs = []
+    for t, g in fixes[1:]:  # (the first, at t = 0, has no history to look back on)
+        assert g.t_valid == pytest.approx(t - 0.05)
+        a, b = states.get(round(t - 0.06, 6)), states.get(round(t - 0.04, 6))
+        if a is None or b is None:
+            continue
+        errs.append(g.y - 0.5 * (a.y + b.y))
+    assert np.std(errs) == pytest.approx(0.015, rel=0.15)
+
+
+def test_compass_gyro_encoders_tachometers():
+    log, suite = drive(20.0)
+    comp = [r.compass - s.theta for _, s, r in log if r.compass is not None]
+    assert len(comp) == pytest.approx(400, abs=2)  # 20 Hz
+    assert math.degrees(np.std(comp)) == pytest.approx(0.5, rel=0.15)
+    gyro = [r.gyro for _, _, r in log if r.gyro is not None]
+    assert len(gyro) == pytest.approx(200, abs=2)  # 10 Hz
+    assert np.mean(gyro) == pytest.approx(suite.gyro_bias, abs=math.radians(0.01))
+    q = math.radians(0.0144)
+    for _, _, r in log[::50]:
+        assert all(abs(b / q - round(b / q)) < 1e-6 for b in r.beta)  # encoder counts
+    _, s, r = log[-1]
+    true = np.array(s.kin.x) * s.kin.upsilon * s.p1 / P.r_w
+    np.testing.assert_allclose(r.phidot, true, rtol=0.03)
+
+
+def test_gps_outage_and_ideal_mode():
+    log, _ = drive(5.0, outages=[(1.0, 3.0)])
+    assert not any(r.gps is not None for t, _, r in log if 1.0 <= t < 3.0)
+    assert any(r.gps is not None for t, _, r in log if t >= 3.0)
+    ideal, _ = drive(2.0, sensors="ideal")
+    for _, s, r in ideal:
+        assert (r.gps.x, r.gps.y, r.compass) == (s.x, s.y, s.theta)
+
+
+def test_sensors_are_deterministic_given_the_seed():
+    a, _ = drive(3.0, seed=1)
+    b, _ = drive(3.0, seed=1)
+    c, _ = drive(3.0, seed=2)
+    assert [r for _, _, r in a] == [r for _, _, r in b]
+    assert [r for _, _, r in a] != [r for _, _, r in c]
+
+
+def test_estimator_tracks_position_and_learns_the_gyro_bias():
+    log, suite = drive(60.0)
+    est = SimpleEstimator(P, EstimatorConfig(), x=0.0, y=0.0, theta=0.0)
+    errs, herrs = [], []
+    for t, s, r in log:
+        e = est.update(r)
+        if t > 20:
+            errs.append(math.hypot(e.x - s.x, e.y - s.y))
+            herrs.append(abs(e.theta - s.theta))
+    assert np.sqrt(np.mean(np.square(errs))) < 0.01  # better than one 15 mm fix
+    assert math.degrees(max(herrs)) < 0.3
+    assert e.gyro_bias == pytest.approx(suite.gyro_bias, abs=math.radians(0.05))
+
+
+def test_a_rectangular_layout_tracks_its_rows():
+    """Nothing is hard-wired to the 1 m square: a 1.4 m x 0.8 m vehicle (track 0.8 m) follows
+    a row with its wheels in lanes 0.4 m either side."""
+    k1 = math.hypot(0.7, 0.4)
+    g = math.atan2(0.4, 0.7)
+    params = VehicleParams(
+        wheels=(
+            WheelMount(kappa=k1, gamma=g),
+            WheelMount(kappa=k1, gamma=math.pi - g),
+            WheelMount(kappa=k1, gamma=math.pi + g),
+            WheelMount(kappa=k1, gamma=-g),
+        )
+    )
+    assert params.track == pytest.approx(0.8) and params.wheelbase == pytest.approx(1.4)
+    sc = Scenario.model_validate(
+        {
+            "duration_s": 40,
+            "sensors": "realistic",
+            "seed": 3,
+            "start": {"x": 0, "y": -0.2, "theta": 0.05},
+            "legs": [
+                {
+                    "type": "line",
+                    "origin": {"x": 0, "y": 0},
+                    "heading": 0,
+                    "length": 60,
+                    "lane_offsets": [0.4, 0.4, -0.4, -0.4],
+                }
+            ],
+        }
+    )
+    res = run_scenario(sc, params)
+    off = lane_offsets(res, res.legs[0].potential, res.column("t") > 10)
+    assert np.sqrt(np.mean(off**2)) < 0.015
+    assert abs(res.column("v")[res.column("t") > 10].mean() - 1.0) < 0.02
