@@ -101,8 +101,9 @@ def test_special_case_2_spin_about_the_centre():
     b = [3 * math.pi / 4, -3 * math.pi / 4, -math.pi / 4, math.pi / 4]
     s = sigma_thesis(b[0], b[1], P)
     np.testing.assert_allclose(s / np.linalg.norm(s), [0, 0, -1], atol=1e-12)
+    d = icr_steering(b[0], b[1], P)[2:] - np.array(b[2:])
     np.testing.assert_allclose(
-        np.remainder(icr_steering(b[0], b[1], P)[2:] - b[2:], math.pi), 0.0, atol=1e-12
+        np.remainder(d + math.pi / 2, math.pi) - math.pi / 2, 0.0, atol=1e-12
     )
     k = kinematics(b, P)
     j_r = P.j_f + (P.m_w + P.j_w_phi / P.r_w**2) * sum(w.kappa**2 for w in P.wheels)

@@ -130,21 +130,26 @@ def _c1_row(b: float, i: int, g: Geometry) -> Vec3:
     return (-s, c, g.px[i] * c + g.py[i] * s)
 
 
-def _cross(a: Vec3, b: Vec3) -> Vec3:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _pair_sigma(beta: Sequence[float], pair: tuple[int, int], g: Geometry) -> tuple[Vec3, float]:
-    """Raw twist direction of `pair` (row_j x row_i of C1) and its conditioning."""
+def _pair_trig(
+    beta: Sequence[float], pair: tuple[int, int], g: Geometry
+) -> tuple[Vec3, float, float, float, float, float]:
+    """Raw twist direction of `pair` (row_j x row_i of C1), its conditioning (the sine of the
+    angle between the two rows), and the pair's cosines and sines."""
     i, j = pair
     ci, si = math.cos(beta[i]), math.sin(beta[i])
     cj, sj = math.cos(beta[j]), math.sin(beta[j])
     ai = g.px[i] * ci + g.py[i] * si
     aj = g.px[j] * cj + g.py[j] * sj
     # row_i = (-si, ci, ai), row_j = (-sj, cj, aj); both have |(-s, c)| = 1
-    s = (cj * ai - aj * ci, aj * (-si) - (-sj) * ai, (-sj) * ci - cj * (-si))
+    s = (cj * ai - aj * ci, sj * ai - aj * si, cj * si - sj * ci)
     n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
-    return s, n / math.sqrt((1.0 + ai * ai) * (1.0 + aj * aj))
+    return s, n / math.sqrt((1.0 + ai * ai) * (1.0 + aj * aj)), ci, si, cj, sj
+
+
+def _pair_sigma(beta: Sequence[float], pair: tuple[int, int], g: Geometry) -> tuple[Vec3, float]:
+    """Raw twist direction of `pair` and its conditioning."""
+    s, cond, *_ = _pair_trig(beta, pair, g)
+    return s, cond
 
 
 def unit_sigma(
@@ -211,12 +216,8 @@ def follow_icr(
 
     Returns the consistent four angles (the pair's own unchanged) and the unit Sigma.
     """
-    sig = unit_sigma(beta, pair, g, ref)
-    out = [float(b) for b in beta]
-    for i in range(4):
-        if i not in pair:
-            out[i] = _wheel_angle(sig, i, out[i], g)
-    return out, sig
+    out, kin = icr_config(beta, pair, g, ref)
+    return out, kin.sigma
 
 
 def icr_config(
@@ -228,14 +229,10 @@ def icr_config(
     """
     i, j = pair
     px, py = g.px, g.py
-    ci, si = math.cos(beta[i]), math.sin(beta[i])
-    cj, sj = math.cos(beta[j]), math.sin(beta[j])
-    ai = px[i] * ci + py[i] * si
-    aj = px[j] * cj + py[j] * sj
-    sx, sy, st = cj * ai - aj * ci, sj * ai - aj * si, cj * si - sj * ci
+    (sx, sy, st), cond, ci, si, cj, sj = _pair_trig(beta, pair, g)
+    if cond < _PARALLEL_TOL:
+        sx, sy, st = ci, si, 0.0  # parallel pair on its singular set: the crab
     n = math.sqrt(sx * sx + sy * sy + st * st)
-    if n < _PARALLEL_TOL * math.sqrt((1.0 + ai * ai) * (1.0 + aj * aj)):
-        sx, sy, st, n = ci, si, 0.0, 1.0  # parallel pair on its singular set: the crab
     sx, sy, st = sx / n, sy / n, st / n
     if ref is not None and sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
         sx, sy, st = -sx, -sy, -st
