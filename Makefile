@@ -3,6 +3,9 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# the optional compiled plant (vehicle_agent/sim/accel.py); rebuilt when its sources change
+ACCEL := vehicle_agent/_accel/sources.json
+ACCEL_SRC := vehicle_agent/model/kinematics.py vehicle_agent/model/dynamics.py vehicle_agent/sim/plant.py
 
 .PHONY: demo test lint typecheck unit bench scenarios clean
 
@@ -12,7 +15,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+$(ACCEL): $(STAMP) $(ACCEL_SRC) vehicle_agent/sim/accel.py
+	-$(BIN)/python -m vehicle_agent.sim.accel build
+
+demo: $(STAMP) $(ACCEL)
 	$(BIN)/agbot demo --out artifacts/demo
 
 lint: $(STAMP)
@@ -22,13 +28,13 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-unit: $(STAMP)
-	$(BIN)/pytest
+unit: $(STAMP) $(ACCEL)
+	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest
 
 test: lint typecheck unit
 
-bench: $(STAMP)
+bench: $(STAMP) $(ACCEL)
 	$(BIN)/python -m bench.run_all
 
 clean:
-	rm -rf $(VENV) artifacts .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) artifacts build .pytest_cache .mypy_cache .ruff_cache vehicle_agent/_accel vehicle_agent/_accel__mypyc*

@@ -12,20 +12,29 @@ from typing import Any
 from bench.cases import circle, line
 from protocol import ControllerSettings, LinePotential, Point2D, VehicleParams
 from vehicle_agent.control.pbc import ControllerState, Measured, pbc_step
-from vehicle_agent.sim.simulator import run_scenario
+from vehicle_agent.sim import plant as pure_plant
+from vehicle_agent.sim.accel import plant_module
+from vehicle_agent.sim.simulator import Simulation, run_scenario
 
 REPEATS = 5
 
 
 def realtime_factor() -> dict[str, float]:
-    out = {}
+    """Median and best of REPEATS runs, the pure-Python and (if built) the compiled plant
+    interleaved so that both see the same machine load."""
+    impls = {"python": pure_plant}
+    if plant_module() is not pure_plant:
+        impls["compiled"] = plant_module()
+    out: dict[str, float] = {}
     for name, sc in (("line", line(1)), ("circle", circle(2))):
-        factors = []
+        factors: dict[str, list[float]] = {k: [] for k in impls}
         for _ in range(REPEATS):
-            res = run_scenario(sc)
-            factors.append(sc.duration_s / res.wall_s)
-        out[name] = statistics.median(factors)
-        out[name + "_best"] = max(factors)
+            for k, impl in impls.items():
+                res = Simulation(sc, plant_impl=impl).run()
+                factors[k].append(sc.duration_s / res.wall_s)
+        for k, f in factors.items():
+            out[f"{name}_{k}"] = statistics.median(f)
+            out[f"{name}_{k}_best"] = max(f)
     return out
 
 
@@ -65,13 +74,18 @@ def run() -> dict[str, Any]:
 
 def report(res: dict[str, Any]) -> str:
     rt, ie = res["realtime"], res["integration"]
+    rows = [
+        f"  simulated s per wall s, median of {REPEATS} ({k} plant): line {rt['line_' + k]:.0f}x"
+        f" (best {rt['line_' + k + '_best']:.0f}x), circle {rt['circle_' + k]:.0f}x"
+        f" (best {rt['circle_' + k + '_best']:.0f}x)"
+        for k in ("python", "compiled")
+        if "line_" + k in rt
+    ]
     return "\n".join(
         [
             "speed (goals: >= 300x real time, < 1 mm integration error over 60 s,"
             " controller <= 100 us)",
-            f"  simulated s per wall s, median of {REPEATS}: line {rt['line']:.0f}x"
-            f" (best {rt['line_best']:.0f}x), circle {rt['circle']:.0f}x"
-            f" (best {rt['circle_best']:.0f}x)",
+            *rows,
             f"  closed-loop integration error vs 16 RK4 substeps, 60 s:"
             f" line {ie['line_mm']:.4f} mm,"
             f" circle {ie['circle_mm']:.4f} mm",

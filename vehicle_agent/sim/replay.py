@@ -13,13 +13,15 @@ import csv
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.kinematics import PAIR_12
-from vehicle_agent.sim.plant import STATE_COLUMNS, Loads, Plant, PlantState, linear_masters
+from vehicle_agent.sim.accel import plant_module
+from vehicle_agent.sim.plant import STATE_COLUMNS, Loads, Plant, PlantState
 
 INPUT_COLUMNS = ("t", "V1", "V2", "V3", "V4", "beta1", "beta2")
 POSE_COLUMNS = ("x", "y", "theta")
@@ -98,13 +100,19 @@ def read_inputs(path: str | Path) -> ReplayInput:
 
 
 def replay(
-    inp: ReplayInput, params: VehicleParams, *, static_friction: bool = True, max_step: float = 0.01
+    inp: ReplayInput,
+    params: VehicleParams,
+    *,
+    static_friction: bool = True,
+    max_step: float = 0.01,
+    plant_impl: ModuleType | None = None,
 ) -> Array:
     """Integrate the model through the inputs; returns (n, 14) in OUTPUT_COLUMNS order."""
-    plant = Plant(params, static_friction=static_friction)
+    impl = plant_impl or plant_module()  # compiled when built and fresh (same source)
+    plant: Plant = impl.Plant(params, static_friction=static_friction)
     b0 = inp.beta12[0]
-    state = plant.settle(
-        PlantState(
+    state: PlantState = plant.settle(
+        impl.PlantState(
             x=inp.start[0],
             y=inp.start[1],
             theta=inp.start[2],
@@ -114,7 +122,7 @@ def replay(
     )
     out = np.empty((len(inp.t), len(OUTPUT_COLUMNS)))
     out[0] = _row(float(inp.t[0]), state, params)
-    loads = Loads()
+    loads: Loads = impl.Loads()
     for k in range(len(inp.t) - 1):
         t0, t1 = float(inp.t[k]), float(inp.t[k + 1])
         n = max(1, math.ceil((t1 - t0) / max_step - 1e-9))
@@ -125,7 +133,7 @@ def replay(
             fa, fb = j / n, (j + 1) / n
             m0 = (float(ba[0] + fa * (bb[0] - ba[0])), float(ba[1] + fa * (bb[1] - ba[1])))
             m1 = (float(ba[0] + fb * (bb[0] - ba[0])), float(ba[1] + fb * (bb[1] - ba[1])))
-            state = plant.advance(state, h, volts, loads, linear_masters(m0, m1, h))
+            state = plant.advance(state, h, volts, loads, impl.linear_masters(m0, m1, h))
         out[k + 1] = _row(t1, state, params)
     return out
 

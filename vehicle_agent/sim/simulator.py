@@ -12,6 +12,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from types import ModuleType
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,6 +33,7 @@ from vehicle_agent.control.pbc import (
 from vehicle_agent.estimation.simple import Estimate, EstimatorConfig, SimpleEstimator
 from vehicle_agent.model.dynamics import slope_force
 from vehicle_agent.model.kinematics import follow_icr
+from vehicle_agent.sim.accel import plant_module
 from vehicle_agent.sim.plant import (
     STATE_COLUMNS,
     Loads,
@@ -95,19 +97,25 @@ class SimResult:
     final_state: PlantState
     wall_s: float = 0.0
     controller_us: list[float] = field(default_factory=list)
+    plant_impl: str = "python"
 
     def column(self, name: str) -> Array:
         return self.telemetry[:, TELEMETRY_COLUMNS.index(name)]
 
 
 def steering_path(
-    plant: Plant, state: PlantState, pair: tuple[int, int], refs: tuple[float, float], dt: float
+    plant: Plant,
+    state: PlantState,
+    pair: tuple[int, int],
+    refs: tuple[float, float],
+    dt: float,
+    masters: Callable[..., MasterPath] = motor_masters,
 ) -> MasterPath:
     """The pair's motors tracking `refs`, slowed as a whole if a following wheel would have to
     turn faster than the steering rate limit."""
     p = plant.params
     b0 = (state.beta[pair[0]], state.beta[pair[1]])
-    path = motor_masters(b0, refs, p.steer_gain, p.steer_rate_max)
+    path = masters(b0, refs, p.steer_gain, p.steer_rate_max)
     limit = p.steer_rate_max * dt
     m1 = path(dt)
     if abs(m1[0] - b0[0]) + abs(m1[1] - b0[1]) < 0.05 * limit:
@@ -117,7 +125,7 @@ def steering_path(
     end, _ = follow_icr(end, pair, plant.geom, state.sigma)
     worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
     if worst > limit * 1.001:
-        return motor_masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
+        return masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
     return path
 
 
@@ -229,7 +237,9 @@ class Simulation:
         params: VehicleParams | None = None,
         *,
         controller: ControllerFn = pbc_step,
+        plant_impl: ModuleType | None = None,
     ) -> None:
+        """`plant_impl`: the plant module to use (default: `accel.plant_module()`)."""
         self.scenario = scenario
         self.controller = controller
         self.params = params = params or VehicleParams()
@@ -237,9 +247,14 @@ class Simulation:
         self.n = round(scenario.duration_s * scenario.control_hz) + 1
         dist = scenario.disturbances
         self.legs = final_leg_stops(list(scenario.legs))
-        self.plant = Plant(params, static_friction=scenario.static_friction)
+        # the compiled plant when built and fresh (same source), unless told otherwise
+        impl = plant_impl or plant_module()
+        self.plant_impl = "compiled" if impl.__name__ != "vehicle_agent.sim.plant" else "python"
+        self.plant: Plant = impl.Plant(params, static_friction=scenario.static_friction)
         st = scenario.start
-        self.state = self.plant.settle(PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4))
+        self.state: PlantState = self.plant.settle(
+            impl.PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4)
+        )
         sens_cfg = SensorConfig(mode=scenario.sensors, gps_outages=list(dist.gps_outages))
         self.sensors = SensorSuite(
             sens_cfg, params, seed=scenario.seed, tilt=(0.0, math.radians(dist.slope_deg))
@@ -247,8 +262,9 @@ class Simulation:
         est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
         self.estimator = SimpleEstimator(params, est_cfg, x=st.x, y=st.y, theta=st.theta)
         f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
-        self.loads = Loads(float(f[0]), float(f[1]), 0.0)
-        self.loads_dragged = Loads(float(f[0]), float(f[1]), dist.drag_n)
+        self.loads: Loads = impl.Loads(float(f[0]), float(f[1]), 0.0)
+        self.loads_dragged: Loads = impl.Loads(float(f[0]), float(f[1]), dist.drag_n)
+        self._masters = impl.motor_masters
         self._drag_from = dist.drag_start_s if dist.drag_n > 0.0 else math.inf
         self._substeps = scenario.plant_substeps
         self.seq = LegSequencer(self.legs)
@@ -321,7 +337,9 @@ class Simulation:
         self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         if k < self.n - 1:
             loads = self.loads_dragged if t >= self._drag_from else self.loads
-            self.state = _apply(self.plant, state, cmd, self.dt, loads, self._substeps)
+            self.state = _apply(
+                self.plant, state, cmd, self.dt, loads, self._substeps, self._masters
+            )
 
     def run(self) -> SimResult:
         # The loop allocates many small acyclic objects, which refcounting frees; the cyclic
@@ -346,6 +364,7 @@ class Simulation:
             self.state,
             wall,
             self.ctrl_us,
+            self.plant_impl,
         )
 
 
@@ -369,12 +388,18 @@ def hold_command(cmd: Command, state: PlantState) -> Command:
 
 
 def _apply(
-    plant: Plant, state: PlantState, cmd: Command, dt: float, loads: Loads, substeps: int = 1
+    plant: Plant,
+    state: PlantState,
+    cmd: Command,
+    dt: float,
+    loads: Loads,
+    substeps: int = 1,
+    masters: Callable[..., MasterPath] = motor_masters,
 ) -> PlantState:
     if cmd.pair != state.pair:
         state = state.copy()
         state.pair = cmd.pair
-    path = steering_path(plant, state, cmd.pair, cmd.pair_refs, dt)
+    path = steering_path(plant, state, cmd.pair, cmd.pair_refs, dt, masters)
     if substeps == 1:
         return plant.advance(state, dt, cmd.volts, loads, path)
     h = dt / substeps

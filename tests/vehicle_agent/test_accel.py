@@ -1,0 +1,59 @@
+"""The optional compiled plant: the same numbers as the pure-Python one, and never stale."""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from bench.cases import circle
+from protocol import VehicleParams
+from vehicle_agent.sim import accel
+from vehicle_agent.sim import plant as pure
+from vehicle_agent.sim.replay import ReplayInput, replay
+from vehicle_agent.sim.simulator import Simulation
+
+
+def test_freshness_follows_the_sources(tmp_path):
+    root = tmp_path / "repo"
+    for rel in accel.SOURCES.values():
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(accel.ROOT / rel, root / rel)
+    dest = tmp_path / "accel"
+    copies = accel.generate(root, dest)
+    assert accel.is_fresh(dest, root)
+    text = copies[0].read_text()
+    assert "vehicle_agent.model.kinematics" not in text or copies[0].name == "kinematics.py"
+    assert "vehicle_agent._accel.kinematics" in (dest / "plant.py").read_text()
+    (root / accel.SOURCES["kinematics"]).write_text("# edited\n")  # a later edit of a source
+    assert not accel.is_fresh(dest, root)
+    (dest / accel.MANIFEST).write_text("not json")
+    assert not accel.is_fresh(dest, root)
+    assert not accel.is_fresh(tmp_path / "missing", root)
+
+
+compiled = accel.plant_module()
+REQUIRED = os.environ.get("AGBOT_REQUIRE_ACCEL") == "1"
+
+
+@pytest.mark.skipif(compiled is pure and not REQUIRED, reason="compiled plant not built")
+def test_compiled_plant_is_built_and_gives_the_same_trajectory():
+    assert compiled is not pure, "make builds the compiled plant: it should be here and fresh"
+    manifest = json.loads((accel.ACCEL_DIR / accel.MANIFEST).read_text())
+    assert set(manifest) == set(accel.SOURCES)
+    sc = circle(2).model_copy(update={"duration_s": 15.0})
+    a = Simulation(sc, plant_impl=pure).run()
+    b = Simulation(sc, plant_impl=compiled).run()
+    assert (a.plant_impl, b.plant_impl) == ("python", "compiled")
+    np.testing.assert_allclose(a.telemetry, b.telemetry, rtol=0, atol=1e-9)
+    # replay goes through it too, static friction's stop and start events included
+    t = np.arange(0.0, 20.0, 0.5)
+    volts = np.tile([2.5, 2.5, 2.4, 2.6], (len(t), 1)) * np.sin(0.7 * t)[:, None]
+    inp = ReplayInput(
+        t, volts, np.column_stack([0.3 * np.sin(t), 0.2 * np.cos(t)]), (0.0, 0.0, 0.0)
+    )
+    r_pure = replay(inp, VehicleParams(), plant_impl=pure)
+    r_fast = replay(inp, VehicleParams(), plant_impl=compiled)
+    assert np.count_nonzero(r_pure[:, 4] == 0.0) >= 2  # it stood still at times
+    np.testing.assert_allclose(r_pure, r_fast, rtol=0, atol=1e-9)
