@@ -84,12 +84,17 @@ def build(root: Path = ROOT) -> None:
         )
         # mypyc type-checks the copies: let it see the repository's other packages
         env = {**os.environ, "MYPYPATH": str(root)}
-        subprocess.run(
+        done = subprocess.run(
             [sys.executable, "-c", script, "build_ext", "--inplace", "-q"],
             cwd=scratch,
-            check=True,
             env=env,
+            capture_output=True,
+            text=True,
+            check=False,
         )
+        if done.returncode != 0:  # the compiler's output only when it failed
+            sys.stderr.write(done.stdout[-4000:] + done.stderr[-4000:])
+            done.check_returncode()
         for so in (scratch / "vehicle_agent").rglob("*.so"):
             target = root / so.relative_to(scratch)
             shutil.copy(so, target)
