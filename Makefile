@@ -5,7 +5,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 # the optional compiled plant (vehicle_agent/sim/accel.py); rebuilt when its sources change
 ACCEL := vehicle_agent/_accel/sources.json
-ACCEL_SRC := vehicle_agent/model/kinematics.py vehicle_agent/model/dynamics.py vehicle_agent/sim/plant.py
+ACCEL_SRC := vehicle_agent/model/kinematics.py vehicle_agent/model/dynamics.py vehicle_agent/sim/plant.py \
+	planner/potentials.py vehicle_agent/control/pbc.py
 
 .PHONY: demo test lint typecheck unit bench scenarios clean
 

@@ -11,9 +11,8 @@ from typing import Any
 
 from bench.cases import circle, line
 from protocol import ControllerSettings, LinePotential, Point2D, VehicleParams
-from vehicle_agent.control.pbc import ControllerState, Measured, pbc_step
-from vehicle_agent.sim import plant as pure_plant
-from vehicle_agent.sim.accel import plant_module
+from vehicle_agent.control import pbc as pure_pbc
+from vehicle_agent.sim import accel
 from vehicle_agent.sim.simulator import Simulation, run_scenario
 
 REPEATS = 5
@@ -22,15 +21,15 @@ REPEATS = 5
 def realtime_factor() -> dict[str, float]:
     """Median and best of REPEATS runs, the pure-Python and (if built) the compiled plant
     interleaved so that both see the same machine load."""
-    impls = {"python": pure_plant}
-    if plant_module() is not pure_plant:
-        impls["compiled"] = plant_module()
+    impls = {"python": False}
+    if accel.is_compiled(accel.load("plant")):
+        impls["compiled"] = True
     out: dict[str, float] = {}
     for name, sc in (("line", line(1)), ("circle", circle(2))):
         factors: dict[str, list[float]] = {k: [] for k in impls}
         for _ in range(REPEATS):
             for k, impl in impls.items():
-                res = Simulation(sc, plant_impl=impl).run()
+                res = Simulation(sc, accelerated=impl).run()
                 factors[k].append(sc.duration_s / res.wall_s)
         for k, f in factors.items():
             out[f"{name}_{k}"] = statistics.median(f)
@@ -48,34 +47,39 @@ def integration_error() -> dict[str, float]:
     return out
 
 
-def controller_step_us() -> float:
+def controller_step_us(compiled: bool = False) -> float:
+    """Median time of one PBC step on a line leg (the pure or the compiled module)."""
+    mod = accel.load("pbc") if compiled else pure_pbc
     params = VehicleParams()
     pot = LinePotential(
         origin=Point2D(x=0, y=0), heading=0.0, length=100, kc=1280, lateral_pull_max=1600
     )
     settings = ControllerSettings(kd=7.0, v_ref=1.0, td=0.05, friction_compensation=0.9)
-    state = ControllerState(kd=7.0)
-    m = Measured(3.0, 0.02, 0.01, 1.0, (0.01, 0.012, 0.011, 0.01), (4.3, 4.3, 4.4, 4.3))
+    state = mod.ControllerState(kd=7.0)
+    m = mod.Measured(3.0, 0.02, 0.01, 1.0, (0.01, 0.012, 0.011, 0.01), (4.3, 4.3, 4.4, 4.3))
     times = []
     for _ in range(5000):
         t0 = time.perf_counter()
-        _, state = pbc_step(m, pot, settings, state, params, 0.02)
+        _, state = mod.pbc_step(m, pot, settings, state, params, 0.02)
         times.append(time.perf_counter() - t0)
     return statistics.median(times) * 1e6
 
 
 def run() -> dict[str, Any]:
-    return {
+    out: dict[str, Any] = {
         "realtime": realtime_factor(),
         "integration": integration_error(),
         "controller_us": controller_step_us(),
     }
+    if accel.is_compiled(accel.load("pbc")):
+        out["controller_us_compiled"] = controller_step_us(compiled=True)
+    return out
 
 
 def report(res: dict[str, Any]) -> str:
     rt, ie = res["realtime"], res["integration"]
     rows = [
-        f"  simulated s per wall s, median of {REPEATS} ({k} plant): line {rt['line_' + k]:.0f}x"
+        f"  simulated s per wall s, median of {REPEATS} ({k}): line {rt['line_' + k]:.0f}x"
         f" (best {rt['line_' + k + '_best']:.0f}x), circle {rt['circle_' + k]:.0f}x"
         f" (best {rt['circle_' + k + '_best']:.0f}x)"
         for k in ("python", "compiled")
@@ -89,7 +93,12 @@ def report(res: dict[str, Any]) -> str:
             f"  closed-loop integration error vs 16 RK4 substeps, 60 s:"
             f" line {ie['line_mm']:.4f} mm,"
             f" circle {ie['circle_mm']:.4f} mm",
-            f"  controller step median: {res['controller_us']:.1f} us",
+            f"  controller step median: {res['controller_us']:.1f} us (python)"
+            + (
+                f", {res['controller_us_compiled']:.1f} us (compiled)"
+                if "controller_us_compiled" in res
+                else ""
+            ),
         ]
     )
 

@@ -10,7 +10,6 @@ import pytest
 from bench.cases import circle
 from protocol import VehicleParams
 from vehicle_agent.sim import accel
-from vehicle_agent.sim import plant as pure
 from vehicle_agent.sim.replay import ReplayInput, replay
 from vehicle_agent.sim.simulator import Simulation
 
@@ -33,19 +32,19 @@ def test_freshness_follows_the_sources(tmp_path):
     assert not accel.is_fresh(tmp_path / "missing", root)
 
 
-compiled = accel.plant_module()
+BUILT = all(accel.is_compiled(accel.load(name)) for name in accel.MODULES)
 REQUIRED = os.environ.get("AGBOT_REQUIRE_ACCEL") == "1"
 
 
-@pytest.mark.skipif(compiled is pure and not REQUIRED, reason="compiled plant not built")
-def test_compiled_plant_is_built_and_gives_the_same_trajectory():
-    assert compiled is not pure, "make builds the compiled plant: it should be here and fresh"
+@pytest.mark.skipif(not BUILT and not REQUIRED, reason="compiled modules not built")
+def test_compiled_modules_are_built_and_give_the_same_trajectories():
+    assert BUILT, "make builds the compiled modules: they should be here and fresh"
     manifest = json.loads((accel.ACCEL_DIR / accel.MANIFEST).read_text())
     assert set(manifest) == set(accel.SOURCES)
     sc = circle(2).model_copy(update={"duration_s": 15.0})
-    a = Simulation(sc, plant_impl=pure).run()
-    b = Simulation(sc, plant_impl=compiled).run()
-    assert (a.plant_impl, b.plant_impl) == ("python", "compiled")
+    a = Simulation(sc, accelerated=False).run()
+    b = Simulation(sc, accelerated=True).run()
+    assert (a.implementation, b.implementation) == ("python", "compiled")
     np.testing.assert_allclose(a.telemetry, b.telemetry, rtol=0, atol=1e-9)
     # replay goes through it too, static friction's stop and start events included
     t = np.arange(0.0, 20.0, 0.5)
@@ -53,7 +52,7 @@ def test_compiled_plant_is_built_and_gives_the_same_trajectory():
     inp = ReplayInput(
         t, volts, np.column_stack([0.3 * np.sin(t), 0.2 * np.cos(t)]), (0.0, 0.0, 0.0)
     )
-    r_pure = replay(inp, VehicleParams(), plant_impl=pure)
-    r_fast = replay(inp, VehicleParams(), plant_impl=compiled)
+    r_pure = replay(inp, VehicleParams(), accelerated=False)
+    r_fast = replay(inp, VehicleParams(), accelerated=True)
     assert np.count_nonzero(r_pure[:, 4] == 0.0) >= 2  # it stood still at times
     np.testing.assert_allclose(r_pure, r_fast, rtol=0, atol=1e-9)

@@ -1,17 +1,18 @@
-"""An optional compiled plant: the same source, compiled with mypyc, used only while fresh.
+"""Optional compiled hot path: the same sources, compiled with mypyc, used only while fresh.
 
-`python -m vehicle_agent.sim.accel build` copies the plant's modules (kinematics, dynamics,
-plant) into the generated package `vehicle_agent._accel` with their imports pointed at each
-other, records each source's sha256, and compiles the copies with mypyc. `plant_module()`
-returns the compiled plant if it exists and every recorded hash still matches its source, and
-the pure-Python `vehicle_agent.sim.plant` otherwise: an edited source is never shadowed by a
-stale build. The compiled copies are generated files (git ignores them); nobody edits them.
+`python -m vehicle_agent.sim.accel build` copies the simulator's hot modules (kinematics,
+dynamics, plant, potentials, the PBC) into the generated package `vehicle_agent._accel` with
+their imports pointed at each other, records each source's sha256, and compiles the copies
+with mypyc. `load(name)` returns the compiled module if it exists and every recorded hash
+still matches its source, and the pure-Python module otherwise: an edited source is never
+shadowed by a stale build. The copies are generated files (git ignores them).
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import importlib
 import json
 import os
 import shutil
@@ -24,16 +25,17 @@ from types import ModuleType
 PACKAGE = "vehicle_agent._accel"
 ROOT = Path(__file__).resolve().parents[2]
 ACCEL_DIR = ROOT / "vehicle_agent" / "_accel"
-# generated module name -> its source, relative to the repository root
-SOURCES = {
-    "kinematics": "vehicle_agent/model/kinematics.py",
-    "dynamics": "vehicle_agent/model/dynamics.py",
-    "plant": "vehicle_agent/sim/plant.py",
+# generated module name -> the pure module it is compiled from
+MODULES = {
+    "kinematics": "vehicle_agent.model.kinematics",
+    "dynamics": "vehicle_agent.model.dynamics",
+    "plant": "vehicle_agent.sim.plant",
+    "potentials": "planner.potentials",
+    "pbc": "vehicle_agent.control.pbc",
 }
-_REWRITES = {
-    "vehicle_agent.model.kinematics": f"{PACKAGE}.kinematics",
-    "vehicle_agent.model.dynamics": f"{PACKAGE}.dynamics",
-}
+# ... and its source, relative to the repository root
+SOURCES = {name: dotted.replace(".", "/") + ".py" for name, dotted in MODULES.items()}
+_REWRITES = {dotted: f"{PACKAGE}.{name}" for name, dotted in MODULES.items()}
 MANIFEST = "sources.json"
 
 
@@ -75,7 +77,7 @@ def build(root: Path = ROOT) -> None:
         (scratch / "vehicle_agent" / "__init__.py").write_text("")
         for f in dest.glob("*.py"):
             shutil.copy(f, pkg / f.name)
-        files = [f"vehicle_agent/_accel/{name}.py" for name in SOURCES]
+        files = [f"vehicle_agent/_accel/{name}.py" for name in MODULES]
         script = (
             "from setuptools import setup\n"
             "from mypyc.build import mypycify\n"
@@ -113,20 +115,21 @@ def is_fresh(dest: Path = ACCEL_DIR, root: Path = ROOT) -> bool:
 
 
 @functools.cache
-def plant_module() -> ModuleType:
-    """The compiled plant module when it is built and fresh, else the pure-Python one."""
-    from vehicle_agent.sim import plant as pure
-
+def load(name: str) -> ModuleType:
+    """The compiled module `name` (a key of MODULES) when built and fresh, else the pure one."""
+    pure = importlib.import_module(MODULES[name])
     if not is_fresh():
         return pure
     try:
-        import importlib
-
-        compiled = importlib.import_module(f"{PACKAGE}.plant")
+        compiled = importlib.import_module(f"{PACKAGE}.{name}")
     except ImportError:
         return pure
     is_extension = Path(compiled.__file__ or "").suffix in (".so", ".pyd")
     return compiled if is_extension else pure
+
+
+def is_compiled(module: ModuleType) -> bool:
+    return module.__name__.startswith(PACKAGE + ".")
 
 
 def main(argv: list[str]) -> int:
@@ -141,7 +144,7 @@ def main(argv: list[str]) -> int:
             file=sys.stderr,
         )
         return 1
-    print(f"accel: compiled {', '.join(SOURCES)} into {PACKAGE}")
+    print(f"accel: compiled {', '.join(MODULES)} into {PACKAGE}")
     return 0
 
 

@@ -171,7 +171,7 @@ def summarize(res: SimResult) -> dict[str, object]:
             np.sum(np.hypot(np.diff(res.column("x")), np.diff(res.column("y"))))
         ),
         "wall_s": res.wall_s,
-        "plant": res.plant_impl,
+        "implementation": res.implementation,
         "realtime_factor": float(t[-1]) / res.wall_s if res.wall_s > 0 else None,
         "controller_step_us_median": float(np.median(res.controller_us))
         if res.controller_us

@@ -22,18 +22,17 @@ from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control import pbc as pure_pbc
 from vehicle_agent.control.pbc import (
     Command,
     ControllerState,
     Measured,
-    initial_state,
-    pbc_step,
-    starting_kd,
 )
 from vehicle_agent.estimation.simple import Estimate, EstimatorConfig, SimpleEstimator
 from vehicle_agent.model.dynamics import slope_force
 from vehicle_agent.model.kinematics import follow_icr
-from vehicle_agent.sim.accel import plant_module
+from vehicle_agent.sim import accel
+from vehicle_agent.sim import plant as pure_plant
 from vehicle_agent.sim.plant import (
     STATE_COLUMNS,
     Loads,
@@ -97,7 +96,7 @@ class SimResult:
     final_state: PlantState
     wall_s: float = 0.0
     controller_us: list[float] = field(default_factory=list)
-    plant_impl: str = "python"
+    implementation: str = "python"  # "compiled" when the accelerated plant and PBC ran
 
     def column(self, name: str) -> Array:
         return self.telemetry[:, TELEMETRY_COLUMNS.index(name)]
@@ -236,20 +235,27 @@ class Simulation:
         scenario: Scenario,
         params: VehicleParams | None = None,
         *,
-        controller: ControllerFn = pbc_step,
-        plant_impl: ModuleType | None = None,
+        controller: ControllerFn | None = None,
+        accelerated: bool = True,
     ) -> None:
-        """`plant_impl`: the plant module to use (default: `accel.plant_module()`)."""
+        """`controller`: default the PBC. `accelerated`: use the compiled plant and PBC when
+        they are built and fresh (`vehicle_agent.sim.accel`); False forces pure Python."""
         self.scenario = scenario
-        self.controller = controller
+        plant_mod: ModuleType = accel.load("plant") if accelerated else pure_plant
+        self._pbc: ModuleType = accel.load("pbc") if accelerated else pure_pbc
+        self.controller: ControllerFn = controller or self._pbc.pbc_step
+        self._measured = self._pbc.Measured
+        self.implementation = (
+            "compiled"
+            if accel.is_compiled(plant_mod) and accel.is_compiled(self._pbc)
+            else "python"
+        )
         self.params = params = params or VehicleParams()
         self.dt = 1.0 / scenario.control_hz
         self.n = round(scenario.duration_s * scenario.control_hz) + 1
         dist = scenario.disturbances
         self.legs = final_leg_stops(list(scenario.legs))
-        # the compiled plant when built and fresh (same source), unless told otherwise
-        impl = plant_impl or plant_module()
-        self.plant_impl = "compiled" if impl.__name__ != "vehicle_agent.sim.plant" else "python"
+        impl = plant_mod
         self.plant: Plant = impl.Plant(params, static_friction=scenario.static_friction)
         st = scenario.start
         self.state: PlantState = self.plant.settle(
@@ -283,7 +289,7 @@ class Simulation:
         est = self.estimator.update(self.sensors.sample(t, state))
         if self.ctrl is None:
             seq.begin(est)
-            self.ctrl = initial_state(seq.leg.controller, seq.potential, params, est.beta)
+            self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
             prev = seq.leg.controller
@@ -295,8 +301,8 @@ class Simulation:
                     # new speed (the steady state has kd proportional to 1 / v).
                     kd = self.ctrl.kd * prev.v_ref / new.v_ref
                 else:
-                    kd = starting_kd(new, seq.potential, params)
-                self.ctrl = ControllerState(kd=kd, sigma=self.ctrl.sigma, pair=self.ctrl.pair)
+                    kd = self._pbc.starting_kd(new, seq.potential, params)
+                self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
                 self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
             else:
                 self.finished = self.holding = True
@@ -304,7 +310,9 @@ class Simulation:
             self.holding = False  # pushed away: the last leg's potential takes over again
         elif self.finished and not self.holding and seq.reached(est):
             self.holding = True
-        m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair)
+        m = self._measured(
+            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
+        )
         c0 = time.perf_counter()
         cmd, self.ctrl = self.controller(
             m, seq.potential, seq.settings(est), self.ctrl, params, self.dt
@@ -364,15 +372,19 @@ class Simulation:
             self.state,
             wall,
             self.ctrl_us,
-            self.plant_impl,
+            self.implementation,
         )
 
 
 def run_scenario(
-    scenario: Scenario, params: VehicleParams | None = None, *, controller: ControllerFn = pbc_step
+    scenario: Scenario,
+    params: VehicleParams | None = None,
+    *,
+    controller: ControllerFn | None = None,
+    accelerated: bool = True,
 ) -> SimResult:
     """Run `scenario` to its duration and return the logs."""
-    return Simulation(scenario, params, controller=controller).run()
+    return Simulation(scenario, params, controller=controller, accelerated=accelerated).run()
 
 
 def hold_command(cmd: Command, state: PlantState) -> Command:
