@@ -3,10 +3,10 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# the optional compiled plant (vehicle_agent/sim/accel.py); rebuilt when its sources change
+# the optional compiled hot path (vehicle_agent/sim/accel.py: it lists the modules and checks
+# freshness by hash, so depending on every source only costs a rebuild)
 ACCEL := vehicle_agent/_accel/sources.json
-ACCEL_SRC := vehicle_agent/model/kinematics.py vehicle_agent/model/dynamics.py vehicle_agent/sim/plant.py \
-	planner/potentials.py vehicle_agent/control/pbc.py
+ACCEL_SRC := $(filter-out vehicle_agent/_accel/%,$(wildcard planner/*.py vehicle_agent/*.py vehicle_agent/*/*.py))
 
 .PHONY: demo test lint typecheck unit bench scenarios clean
 
