@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
-# the optional compiled hot path (vehicle_agent/sim/accel.py: it lists the modules and checks
+# the optional compiled hot path (vehicle_agent/accel.py: it lists the modules and checks
 # freshness by hash, so depending on every source only costs a rebuild)
 ACCEL := vehicle_agent/_accel/sources.json
 ACCEL_SRC := $(filter-out vehicle_agent/_accel/%,$(wildcard planner/*.py vehicle_agent/*.py vehicle_agent/*/*.py))
@@ -16,8 +16,8 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-$(ACCEL): $(STAMP) $(ACCEL_SRC) vehicle_agent/sim/accel.py
-	-$(BIN)/python -m vehicle_agent.sim.accel build
+$(ACCEL): $(STAMP) $(ACCEL_SRC) vehicle_agent/accel.py
+	-$(BIN)/python -m vehicle_agent.accel build
 
 demo: $(STAMP) $(ACCEL)
 	$(BIN)/agbot demo --out artifacts/demo

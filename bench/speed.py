@@ -11,8 +11,7 @@ from typing import Any
 
 from bench.cases import circle, line
 from protocol import ControllerSettings, LinePotential, Point2D, VehicleParams
-from vehicle_agent.control import pbc as pure_pbc
-from vehicle_agent.sim import accel
+from vehicle_agent import accel
 from vehicle_agent.sim.simulator import Simulation, run_scenario
 
 REPEATS = 5
@@ -49,7 +48,7 @@ def integration_error() -> dict[str, float]:
 
 def controller_step_us(compiled: bool = False) -> float:
     """Median time of one PBC step on a line leg (the pure or the compiled module)."""
-    mod = accel.load("pbc") if compiled else pure_pbc
+    mod = accel.load("pbc", accelerated=compiled)
     params = VehicleParams()
     pot = LinePotential(
         origin=Point2D(x=0, y=0), heading=0.0, length=100, kc=1280, lateral_pull_max=1600

@@ -9,7 +9,7 @@ import pytest
 
 from bench.cases import circle
 from protocol import VehicleParams
-from vehicle_agent.sim import accel
+from vehicle_agent import accel
 from vehicle_agent.sim.replay import ReplayInput, replay
 from vehicle_agent.sim.simulator import Simulation
 

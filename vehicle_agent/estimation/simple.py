@@ -19,14 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from protocol.geometry import wrap_angle
 from protocol.vehicle import VehicleParams
-from vehicle_agent.model.kinematics import (
-    PAIR_12,
-    Kin,
-    geometry_of,
-    kin_from_sigma,
-    select_pair,
-    unit_sigma,
-)
+from vehicle_agent import accel
+from vehicle_agent.model.kinematics import PAIR_12, Kin
 from vehicle_agent.sim.sensors import Readings
 
 
@@ -77,9 +71,21 @@ class Estimate(NamedTuple):
 
 class SimpleEstimator:
     def __init__(
-        self, params: VehicleParams, config: EstimatorConfig, *, x: float, y: float, theta: float
+        self,
+        params: VehicleParams,
+        config: EstimatorConfig,
+        *,
+        x: float,
+        y: float,
+        theta: float,
+        accelerated: bool = True,
     ) -> None:
+        """`accelerated`: use the compiled kinematics when built and fresh (vehicle_agent.accel)."""
         self.params = params
+        k = accel.load("kinematics", accelerated=accelerated)
+        self._select_pair = k.select_pair
+        self._unit_sigma = k.unit_sigma
+        self._kin_from_sigma = k.kin_from_sigma
         self.cfg = config
         # plain floats for the per-tick path (pydantic attribute access is slower)
         self._r_w = params.r_w
@@ -88,7 +94,7 @@ class SimpleEstimator:
         self._walk2 = config.walk_m_sqrt_s**2
         self._k_compass = config.compass_gain
         self._k_bias = config.bias_gain
-        self.geom = geometry_of(params)
+        self.geom = k.geometry_of(params)
         # Position = odometry (raw) + accumulated GPS corrections (offset); the history holds
         # raw values, so comparing a delayed fix needs no rewrite of the past.
         self._raw_x, self._raw_y = x, y
@@ -107,9 +113,9 @@ class SimpleEstimator:
     def update(self, r: Readings) -> Estimate:
         dt = 0.0 if self._t_prev is None else r.t - self._t_prev
         self._t_prev = r.t
-        self._pair, raw = select_pair(r.beta, self._pair, self.geom)
-        kin = kin_from_sigma(
-            unit_sigma(r.beta, self._pair, self.geom, self._sigma, raw), r.beta, self.geom
+        self._pair, raw = self._select_pair(r.beta, self._pair, self.geom)
+        kin = self._kin_from_sigma(
+            self._unit_sigma(r.beta, self._pair, self.geom, self._sigma, raw), r.beta, self.geom
         )
         self._sigma = kin.sigma
         xx = sum(xi * xi for xi in kin.x)

@@ -100,6 +100,12 @@ class Plant:
         state.kin = kin
         return state
 
+    def icr(
+        self, beta: Sequence[float], pair: tuple[int, int], ref: Sequence[float] | None
+    ) -> list[float]:
+        """`beta` (4,) with the wheels outside `pair` steered to the ICR that pair defines."""
+        return icr_config(beta, pair, self.geom, ref)[0]
+
     def _config(
         self, masters: tuple[float, float], prev: _Config, pair: tuple[int, int]
     ) -> _Config:

@@ -19,9 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from protocol.vehicle import VehicleParams
+from vehicle_agent import accel
 from vehicle_agent.model.kinematics import PAIR_12
-from vehicle_agent.sim import accel
-from vehicle_agent.sim import plant as pure_plant
 from vehicle_agent.sim.plant import STATE_COLUMNS, Loads, Plant, PlantState
 
 INPUT_COLUMNS = ("t", "V1", "V2", "V3", "V4", "beta1", "beta2")
@@ -109,8 +108,8 @@ def replay(
     accelerated: bool = True,
 ) -> Array:
     """Integrate the model through the inputs; returns (n, 14) in OUTPUT_COLUMNS order."""
-    # the compiled plant when built and fresh (vehicle_agent.sim.accel), unless told otherwise
-    impl: ModuleType = accel.load("plant") if accelerated else pure_plant
+    # the compiled plant when built and fresh (vehicle_agent.accel), unless told otherwise
+    impl: ModuleType = accel.load("plant", accelerated=accelerated)
     plant: Plant = impl.Plant(params, static_friction=static_friction)
     b0 = inp.beta12[0]
     state: PlantState = plant.settle(

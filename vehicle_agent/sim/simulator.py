@@ -22,7 +22,7 @@ from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control import pbc as pure_pbc
+from vehicle_agent import accel
 from vehicle_agent.control.pbc import (
     Command,
     ControllerState,
@@ -30,9 +30,6 @@ from vehicle_agent.control.pbc import (
 )
 from vehicle_agent.estimation.simple import Estimate, EstimatorConfig, SimpleEstimator
 from vehicle_agent.model.dynamics import slope_force
-from vehicle_agent.model.kinematics import follow_icr
-from vehicle_agent.sim import accel
-from vehicle_agent.sim import plant as pure_plant
 from vehicle_agent.sim.plant import (
     STATE_COLUMNS,
     Loads,
@@ -121,7 +118,7 @@ def steering_path(
         return path  # the wheels barely move: the followers cannot outrun the limit
     end = list(state.beta)
     end[pair[0]], end[pair[1]] = m1
-    end, _ = follow_icr(end, pair, plant.geom, state.sigma)
+    end = plant.icr(end, pair, state.sigma)
     worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
     if worst > limit * 1.001:
         return masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
@@ -139,6 +136,7 @@ class LegSequencer:
         self._arc_travel = 0.0
         self._arc_prev: float | None = None
         self._can_fade = False
+        self._stop_end: tuple[float, float, float] | None = None
 
     @property
     def leg(self) -> ScenarioLeg:
@@ -154,6 +152,8 @@ class LegSequencer:
         self._arc_travel = 0.0
         self._arc_prev = None
         # resolved once per leg, not per tick
+        stops = isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
+        self._stop_end = path_end(pot) if stops else None
         self._can_fade = (
             isinstance(pot, LinePotential | ArcPotential)
             and pot.stop_at_end
@@ -180,16 +180,11 @@ class LegSequencer:
         return False
 
     def _stopped_near_end(self, est: Estimate) -> bool:
-        pot = self.potential
-        if not isinstance(pot, LinePotential | ArcPotential) or not pot.stop_at_end:
+        end = self._stop_end
+        if end is None:
             return False
-        end = path_end(pot)
         tol = self.leg.tolerance
-        return (
-            end is not None
-            and est.speed <= tol.speed
-            and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
-        )
+        return est.speed <= tol.speed and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
 
     def settings(self, est: Estimate) -> ControllerSettings:
         """The leg's controller settings; inside the fading pull of a leg that stops, the
@@ -239,10 +234,10 @@ class Simulation:
         accelerated: bool = True,
     ) -> None:
         """`controller`: default the PBC. `accelerated`: use the compiled plant and PBC when
-        they are built and fresh (`vehicle_agent.sim.accel`); False forces pure Python."""
+        they are built and fresh (`vehicle_agent.accel`); False forces pure Python."""
         self.scenario = scenario
-        plant_mod: ModuleType = accel.load("plant") if accelerated else pure_plant
-        self._pbc: ModuleType = accel.load("pbc") if accelerated else pure_pbc
+        plant_mod = accel.load("plant", accelerated=accelerated)
+        self._pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
         self.controller: ControllerFn = controller or self._pbc.pbc_step
         self._measured = self._pbc.Measured
         self.implementation = (
@@ -266,7 +261,9 @@ class Simulation:
             sens_cfg, params, seed=scenario.seed, tilt=(0.0, math.radians(dist.slope_deg))
         )
         est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
-        self.estimator = SimpleEstimator(params, est_cfg, x=st.x, y=st.y, theta=st.theta)
+        self.estimator = SimpleEstimator(
+            params, est_cfg, x=st.x, y=st.y, theta=st.theta, accelerated=accelerated
+        )
         f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
         self.loads: Loads = impl.Loads(float(f[0]), float(f[1]), 0.0)
         self.loads_dragged: Loads = impl.Loads(float(f[0]), float(f[1]), dist.drag_n)
