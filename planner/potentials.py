@@ -22,7 +22,6 @@ from protocol.potentials import (
 )
 from protocol.vehicle import VehicleParams
 
-Pose = tuple[float, float, float]
 Gradient = tuple[float, float, float]
 Layout = tuple[tuple[float, float], ...]
 

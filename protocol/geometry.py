@@ -25,9 +25,6 @@ class Pose2D(BaseModel):
     y: float = Field(allow_inf_nan=False)
     theta: float = Field(default=0.0, allow_inf_nan=False)
 
-    def as_tuple(self) -> tuple[float, float, float]:
-        return (self.x, self.y, self.theta)
-
 
 def wrap_angle(a: float) -> float:
     """Wrap an angle to (-pi, pi]."""
