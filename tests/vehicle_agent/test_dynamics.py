@@ -21,6 +21,8 @@ from vehicle_agent.sim.plant import (
 )
 
 P = VehicleParams()
+# trajectory properties cost ~0.1 s an example: a third of the profile's count
+SLOW_EXAMPLES = max(20, settings.default.max_examples // 3)
 M_S = P.m_f + 4 * P.m_w + 4 * P.j_w_phi / P.r_w**2
 J_R = P.j_f + (P.m_w + P.j_w_phi / P.r_w**2) * sum(w.kappa**2 for w in P.wheels)
 
@@ -110,7 +112,7 @@ def test_slope_force_is_m_g_sin_slope_downhill():
     assert math.atan2(f[1], f[0]) == pytest.approx(3 * math.pi / 4)
 
 
-@settings(max_examples=25)
+@settings(max_examples=SLOW_EXAMPLES)
 @given(
     st.lists(st.floats(-math.pi, math.pi), min_size=6, max_size=6),
     st.floats(0.5, 20),
@@ -145,7 +147,7 @@ CRAB = (0.0, 1.0, 0.0)
 LEFT_PIVOT = (0.5, 0.0, 1.0)
 
 
-@settings(max_examples=25)
+@settings(max_examples=SLOW_EXAMPLES)
 @given(
     st.lists(st.floats(-1, 1), min_size=6, max_size=6),
     st.sampled_from([CRAB, LEFT_PIVOT]),
