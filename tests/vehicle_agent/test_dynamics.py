@@ -22,7 +22,7 @@ from vehicle_agent.sim.plant import (
 
 P = VehicleParams()
 # trajectory properties cost ~0.1 s an example: a third of the profile's count
-SLOW_EXAMPLES = max(20, settings.default.max_examples // 3)
+SLOW_EXAMPLES = max(20, settings().max_examples // 3)
 M_S = P.m_f + 4 * P.m_w + 4 * P.j_w_phi / P.r_w**2
 J_R = P.j_f + (P.m_w + P.j_w_phi / P.r_w**2) * sum(w.kappa**2 for w in P.wheels)
 
