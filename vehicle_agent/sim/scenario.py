@@ -16,6 +16,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from protocol import defaults as d
 from protocol.control import ControllerSettings
 from protocol.geometry import Pose2D
 from protocol.potentials import (
@@ -30,34 +31,9 @@ _CONTROLLER_KEYS = set(ControllerSettings.model_fields)
 
 # The project's tuned defaults per leg type (see README "Tuning"); a scenario overrides any.
 LEG_DEFAULTS: dict[str, dict[str, Any]] = {
-    "point": {
-        "kp": (1600.0, 1600.0, 1600.0),
-        "max_pull": 1000.0,
-        "kd": 8.0,
-        "ki": 0.1,
-        "integral_p1_bound": 1.0,
-        "tolerance": {"position": 0.01, "heading": 0.005, "speed": 0.02},
-    },
-    "line": {
-        "kc": 1280.0,
-        "lateral_pull_max": 1600.0,
-        "kd": None,
-        "v_ref": 1.0,
-        "td": 0.05,
-        "kd_min": 4.0,
-        "friction_compensation": 0.9,
-        "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
-    },
-    "arc": {
-        "kd": None,
-        "v_ref": 1.0,
-        "td": 0.05,
-        "kd_min": 4.0,
-        "friction_compensation": 0.9,
-        "curvature_feedforward": True,
-        "lateral_pull_max": 1600.0,
-        "tolerance": {"position": 0.1, "heading": 0.05, "speed": 0.02},
-    },
+    "point": {**d.POINT_POTENTIAL, **d.POINT_CONTROLLER, "tolerance": d.POINT_TOLERANCE},
+    "line": {**d.LINE_POTENTIAL, **d.PATH_CONTROLLER, "tolerance": d.PATH_TOLERANCE},
+    "arc": {**d.ARC_POTENTIAL, **d.PATH_CONTROLLER, "tolerance": d.PATH_TOLERANCE},
 }
 
 
@@ -95,8 +71,7 @@ class ScenarioLeg(BaseModel):
             raise ValueError(f"leg type must be one of {sorted(LEG_DEFAULTS)}, got {kind!r}")
         merged = {**LEG_DEFAULTS[kind], **flat}
         if kind == "arc" and "kc" not in flat:
-            # 4x the thesis's Kc, made safe far from the path by lateral_pull_max
-            merged["kc"] = 5120.0 if merged.get("form", "heading") == "heading" else 1280.0
+            merged["kc"] = d.ARC_KC[merged.get("form", "heading")]
         ctrl = {k: merged.pop(k) for k in list(merged) if k in _CONTROLLER_KEYS}
         out: dict[str, Any] = {"controller": ctrl}
         for k in ("tolerance", "name"):

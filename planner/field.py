@@ -1,0 +1,270 @@
+"""Fields: reading GeoJSON or WKT in WGS84, validating, projecting to a local metric frame.
+
+The local frame is the field's UTM zone (WGS84 / UTM, EPSG 326xx north or 327xx south) shifted
+so that the boundary's centroid is the origin: x east, y north, metres. Geometry inside the
+planner is shapely in that frame.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import shapely
+from pyproj import Transformer
+from shapely import wkt as shapely_wkt
+from shapely.geometry import MultiPolygon, Polygon, mapping, shape
+from shapely.geometry.base import BaseGeometry
+from shapely.validation import explain_validity
+
+from protocol.mission import LocalFrame
+
+
+class FieldError(ValueError):
+    """A problem with a field, worded for the person who supplied it."""
+
+
+@dataclass(frozen=True)
+class Projector:
+    """WGS84 <-> local frame."""
+
+    frame: LocalFrame
+    _fwd: Transformer
+    _inv: Transformer
+
+    @classmethod
+    def for_point(cls, lon: float, lat: float) -> Projector:
+        zone = min(60, max(1, int((lon + 180.0) // 6.0) + 1))
+        epsg = (32600 if lat >= 0 else 32700) + zone
+        fwd = Transformer.from_crs("EPSG:4326", f"EPSG:{epsg}", always_xy=True)
+        inv = Transformer.from_crs(f"EPSG:{epsg}", "EPSG:4326", always_xy=True)
+        e0, n0 = fwd.transform(lon, lat)
+        frame = LocalFrame(
+            crs=f"EPSG:{epsg}",
+            origin_lon=lon,
+            origin_lat=lat,
+            origin_easting=float(e0),
+            origin_northing=float(n0),
+        )
+        return cls(frame, fwd, inv)
+
+    def to_local(self, geom: BaseGeometry) -> BaseGeometry:
+        f = self.frame
+
+        def fn(coords: np.ndarray) -> np.ndarray:
+            e, n = self._fwd.transform(coords[:, 0], coords[:, 1])
+            return np.column_stack(
+                [np.asarray(e) - f.origin_easting, np.asarray(n) - f.origin_northing]
+            )
+
+        return shapely.transform(geom, fn)
+
+    def to_wgs84(self, geom: BaseGeometry) -> BaseGeometry:
+        f = self.frame
+
+        def fn(coords: np.ndarray) -> np.ndarray:
+            lon, lat = self._inv.transform(
+                coords[:, 0] + f.origin_easting, coords[:, 1] + f.origin_northing
+            )
+            return np.column_stack([lon, lat])
+
+        return shapely.transform(geom, fn)
+
+    def point_to_local(self, lon: float, lat: float) -> tuple[float, float]:
+        e, n = self._fwd.transform(lon, lat)
+        return float(e) - self.frame.origin_easting, float(n) - self.frame.origin_northing
+
+
+@dataclass(frozen=True)
+class Field:
+    """A field in the local frame: its boundary (holes as interiors) and the projector."""
+
+    boundary: Polygon
+    projector: Projector
+    name: str | None = None
+
+    @property
+    def area_m2(self) -> float:
+        return float(self.boundary.area)
+
+
+def _check_lonlat(geom: BaseGeometry, what: str) -> None:
+    coords = np.array([c for part in _rings(geom) for c in part.coords])
+    if coords.size == 0:
+        raise FieldError(f"{what} has no coordinates")
+    if not np.all(np.isfinite(coords)):
+        raise FieldError(f"{what} has a coordinate that is not a finite number")
+    bad = (np.abs(coords[:, 0]) > 180.0) | (np.abs(coords[:, 1]) > 90.0)
+    if bad.any():
+        lon, lat = coords[np.argmax(bad)][:2]
+        raise FieldError(
+            f"{what}: coordinate ({lon}, {lat}) is out of range for WGS84 longitude, latitude"
+        )
+
+
+def _rings(geom: BaseGeometry) -> Iterable[Any]:
+    polys = geom.geoms if isinstance(geom, MultiPolygon) else [geom]
+    for p in polys:
+        if isinstance(p, Polygon):
+            yield p.exterior
+            yield from p.interiors
+
+
+def _one_polygon(geom: BaseGeometry, what: str) -> Polygon:
+    if isinstance(geom, MultiPolygon):
+        parts = [g for g in geom.geoms if not g.is_empty]
+        if len(parts) != 1:
+            raise FieldError(
+                f"{what} has {len(parts)} separate parts; plan each part as its own field"
+            )
+        geom = parts[0]
+    if not isinstance(geom, Polygon):
+        raise FieldError(f"{what} must be a Polygon or MultiPolygon, not a {geom.geom_type}")
+    return geom
+
+
+def _validate(poly: Polygon, what: str) -> None:
+    if not poly.is_valid:
+        why = explain_validity(poly)
+        if "Self-intersection" in why or "Ring Self-intersection" in why:
+            raise FieldError(f"{what} intersects itself ({why})")
+        if "Hole lies outside shell" in why:
+            raise FieldError(f"{what} has a hole outside its boundary ({why})")
+        raise FieldError(f"{what} is not a valid polygon ({why})")
+
+
+def build_field(
+    boundary_wgs84: BaseGeometry,
+    *,
+    holes_wgs84: Sequence[tuple[str, BaseGeometry]] = (),
+    name: str | None = None,
+    max_area_m2: float = 1e7,
+) -> Field:
+    """Validate and project a WGS84 boundary and extra holes (name, polygon)."""
+    what = f"field {name!r}" if name else "the field boundary"
+    poly = _one_polygon(boundary_wgs84, what)
+    _check_lonlat(poly, what)
+    ring = np.asarray(poly.exterior.coords)
+    if np.linalg.matrix_rank(ring - ring.mean(axis=0), tol=1e-12) < 2:
+        raise FieldError(f"{what} has zero area (its corners lie on one line)")
+    _validate(poly, what)
+    c = poly.centroid
+    proj = Projector.for_point(float(c.x), float(c.y))
+    local = _one_polygon(proj.to_local(poly), what)
+    if local.area < 1.0:
+        raise FieldError(f"{what} has zero area ({local.area:.3g} m^2)")
+    if local.area > max_area_m2:
+        raise FieldError(
+            f"{what} is {local.area / 1e4:.1f} ha, over the limit of {max_area_m2 / 1e4:.0f} ha"
+        )
+    for hole_name, hole in holes_wgs84:
+        hw = f"hole {hole_name!r}"
+        hp = _one_polygon(hole, hw)
+        _check_lonlat(hp, hw)
+        _validate(hp, hw)
+        hl = proj.to_local(hp)
+        if not local.intersects(hl):
+            raise FieldError(f"{hw} lies outside the boundary")
+        local = _one_polygon(local.difference(hl), f"{what} minus {hw}")
+    return Field(boundary=shapely.normalize(local), projector=proj, name=name)
+
+
+def _geometry_of(obj: dict[str, Any], what: str) -> BaseGeometry:
+    try:
+        if obj.get("type") == "Feature":
+            obj = obj["geometry"]
+        return shape(obj)
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise FieldError(f"{what}: not a GeoJSON geometry ({e})") from None
+
+
+def read_field(
+    path: str | Path,
+    *,
+    feature: str | None = None,
+    holes: Sequence[str] = (),
+    max_area_m2: float = 1e7,
+) -> Field:
+    """A field from a GeoJSON (Polygon, MultiPolygon, Feature or FeatureCollection) or WKT file.
+
+    In a FeatureCollection, `feature` picks the boundary by its `name` property (required when
+    there is more than one feature) and each of `holes` names a feature to subtract.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as e:
+        raise FieldError(f"{p}: cannot read ({e.strerror or e})") from None
+    stripped = text.lstrip()
+    if not stripped.startswith("{"):
+        if holes or feature:
+            raise FieldError(f"{p}: --feature and --hole need a GeoJSON FeatureCollection")
+        try:
+            geom = shapely_wkt.loads(stripped)
+        except (shapely.errors.GEOSException, ValueError) as e:
+            raise FieldError(f"{p}: neither GeoJSON nor valid WKT ({e})") from None
+        return build_field(geom, name=p.stem, max_area_m2=max_area_m2)
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise FieldError(
+            f"{p}: not valid JSON: line {e.lineno} column {e.colno}: {e.msg}"
+        ) from None
+    if not isinstance(obj, dict):
+        raise FieldError(f"{p}: expected a GeoJSON object")
+    if obj.get("type") != "FeatureCollection":
+        if holes or feature:
+            raise FieldError(f"{p}: --feature and --hole need a GeoJSON FeatureCollection")
+        return build_field(_geometry_of(obj, str(p)), name=p.stem, max_area_m2=max_area_m2)
+    feats = obj.get("features") or []
+    by_name = {str((f.get("properties") or {}).get("name")): f for f in feats}
+    if feature is None:
+        if len(feats) != 1:
+            names = ", ".join(sorted(by_name))
+            raise FieldError(
+                f"{p}: {len(feats)} features; pick the boundary with --feature NAME ({names})"
+            )
+        chosen = feats[0]
+    elif feature not in by_name:
+        raise FieldError(
+            f"{p}: no feature named {feature!r} (there are: {', '.join(sorted(by_name))})"
+        )
+    else:
+        chosen = by_name[feature]
+    hole_geoms = []
+    for h in holes:
+        if h not in by_name:
+            raise FieldError(f"{p}: no feature named {h!r} to use as a hole")
+        hole_geoms.append((h, _geometry_of(by_name[h], f"{p}: feature {h!r}")))
+    return build_field(
+        _geometry_of(chosen, f"{p}: feature {feature!r}"),
+        holes_wgs84=hole_geoms,
+        name=feature or p.stem,
+        max_area_m2=max_area_m2,
+    )
+
+
+def to_geojson_geometry(geom: BaseGeometry, projector: Projector) -> dict[str, Any]:
+    """A local-frame geometry as a WGS84 GeoJSON geometry."""
+    return dict(mapping(projector.to_wgs84(geom)))
+
+
+def local_polygon(
+    coords: Sequence[tuple[float, float]], holes: Sequence[Sequence[tuple[float, float]]] = ()
+) -> Field:
+    """A field given directly in a local metric frame (tests, benchmarks): the frame's origin
+    is put at an arbitrary but valid WGS84 point (0.5 deg E, 52 deg N)."""
+    poly = Polygon(coords, holes)
+    _validate(poly, "the field boundary")
+    if poly.area < 1.0:
+        raise FieldError(f"the field boundary has zero area ({poly.area:.3g} m^2)")
+    if not math.isfinite(poly.area):
+        raise FieldError("the field boundary has a coordinate that is not finite")
+    return Field(
+        boundary=shapely.normalize(poly), projector=Projector.for_point(0.5, 52.0), name="local"
+    )

@@ -1,0 +1,438 @@
+"""From a field and a crop to a Mission: ordered potential-function legs.
+
+Route. The vehicle keeps one body heading, the sowing direction, all mission long: a 4WS
+vehicle can drive a lane forwards or backwards and move sideways, so it never has to turn
+round (the lanes driven against its heading get mirrored lane offsets). Cells are visited
+greedily, each from its corner nearest to where the vehicle is (the entry point first), and
+driven as a snake. Each lane is extended into the headland at both ends until the whole
+footprint is out of the cropped area (or as far as the field allows). Between neighbouring
+lanes the turn is a crab: a point leg sideways through the headland to the next lane's
+extended start. A semicircle (thesis figure 7.17) would need a radius of half the lane pitch,
+0.5 m for 1 m lanes: the inner wheels would pivot on the spot, slower than the 1 m crab and no
+gentler on the headland, so every-lane driving always crabs. Between cells and from the entry,
+the path is the shortest one for the vehicle's centre through free space (the field shrunk by
+the footprint's half-diagonal plus a margin, holes grown likewise), as point legs.
+
+Sampling splits a lane into legs that stop at each sample with a photo action.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import shapely
+from shapely.geometry import LineString, MultiLineString, Point, Polygon
+from shapely.geometry.base import BaseGeometry
+from shapely.ops import nearest_points
+
+from planner.field import Field, FieldError
+from planner.lanes import Frame2, Lane, Layout, cropped_area, layout
+from planner.route import FreeSpace
+from planner.sampling import Prior, Sample, adaptive_samples, grid_samples
+from protocol import defaults as dflt
+from protocol.control import ControllerSettings
+from protocol.geometry import Point2D, Pose2D
+from protocol.mission import (
+    AtRest,
+    LegKind,
+    Mission,
+    MissionLeg,
+    MissionStats,
+    PhotoAction,
+    Travelled,
+    Waypoint,
+)
+from protocol.plan import CropSpec, PlanOptions, SamplingSpec, sowing_heading
+from protocol.potentials import LinePotential, PointPotential
+from protocol.vehicle import VehicleParams
+
+# rough time model for the estimate: a stop for a photo, a point move's settling
+PHOTO_STOP_S = 6.0
+POINT_SETTLE_S = 4.0
+POINT_SPEED = 0.6  # [m/s] average over a point move
+# width of the ring around holes in which the vehicle's centre can turn [m]
+TURN_RING_M = 0.5
+# navigation points passed on the way (not stopped at) are reached within this
+PASS_TOLERANCE = AtRest(position=0.25, heading=0.05, speed=0.5)
+
+
+@dataclass(frozen=True)
+class Footprint:
+    length: float
+    width: float
+
+    @classmethod
+    def of(cls, params: VehicleParams) -> Footprint:
+        return cls(params.wheelbase + 2 * params.r_w, params.track + params.wheel_width)
+
+    @property
+    def radius(self) -> float:
+        return 0.5 * math.hypot(self.length, self.width)
+
+
+@dataclass
+class PathPiece:
+    """Geometry of one leg for display and stats: kind, seq and the centre's path."""
+
+    seq: int
+    kind: LegKind
+    path: list[tuple[float, float]]
+
+
+@dataclass
+class Plan:
+    mission: Mission
+    field: Field
+    layout: Layout
+    samples: list[Sample]
+    pieces: list[PathPiece] = dataclasses.field(default_factory=list)
+    headland: BaseGeometry | None = None
+
+
+class _Builder:
+    def __init__(self, heading: float, params: VehicleParams, options: PlanOptions) -> None:
+        self.h = heading
+        self.params = params
+        self.options = options
+        self.legs: list[MissionLeg] = []
+        self.pieces: list[PathPiece] = []
+        self.waypoints: list[Waypoint] = []
+        self.path_length = 0.0
+        self.time_s = 0.0
+        self.turns = 0
+        self.transitions = 0
+        c = dict(dflt.PATH_CONTROLLER, v_ref=options.speed)
+        self.path_ctrl = ControllerSettings(**c)
+        self.point_ctrl = ControllerSettings(**dflt.POINT_CONTROLLER)
+
+    def lane(
+        self,
+        start: tuple[float, float],
+        end: tuple[float, float],
+        forward: bool,
+        *,
+        stop: bool,
+        photo: str | None,
+    ) -> None:
+        length = math.dist(start, end)
+        if length < 1e-6:
+            return
+        t2 = self.params.track / 2
+        offsets = (t2, t2, -t2, -t2) if forward else (-t2, -t2, t2, t2)
+        pot = LinePotential(
+            origin=Point2D(x=start[0], y=start[1]),
+            heading=math.atan2(end[1] - start[1], end[0] - start[0]),
+            length=length,
+            lane_offsets=offsets,
+            stop_at_end=stop,
+            fade_length=min(2.0, max(0.2, 0.5 * length)),
+            **dflt.LINE_POTENTIAL,
+        )
+        seq = len(self.legs)
+        actions = [PhotoAction(sample_id=photo)] if photo else []
+        self.legs.append(
+            MissionLeg(
+                seq=seq,
+                kind="lane",
+                potential=pot,
+                controller=self.path_ctrl,
+                done_when=Travelled(length=length),
+                actions=actions,
+            )
+        )
+        self.pieces.append(PathPiece(seq, "lane", [start, end]))
+        self.path_length += length
+        self.time_s += length / self.options.speed + (PHOTO_STOP_S if photo else 0.0)
+        if photo:
+            self.waypoints.append(Waypoint(id=photo, kind="sample", x=end[0], y=end[1], seq=seq))
+
+    def move(self, path: Sequence[tuple[float, float]], kind: LegKind) -> None:
+        """Point legs through the corners of `path` (its first point is where the vehicle is)."""
+        if kind == "turn":
+            self.turns += 1
+        else:
+            self.transitions += 1
+        for k, p in enumerate(path[1:], start=1):
+            last = k == len(path) - 1
+            seq = len(self.legs)
+            pot = PointPotential(
+                target=Pose2D(x=p[0], y=p[1], theta=self.h), **dflt.POINT_POTENTIAL
+            )
+            done = AtRest(position=0.05, heading=0.02, speed=0.05) if last else PASS_TOLERANCE
+            self.legs.append(
+                MissionLeg(
+                    seq=seq, kind=kind, potential=pot, controller=self.point_ctrl, done_when=done
+                )
+            )
+            self.pieces.append(PathPiece(seq, kind, [path[k - 1], p]))
+            self.waypoints.append(
+                Waypoint(id=f"n{seq:05d}", kind="navigation", x=p[0], y=p[1], seq=seq)
+            )
+            d = math.dist(path[k - 1], p)
+            self.path_length += d
+            self.time_s += d / POINT_SPEED + (POINT_SETTLE_S if last else 0.0)
+
+
+def _extend(
+    end: tuple[float, float],
+    direction: tuple[float, float],
+    *,
+    clear_of: BaseGeometry,
+    need: float,
+    longest: float,
+    free: FreeSpace,
+) -> tuple[float, float]:
+    """From a lane end, along the lane into the headland, the nearest point whose distance to
+    the crop (`clear_of`) is at least `need`, so that the whole footprint is off the rows for
+    the turn; the farthest reachable point if none is (its turn's crossings are then counted)."""
+
+    def at(d: float) -> tuple[float, float]:
+        return (end[0] + direction[0] * d, end[1] + direction[1] * d)
+
+    def reach(d: float) -> bool:
+        return free.clear(end, at(d))
+
+    def off(d: float) -> bool:
+        return bool(clear_of.distance(Point(at(d))) >= need)
+
+    # how far the centre can go (the field's edge), then the nearest point off the crop
+    lo, hi = 0.0, longest
+    if not reach(hi):
+        for _ in range(12):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if reach(mid) else (lo, mid)
+        hi = lo
+    far = hi
+    if far <= 0.0 or not off(far):
+        return end  # no room to get off the crop here: do not drive into it either
+    lo, hi = 0.0, far
+    for _ in range(12):  # to about a millimetre
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if off(mid) else (mid, hi)
+    return at(hi)
+
+
+def plan_mission(
+    fld: Field,
+    crop: CropSpec,
+    *,
+    params: VehicleParams | None = None,
+    sampling: SamplingSpec | None = None,
+    options: PlanOptions | None = None,
+    entry: tuple[float, float] | None = None,
+    prior: Prior | None = None,
+) -> Plan:
+    """Plan the whole field. `entry` is the field access point in the local frame (default: the
+    boundary's first vertex)."""
+    params = params or VehicleParams()
+    options = options or PlanOptions()
+    if fld.area_m2 > options.max_area_m2:
+        raise FieldError(
+            f"the field is {fld.area_m2 / 1e4:.1f} ha, over the limit of {options.max_area_ha:g} ha"
+        )
+    fp = Footprint.of(params)
+    if crop.ab_line is not None:
+        ab = crop.ab_line
+        ax, ay = fld.projector.point_to_local(ab.lon_a, ab.lat_a)
+        bx, by = fld.projector.point_to_local(ab.lon_b, ab.lat_b)
+        heading = math.atan2(by - ay, bx - ax)
+        first_row = -math.sin(heading) * ax + math.cos(heading) * ay
+    else:
+        assert crop.sowing_direction_deg is not None
+        heading = sowing_heading(crop.sowing_direction_deg)
+        first_row = None
+    # The vehicle keeps its footprint's half-diagonal plus the margin from the boundary and the
+    # holes; in turns, also the half-diagonal from the crop. The crop is therefore padded from
+    # holes by both (more than the half width the issue asks for): a ring to turn in.
+    clearance = fp.radius + options.margin_m
+    off_crop = fp.radius + 0.01
+    cropped = cropped_area(
+        fld.boundary, headland=crop.headland_m, hole_padding=clearance + off_crop + TURN_RING_M
+    )
+    free = FreeSpace(fld.boundary, clearance)
+    fr0 = Frame2(heading)
+
+    def can_join(across: float, a0: float, a1: float) -> bool:
+        return free.clear(fr0.point(a0, across), fr0.point(a1, across))
+
+    lay = layout(
+        cropped,
+        heading=heading,
+        row_spacing=crop.row_spacing,
+        track=params.track,
+        first_row_across=first_row,
+        can_join=can_join,
+    )
+    if not lay.lanes:
+        raise FieldError("no lane fits in the cropped area")
+    # turns go through the headland: the centre keeps the footprint's half-diagonal off the
+    # crop, so no wheel can reach a row whatever the direction of the move
+    headland_space: FreeSpace | None
+    try:
+        headland_space = FreeSpace(fld.boundary, clearance, blocked=cropped.buffer(off_crop))
+    except FieldError:
+        headland_space = None
+
+    def into_headland(p: tuple[float, float]) -> tuple[float, float]:
+        assert headland_space is not None
+        if headland_space.contains(*p):
+            return p
+        q = nearest_points(headland_space.geom, Point(p))[0]
+        return (float(q.x), float(q.y))
+
+    def route(a: tuple[float, float], b_: tuple[float, float]) -> list[tuple[float, float]]:
+        """Through the headland where possible: an end that could not get off the crop steps to
+        the nearest headland point first (only such steps can cross rows; they are counted)."""
+        if headland_space is not None:
+            a2, b2 = into_headland(a), into_headland(b_)
+            if free.clear(a, a2) and free.clear(b2, b_):
+                try:
+                    middle = headland_space.path(a2, b2)
+                    pts = ([a] if a2 != a else []) + middle + ([b_] if b2 != b_ else [])
+                    return [p for k, p in enumerate(pts) if k == 0 or p != pts[k - 1]]
+                except FieldError:
+                    pass
+        return free.path(a, b_)  # across the crop: its wheel crossings are counted
+
+    samples: list[Sample] = []
+    if sampling is not None:
+        samples = (
+            adaptive_samples(lay, sampling, prior)
+            if prior is not None
+            else grid_samples(lay, sampling)
+        )
+    by_lane: dict[int, list[Sample]] = {}
+    for s in samples:
+        by_lane.setdefault(s.lane, []).append(s)
+    lane_id = {id(lane): i for i, lane in enumerate(lay.lanes)}
+
+    b = _Builder(heading, params, options)
+    fr = lay.frame
+    ux, uy = fr.u
+    longest = crop.headland_m + fp.length
+    v0 = fld.boundary.exterior.coords[0]
+    pos: tuple[float, float] = entry if entry is not None else (float(v0[0]), float(v0[1]))
+    if not free.contains(*pos):
+        # start from the free-space point nearest the access point
+        q = nearest_points(free.geom, Point(pos))[0]
+        pos = (float(q.x), float(q.y))
+    todo = list(range(len(lay.cells)))
+
+    def ends(lane: Lane, forward: bool) -> tuple[tuple[float, float], tuple[float, float]]:
+        a, z = (lane.a0, lane.a1) if forward else (lane.a1, lane.a0)
+        sgn = 1.0 if forward else -1.0
+        need = off_crop + 0.01
+        start = _extend(
+            fr.point(a, lane.across),
+            (-sgn * ux, -sgn * uy),
+            clear_of=cropped,
+            need=need,
+            longest=longest,
+            free=free,
+        )
+        end = _extend(
+            fr.point(z, lane.across),
+            (sgn * ux, sgn * uy),
+            clear_of=cropped,
+            need=need,
+            longest=longest,
+            free=free,
+        )
+        return start, end
+
+    while todo:
+        best = None
+        zone = headland_space.component(*into_headland(pos)) if headland_space else None
+        for ci in todo:
+            lanes = lay.cells[ci].lanes
+            for rev in (False, True):
+                first = lanes[-1] if rev else lanes[0]
+                for fwd in (True, False):
+                    go, _ = ends(first, fwd)
+                    d = math.dist(pos, go)
+                    if (
+                        headland_space is not None
+                        and headland_space.component(*into_headland(go)) != zone
+                    ):
+                        d += 1e6  # only reachable across the crop: last resort
+                    if best is None or d < best[0]:
+                        best = (d, ci, rev, fwd)
+        assert best is not None
+        _, ci, rev, fwd = best
+        todo.remove(ci)
+        lanes = lay.cells[ci].lanes[::-1] if rev else lay.cells[ci].lanes
+        for k, lane in enumerate(lanes):
+            start, end = ends(lane, fwd)
+            path = route(pos, start)
+            b.move(path, "transition" if k == 0 else "turn")
+            # the lane, cut at its samples in the order of travel
+            stops = sorted(
+                by_lane.get(lane_id[id(lane)], []), key=lambda s: s.along, reverse=not fwd
+            )
+            at_pt = start
+            for smp in stops:
+                b.lane(at_pt, (smp.x, smp.y), fwd, stop=True, photo=smp.id)
+                at_pt = (smp.x, smp.y)
+            b.lane(at_pt, end, fwd, stop=False, photo=None)
+            pos = end
+            fwd = not fwd
+
+    stats = _stats(lay, b, cropped, params, len(samples))
+    mission = Mission(
+        frame=fld.projector.frame, legs=b.legs, waypoints=b.waypoints, stats=stats
+    ).with_id()
+    outer = Polygon(fld.boundary.exterior)
+    headland = outer.difference(outer.buffer(-crop.headland_m, join_style="mitre"))
+    return Plan(mission, fld, lay, samples, b.pieces, headland)
+
+
+def _stats(
+    lay: Layout, b: _Builder, cropped: BaseGeometry, params: VehicleParams, n_samples: int
+) -> MissionStats:
+    fr = lay.frame
+    t2 = params.track / 2
+    swaths = [
+        fr.line(lane.across, lane.a0, lane.a1).buffer(t2, cap_style="flat") for lane in lay.lanes
+    ]
+    covered = shapely.union_all(swaths).intersection(cropped).area if swaths else 0.0
+    crossings = wheel_crossings(b.pieces, lay, params)
+    return MissionStats(
+        cropped_area_m2=float(cropped.area),
+        covered_area_m2=float(covered),
+        coverage=float(covered / cropped.area),
+        path_length_m=b.path_length,
+        estimated_time_s=b.time_s,
+        samples=n_samples,
+        turns=b.turns,
+        transitions=b.transitions,
+        lanes=len(lay.lanes),
+        cells=len(lay.cells),
+        wheel_crossings_in_crop=crossings,
+    )
+
+
+def wheel_crossings(pieces: Sequence[PathPiece], lay: Layout, params: VehicleParams) -> int:
+    """How many times a wheel crosses a crop row inside the cropped area, over all legs."""
+    if not lay.rows:
+        return 0
+    rows = MultiLineString(lay.rows)
+    c, s = math.cos(lay.frame.heading), math.sin(lay.frame.heading)
+    count = 0
+    for piece in pieces:
+        (x0, y0), (x1, y1) = piece.path[0], piece.path[-1]
+        for w in params.wheels:
+            px, py = w.position
+            dx, dy = c * px - s * py, s * px + c * py  # the body heading is the sowing direction
+            track = LineString([(x0 + dx, y0 + dy), (x1 + dx, y1 + dy)])
+            if track.length < 1e-9:
+                continue
+            hit = track.intersection(rows)
+            count += (
+                len(getattr(hit, "geoms", []))
+                if not hit.is_empty and hasattr(hit, "geoms")
+                else (0 if hit.is_empty else 1)
+            )
+    return count

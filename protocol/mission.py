@@ -1,0 +1,114 @@
+"""A mission: the ordered potential-function legs the base station serves to the vehicle.
+
+`mission_id` is the sha256 of the mission's canonical JSON without the id itself, so the same
+plan always has the same id and any change gives a new one.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from protocol.control import ControllerSettings
+from protocol.potentials import Potential
+
+MISSION_SCHEMA_VERSION = 1
+
+
+class _Data(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class LocalFrame(_Data):
+    """The local metric frame (x east, y north) the mission's geometry is expressed in:
+    `crs` (an EPSG code or PROJ string) shifted so that `origin_lon/lat` is (0, 0)."""
+
+    crs: str
+    origin_lon: float
+    origin_lat: float
+    origin_easting: float
+    origin_northing: float
+
+
+class Travelled(_Data):
+    """Done when the path's length has been travelled (or the vehicle stopped within
+    `position` of its end, for a leg that stops)."""
+
+    type: Literal["travelled"] = "travelled"
+    length: float = Field(gt=0)
+    position: float = Field(default=0.1, gt=0)
+
+
+class AtRest(_Data):
+    """Done when within `position` [m] and `heading` [rad] of the target, slower than `speed`."""
+
+    type: Literal["at_rest"] = "at_rest"
+    position: float = Field(default=0.05, gt=0)
+    heading: float = Field(default=0.02, gt=0)
+    speed: float = Field(default=0.05, gt=0)
+
+
+DoneWhen = Annotated[Travelled | AtRest, Field(discriminator="type")]
+
+
+class PhotoAction(_Data):
+    """At the leg's end the vehicle is at rest: trigger the camera for this sample."""
+
+    type: Literal["photo"] = "photo"
+    sample_id: str
+
+
+LegKind = Literal["lane", "turn", "transition"]
+
+
+class MissionLeg(_Data):
+    seq: int = Field(ge=0)
+    kind: LegKind
+    potential: Potential
+    controller: ControllerSettings
+    done_when: DoneWhen
+    actions: list[PhotoAction] = Field(default_factory=list)
+
+
+class Waypoint(_Data):
+    """A point the route visits: a sample (photo) or a navigation point; local x, y [m]."""
+
+    id: str
+    kind: Literal["sample", "navigation"]
+    x: float
+    y: float
+    seq: int = Field(ge=0, description="the leg that ends here")
+
+
+class MissionStats(_Data):
+    cropped_area_m2: float
+    covered_area_m2: float
+    coverage: float
+    path_length_m: float
+    estimated_time_s: float
+    samples: int
+    turns: int
+    transitions: int
+    lanes: int
+    cells: int
+    wheel_crossings_in_crop: int
+
+
+class Mission(_Data):
+    schema_version: int = MISSION_SCHEMA_VERSION
+    mission_id: str = ""
+    frame: LocalFrame
+    legs: list[MissionLeg]
+    waypoints: list[Waypoint]
+    stats: MissionStats
+
+    def content_hash(self) -> str:
+        body = self.model_dump(mode="json", exclude={"mission_id"})
+        canonical = json.dumps(body, sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(canonical.encode()).hexdigest()
+
+    def with_id(self) -> Mission:
+        return self.model_copy(update={"mission_id": self.content_hash()})

@@ -1,0 +1,76 @@
+"""What the farmer asks the planner for (the REST API will take the same models)."""
+
+from __future__ import annotations
+
+import math
+from typing import Self
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class AbLine(BaseModel):
+    """An AB reference line in WGS84 (ISO 11783-10 guidance pattern): it fixes the sowing
+    direction (A to B) and where the rows lie (a row passes through A)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    lon_a: float = Field(ge=-180, le=180)
+    lat_a: float = Field(ge=-90, le=90)
+    lon_b: float = Field(ge=-180, le=180)
+    lat_b: float = Field(ge=-90, le=90)
+
+    @model_validator(mode="after")
+    def _distinct(self) -> Self:
+        if (self.lon_a, self.lat_a) == (self.lon_b, self.lat_b):
+            raise ValueError("the AB line's A and B are the same point")
+        return self
+
+
+class CropSpec(BaseModel):
+    """Row spacing [m], which must be the vehicle's track divided by a whole number; the sowing
+    direction (degrees clockwise from north) or an AB line; the headland width [m]."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    row_spacing: float = Field(gt=0, allow_inf_nan=False)
+    sowing_direction_deg: float | None = Field(default=None, allow_inf_nan=False)
+    ab_line: AbLine | None = None
+    headland_m: float = Field(default=4.0, ge=0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _direction(self) -> Self:
+        if (self.sowing_direction_deg is None) == (self.ab_line is None):
+            raise ValueError("give exactly one of sowing_direction_deg and ab_line")
+        return self
+
+
+class SamplingSpec(BaseModel):
+    """A regular grid: every `spacing_m` along the lanes, on every `every_lanes`-th lane; or,
+    with a prior weed map, `budget` samples placed where density or its uncertainty is high."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    spacing_m: float = Field(default=20.0, gt=0, allow_inf_nan=False)
+    every_lanes: int = Field(default=4, ge=1)
+    budget: int | None = Field(default=None, ge=1)
+    min_separation_m: float = Field(default=5.0, ge=0)
+
+
+class PlanOptions(BaseModel):
+    """speed: v_ref along lanes [m/s]; max_area_ha: larger fields are refused; margin_m: the
+    clearance kept from holes and the boundary beyond half the vehicle's width."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    speed: float = Field(default=1.0, gt=0, le=3.0)
+    max_area_ha: float = Field(default=1000.0, gt=0)
+    margin_m: float = Field(default=0.3, ge=0)
+
+    @property
+    def max_area_m2(self) -> float:
+        return self.max_area_ha * 1e4
+
+
+def sowing_heading(direction_deg: float) -> float:
+    """Row direction as a local-frame angle (counter-clockwise from east) from a compass bearing."""
+    return math.radians(90.0 - direction_deg)
