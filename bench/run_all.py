@@ -7,14 +7,19 @@ import platform
 import time
 from pathlib import Path
 
-from bench import point, speed, tracking
+from bench import planning, point, speed, tracking
 
 
 def main() -> None:
     out = Path("artifacts/bench")
     out.mkdir(parents=True, exist_ok=True)
     results = {"when": time.strftime("%Y-%m-%d %H:%M:%S"), "python": platform.python_version()}
-    for name, mod in (("speed", speed), ("tracking", tracking), ("point", point)):
+    for name, mod in (
+        ("speed", speed),
+        ("tracking", tracking),
+        ("point", point),
+        ("planning", planning),
+    ):
         t0 = time.perf_counter()
         res = mod.run()
         print(mod.report(res), flush=True)

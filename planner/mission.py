@@ -22,11 +22,14 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import shapely
-from shapely.geometry import LineString, MultiLineString, Point, Polygon
+from shapely import STRtree
+from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import nearest_points
+from shapely.prepared import prep
 
 from planner.field import Field, FieldError
 from planner.lanes import Frame2, Lane, Layout, cropped_area, layout
@@ -180,14 +183,13 @@ def _extend(
     end: tuple[float, float],
     direction: tuple[float, float],
     *,
-    clear_of: BaseGeometry,
-    need: float,
+    too_close: Any,
     longest: float,
     free: FreeSpace,
 ) -> tuple[float, float]:
-    """From a lane end, along the lane into the headland, the nearest point whose distance to
-    the crop (`clear_of`) is at least `need`, so that the whole footprint is off the rows for
-    the turn; the farthest reachable point if none is (its turn's crossings are then counted)."""
+    """From a lane end, along the lane into the headland, the nearest point outside
+    `too_close` (the crop grown by the footprint's half-diagonal, prepared), so that the whole
+    footprint is off the rows for the turn; the lane end itself if there is no room."""
 
     def at(d: float) -> tuple[float, float]:
         return (end[0] + direction[0] * d, end[1] + direction[1] * d)
@@ -196,12 +198,12 @@ def _extend(
         return free.clear(end, at(d))
 
     def off(d: float) -> bool:
-        return bool(clear_of.distance(Point(at(d))) >= need)
+        return not too_close.contains(Point(at(d)))
 
     # how far the centre can go (the field's edge), then the nearest point off the crop
     lo, hi = 0.0, longest
     if not reach(hi):
-        for _ in range(12):
+        for _ in range(9):
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if reach(mid) else (lo, mid)
         hi = lo
@@ -209,7 +211,7 @@ def _extend(
     if far <= 0.0 or not off(far):
         return end  # no room to get off the crop here: do not drive into it either
     lo, hi = 0.0, far
-    for _ in range(12):  # to about a millimetre
+    for _ in range(10):  # to about half a centimetre
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if off(mid) else (mid, hi)
     return at(hi)
@@ -320,24 +322,22 @@ def plan_mission(
         q = nearest_points(free.geom, Point(pos))[0]
         pos = (float(q.x), float(q.y))
     todo = list(range(len(lay.cells)))
+    too_close = prep(cropped.buffer(off_crop + 0.01))
 
     def ends(lane: Lane, forward: bool) -> tuple[tuple[float, float], tuple[float, float]]:
         a, z = (lane.a0, lane.a1) if forward else (lane.a1, lane.a0)
         sgn = 1.0 if forward else -1.0
-        need = off_crop + 0.01
         start = _extend(
             fr.point(a, lane.across),
             (-sgn * ux, -sgn * uy),
-            clear_of=cropped,
-            need=need,
+            too_close=too_close,
             longest=longest,
             free=free,
         )
         end = _extend(
             fr.point(z, lane.across),
             (sgn * ux, sgn * uy),
-            clear_of=cropped,
-            need=need,
+            too_close=too_close,
             longest=longest,
             free=free,
         )
@@ -418,7 +418,7 @@ def wheel_crossings(pieces: Sequence[PathPiece], lay: Layout, params: VehiclePar
     """How many times a wheel crosses a crop row inside the cropped area, over all legs."""
     if not lay.rows:
         return 0
-    rows = MultiLineString(lay.rows)
+    tree = STRtree(lay.rows)
     c, s = math.cos(lay.frame.heading), math.sin(lay.frame.heading)
     count = 0
     for piece in pieces:
@@ -429,10 +429,7 @@ def wheel_crossings(pieces: Sequence[PathPiece], lay: Layout, params: VehiclePar
             track = LineString([(x0 + dx, y0 + dy), (x1 + dx, y1 + dy)])
             if track.length < 1e-9:
                 continue
-            hit = track.intersection(rows)
-            count += (
-                len(getattr(hit, "geoms", []))
-                if not hit.is_empty and hasattr(hit, "geoms")
-                else (0 if hit.is_empty else 1)
-            )
+            for i in tree.query(track, predicate="intersects"):
+                hit = track.intersection(lay.rows[int(i)])
+                count += len(hit.geoms) if hasattr(hit, "geoms") else 1
     return count
