@@ -23,6 +23,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.validation import explain_validity
 
 from protocol.mission import LocalFrame
+from protocol.plan import FieldInput
 
 
 class FieldError(ValueError):
@@ -247,6 +248,44 @@ def read_field(
         name=feature or p.stem,
         max_area_m2=max_area_m2,
     )
+
+
+def field_from_input(inp: FieldInput, *, max_area_m2: float = 1e7) -> Field:
+    """A field from the API's FieldInput (see protocol.plan)."""
+
+    def geom(obj: dict[str, Any], what: str) -> BaseGeometry:
+        return _geometry_of(obj, what)
+
+    if inp.wkt is not None:
+        try:
+            boundary = shapely_wkt.loads(inp.wkt)
+        except (shapely.errors.GEOSException, ValueError) as e:
+            raise FieldError(f"wkt: not valid WKT ({e})") from None
+    else:
+        assert inp.geometry is not None
+        boundary = geom(inp.geometry, "geometry")
+    extra = [(f"holes[{i}]", geom(h, f"holes[{i}]")) for i, h in enumerate(inp.holes)]
+    extra += [
+        (f"exclusions[{i}]", geom(h, f"exclusions[{i}]")) for i, h in enumerate(inp.exclusions)
+    ]
+    if inp.crs == "wgs84":
+        return build_field(boundary, holes_wgs84=extra, name=inp.name, max_area_m2=max_area_m2)
+    poly = _one_polygon(boundary, "the field boundary")
+    def xy(ring: Any) -> list[tuple[float, float]]:
+        return [(float(c[0]), float(c[1])) for c in ring.coords]
+
+    fld = local_polygon(xy(poly.exterior), [xy(r) for r in poly.interiors])
+    local = fld.boundary
+    for what, g in extra:
+        hp = _one_polygon(g, what)
+        if not local.intersects(hp):
+            raise FieldError(f"{what} lies outside the boundary")
+        local = _one_polygon(local.difference(hp), f"the field minus {what}")
+    if local.area > max_area_m2:
+        raise FieldError(
+            f"the field is {local.area / 1e4:.1f} ha, over the limit of {max_area_m2 / 1e4:.0f} ha"
+        )
+    return Field(boundary=shapely.normalize(local), projector=fld.projector, name=inp.name)
 
 
 def to_geojson_geometry(geom: BaseGeometry, projector: Projector) -> dict[str, Any]:

@@ -210,17 +210,10 @@ def _cells(lanes: list[Lane]) -> list[Cell]:
     return cells
 
 
-def cropped_area(
-    boundary: Polygon,
-    *,
-    headland: float,
-    hole_padding: float,
-    exclusions: list[Polygon] | None = None,
-) -> BaseGeometry:
-    """The field minus its headland, minus holes and exclusion zones padded by `hole_padding`."""
+def cropped_area(boundary: Polygon, *, headland: float, hole_padding: float) -> BaseGeometry:
+    """The field minus its headland, minus its holes padded by `hole_padding`."""
     outer: BaseGeometry = Polygon(boundary.exterior).buffer(-headland, join_style="mitre")
     blocked: list[BaseGeometry] = [Polygon(r).buffer(hole_padding) for r in boundary.interiors]
-    blocked += [e.buffer(hole_padding) for e in exclusions or []]
     if blocked:
         outer = outer.difference(shapely.union_all(blocked))
     if outer.is_empty or outer.area < 1.0:

@@ -236,6 +236,11 @@ def plan_mission(
             f"the field is {fld.area_m2 / 1e4:.1f} ha, over the limit of {options.max_area_ha:g} ha"
         )
     fp = Footprint.of(params)
+    v_top = params.r_w * (params.d1 * params.voltage_max - params.tau_s0) / params.d2
+    if options.speed > v_top:
+        raise FieldError(
+            f"speed {options.speed:g} m/s is over the vehicle's top speed ({v_top:.2f} m/s)"
+        )
     if crop.ab_line is not None:
         ab = crop.ab_line
         ax, ay = fld.projector.point_to_local(ab.lon_a, ab.lat_a)

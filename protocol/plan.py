@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Self
+from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -74,3 +74,25 @@ class PlanOptions(BaseModel):
 def sowing_heading(direction_deg: float) -> float:
     """Row direction as a local-frame angle (counter-clockwise from east) from a compass bearing."""
     return math.radians(90.0 - direction_deg)
+
+
+class FieldInput(BaseModel):
+    """A field as the API receives it: a GeoJSON geometry (Polygon, MultiPolygon or a Feature)
+    or WKT, in WGS84 (`crs` "wgs84", longitude first) or in a local metric frame ("local", x
+    east, y north, metres); `holes` and `exclusions` (areas not to drive on or crop) are
+    subtracted alike."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    geometry: dict[str, Any] | None = None
+    wkt: str | None = None
+    crs: Literal["wgs84", "local"] = "wgs84"
+    holes: list[dict[str, Any]] = Field(default_factory=list)
+    exclusions: list[dict[str, Any]] = Field(default_factory=list)
+    name: str | None = None
+
+    @model_validator(mode="after")
+    def _one_source(self) -> Self:
+        if (self.geometry is None) == (self.wkt is None):
+            raise ValueError("give exactly one of geometry and wkt")
+        return self

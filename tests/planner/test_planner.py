@@ -13,7 +13,7 @@ from shapely.geometry import LineString, Point, Polygon
 from agbot.cli import main
 from planner.field import FieldError, build_field, local_polygon, read_field
 from planner.lanes import rows_per_lane
-from planner.mission import Footprint, plan_mission
+from planner.mission import Footprint, plan_mission, wheel_crossings
 from planner.potentials import evaluate, layout_of
 from protocol import VehicleParams
 from protocol.mission import Mission
@@ -43,15 +43,11 @@ def check_plan(plan):
     # consecutive legs join: each piece starts where the previous one ended
     for a, b in zip(plan.pieces, plan.pieces[1:], strict=False):
         assert math.dist(a.path[-1], b.path[0]) < 1e-6
-    # the whole footprint stays inside the field and off the holes on every turn and transition
+    # the whole footprint stays inside the field and off the holes on every leg
+    inside = boundary.buffer(1e-6)
     for piece in plan.pieces:
-        if piece.kind != "lane":
-            swept = (
-                LineString(piece.path).buffer(fp.radius)
-                if len(piece.path) > 1
-                else Point(piece.path[0]).buffer(fp.radius)
-            )
-            assert boundary.buffer(1e-6).contains(swept), piece
+        path = LineString(piece.path) if len(piece.path) > 1 else Point(piece.path[0])
+        assert inside.contains(path.buffer(fp.radius)), piece
     # lanes are parallel to the rows and a whole number of tracks apart
     offs = sorted({round(lane.across, 6) for lane in plan.layout.lanes})
     steps = np.diff(offs) / P.track
@@ -76,6 +72,8 @@ def check_plan(plan):
         )
         assert math.dist(end, (s.x, s.y)) < 1e-6 and leg.potential.stop_at_end
     assert m.mission_id == m.content_hash()
+    # no wheel crosses a crop row on a lane
+    assert wheel_crossings([p for p in plan.pieces if p.kind == "lane"], plan.layout, P) == 0
     return m.stats
 
 
@@ -363,6 +361,32 @@ def test_cli_writes_the_mission_and_the_geojson_contract(tmp_path):
             else [15.15, 48.15]
         )
         assert 15.1 < lon < 15.2 and 48.1 < lat < 48.2  # WGS84, Austria
+
+
+def test_field_input_models_wgs84_and_local():
+    from planner.field import field_from_input
+    from protocol.plan import FieldInput
+
+    sq = {"type": "Polygon", "coordinates": [[[0, 0], [100, 0], [100, 80], [0, 80], [0, 0]]]}
+    hole = {"type": "Polygon", "coordinates": [[[40, 30], [60, 30], [60, 50], [40, 50], [40, 30]]]}
+    fld = field_from_input(FieldInput(geometry=sq, crs="local", exclusions=[hole]))
+    assert fld.area_m2 == pytest.approx(8000 - 400)
+    check_plan(plan_mission(fld, crop(direction=90.0)))
+    w = field_from_input(FieldInput(wkt=(FIELDS / "nl_field_188.wkt").read_text()))
+    assert w.area_m2 / 1e4 == pytest.approx(0.81, abs=0.01)
+    with pytest.raises(ValueError, match="exactly one of geometry and wkt"):
+        FieldInput()
+    far = {"type": "Polygon", "coordinates": [[[500, 500], [510, 500], [510, 510], [500, 500]]]}
+    with pytest.raises(FieldError, match="outside the boundary"):
+        field_from_input(FieldInput(geometry=sq, crs="local", holes=[far]))
+
+
+def test_speed_over_the_top_speed_is_refused():
+    from protocol.plan import PlanOptions
+
+    fld = local_polygon([(0, 0), (50, 0), (50, 30), (0, 30)])
+    with pytest.raises(FieldError, match="top speed"):
+        plan_mission(fld, crop(), options=PlanOptions(speed=2.5))
 
 
 def test_plan_is_deterministic_and_its_id_follows_its_content():
