@@ -271,6 +271,7 @@ def field_from_input(inp: FieldInput, *, max_area_m2: float = 1e7) -> Field:
     if inp.crs == "wgs84":
         return build_field(boundary, holes_wgs84=extra, name=inp.name, max_area_m2=max_area_m2)
     poly = _one_polygon(boundary, "the field boundary")
+
     def xy(ring: Any) -> list[tuple[float, float]]:
         return [(float(c[0]), float(c[1])) for c in ring.coords]
 
