@@ -19,7 +19,8 @@ from protocol import VehicleParams
 from protocol.mission import Mission
 from protocol.plan import AbLine, CropSpec, SamplingSpec
 
-FIELDS = Path(__file__).resolve().parents[2].parent / "shared" / "fields"
+# copies of ../shared/fields (their README gives sources and licences)
+FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"
 REAL = [
     ("nl_field_188.wkt", {}, 0.81),
     ("ee_field_103.wkt", {}, 0.69),
