@@ -319,7 +319,9 @@ def plan_mission(
     b = _Builder(heading, params, options)
     fr = lay.frame
     ux, uy = fr.u
-    longest = crop.headland_m + fp.length
+    # along an edge nearly parallel to the rows the crop is left slowly: search far (the free
+    # space bounds it)
+    longest = 8.0 * (crop.headland_m + fp.length)
     v0 = fld.boundary.exterior.coords[0]
     pos: tuple[float, float] = entry if entry is not None else (float(v0[0]), float(v0[1]))
     if not free.contains(*pos):
@@ -400,7 +402,9 @@ def _stats(
     fr = lay.frame
     t2 = params.track / 2
     swaths = [
-        fr.line(lane.across, lane.a0, lane.a1).buffer(t2, cap_style="flat") for lane in lay.lanes
+        # a hair of overlap: a union of exactly touching strips can lose area in GEOS
+        fr.line(lane.across, lane.a0, lane.a1).buffer(t2 + 1e-4, cap_style="flat")
+        for lane in lay.lanes
     ]
     covered = shapely.union_all(swaths).intersection(cropped).area if swaths else 0.0
     crossings = wheel_crossings(b.pieces, lay, params)

@@ -78,18 +78,19 @@ def check_plan(plan):
     return m.stats
 
 
+@pytest.mark.parametrize("direction", [30.0, 100.0])
 @pytest.mark.parametrize(("name", "kw", "ha"), REAL)
-def test_real_fields_plan(name, kw, ha):
+def test_real_fields_plan(name, kw, ha, direction):
     fld = read_field(FIELDS / name, **kw)
     if name.startswith("at_"):
         assert fld.area_m2 / 1e4 == pytest.approx(ha - 0.044, abs=0.02)  # zone3 subtracted
     else:
         assert fld.area_m2 / 1e4 == pytest.approx(ha, abs=0.01)
-    plan = plan_mission(fld, crop(), sampling=SamplingSpec(spacing_m=20, every_lanes=4))
+    plan = plan_mission(fld, crop(direction), sampling=SamplingSpec(spacing_m=20, every_lanes=4))
     stats = check_plan(plan)
-    assert stats.coverage > 0.98
+    assert stats.coverage > 0.99
     assert stats.samples > 20
-    assert stats.wheel_crossings_in_crop <= 10  # a few lane ends on very oblique edges
+    assert stats.wheel_crossings_in_crop == 0
     Mission.model_validate_json(plan.mission.model_dump_json())  # the JSON round-trips
 
 
@@ -128,7 +129,7 @@ def polygons(draw):
     return pts
 
 
-@settings(max_examples=15, deadline=None)
+@settings(max_examples=max(15, settings().max_examples // 10), deadline=None)
 @given(polygons(), st.floats(0, 180), st.booleans())
 def test_random_fields_keep_the_vehicle_inside(pts, direction, hole):
     holes = [[(-4, -4), (4, -4), (4, 4), (-4, 4)]] if hole else []
@@ -142,7 +143,7 @@ def test_random_fields_keep_the_vehicle_inside(pts, direction, hole):
     check_plan(plan)
 
 
-@settings(max_examples=10, deadline=None)
+@settings(max_examples=max(10, settings().max_examples // 20), deadline=None)
 @given(st.floats(0, 180), st.floats(-3, 3), st.floats(-3, 3))
 def test_generated_potentials_have_finite_difference_gradients(direction, dx, dy):
     plan = plan_mission(
