@@ -1,0 +1,237 @@
+"""The messages exchanged over Zenoh between the base station and a vehicle agent.
+
+Every payload is a JSON object `{"v": SCHEMA_VERSION, "type": ..., ...}`; `decode` checks the
+version and the type and returns the model, or raises `ProtocolError` (a receiver logs it and
+ignores the message). The mission exchange is modelled on the MAVLink mission protocol: the
+agent asks for the leg after `last_done` (naming the mission), the base answers with that leg,
+"done" or an error; the agent reports each completed leg and the base acknowledges it. Every
+exchange names the mission id, and the base refuses a report for any leg but the next one, so
+a leg is never skipped or done twice whatever is lost, duplicated or replayed.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+
+from protocol.control import ControllerSettings
+from protocol.mission import MissionLeg
+
+PROTOCOL_VERSION: Literal[1] = 1
+MAX_PHOTO_CHUNK = 256 * 1024  # [bytes] per chunk: large messages are dropped under congestion
+
+
+class ProtocolError(ValueError):
+    """A payload that is not a valid message of this protocol version."""
+
+
+class _Msg(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    v: Literal[1] = PROTOCOL_VERSION
+
+
+# --- mission exchange -------------------------------------------------------------------------
+
+
+class LegRequest(_Msg):
+    """Agent -> base: the leg after `last_done` (-1: the first) of `mission_id`."""
+
+    type: Literal["leg_request"] = "leg_request"
+    mission_id: str = Field(min_length=1)
+    last_done: int = Field(ge=-1)
+    request_id: int = Field(ge=0)
+
+
+class LegReply(_Msg):
+    """Base -> agent: `leg` (status "leg"), "done" (no more legs) or "error" (`error` says why:
+    an unknown or replaced mission, or a `last_done` the base has not recorded)."""
+
+    type: Literal["leg_reply"] = "leg_reply"
+    mission_id: str
+    request_id: int = Field(ge=0)
+    status: Literal["leg", "done", "error"]
+    leg: MissionLeg | None = None
+    error: str | None = None
+
+
+class LegDone(_Msg):
+    """Agent -> base: leg `seq` is completed (its actions included)."""
+
+    type: Literal["leg_done"] = "leg_done"
+    mission_id: str = Field(min_length=1)
+    seq: int = Field(ge=0)
+    t: float = Field(description="agent time [s] when it completed", allow_inf_nan=False)
+
+
+class LegDoneAck(_Msg):
+    """Base -> agent: the base recorded `seq` (also for a repeat of an already recorded one),
+    or refused it (`ok` false, `error` says why)."""
+
+    type: Literal["leg_done_ack"] = "leg_done_ack"
+    mission_id: str
+    seq: int = Field(ge=0)
+    ok: bool
+    next_seq: int = Field(ge=0, description="the leg the base expects next")
+    error: str | None = None
+
+
+# --- commands and live settings ---------------------------------------------------------------
+
+CommandName = Literal["start", "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop"]
+
+
+class Command(_Msg):
+    """Base -> agent. `command_id` lets the agent acknowledge and ignore repeats."""
+
+    type: Literal["command"] = "command"
+    command: CommandName
+    command_id: int = Field(ge=0)
+    mission_id: str | None = None
+
+
+class CommandAck(_Msg):
+    type: Literal["command_ack"] = "command_ack"
+    command_id: int = Field(ge=0)
+    accepted: bool
+    mode: str
+    reason: str | None = None
+
+
+class ParamUpdate(_Msg):
+    """Base -> agent: controller settings to apply from the next loop boundary."""
+
+    type: Literal["param_update"] = "param_update"
+    update_id: int = Field(ge=0)
+    settings: ControllerSettings
+
+
+# --- telemetry --------------------------------------------------------------------------------
+
+Mode = Literal[
+    "idle", "running", "paused", "holding", "manual", "stopped", "emergency_stop", "done", "failed"
+]
+
+
+class Telemetry(_Msg):
+    """Agent -> base at 10 Hz: the estimate and the controller's state (local frame)."""
+
+    type: Literal["telemetry"] = "telemetry"
+    t: float = Field(allow_inf_nan=False)
+    mission_id: str | None = None
+    seq: int | None = None
+    mode: Mode
+    x: float = Field(allow_inf_nan=False)
+    y: float = Field(allow_inf_nan=False)
+    theta: float = Field(allow_inf_nan=False)
+    speed: float = Field(allow_inf_nan=False)
+    vx: float = Field(default=0.0, allow_inf_nan=False)
+    vy: float = Field(default=0.0, allow_inf_nan=False)
+    omega: float = Field(default=0.0, allow_inf_nan=False)
+    beta: tuple[float, float, float, float]
+    phidot: tuple[float, float, float, float]
+    torque: tuple[float, float, float, float]
+    kd: float
+    p_i: float
+    gps_ok: bool
+    position_sigma: float = Field(ge=0)
+    errors: list[str] = Field(default_factory=list)
+    loop_jitter_ms: float = Field(default=0.0, ge=0)
+    battery: float | None = Field(default=None, ge=0, le=1)
+
+
+class Heartbeat(_Msg):
+    type: Literal["heartbeat"] = "heartbeat"
+    t: float = Field(allow_inf_nan=False)
+    mode: Mode
+    uptime_s: float = Field(ge=0)
+
+
+class Event(_Msg):
+    """Agent -> base: something an operator should see (mode change, fault, stop)."""
+
+    type: Literal["event"] = "event"
+    t: float = Field(allow_inf_nan=False)
+    kind: str = Field(min_length=1)
+    detail: str = ""
+    seq: int | None = None
+
+
+# --- photos -----------------------------------------------------------------------------------
+
+
+class PhotoChunk(_Msg):
+    """Agent -> base: chunk `index` of `count` of a photo (base64 data, at most
+    MAX_PHOTO_CHUNK bytes before encoding). The first chunk carries the metadata."""
+
+    type: Literal["photo_chunk"] = "photo_chunk"
+    sha256: str = Field(pattern=r"^[0-9a-f]{64}$")
+    index: int = Field(ge=0)
+    count: int = Field(ge=1)
+    data_b64: str
+    sample_id: str | None = None
+    mission_id: str | None = None
+    seq: int | None = None
+    x: float | None = None
+    y: float | None = None
+    theta: float | None = None
+    t: float | None = None
+    bytes: int | None = Field(default=None, ge=0)
+    content_type: str = "image/png"
+
+
+class PhotoAck(_Msg):
+    """Base -> agent: `received` chunk indices so far; `complete` once the photo is stored and
+    its sha256 checked."""
+
+    type: Literal["photo_ack"] = "photo_ack"
+    sha256: str
+    index: int = Field(ge=0)
+    complete: bool
+    error: str | None = None
+
+
+Message = Annotated[
+    LegRequest
+    | LegReply
+    | LegDone
+    | LegDoneAck
+    | Command
+    | CommandAck
+    | ParamUpdate
+    | Telemetry
+    | Heartbeat
+    | Event
+    | PhotoChunk
+    | PhotoAck,
+    Field(discriminator="type"),
+]
+_adapter: TypeAdapter[Message] = TypeAdapter(Message)
+
+
+def encode(msg: BaseModel) -> bytes:
+    return msg.model_dump_json().encode()
+
+
+def decode(payload: bytes | str, expect: type[Any] | tuple[type[Any], ...] | None = None) -> Any:
+    """The message in `payload`; ProtocolError for garbage, another version, an unknown type,
+    invalid fields, or (with `expect`) a message of another type."""
+    try:
+        obj = json.loads(payload)
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        raise ProtocolError(f"not JSON: {e}") from None
+    if not isinstance(obj, dict):
+        raise ProtocolError("not a JSON object")
+    if obj.get("v") != PROTOCOL_VERSION:
+        raise ProtocolError(f"protocol version {obj.get('v')!r}, expected {PROTOCOL_VERSION}")
+    try:
+        msg = _adapter.validate_python(obj)
+    except ValidationError as e:
+        first = e.errors()[0]
+        where = ".".join(str(x) for x in first["loc"])
+        raise ProtocolError(f"invalid message: {where}: {first['msg']}") from None
+    if expect is not None and not isinstance(msg, expect):
+        raise ProtocolError(f"expected {expect}, got a {type(msg).__name__}")
+    return msg
