@@ -1,0 +1,122 @@
+"""The base station's Zenoh side of the mission protocol (mounted by the server later).
+
+It answers the agents' `mission/leg` and `mission/done` queries from each vehicle's stored
+mission and persisted progress (`server.progress`), and keeps the latest telemetry, heartbeat
+and events per vehicle. Anything undecodable is answered with a query error (or, on a
+subscription, dropped) and logged; the bridge carries on.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import defaultdict, deque
+from pathlib import Path
+from typing import Any
+
+from protocol.keys import Topic, VehicleKeys
+from protocol.messages import (
+    Event,
+    Heartbeat,
+    LegDone,
+    LegRequest,
+    ProtocolError,
+    Telemetry,
+    decode,
+    encode,
+)
+from protocol.mission import Mission
+from server.progress import MissionProgress
+
+log = logging.getLogger(__name__)
+
+
+class Bridge:
+    def __init__(self, session: Any, farm: str, data_dir: str | Path) -> None:
+        self.session = session
+        self.farm = farm
+        self.data_dir = Path(data_dir)
+        self._lock = threading.Lock()
+        self._progress: dict[str, MissionProgress] = {}
+        self.telemetry: dict[str, Telemetry] = {}
+        self.heartbeats: dict[str, Heartbeat] = {}
+        self.events: dict[str, deque[Event]] = defaultdict(lambda: deque(maxlen=1000))
+        self.rejected = 0
+        any_ = VehicleKeys.any_vehicle
+        self._decls = [
+            session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
+            session.declare_queryable(any_(farm, Topic.LEG_DONE), self._on_done_query),
+            session.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
+            session.declare_subscriber(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
+            session.declare_subscriber(any_(farm, Topic.EVENT), self._on_event),
+        ]
+
+    def assign(self, vehicle: str, mission: Mission) -> MissionProgress:
+        """Give `vehicle` its mission (resuming its persisted progress if it is the same one)."""
+        path = self.data_dir / vehicle / "progress.json"
+        with self._lock:
+            p = MissionProgress.open(mission, path)
+            self._progress[vehicle] = p
+            return p
+
+    def progress(self, vehicle: str) -> MissionProgress | None:
+        return self._progress.get(vehicle)
+
+    def close(self) -> None:
+        for d in self._decls:
+            d.undeclare()
+
+    # --- handlers (Zenoh callback threads) ---------------------------------------------------
+
+    def _vehicle(self, key: str) -> str | None:
+        try:
+            _, vehicle, _ = VehicleKeys.parse(key)
+        except ValueError as e:
+            log.warning("ignored a message on %s: %s", key, e)
+            return None
+        return vehicle
+
+    def _answer(self, query: Any, kind: type, handle: Any) -> None:
+        key = str(query.key_expr)
+        vehicle = self._vehicle(key)
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            msg = decode(payload, expect=kind)
+        except ProtocolError as e:
+            self.rejected += 1
+            log.warning("rejected a query on %s: %s", key, e)
+            query.reply_err(f"protocol error: {e}".encode())
+            return
+        with self._lock:
+            progress = self._progress.get(vehicle or "")
+            if progress is None:
+                query.reply_err(f"no mission for vehicle {vehicle!r}".encode())
+                return
+            reply = handle(progress, msg)
+        query.reply(key, encode(reply))
+
+    def _on_leg_query(self, query: Any) -> None:
+        self._answer(query, LegRequest, lambda p, m: p.on_request(m))
+
+    def _on_done_query(self, query: Any) -> None:
+        self._answer(query, LegDone, lambda p, m: p.on_done(m))
+
+    def _on_sample(self, sample: Any, kind: type, store: Any) -> None:
+        key = str(sample.key_expr)
+        vehicle = self._vehicle(key)
+        if vehicle is None:
+            return
+        try:
+            store(vehicle, decode(sample.payload.to_bytes(), expect=kind))
+        except ProtocolError as e:
+            self.rejected += 1
+            log.warning("dropped a message on %s: %s", key, e)
+
+    def _on_telemetry(self, sample: Any) -> None:
+        self._on_sample(sample, Telemetry, self.telemetry.__setitem__)
+
+    def _on_heartbeat(self, sample: Any) -> None:
+        self._on_sample(sample, Heartbeat, self.heartbeats.__setitem__)
+
+    def _on_event(self, sample: Any) -> None:
+        self._on_sample(sample, Event, lambda v, e: self.events[v].append(e))

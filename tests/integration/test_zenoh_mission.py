@@ -1,0 +1,174 @@
+"""The mission exchange over a real Zenoh router on loopback."""
+
+import socket
+import threading
+import time
+
+import pytest
+
+from planner.field import local_polygon
+from planner.mission import plan_mission
+from protocol.keys import Topic, VehicleKeys
+from protocol.messages import Telemetry
+from protocol.plan import CropSpec, SamplingSpec
+from protocol.transport import ZenohEndpoints
+from server.bridge import Bridge
+from server.zenoh_session import open_session
+from vehicle_agent.link.mission_client import MissionClient
+from vehicle_agent.link.mission_loop import run_mission
+from vehicle_agent.link.zenoh_link import AgentLink
+from vehicle_agent.link.zenoh_link import open_session as agent_session
+
+FARM = "test-farm"
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def mission(width):
+    return plan_mission(
+        local_polygon([(0, 0), (width, 0), (width, 20), (0, 20)]),
+        CropSpec(row_spacing=1.0, sowing_direction_deg=90.0, headland_m=4.0),
+        sampling=SamplingSpec(spacing_m=8.0, every_lanes=3),
+    ).mission
+
+
+@pytest.fixture
+def router():
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    r = open_session(ZenohEndpoints(mode="router", listen=[ep]))
+    yield ep
+    r.close()
+
+
+def client_session(ep):
+    return agent_session(ZenohEndpoints(mode="client", connect=[ep]))
+
+
+def test_a_mission_completes_over_zenoh_and_the_record_equals_the_plan(router, tmp_path):
+    m = mission(30)
+    base_s = client_session(router)
+    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge.assign("av01", m)
+    agent_s = client_session(router)
+    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"))
+    client = MissionClient.open(m.mission_id, tmp_path / "agent.json")
+    driven = []
+    assert run_mission(
+        link, client, lambda leg: driven.append(leg.seq) or float(leg.seq), max_rounds=10000
+    )
+    p = bridge.progress("av01")
+    assert p is not None and p.finished
+    assert driven == list(range(len(m.legs)))
+    assert all(p.records[s].served == 1 for s in range(len(m.legs)))
+    # telemetry reaches the base
+    link.publish(
+        Telemetry(
+            t=1.0,
+            mode="running",
+            x=1,
+            y=2,
+            theta=0.1,
+            speed=1.0,
+            beta=(0, 0, 0, 0),
+            phidot=(0, 0, 0, 0),
+            torque=(0, 0, 0, 0),
+            kd=20,
+            p_i=0,
+            gps_ok=True,
+            position_sigma=0.01,
+        )
+    )
+    deadline = time.time() + 2
+    while "av01" not in bridge.telemetry and time.time() < deadline:
+        time.sleep(0.02)
+    assert bridge.telemetry["av01"].x == 1
+    for s in (agent_s, base_s):
+        s.close()
+
+
+def test_garbage_is_rejected_and_the_bridge_keeps_serving(router, tmp_path):
+    m = mission(30)
+    base_s = client_session(router)
+    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge.assign("av01", m)
+    agent_s = client_session(router)
+    key = VehicleKeys(FARM, "av01")
+    for payload in (
+        b"",
+        b"garbage",
+        b'{"v": 9}',
+        b'{"v": 1, "type": "leg_request", "mission_id": ""}',
+    ):
+        replies = list(agent_s.get(key.key(Topic.LEG_QUERY), payload=payload, timeout=1.0))
+        assert replies and replies[0].ok is None  # an error reply, not silence or a crash
+    agent_s.put(key.key(Topic.TELEMETRY), b"not telemetry")
+    link = AgentLink(agent_s, key)
+    client = MissionClient.open(m.mission_id, tmp_path / "agent.json")
+    assert run_mission(link, client, lambda leg: 0.0, max_rounds=10000)
+    assert bridge.rejected >= 4
+    for s in (agent_s, base_s):
+        s.close()
+
+
+def test_the_base_restarting_mid_mission_resumes_from_its_record(router, tmp_path):
+    m = mission(30)
+    base_s = client_session(router)
+    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge.assign("av01", m)
+    agent_s = client_session(router)
+    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"), timeout_s=0.5)
+    client = MissionClient.open(m.mission_id, tmp_path / "agent.json")
+    half = len(m.legs) // 2
+    state = {"bridge": bridge, "session": base_s}
+
+    def drive(leg):
+        if leg.seq == half:  # the base goes down and comes back while this leg is driven
+            state["bridge"].close()
+            state["session"].close()
+            state["session"] = client_session(router)
+            state["bridge"] = Bridge(state["session"], FARM, tmp_path / "base")
+            state["bridge"].assign("av01", m)
+        return float(leg.seq)
+
+    assert run_mission(link, client, drive, max_rounds=10000)
+    p = state["bridge"].progress("av01")
+    assert p is not None and p.finished and sorted(p.records) == list(range(len(m.legs)))
+    for s in (agent_s, state["session"]):
+        s.close()
+
+
+def test_two_vehicles_run_two_missions_without_crosstalk(router, tmp_path):
+    m1, m2 = mission(30), mission(45)
+    assert m1.mission_id != m2.mission_id
+    base_s = client_session(router)
+    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge.assign("av01", m1)
+    bridge.assign("av02", m2)
+    results = {}
+
+    def agent(name, m):
+        s = client_session(router)
+        link = AgentLink(s, VehicleKeys(FARM, name))
+        client = MissionClient.open(m.mission_id, tmp_path / f"{name}.json")
+        seen = []
+        results[name] = (
+            run_mission(link, client, lambda leg: seen.append(leg.seq) or 0.0, max_rounds=20000),
+            seen,
+        )
+        s.close()
+
+    threads = [
+        threading.Thread(target=agent, args=("av01", m1)),
+        threading.Thread(target=agent, args=("av02", m2)),
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert results["av01"] == (True, list(range(len(m1.legs))))
+    assert results["av02"] == (True, list(range(len(m2.legs))))
+    base_s.close()

@@ -1,0 +1,46 @@
+"""Carry out a mission over the link: ask for a leg, drive it, report it, until done.
+
+`drive(leg)` drives one leg and returns the completion time (or None if it was interrupted:
+the leg will be served again). Unanswered queries are simply asked again on the next round.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from protocol.mission import MissionLeg
+from vehicle_agent.link.mission_client import MissionClient
+from vehicle_agent.link.zenoh_link import AgentLink
+
+
+def run_mission(
+    link: AgentLink,
+    client: MissionClient,
+    drive: Callable[[MissionLeg], float | None],
+    *,
+    max_rounds: int = 1_000_000,
+) -> bool:
+    """True once the base says the mission is done."""
+    for _ in range(max_rounds):
+        nxt = client.next_message()
+        if nxt is None:
+            if client.finished:
+                return True
+            leg = client.current
+            assert leg is not None
+            t = drive(leg)
+            if t is None:
+                client.abandon_current()
+            else:
+                client.completed(t)
+            continue
+        kind, msg = nxt
+        if kind == "request":
+            reply = link.request_leg(msg)  # type: ignore[arg-type]
+            if reply is not None:
+                client.on_reply(reply)
+        else:
+            ack = link.report_done(msg)  # type: ignore[arg-type]
+            if ack is not None:
+                client.on_ack(ack)
+    return client.finished

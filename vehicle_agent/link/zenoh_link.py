@@ -1,0 +1,83 @@
+"""The agent's Zenoh link: the mission queries (with timeouts) and its publications."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import zenoh
+
+from protocol.keys import Topic, VehicleKeys
+from protocol.messages import (
+    LegDone,
+    LegDoneAck,
+    LegReply,
+    LegRequest,
+    ProtocolError,
+    decode,
+    encode,
+)
+from protocol.transport import ZenohEndpoints
+
+log = logging.getLogger(__name__)
+
+
+def open_session(endpoints: ZenohEndpoints) -> Any:
+    cfg = zenoh.Config()
+    for key, value in endpoints.config_items():
+        cfg.insert_json5(key, value)
+    return zenoh.open(cfg)
+
+
+class AgentLink:
+    """One vehicle's end of the protocol over a Zenoh session."""
+
+    def __init__(self, session: Any, keys: VehicleKeys, *, timeout_s: float = 1.0) -> None:
+        self.session = session
+        self.keys = keys
+        self.timeout_s = timeout_s
+        self._telemetry = session.declare_publisher(
+            keys.key(Topic.TELEMETRY),
+            congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.DATA,
+        )
+        self._alive = session.liveliness().declare_token(keys.key(Topic.ALIVE))
+
+    def _query(self, topic: Topic, msg: Any, expect: type) -> Any | None:
+        """One query; the decoded reply, or None on timeout, error reply or garbage."""
+        try:
+            replies = self.session.get(
+                self.keys.key(topic),
+                payload=encode(msg),
+                timeout=self.timeout_s,
+                priority=zenoh.Priority.DATA_HIGH,
+                congestion_control=zenoh.CongestionControl.BLOCK,
+            )
+            for r in replies:
+                if r.ok is None:
+                    log.warning(
+                        "%s: the base answered an error: %s", topic, r.err.payload.to_bytes()
+                    )
+                    continue
+                try:
+                    return decode(r.ok.payload.to_bytes(), expect=expect)
+                except ProtocolError as e:
+                    log.warning("%s: ignored a reply: %s", topic, e)
+        except zenoh.ZError as e:
+            log.warning("%s: query failed: %s", topic, e)
+        return None
+
+    def request_leg(self, req: LegRequest) -> LegReply | None:
+        reply: LegReply | None = self._query(Topic.LEG_QUERY, req, LegReply)
+        return reply
+
+    def report_done(self, rep: LegDone) -> LegDoneAck | None:
+        ack: LegDoneAck | None = self._query(Topic.LEG_DONE, rep, LegDoneAck)
+        return ack
+
+    def publish(self, msg: Any) -> None:
+        self._telemetry.put(encode(msg))
+
+    def close(self) -> None:
+        self._alive.undeclare()
+        self._telemetry.undeclare()
