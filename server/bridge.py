@@ -20,12 +20,14 @@ from protocol.messages import (
     Heartbeat,
     LegDone,
     LegRequest,
+    PhotoChunk,
     ProtocolError,
     Telemetry,
     decode,
     encode,
 )
 from protocol.mission import Mission
+from server.photos import PhotoStore
 from server.progress import MissionProgress
 
 log = logging.getLogger(__name__)
@@ -34,6 +36,7 @@ log = logging.getLogger(__name__)
 class Bridge:
     def __init__(self, session: Any, farm: str, data_dir: str | Path) -> None:
         self.session = session
+        self.photos = PhotoStore(Path(data_dir) / "photos")
         self.farm = farm
         self.data_dir = Path(data_dir)
         self._lock = threading.Lock()
@@ -46,6 +49,7 @@ class Bridge:
         self._decls = [
             session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
             session.declare_queryable(any_(farm, Topic.LEG_DONE), self._on_done_query),
+            session.declare_queryable(any_(farm, Topic.PHOTO), self._on_photo_query),
             session.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
             session.declare_subscriber(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
             session.declare_subscriber(any_(farm, Topic.EVENT), self._on_event),
@@ -75,6 +79,18 @@ class Bridge:
             log.warning("ignored a message on %s: %s", key, e)
             return None
         return vehicle
+
+    def _on_photo_query(self, query: Any) -> None:
+        key = str(query.key_expr)
+        try:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            chunk = decode(payload, expect=PhotoChunk)
+        except ProtocolError as e:
+            self.rejected += 1
+            log.warning("rejected a photo chunk on %s: %s", key, e)
+            query.reply_err(f"protocol error: {e}".encode())
+            return
+        query.reply(key, encode(self.photos.on_chunk(chunk)))
 
     def _answer(self, query: Any, kind: type, handle: Any) -> None:
         key = str(query.key_expr)

@@ -172,3 +172,44 @@ def test_two_vehicles_run_two_missions_without_crosstalk(router, tmp_path):
     assert results["av01"] == (True, list(range(len(m1.legs))))
     assert results["av02"] == (True, list(range(len(m2.legs))))
     base_s.close()
+
+
+def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
+    import hashlib
+    import json as _json
+    import os
+
+    from server.photos import chunks_of
+
+    base_s = client_session(router)
+    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    agent_s = client_session(router)
+    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"), timeout_s=2.0)
+    photo = os.urandom(6 * 1024 * 1024)  # 6 MB: Zenoh would drop it as one message
+    chunks = chunks_of(
+        photo, sample_id="s0003-00002", mission_id="m", seq=12, x=1.5, y=-2.0, theta=0.1, t=33.0
+    )
+    assert len(chunks) == 24
+    assert link.upload_photo(chunks)
+    sha = hashlib.sha256(photo).hexdigest()
+    assert bridge.photos.path(sha).read_bytes() == photo
+    meta = _json.loads(bridge.photos.meta_path(sha).read_text())
+    assert meta["sample_id"] == "s0003-00002" and meta["bytes"] == len(photo)
+    assert link.upload_photo(chunks[:1])  # a repeat after a lost ack is acknowledged at once
+    for s in (agent_s, base_s):
+        s.close()
+
+
+def test_photo_store_refuses_bad_chunks_and_checks_the_hash(tmp_path):
+    from server.photos import PhotoStore, chunks_of
+
+    store = PhotoStore(tmp_path)
+    chunks = chunks_of(b"x" * 600_000)
+    tampered = chunks[-1].model_copy(update={"data_b64": chunks[0].data_b64})
+    for c in chunks[:-1]:
+        assert not store.on_chunk(c).complete
+    ack = store.on_chunk(tampered)
+    assert not ack.complete and "mismatch" in (ack.error or "")
+    for c in chunks:  # sent again whole, in another order
+        ack = store.on_chunk(c)
+    assert ack.complete and store.has(chunks[0].sha256)

@@ -13,6 +13,8 @@ from protocol.messages import (
     LegDoneAck,
     LegReply,
     LegRequest,
+    PhotoAck,
+    PhotoChunk,
     ProtocolError,
     decode,
     encode,
@@ -74,6 +76,23 @@ class AgentLink:
     def report_done(self, rep: LegDone) -> LegDoneAck | None:
         ack: LegDoneAck | None = self._query(Topic.LEG_DONE, rep, LegDoneAck)
         return ack
+
+    def upload_photo(self, chunks: list[PhotoChunk], *, attempts: int = 20) -> bool:
+        """Send every chunk until the base has acknowledged the whole photo (True), giving up
+        after `attempts` rounds (False: the caller keeps the photo and tries again later)."""
+        todo = list(chunks)
+        for _ in range(attempts):
+            left = []
+            for c in todo:
+                ack: PhotoAck | None = self._query(Topic.PHOTO, c, PhotoAck)
+                if ack is not None and ack.complete:
+                    return True
+                if ack is None or ack.error is not None:
+                    left.append(c)
+            if ack is not None and ack.error and "mismatch" in ack.error:
+                left = list(chunks)  # the base threw the parts away: start over
+            todo = left or todo
+        return False
 
     def publish(self, msg: Any) -> None:
         self._telemetry.put(encode(msg))

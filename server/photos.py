@@ -1,0 +1,123 @@
+"""Photos arriving in chunks: assembled, checked against their sha256, stored by content.
+
+Chunks may arrive more than once or out of order (the agent retries until acknowledged); a
+photo is stored once, atomically, when all its chunks are in and its bytes hash to its name.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import json
+import os
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from protocol.messages import MAX_PHOTO_CHUNK, PhotoAck, PhotoChunk
+
+
+@dataclass
+class _Partial:
+    count: int
+    chunks: dict[int, bytes] = field(default_factory=dict)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+class PhotoStore:
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root)
+        self._partial: dict[str, _Partial] = {}
+        self._lock = threading.Lock()
+
+    def path(self, sha256: str) -> Path:
+        return self.root / sha256[:2] / f"{sha256}.bin"
+
+    def meta_path(self, sha256: str) -> Path:
+        return self.root / sha256[:2] / f"{sha256}.json"
+
+    def has(self, sha256: str) -> bool:
+        return self.path(sha256).exists()
+
+    def on_chunk(self, c: PhotoChunk) -> PhotoAck:
+        if self.has(c.sha256):  # already stored: a repeat after a lost ack
+            return PhotoAck(sha256=c.sha256, index=c.index, complete=True)
+        try:
+            data = base64.b64decode(c.data_b64, validate=True)
+        except ValueError:
+            return PhotoAck(
+                sha256=c.sha256, index=c.index, complete=False, error="chunk is not base64"
+            )
+        if len(data) > MAX_PHOTO_CHUNK or c.index >= c.count:
+            return PhotoAck(
+                sha256=c.sha256, index=c.index, complete=False, error="bad chunk size or index"
+            )
+        with self._lock:
+            part = self._partial.setdefault(c.sha256, _Partial(c.count))
+            if part.count != c.count:
+                return PhotoAck(
+                    sha256=c.sha256, index=c.index, complete=False, error="chunk count changed"
+                )
+            part.chunks[c.index] = data
+            if c.index == 0:
+                part.meta = {
+                    k: v
+                    for k, v in c.model_dump().items()
+                    if k
+                    in (
+                        "sample_id",
+                        "mission_id",
+                        "seq",
+                        "x",
+                        "y",
+                        "theta",
+                        "t",
+                        "bytes",
+                        "content_type",
+                    )
+                }
+            if len(part.chunks) < part.count:
+                return PhotoAck(sha256=c.sha256, index=c.index, complete=False)
+            blob = b"".join(part.chunks[i] for i in range(part.count))
+            del self._partial[c.sha256]
+        if hashlib.sha256(blob).hexdigest() != c.sha256:
+            return PhotoAck(
+                sha256=c.sha256,
+                index=c.index,
+                complete=False,
+                error="sha256 mismatch: send it again",
+            )
+        self._write(self.path(c.sha256), blob)
+        self._write(
+            self.meta_path(c.sha256), json.dumps({**part.meta, "bytes": len(blob)}).encode()
+        )
+        return PhotoAck(sha256=c.sha256, index=c.index, complete=True)
+
+    @staticmethod
+    def _write(path: Path, data: bytes) -> None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+
+
+def chunks_of(data: bytes, **meta: Any) -> list[PhotoChunk]:
+    """The chunks of a photo; `meta` (sample_id, pose, ...) rides on the first."""
+    sha = hashlib.sha256(data).hexdigest()
+    pieces = [data[i : i + MAX_PHOTO_CHUNK] for i in range(0, len(data), MAX_PHOTO_CHUNK)] or [b""]
+    return [
+        PhotoChunk(
+            sha256=sha,
+            index=i,
+            count=len(pieces),
+            data_b64=base64.b64encode(p).decode(),
+            bytes=len(data) if i == 0 else None,
+            **(meta if i == 0 else {}),
+        )
+        for i, p in enumerate(pieces)
+    ]
