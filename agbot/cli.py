@@ -179,8 +179,8 @@ def _lonlat(text: str, what: str) -> tuple[float, ...]:
     return vals
 
 
-def cmd_plan(args: argparse.Namespace) -> int:
-    from planner.export import plan_geojson
+def _plan(args: argparse.Namespace):  # type: ignore[no-untyped-def]
+    """The plan the planner options of `args` ask for (raises CliError on bad input)."""
     from planner.field import FieldError, read_field
     from planner.mission import plan_mission
     from planner.sampling import read_prior
@@ -225,6 +225,13 @@ def cmd_plan(args: argparse.Namespace) -> int:
         raise CliError(_describe(e)) from None
     except FieldError as e:
         raise CliError(str(e)) from None
+    return plan
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from planner.export import plan_geojson
+
+    plan = _plan(args)
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(plan.mission.model_dump_json(indent=1) + "\n", encoding="utf-8")
@@ -241,6 +248,62 @@ def cmd_plan(args: argparse.Namespace) -> int:
         f"wheel crossings of crop rows {st.wheel_crossings_in_crop} -> {out}"
     )
     return 0
+
+
+def _plan_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("field", help="GeoJSON or WKT boundary in WGS84")
+    p.add_argument(
+        "--row-spacing", type=float, required=True, help="[m]: the track divided by a whole number"
+    )
+    way = p.add_mutually_exclusive_group(required=True)
+    way.add_argument("--sowing-direction-deg", type=float, help="degrees clockwise from north")
+    way.add_argument("--ab", help="AB line LON1,LAT1,LON2,LAT2")
+    p.add_argument("--headland", type=float, default=4.0, help="headland width [m] (default 4)")
+    p.add_argument(
+        "--sample-spacing", type=float, default=20.0, help="[m] along the lanes (default 20)"
+    )
+    p.add_argument(
+        "--sample-every-lanes", type=int, default=4, help="sample every k-th lane (default 4)"
+    )
+    p.add_argument("--prior", help="prior weed map (GeoJSON with 'density'): adaptive sampling")
+    p.add_argument("--budget", type=int, help="number of samples for adaptive sampling")
+    p.add_argument("--entry", help="field access point LON,LAT")
+    p.add_argument("--feature", help="the boundary's name in a FeatureCollection")
+    p.add_argument("--hole", action="append", default=[], help="a feature to subtract (repeatable)")
+    p.add_argument("--speed", type=float, default=1.0, help="speed along lanes [m/s]")
+    p.add_argument("--max-area-ha", type=float, default=1000.0, help="refuse larger fields")
+    p.add_argument("--params", help="vehicle parameters, TOML or JSON")
+
+
+def cmd_field_sim(args: argparse.Namespace) -> int:
+    from agbot.field_sim import run_field_sim
+
+    plan = _plan(args)
+    st = plan.mission.stats
+    out = Path(args.out)
+    print(
+        f"agbot field-sim: {len(plan.mission.legs)} legs, {st.samples} samples, "
+        f"about {st.estimated_time_s / 60:.0f} min of driving; base, router and agent on loopback",
+        flush=True,
+    )
+    s = run_field_sim(
+        plan,
+        out,
+        row_spacing=args.row_spacing,
+        params=_params(args.params),
+        seed=args.seed,
+        report=lambda m: print(m, flush=True),
+    )
+    print(
+        f"{'completed' if s['completed'] else 'NOT completed'}: {s['legs_recorded']}/"
+        f"{s['legs_planned']} legs recorded by the base"
+        f"{' (equal to the plan)' if s['record_equals_plan'] else ' (NOT equal to the plan)'}, "
+        f"{s['photos_stored']}/{s['samples_planned']} photos stored; "
+        f"{s['simulated_s']:.0f} s simulated in {s['wall_s']:.1f} s wall "
+        f"({s['simulated_s_per_wall_s']}x) -> {out}"
+    )
+    ok = s["completed"] and s["record_equals_plan"] and s["every_sample_photographed"]
+    return 0 if ok else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -267,33 +330,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_sim)
 
     pl = sub.add_parser("plan", help="plan a field: lanes, turns and samples as a mission")
-    pl.add_argument("field", help="GeoJSON or WKT boundary in WGS84")
-    pl.add_argument(
-        "--row-spacing", type=float, required=True, help="[m]: the track divided by a whole number"
-    )
-    way = pl.add_mutually_exclusive_group(required=True)
-    way.add_argument("--sowing-direction-deg", type=float, help="degrees clockwise from north")
-    way.add_argument("--ab", help="AB line LON1,LAT1,LON2,LAT2")
-    pl.add_argument("--headland", type=float, default=4.0, help="headland width [m] (default 4)")
-    pl.add_argument(
-        "--sample-spacing", type=float, default=20.0, help="[m] along the lanes (default 20)"
-    )
-    pl.add_argument(
-        "--sample-every-lanes", type=int, default=4, help="sample every k-th lane (default 4)"
-    )
-    pl.add_argument("--prior", help="prior weed map (GeoJSON with 'density'): adaptive sampling")
-    pl.add_argument("--budget", type=int, help="number of samples for adaptive sampling")
-    pl.add_argument("--entry", help="field access point LON,LAT")
-    pl.add_argument("--feature", help="the boundary's name in a FeatureCollection")
-    pl.add_argument(
-        "--hole", action="append", default=[], help="a feature to subtract (repeatable)"
-    )
-    pl.add_argument("--speed", type=float, default=1.0, help="speed along lanes [m/s]")
-    pl.add_argument("--max-area-ha", type=float, default=1000.0, help="refuse larger fields")
-    pl.add_argument("--params", help="vehicle parameters, TOML or JSON")
+    _plan_options(pl)
     pl.add_argument("--out", required=True, help="mission JSON")
     pl.add_argument("--geojson", help="also write the plan as GeoJSON (WGS84)")
     pl.set_defaults(func=cmd_plan)
+
+    fs = sub.add_parser(
+        "field-sim", help="plan a field and run the mission: base, Zenoh and a simulated vehicle"
+    )
+    _plan_options(fs)
+    fs.add_argument("--out", required=True, help="output directory")
+    fs.add_argument("--seed", type=int, default=0, help="sensor noise and ground seed")
+    fs.set_defaults(func=cmd_field_sim)
 
     d = sub.add_parser("demo", help="run the demonstration")
     d.add_argument("--out", default="artifacts/demo")

@@ -93,6 +93,7 @@ class Plan:
     samples: list[Sample]
     pieces: list[PathPiece] = dataclasses.field(default_factory=list)
     headland: BaseGeometry | None = None
+    start: tuple[float, float] = (0.0, 0.0)  # where the vehicle sets off (local frame)
 
 
 class _Builder:
@@ -328,6 +329,7 @@ def plan_mission(
         # start from the free-space point nearest the access point
         q = nearest_points(free.geom, Point(pos))[0]
         pos = (float(q.x), float(q.y))
+    start = pos
     todo = list(range(len(lay.cells)))
     too_close = prep(cropped.buffer(off_crop + 0.01))
 
@@ -393,7 +395,7 @@ def plan_mission(
     ).with_id()
     outer = Polygon(fld.boundary.exterior)
     headland = outer.difference(outer.buffer(-crop.headland_m, join_style="mitre"))
-    return Plan(mission, fld, lay, samples, b.pieces, headland)
+    return Plan(mission, fld, lay, samples, b.pieces, headland, start)
 
 
 def _stats(

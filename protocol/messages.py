@@ -11,6 +11,8 @@ a leg is never skipped or done twice whatever is lost, duplicated or replayed.
 
 from __future__ import annotations
 
+import base64
+import hashlib
 import json
 from typing import Annotated, Any, Literal
 
@@ -43,6 +45,7 @@ class LegRequest(_Msg):
     mission_id: str = Field(min_length=1)
     last_done: int = Field(ge=-1)
     request_id: int = Field(ge=0)
+    t: float | None = Field(default=None, description="agent time [s]", allow_inf_nan=False)
 
 
 class LegReply(_Msg):
@@ -235,3 +238,20 @@ def decode(payload: bytes | str, expect: type[Any] | tuple[type[Any], ...] | Non
     if expect is not None and not isinstance(msg, expect):
         raise ProtocolError(f"expected {expect}, got a {type(msg).__name__}")
     return msg
+
+
+def chunks_of(data: bytes, **meta: Any) -> list[PhotoChunk]:
+    """The chunks of a photo; `meta` (sample_id, pose, ...) rides on the first."""
+    sha = hashlib.sha256(data).hexdigest()
+    pieces = [data[i : i + MAX_PHOTO_CHUNK] for i in range(0, len(data), MAX_PHOTO_CHUNK)] or [b""]
+    return [
+        PhotoChunk(
+            sha256=sha,
+            index=i,
+            count=len(pieces),
+            data_b64=base64.b64encode(p).decode(),
+            bytes=len(data) if i == 0 else None,
+            **(meta if i == 0 else {}),
+        )
+        for i, p in enumerate(pieces)
+    ]

@@ -16,7 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from protocol.messages import MAX_PHOTO_CHUNK, PhotoAck, PhotoChunk
+from protocol.messages import MAX_PHOTO_CHUNK, PhotoAck, PhotoChunk, chunks_of
+
+__all__ = ["PhotoStore", "chunks_of"]
 
 
 @dataclass
@@ -104,20 +106,3 @@ class PhotoStore:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-
-
-def chunks_of(data: bytes, **meta: Any) -> list[PhotoChunk]:
-    """The chunks of a photo; `meta` (sample_id, pose, ...) rides on the first."""
-    sha = hashlib.sha256(data).hexdigest()
-    pieces = [data[i : i + MAX_PHOTO_CHUNK] for i in range(0, len(data), MAX_PHOTO_CHUNK)] or [b""]
-    return [
-        PhotoChunk(
-            sha256=sha,
-            index=i,
-            count=len(pieces),
-            data_b64=base64.b64encode(p).decode(),
-            bytes=len(data) if i == 0 else None,
-            **(meta if i == 0 else {}),
-        )
-        for i, p in enumerate(pieces)
-    ]

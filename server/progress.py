@@ -23,6 +23,7 @@ class LegRecord:
     seq: int
     completed_t: float | None = None
     served: int = 0  # how often the leg was served (attempts, across retries and restarts)
+    started_t: float | None = None  # agent time of the first request that served it
 
 
 @dataclass
@@ -42,7 +43,7 @@ class MissionProgress:
             p.done = int(data["done"])
             for r in data.get("records", []):
                 p.records[int(r["seq"])] = LegRecord(
-                    int(r["seq"]), r.get("completed_t"), int(r.get("served", 0))
+                    int(r["seq"]), r.get("completed_t"), int(r.get("served", 0)), r.get("started_t")
                 )
         else:
             p._save()
@@ -82,6 +83,8 @@ class MissionProgress:
         seq = self.done + 1
         rec = self.records.setdefault(seq, LegRecord(seq))
         rec.served += 1
+        if rec.started_t is None:
+            rec.started_t = req.t
         self._save()
         return LegReply(
             mission_id=mid, request_id=req.request_id, status="leg", leg=self.mission.legs[seq]

@@ -179,7 +179,7 @@ def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
     import json as _json
     import os
 
-    from server.photos import chunks_of
+    from protocol.messages import chunks_of
 
     base_s = client_session(router)
     bridge = Bridge(base_s, FARM, tmp_path / "base")
@@ -201,7 +201,8 @@ def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
 
 
 def test_photo_store_refuses_bad_chunks_and_checks_the_hash(tmp_path):
-    from server.photos import PhotoStore, chunks_of
+    from protocol.messages import chunks_of
+    from server.photos import PhotoStore
 
     store = PhotoStore(tmp_path)
     chunks = chunks_of(b"x" * 600_000)

@@ -90,3 +90,10 @@ def test_png_decodes_to_the_same_pixels() -> None:
     assert data[:8] == b"\x89PNG\r\n\x1a\n"
     decoded = np.asarray(Image.open(io.BytesIO(data)).convert("RGB"))
     assert np.array_equal(decoded, img)
+
+
+def test_periodic_rows_match_explicit_ones() -> None:
+    flat = {"weed_density": lambda x, y: 0.0}
+    periodic = World(heading=0.4, row_offsets=[0.1], row_spacing=0.25, **flat)  # type: ignore[arg-type]
+    explicit = World(heading=0.4, row_offsets=[0.1 + 0.25 * k for k in range(-200, 200)], **flat)  # type: ignore[arg-type]
+    assert np.array_equal(render(periodic, 30.0, -12.0, 1.0), render(explicit, 30.0, -12.0, 1.0))

@@ -19,8 +19,10 @@ def run_mission(
     drive: Callable[[MissionLeg], float | None],
     *,
     max_rounds: int = 1_000_000,
+    clock: Callable[[], float] | None = None,
 ) -> bool:
-    """True once the base says the mission is done."""
+    """True once the base says the mission is done. `clock`: the agent's time, sent with each
+    request (the base records when a leg was first served)."""
     for _ in range(max_rounds):
         nxt = client.next_message()
         if nxt is None:
@@ -36,6 +38,8 @@ def run_mission(
             continue
         kind, msg = nxt
         if kind == "request":
+            if clock is not None:
+                msg = msg.model_copy(update={"t": clock()})
             reply = link.request_leg(msg)  # type: ignore[arg-type]
             if reply is not None:
                 client.on_reply(reply)

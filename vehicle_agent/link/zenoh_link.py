@@ -9,6 +9,8 @@ import zenoh
 
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import (
+    Event,
+    Heartbeat,
     LegDone,
     LegDoneAck,
     LegReply,
@@ -42,6 +44,14 @@ class AgentLink:
             keys.key(Topic.TELEMETRY),
             congestion_control=zenoh.CongestionControl.DROP,
             priority=zenoh.Priority.DATA,
+        )
+        self._events = session.declare_publisher(
+            keys.key(Topic.EVENT),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+        self._heartbeat = session.declare_publisher(
+            keys.key(Topic.HEARTBEAT), congestion_control=zenoh.CongestionControl.DROP
         )
         self._alive = session.liveliness().declare_token(keys.key(Topic.ALIVE))
 
@@ -95,8 +105,16 @@ class AgentLink:
         return False
 
     def publish(self, msg: Any) -> None:
+        """Telemetry (dropped rather than queued when the link is congested)."""
         self._telemetry.put(encode(msg))
+
+    def publish_event(self, msg: Event) -> None:
+        self._events.put(encode(msg))
+
+    def publish_heartbeat(self, msg: Heartbeat) -> None:
+        self._heartbeat.put(encode(msg))
 
     def close(self) -> None:
         self._alive.undeclare()
-        self._telemetry.undeclare()
+        for pub in (self._telemetry, self._events, self._heartbeat):
+            pub.undeclare()

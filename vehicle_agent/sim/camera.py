@@ -34,11 +34,13 @@ class CameraModel:
 
 @dataclass(frozen=True)
 class World:
-    """Rows: offsets `row_offsets` across `heading` (local angle) through the origin."""
+    """Rows along `heading` (local angle), at the offsets `row_offsets` across it from the
+    origin, or, with `row_spacing`, at every `row_offsets[0] + k * row_spacing`."""
 
     heading: float
     row_offsets: Sequence[float]
     seed: int = 0
+    row_spacing: float | None = None
     weed_density: Callable[[float, float], float] = lambda x, y: 0.05
 
     def _cell_weeds(self, i: int, j: int) -> list[tuple[float, float, float]]:
@@ -78,7 +80,13 @@ def render(
     ux, uy = math.cos(world.heading), math.sin(world.heading)
     across = nx * gx + ny * gy
     along = ux * gx + uy * gy
-    for off in world.row_offsets:
+    offsets: Sequence[float] = world.row_offsets
+    if world.row_spacing is not None and offsets:
+        sp, ph = world.row_spacing, offsets[0]
+        k0 = math.floor((float(across.min()) - ph) / sp)
+        k1 = math.ceil((float(across.max()) - ph) / sp)
+        offsets = [ph + k * sp for k in range(k0, k1 + 1)]
+    for off in offsets:
         d = np.abs(across - off)
         if d.min() > 0.05:
             continue

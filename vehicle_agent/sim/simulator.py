@@ -215,6 +215,10 @@ class LegSequencer:
         e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
         return d > 2.0 * tol.position or e > 2.0 * tol.heading
 
+    def append(self, leg: ScenarioLeg) -> None:
+        self.legs.append(leg)
+        self._fading.append(leg.controller.model_copy(update={"v_ref": None}))
+
     def advance(self) -> bool:
         if self.index + 1 >= len(self.legs):
             return False
@@ -232,9 +236,12 @@ class Simulation:
         *,
         controller: ControllerFn | None = None,
         accelerated: bool = True,
+        stop_last: bool = True,
     ) -> None:
         """`controller`: default the PBC. `accelerated`: use the compiled plant and PBC when
-        they are built and fresh (`vehicle_agent.accel`); False forces pure Python."""
+        they are built and fresh (`vehicle_agent.accel`); False forces pure Python.
+        `stop_last`: the last leg stops at its end (False when legs are appended as they come,
+        `append_leg`)."""
         self.scenario = scenario
         plant_mod = accel.load("plant", accelerated=accelerated)
         self._pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
@@ -249,7 +256,7 @@ class Simulation:
         self.dt = 1.0 / scenario.control_hz
         self.n = round(scenario.duration_s * scenario.control_hz) + 1
         dist = scenario.disturbances
-        self.legs = final_leg_stops(list(scenario.legs))
+        self.legs = final_leg_stops(list(scenario.legs)) if stop_last else list(scenario.legs)
         impl = plant_mod
         self.plant: Plant = impl.Plant(params, static_friction=scenario.static_friction)
         st = scenario.start
@@ -278,6 +285,7 @@ class Simulation:
         self.tel: list[tuple[float, ...]] = []
         self.diag: list[tuple[float, ...]] = []
         self.ctrl_us: list[float] = []
+        self.est: Estimate
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, sequence legs, control, log, then integrate."""
@@ -289,24 +297,13 @@ class Simulation:
             self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
-            prev = seq.leg.controller
-            if seq.advance():
-                seq.begin(est)
-                new = seq.leg.controller
-                if new.kd is None and prev.v_ref is not None and new.v_ref is not None:
-                    # Speed-controlled legs in a row keep the adapted damping, rescaled to the
-                    # new speed (the steady state has kd proportional to 1 / v).
-                    kd = self.ctrl.kd * prev.v_ref / new.v_ref
-                else:
-                    kd = self._pbc.starting_kd(new, seq.potential, params)
-                self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
-                self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
-            else:
+            if not self._switch(est, t):
                 self.finished = self.holding = True
         elif self.holding and seq.outside_hold(est):
             self.holding = False  # pushed away: the last leg's potential takes over again
         elif self.finished and not self.holding and seq.reached(est):
             self.holding = True
+        self.est = est
         m = self._measured(
             est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
         )
@@ -345,6 +342,33 @@ class Simulation:
             self.state = _apply(
                 self.plant, state, cmd, self.dt, loads, self._substeps, self._masters
             )
+
+    def _switch(self, est: Estimate, t: float) -> bool:
+        """Begin the next leg, if there is one."""
+        seq = self.seq
+        assert self.ctrl is not None
+        prev = seq.leg.controller
+        if not seq.advance():
+            return False
+        seq.begin(est)
+        new = seq.leg.controller
+        if new.kd is None and prev.v_ref is not None and new.v_ref is not None:
+            # Speed-controlled legs in a row keep the adapted damping, rescaled to the
+            # new speed (the steady state has kd proportional to 1 / v).
+            kd = self.ctrl.kd * prev.v_ref / new.v_ref
+        else:
+            kd = self._pbc.starting_kd(new, seq.potential, self.params)
+        self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
+        self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
+        return True
+
+    def append_leg(self, leg: ScenarioLeg, t: float) -> None:
+        """Add a leg after the last; a vehicle holding at the end of the last one starts it
+        at once (time `t`, the next tick's)."""
+        self.seq.append(leg)
+        if self.finished and self.ctrl is not None:
+            self.finished = self.holding = False
+            self._switch(self.est, t)
 
     def run(self) -> SimResult:
         # The loop allocates many small acyclic objects, which refcounting frees; the cyclic

@@ -1,0 +1,186 @@
+"""`agbot field-sim`: the whole chain on one machine over real Zenoh.
+
+A router (a Python session in router mode on a free loopback port), the base station's bridge
+with a temporary store serving the planned mission, and the simulated vehicle's agent as a
+client of the router; run until the base says the mission is done or the agent gives up.
+Afterwards the base's records (legs, photos) and the vehicle's true state are written out.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import shutil
+import socket
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from planner.mission import Plan
+from protocol.geometry import Pose2D
+from protocol.keys import VehicleKeys
+from protocol.messages import Event
+from protocol.potentials import LinePotential, PointPotential
+from protocol.transport import ZenohEndpoints
+from protocol.vehicle import VehicleParams
+from server.bridge import Bridge
+from server.zenoh_session import open_session
+from vehicle_agent.link.mission_client import MissionClient
+from vehicle_agent.link.zenoh_link import AgentLink
+from vehicle_agent.platforms.sim import SimPlatform, world_for
+from vehicle_agent.runner import MissionAgent
+from vehicle_agent.sim.replay import write_csv
+from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
+
+FARM = "field-sim"
+VEHICLE = "sim01"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port: int = s.getsockname()[1]
+        return port
+
+
+def start_pose(plan: Plan) -> Pose2D:
+    """Where the vehicle sets off, facing along the rows."""
+    first = plan.mission.legs[0].potential
+    if isinstance(first, PointPotential):
+        theta = first.target.theta
+    elif isinstance(first, LinePotential):
+        theta = first.heading
+    else:
+        theta = 0.0
+    return Pose2D(x=plan.start[0], y=plan.start[1], theta=theta)
+
+
+def run_field_sim(
+    plan: Plan,
+    out: Path,
+    *,
+    row_spacing: float,
+    params: VehicleParams | None = None,
+    seed: int = 0,
+    report: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run the mission of `plan` through base and agent over Zenoh; write DIR's files and
+    return the summary."""
+    params = params or VehicleParams()
+    mission = plan.mission
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mission.json").write_text(mission.model_dump_json(indent=1) + "\n", encoding="utf-8")
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    wall0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="agbot-field-sim-") as tmp:
+        router = open_session(ZenohEndpoints(mode="router", listen=[endpoint]))
+        client_ep = ZenohEndpoints(mode="client", connect=[endpoint])
+        base_s = open_session(client_ep)
+        agent_s = open_session(client_ep)
+        try:
+            bridge = Bridge(base_s, FARM, Path(tmp) / "base")
+            bridge.assign(VEHICLE, mission)
+            link = AgentLink(agent_s, VehicleKeys(FARM, VEHICLE))
+            client = MissionClient.open(mission.mission_id, Path(tmp) / "agent" / "mission.json")
+            platform = SimPlatform(
+                mission.legs[0],
+                start=start_pose(plan),
+                world=world_for(
+                    mission.legs, row_spacing=row_spacing, track=params.track, seed=seed
+                ),
+                params=params,
+                seed=seed,
+            )
+            n = len(mission.legs)
+            step = max(1, n // 10)
+
+            def on_leg(seq: int, t: float | None) -> None:
+                if t is not None and (seq % step == 0 or seq == n - 1):
+                    report(
+                        f"  leg {seq + 1}/{n} done at {t:7.1f} s simulated "
+                        f"({time.perf_counter() - wall0:.1f} s wall)"
+                    )
+
+            agent = MissionAgent(link, client, platform, on_leg=on_leg)
+            completed = agent.run()
+            # events are reliable: give the last ones a moment to land before counting
+            deadline = time.perf_counter() + 2.0
+            while (
+                len(bridge.events[VEHICLE]) < len(agent.events) and time.perf_counter() < deadline
+            ):
+                time.sleep(0.01)
+            link.close()
+            # the base's records
+            progress = bridge.progress(VEHICLE)
+            assert progress is not None
+            legs = sorted(progress.records.values(), key=lambda r: r.seq)
+            photo_rows = _copy_photos(bridge, out / "photos")
+            base_events = list(bridge.events[VEHICLE])
+            bridge.close()
+        finally:
+            for s in (agent_s, base_s, router):
+                s.close()
+    wall = time.perf_counter() - wall0
+    sim_s = platform.time
+    with (out / "legs.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["seq", "started_s", "completed_s", "attempts"])
+        for r in legs:
+            w.writerow([r.seq, _num(r.started_t), _num(r.completed_t), r.served])
+    with (out / "photos.csv").open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["sample_id", "seq", "t", "x", "y", "sha256", "bytes"])
+        for p in photo_rows:
+            w.writerow([p["sample_id"], p["seq"], p["t"], p["x"], p["y"], p["sha256"], p["bytes"]])
+    _write_events(out / "events.csv", agent.events)
+    write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, np.array(platform.sim.tel))
+    samples = [w.id for w in mission.waypoints if w.kind == "sample"]
+    recorded = [r.seq for r in legs if r.completed_t is not None]
+    summary: dict[str, Any] = {
+        "mission_id": mission.mission_id,
+        "completed": completed and progress.finished,
+        "legs_planned": n,
+        "legs_recorded": len(recorded),
+        "record_equals_plan": recorded == list(range(n)),
+        "samples_planned": len(samples),
+        "photos_stored": len(photo_rows),
+        "every_sample_photographed": sorted(p["sample_id"] for p in photo_rows) == sorted(samples),
+        "leg_serves": sum(r.served for r in legs),
+        "events_received_by_base": len(base_events),
+        "simulated_s": round(sim_s, 2),
+        "wall_s": round(wall, 2),
+        "simulated_s_per_wall_s": round(sim_s / wall, 1) if wall > 0 else None,
+        "implementation": platform.sim.implementation,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return summary
+
+
+def _num(v: float | None) -> str:
+    return "" if v is None or not math.isfinite(v) else f"{v:.2f}"
+
+
+def _copy_photos(bridge: Bridge, dest: Path) -> list[dict[str, Any]]:
+    """The photos the base stored, with their metadata, copied out as <sample_id>.png."""
+    dest.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for meta_file in sorted(bridge.photos.root.glob("*/*.json")):
+        meta = json.loads(meta_file.read_text(encoding="utf-8"))
+        sha = meta_file.stem
+        shutil.copyfile(bridge.photos.path(sha), dest / f"{meta['sample_id']}.png")
+        rows.append({**meta, "sha256": sha})
+    rows.sort(key=lambda r: (r["seq"], r["sample_id"]))
+    return rows
+
+
+def _write_events(path: Path, events: list[Event]) -> None:
+    with path.open("w", newline="", encoding="utf-8") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "kind", "seq", "detail"])
+        for e in events:
+            w.writerow([f"{e.t:.2f}", e.kind, "" if e.seq is None else e.seq, e.detail])

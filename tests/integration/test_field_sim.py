@@ -1,0 +1,101 @@
+"""`agbot field-sim`: planner, base bridge, a real Zenoh router and the simulated agent."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from agbot.cli import main
+from agbot.field_sim import run_field_sim
+from planner.field import read_field
+from planner.mission import plan_mission
+from protocol.plan import CropSpec, SamplingSpec
+
+FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def _check_outputs(out: Path, summary: dict[str, object]) -> None:
+    mission = json.loads((out / "mission.json").read_text())
+    n = len(mission["legs"])
+    legs = _rows(out / "legs.csv")
+    # the base's record equals the plan: every leg once, in order, each served once
+    assert [int(r["seq"]) for r in legs] == list(range(n))
+    assert all(r["completed_s"] != "" for r in legs)
+    assert all(int(r["attempts"]) == 1 for r in legs)
+    done = [float(r["completed_s"]) for r in legs]
+    started = [float(r["started_s"]) for r in legs]
+    assert all(a <= b for a, b in zip(started, done, strict=True))
+    assert all(b <= a + 0.05 for a, b in zip(done, started[1:], strict=False))
+    # every sample photographed, once, at the end of its leg, and the stored bytes are intact
+    samples = {w["id"]: w for w in mission["waypoints"] if w["kind"] == "sample"}
+    photos = _rows(out / "photos.csv")
+    assert sorted(p["sample_id"] for p in photos) == sorted(samples)
+    for p in photos:
+        w = samples[p["sample_id"]]
+        assert int(p["seq"]) == w["seq"]
+        assert abs(float(p["x"]) - w["x"]) < 0.15 and abs(float(p["y"]) - w["y"]) < 0.15
+        data = (out / "photos" / f"{p['sample_id']}.png").read_bytes()
+        assert hashlib.sha256(data).hexdigest() == p["sha256"] and len(data) == int(p["bytes"])
+        assert np.asarray(Image.open(io.BytesIO(data))).shape == (480, 640, 3)
+    tel = np.loadtxt(out / "telemetry.csv", delimiter=",", skiprows=1)
+    assert tel.shape[0] > 100 and np.isfinite(tel).all()
+    assert summary["completed"] and summary["record_equals_plan"]
+    assert summary["every_sample_photographed"]
+
+
+def test_cli_runs_a_small_field_end_to_end(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    lon, lat, dlon, dlat = 5.0, 52.0, 0.0006, 0.0003  # about 41 m by 33 m
+    ring = [[lon, lat], [lon + dlon, lat], [lon + dlon, lat + dlat], [lon, lat + dlat], [lon, lat]]
+    field = tmp_path / "field.geojson"
+    field.write_text(json.dumps({"type": "Polygon", "coordinates": [ring]}))
+    out = tmp_path / "run"
+    code = main(
+        [
+            "field-sim",
+            str(field),
+            "--row-spacing",
+            "0.5",
+            "--sowing-direction-deg",
+            "0",
+            "--sample-spacing",
+            "10",
+            "--sample-every-lanes",
+            "5",
+            "--out",
+            str(out),
+        ]
+    )
+    text = capsys.readouterr().out
+    assert code == 0, text
+    assert "completed" in text and "(equal to the plan)" in text
+    summary = json.loads((out / "summary.json").read_text())
+    _check_outputs(out, summary)
+    events = _rows(out / "events.csv")
+    assert events[0]["kind"] == "start" and events[-1]["detail"].endswith("-> done")
+    assert summary["events_received_by_base"] == len(events)
+
+
+def test_nl_field_188_mission_completes_with_every_sample_photographed(tmp_path: Path) -> None:
+    fld = read_field(FIELDS / "nl_field_188.wkt")
+    plan = plan_mission(
+        fld,
+        CropSpec(row_spacing=0.5, sowing_direction_deg=0.0),
+        sampling=SamplingSpec(spacing_m=20.0, every_lanes=4),
+    )
+    summary = run_field_sim(plan, tmp_path, row_spacing=0.5, report=lambda m: None)
+    assert summary["samples_planned"] == 82
+    _check_outputs(tmp_path, summary)

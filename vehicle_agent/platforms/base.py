@@ -1,0 +1,44 @@
+"""What the agent needs of a vehicle: drive one leg, photograph the ground, say where it is."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+from protocol.mission import MissionLeg
+
+
+@dataclass(frozen=True)
+class Photo:
+    """A PNG and the pose and time [s] it was taken at."""
+
+    png: bytes
+    t: float
+    x: float
+    y: float
+    theta: float
+
+
+class Platform(Protocol):
+    @property
+    def time(self) -> float:
+        """The platform's clock [s] (simulated seconds for the simulator)."""
+        ...
+
+    def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
+        """Drive `leg` to its end; the time it was completed, or None if it was not within
+        `budget_s` (the vehicle then holds where it is)."""
+        ...
+
+    def photograph(self) -> Photo:
+        """Trigger the camera (the vehicle is at rest)."""
+        ...
+
+    def telemetry(self) -> dict[str, Any]:
+        """The platform's fields of a `protocol.messages.Telemetry`: estimate, steering,
+        wheel speeds, torques, k_d, the integral state, GPS status."""
+        ...
+
+    on_tick: Callable[[float], None] | None
+    """Called after every control tick with the platform's time."""

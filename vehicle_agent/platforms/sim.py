@@ -1,0 +1,136 @@
+"""The simulated vehicle: the closed-loop simulator with legs fed in as the base serves them,
+and a camera rendering the synthetic ground under it.
+
+Time is simulated: the link's round trips take no simulated time, so between two legs the
+vehicle runs one control tick on the finished leg's hold.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, Literal
+
+from protocol.geometry import Pose2D
+from protocol.mission import AtRest, MissionLeg, Travelled
+from protocol.potentials import LinePotential
+from protocol.vehicle import VehicleParams
+from vehicle_agent.platforms.base import Photo
+from vehicle_agent.sim.camera import CameraModel, World, png_bytes, render
+from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
+from vehicle_agent.sim.simulator import Simulation
+
+_MAX_S = 24 * 3600.0
+
+
+def scenario_leg(leg: MissionLeg) -> ScenarioLeg:
+    """The simulator's form of a mission leg."""
+    done = leg.done_when
+    if isinstance(done, AtRest):
+        tol = Tolerance(position=done.position, heading=done.heading, speed=done.speed)
+    else:
+        assert isinstance(done, Travelled)
+        tol = Tolerance(position=done.position)
+    return ScenarioLeg(
+        potential=leg.potential, controller=leg.controller, tolerance=tol, name=f"{leg.seq}"
+    )
+
+
+class SimPlatform:
+    """The simulator as a platform; `sim.tel` holds the true-state telemetry."""
+
+    def __init__(
+        self,
+        first: MissionLeg,
+        *,
+        start: Pose2D,
+        world: World,
+        params: VehicleParams | None = None,
+        sensors: Literal["ideal", "realistic"] = "realistic",
+        disturbances: Disturbances | None = None,
+        seed: int = 0,
+        camera: CameraModel | None = None,
+    ) -> None:
+        scenario = Scenario(
+            duration_s=_MAX_S,
+            seed=seed,
+            sensors=sensors,
+            start=start,
+            disturbances=disturbances or Disturbances(),
+            legs=[scenario_leg(first)],
+        )
+        self.sim = Simulation(scenario, params, stop_last=False)
+        self.world = world
+        self.camera = camera or CameraModel()
+        self._first = first.seq
+        self._k = 0
+        self._seq: int | None = None
+        # called after every control tick with the time [s] (the agent publishes from it)
+        self.on_tick: Callable[[float], None] | None = None
+
+    @property
+    def time(self) -> float:
+        return self._k * self.sim.dt
+
+    def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
+        sim = self.sim
+        if self._seq is None:
+            if leg.seq != self._first:
+                raise ValueError(f"the first leg driven must be {self._first}, not {leg.seq}")
+        elif leg.seq != self._seq:
+            if sim.records[-1].end_s is None:
+                raise ValueError(f"leg {leg.seq} asked for while leg {self._seq} is unfinished")
+            sim.append_leg(scenario_leg(leg), self.time)
+        # the same leg again (after an interruption) goes on where it was
+        self._seq = leg.seq
+        record = sim.records[-1]
+        end = self.time + budget_s
+        while record.end_s is None and self.time < end and self._k < sim.n:
+            sim.step(self._k)
+            self._k += 1
+            if self.on_tick is not None:
+                self.on_tick(self.time)
+        return record.end_s
+
+    def telemetry(self) -> dict[str, Any]:
+        """The fields of a `Telemetry` message from the estimate and the controller."""
+        sim = self.sim
+        est, ctrl = sim.est, sim.ctrl
+        assert ctrl is not None
+        return {
+            "x": est.x,
+            "y": est.y,
+            "theta": est.theta,
+            "speed": est.speed,
+            "vx": est.vx,
+            "vy": est.vy,
+            "omega": est.omega,
+            "beta": est.beta,
+            "phidot": est.phidot,
+            "torque": tuple(sim.diag[-1][5:9]) if sim.diag else (0.0,) * 4,
+            "kd": ctrl.kd,
+            "p_i": ctrl.p_i,
+            "gps_ok": est.gps_ok,
+            "position_sigma": est.position_sigma,
+        }
+
+    def photograph(self) -> Photo:
+        s = self.sim.state
+        img = render(self.world, s.x, s.y, s.theta, self.camera)
+        return Photo(png=png_bytes(img), t=self.time, x=s.x, y=s.y, theta=s.theta)
+
+    def pose(self) -> tuple[float, float, float]:
+        s = self.sim.state
+        return (s.x, s.y, s.theta)
+
+
+def world_for(legs: list[MissionLeg], *, row_spacing: float, track: float, seed: int = 0) -> World:
+    """The synthetic ground of a mission: rows along its lanes every `row_spacing`, placed as
+    the planner places them (the lane's centre over the middle of the n = track / spacing rows
+    it straddles); rows continue through the headlands."""
+    lane = next(leg.potential for leg in legs if isinstance(leg.potential, LinePotential))
+    assert isinstance(lane, LinePotential)
+    h = lane.heading
+    n = round(track / row_spacing)
+    across = -math.sin(h) * lane.origin.x + math.cos(h) * lane.origin.y - (n - 1) * row_spacing / 2
+    return World(heading=h, row_offsets=[across], row_spacing=row_spacing, seed=seed)
