@@ -20,11 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from planner.mission import Plan
 from protocol.geometry import Pose2D
 from protocol.keys import VehicleKeys
 from protocol.messages import Event
+from protocol.mission import MissionLeg
 from protocol.potentials import LinePotential, PointPotential
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
@@ -34,6 +36,7 @@ from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
+from vehicle_agent.sim.analysis import Stats, wheel_lane_offsets
 from vehicle_agent.sim.replay import write_csv
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
@@ -138,7 +141,10 @@ def run_field_sim(
         for p in photo_rows:
             w.writerow([p["sample_id"], p["seq"], p["t"], p["x"], p["y"], p["sha256"], p["bytes"]])
     _write_events(out / "events.csv", agent.events)
-    write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, np.array(platform.sim.tel))
+    tel = np.array(platform.sim.tel)
+    write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, tel)
+    lane = lane_tracking(tel, mission.legs, params)
+    plot_run(plan, tel, photo_rows, out / "map.png")
     samples = [w.id for w in mission.waypoints if w.kind == "sample"]
     recorded = [r.seq for r in legs if r.completed_t is not None]
     summary: dict[str, Any] = {
@@ -152,6 +158,7 @@ def run_field_sim(
         "every_sample_photographed": sorted(p["sample_id"] for p in photo_rows) == sorted(samples),
         "leg_serves": sum(r.served for r in legs),
         "events_received_by_base": len(base_events),
+        "wheel_lane_offset_m": lane,
         "simulated_s": round(sim_s, 2),
         "wall_s": round(wall, 2),
         "simulated_s_per_wall_s": round(sim_s / wall, 1) if wall > 0 else None,
@@ -159,6 +166,68 @@ def run_field_sim(
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return summary
+
+
+def lane_tracking(
+    tel: NDArray[np.float64], legs: list[MissionLeg], params: VehicleParams
+) -> dict[str, float]:
+    """Every wheel's offset from its inter-row lane over all lane legs (true state): RMS, p95
+    and max [m]."""
+    leg_col = tel[:, TELEMETRY_COLUMNS.index("leg")].astype(int)
+    offsets = []
+    for leg in legs:
+        if leg.kind == "lane" and isinstance(leg.potential, LinePotential):
+            rows = tel[leg_col == leg.seq]
+            if rows.size:
+                offsets.append(wheel_lane_offsets(rows, leg.potential, params))
+    if not offsets:
+        return {"rms": math.nan, "p95": math.nan, "max": math.nan}
+    return Stats.of(np.concatenate(offsets)).as_dict()
+
+
+def plot_run(
+    plan: Plan, tel: NDArray[np.float64], photos: list[dict[str, Any]], path: Path
+) -> None:
+    """A map of the run: field, crop rows, planned path, the driven track and the samples
+    (filled: photographed and stored at the base)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(9, 9))
+    b = plan.field.boundary
+    for ring in [b.exterior, *b.interiors]:
+        xs, ys = ring.xy
+        ax.plot(xs, ys, "-", color="k", lw=1.0)
+    for row in plan.layout.rows:
+        xs, ys = row.xy
+        ax.plot(xs, ys, "-", color="tab:green", lw=0.3, alpha=0.5)
+    for piece in plan.pieces:
+        xs, ys = zip(*piece.path, strict=True)
+        ax.plot(xs, ys, "--", color="0.6", lw=0.6)
+    ax.plot(tel[:, 1], tel[:, 2], "-", color="tab:blue", lw=0.8, label="driven (true state)")
+    shot = {p["sample_id"] for p in photos}
+    sx = [w.x for w in plan.mission.waypoints if w.kind == "sample"]
+    sy = [w.y for w in plan.mission.waypoints if w.kind == "sample"]
+    ok = [w.id in shot for w in plan.mission.waypoints if w.kind == "sample"]
+    ax.scatter(
+        [x for x, o in zip(sx, ok, strict=True) if o],
+        [y for y, o in zip(sy, ok, strict=True) if o],
+        s=18, c="tab:orange", edgecolors="k", lw=0.4, label="sample, photo stored", zorder=3,
+    )  # fmt: skip
+    missed = [(x, y) for x, y, o in zip(sx, sy, ok, strict=True) if not o]
+    if missed:
+        mx, my = zip(*missed, strict=True)
+        ax.scatter(mx, my, s=18, facecolors="none", edgecolors="tab:red", label="sample, no photo")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_title(f"mission {plan.mission.mission_id[:12]}: {len(shot)}/{len(sx)} samples")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
 
 
 def _num(v: float | None) -> str:

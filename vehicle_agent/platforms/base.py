@@ -28,7 +28,8 @@ class Platform(Protocol):
 
     def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
         """Drive `leg` to its end; the time it was completed, or None if it was not within
-        `budget_s` (the vehicle then holds where it is)."""
+        `budget_s`. Asked again for the same leg, it goes on driving it (or, if it is done,
+        returns its completion time); a different leg while one is unfinished is an error."""
         ...
 
     def photograph(self) -> Photo:

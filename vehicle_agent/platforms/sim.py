@@ -50,7 +50,10 @@ class SimPlatform:
         disturbances: Disturbances | None = None,
         seed: int = 0,
         camera: CameraModel | None = None,
+        align_steering_rad: float | None = 0.05,
     ) -> None:
+        """`align_steering_rad`: a leg begun at rest first steers to within this of its
+        references (None: drive at once); see `Scenario.align_steering_rad`."""
         scenario = Scenario(
             duration_s=_MAX_S,
             seed=seed,
@@ -58,6 +61,7 @@ class SimPlatform:
             start=start,
             disturbances=disturbances or Disturbances(),
             legs=[scenario_leg(first)],
+            align_steering_rad=align_steering_rad,
         )
         self.sim = Simulation(scenario, params, stop_last=False)
         self.world = world

@@ -27,8 +27,13 @@ def wheel_positions(x: Array, y: Array, theta: Array, params: VehicleParams) -> 
 
 def lane_offsets(res: SimResult, line: LinePotential, mask: Mask) -> Array:
     """Each wheel's signed offset from its inter-row lane (y_i - delta_i), shape (m, 4)."""
-    t = res.telemetry[mask]
-    wx, wy = wheel_positions(t[:, 1], t[:, 2], t[:, 3], res.params)
+    return wheel_lane_offsets(res.telemetry[mask], line, res.params)
+
+
+def wheel_lane_offsets(tel: Array, line: LinePotential, params: VehicleParams) -> Array:
+    """Each wheel's signed offset from its lane, (m, 4), for telemetry rows (m, >= 4) in
+    TELEMETRY_COLUMNS order (t, x, y, theta, ...)."""
+    wx, wy = wheel_positions(tel[:, 1], tel[:, 2], tel[:, 3], params)
     h = line.heading
     lat = -math.sin(h) * (wx - line.origin.x) + math.cos(h) * (wy - line.origin.y)
     out: Array = lat - np.array(line.lane_offsets)[None, :]

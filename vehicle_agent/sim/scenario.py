@@ -116,6 +116,11 @@ class Scenario(BaseModel):
     disturbances: Disturbances = Disturbances()
     legs: list[ScenarioLeg] = Field(min_length=1)
     description: str | None = None
+    # Steer before driving: a leg that begins at rest first turns the wheel pair to within
+    # this angle [rad] of its references with the propulsion off (None: drive at once, as the
+    # thesis's simulations do).
+    align_steering_rad: float | None = Field(default=None, gt=0.0, le=1.0)
+    align_timeout_s: float = Field(default=10.0, gt=0.0)
 
     @classmethod
     def load(cls, path: str | Path) -> Scenario:

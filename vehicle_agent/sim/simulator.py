@@ -286,6 +286,8 @@ class Simulation:
         self.diag: list[tuple[float, ...]] = []
         self.ctrl_us: list[float] = []
         self.est: Estimate
+        self.align_until: float | None = None  # aligning the steering until this time at most
+        self.align_s = 0.0  # total time spent aligning
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, sequence legs, control, log, then integrate."""
@@ -295,6 +297,7 @@ class Simulation:
         if self.ctrl is None:
             seq.begin(est)
             self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
+            self._start_align(est, t)
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
             if not self._switch(est, t):
@@ -308,10 +311,17 @@ class Simulation:
             est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
         )
         c0 = time.perf_counter()
-        cmd, self.ctrl = self.controller(
+        cmd, ctrl_next = self.controller(
             m, seq.potential, seq.settings(est), self.ctrl, params, self.dt
         )
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
+        if self.align_until is not None and self._aligning(cmd, est, t):
+            # propulsion off and the controller's state (adaptive damping, integral) frozen
+            # while the wheels turn to where the leg's potential points them
+            cmd = cmd._replace(volts=(0.0, 0.0, 0.0, 0.0), tau=(0.0, 0.0, 0.0, 0.0))
+            self.align_s += self.dt
+        else:
+            self.ctrl = ctrl_next
         if self.holding:
             cmd = hold_command(cmd, state)  # stopped at the end (thesis 8.1)
         kin = state.kin
@@ -360,6 +370,22 @@ class Simulation:
             kd = self._pbc.starting_kd(new, seq.potential, self.params)
         self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
         self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
+        self._start_align(est, t)
+        return True
+
+    def _start_align(self, est: Estimate, t: float) -> None:
+        tol = self.scenario.align_steering_rad
+        if tol is not None and est.speed < self.legs[self.seq.index].tolerance.speed + 0.05:
+            self.align_until = t + self.scenario.align_timeout_s
+
+    def _aligning(self, cmd: Command, est: Estimate, t: float) -> bool:
+        tol = self.scenario.align_steering_rad
+        assert tol is not None and self.align_until is not None
+        i, j = cmd.pair
+        err = max(abs(cmd.pair_refs[0] - est.beta[i]), abs(cmd.pair_refs[1] - est.beta[j]))
+        if err <= tol or t >= self.align_until:
+            self.align_until = None
+            return False
         return True
 
     def append_leg(self, leg: ScenarioLeg, t: float) -> None:
