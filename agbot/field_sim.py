@@ -36,7 +36,7 @@ from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
-from vehicle_agent.sim.analysis import Stats, wheel_lane_offsets
+from vehicle_agent.sim.analysis import Stats, wheel_lane_offsets, wheel_positions
 from vehicle_agent.sim.replay import write_csv
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
@@ -159,6 +159,8 @@ def run_field_sim(
         "leg_serves": sum(r.served for r in legs),
         "events_received_by_base": len(base_events),
         "wheel_lane_offset_m": lane,
+        "max_distance_from_planned_path_m": off_path(plan, tel),
+        "ticks_with_a_wheel_outside_the_field": wheels_outside(plan, tel, params),
         "simulated_s": round(sim_s, 2),
         "wall_s": round(wall, 2),
         "simulated_s_per_wall_s": round(sim_s / wall, 1) if wall > 0 else None,
@@ -183,6 +185,30 @@ def lane_tracking(
     if not offsets:
         return {"rms": math.nan, "p95": math.nan, "max": math.nan}
     return Stats.of(np.concatenate(offsets)).as_dict()
+
+
+def off_path(plan: Plan, tel: NDArray[np.float64]) -> dict[str, float]:
+    """How far the vehicle's centre (true state, every 10th tick) got from the planned path
+    [m], the worst per kind of leg (lane, turn, transition)."""
+    import shapely
+    from shapely.geometry import MultiLineString
+
+    rows = tel[::10]
+    paths = MultiLineString([p.path for p in plan.pieces if len(p.path) >= 2])
+    d = np.asarray(shapely.distance(shapely.points(rows[:, 1], rows[:, 2]), paths), dtype=float)
+    kinds = np.array([leg.kind for leg in plan.mission.legs])
+    kind_of = kinds[rows[:, TELEMETRY_COLUMNS.index("leg")].astype(int)]
+    return {k: round(float(d[kind_of == k].max()), 4) for k in sorted(set(kind_of.tolist()))}
+
+
+def wheels_outside(plan: Plan, tel: NDArray[np.float64], params: VehicleParams) -> int:
+    """How many ticks (of every 10th) had a wheel outside the field or inside a hole."""
+    import shapely
+
+    rows = tel[::10]
+    wx, wy = wheel_positions(rows[:, 1], rows[:, 2], rows[:, 3], params)
+    inside = shapely.contains_xy(plan.field.boundary, wx.ravel(), wy.ravel()).reshape(wx.shape)
+    return int((~inside.all(axis=1)).sum())
 
 
 def plot_run(

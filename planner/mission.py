@@ -329,7 +329,7 @@ def plan_mission(
         # start from the free-space point nearest the access point
         q = nearest_points(free.geom, Point(pos))[0]
         pos = (float(q.x), float(q.y))
-    start = pos
+    set_off = pos
     todo = list(range(len(lay.cells)))
     too_close = prep(cropped.buffer(off_crop + 0.01))
 
@@ -395,7 +395,7 @@ def plan_mission(
     ).with_id()
     outer = Polygon(fld.boundary.exterior)
     headland = outer.difference(outer.buffer(-crop.headland_m, join_style="mitre"))
-    return Plan(mission, fld, lay, samples, b.pieces, headland, start)
+    return Plan(mission, fld, lay, samples, b.pieces, headland, set_off)
 
 
 def _stats(

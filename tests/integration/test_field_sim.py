@@ -52,6 +52,10 @@ def _check_outputs(out: Path, summary: dict[str, object]) -> None:
     tel = np.loadtxt(out / "telemetry.csv", delimiter=",", skiprows=1)
     assert tel.shape[0] > 100 and np.isfinite(tel).all()
     assert summary["completed"] and summary["record_equals_plan"]
+    # it drove the plan: never far from the planned path, wheels in their lanes on the lanes
+    assert summary["max_distance_from_planned_path_m"]["lane"] < 0.06  # type: ignore[index]
+    assert summary["ticks_with_a_wheel_outside_the_field"] == 0
+    assert summary["wheel_lane_offset_m"]["max"] < 0.06  # type: ignore[index]
     assert summary["every_sample_photographed"]
 
 

@@ -44,6 +44,8 @@ def check_plan(plan):
     # consecutive legs join: each piece starts where the previous one ended
     for a, b in zip(plan.pieces, plan.pieces[1:], strict=False):
         assert math.dist(a.path[-1], b.path[0]) < 1e-6
+    # and the first starts where the vehicle sets off
+    assert math.dist(plan.start, plan.pieces[0].path[0]) < 1e-6
     # the whole footprint stays inside the field and off the holes on every leg
     inside = boundary.buffer(1e-6)
     for piece in plan.pieces:
