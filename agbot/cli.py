@@ -15,6 +15,7 @@ from protocol.vehicle import VehicleParams
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEMO_SCENARIO = REPO_ROOT / "scenarios" / "fig7_17_four_rows.json"
+DEMO_FIELD = REPO_ROOT / "tests" / "data" / "fields" / "nl_field_188.wkt"
 
 
 class CliError(Exception):
@@ -166,7 +167,16 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if not summary["all_legs_completed"]:
         print("agbot demo: not every leg was completed", file=sys.stderr)
         return 1
-    return 0
+    if args.field is None:
+        return 0
+    print(f"\nagbot demo: the whole mission chain on {Path(args.field).name} over Zenoh")
+    field_args = ["--row-spacing", "0.5", "--sowing-direction-deg", "0"]
+    fs = build_parser().parse_args(
+        ["field-sim", str(args.field), *field_args, "--out", str(out / "field-sim")]
+    )
+    code = cmd_field_sim(fs)
+    print(f"map: {out / 'field-sim' / 'map.png'}; photos: {out / 'field-sim' / 'photos'}")
+    return code
 
 
 def _lonlat(text: str, what: str) -> tuple[float, ...]:
@@ -346,6 +356,12 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="run the demonstration")
     d.add_argument("--out", default="artifacts/demo")
     d.add_argument("--scenario", default=str(DEMO_SCENARIO))
+    d.add_argument(
+        "--field",
+        default=str(DEMO_FIELD),
+        help="field for the mission-chain part ('' to skip it)",
+        type=lambda v: v or None,
+    )
     d.set_defaults(func=cmd_demo)
     return p
 

@@ -7,7 +7,7 @@ import platform
 import time
 from pathlib import Path
 
-from bench import planning, point, speed, tracking
+from bench import field_chain, planning, point, speed, tracking
 
 
 def main() -> None:
@@ -19,6 +19,7 @@ def main() -> None:
         ("tracking", tracking),
         ("point", point),
         ("planning", planning),
+        ("field_chain", field_chain),
     ):
         t0 = time.perf_counter()
         res = mod.run()
