@@ -286,8 +286,12 @@ def _plan_options(p: argparse.ArgumentParser) -> None:
 
 
 def cmd_field_sim(args: argparse.Namespace) -> int:
-    from agbot.field_sim import run_field_sim
+    from agbot.field_sim import Faults, run_field_sim
 
+    try:
+        faults = Faults.load(args.faults) if args.faults else None
+    except ValueError as e:
+        raise CliError(f"--faults: {e}") from None
     plan = _plan(args)
     st = plan.mission.stats
     out = Path(args.out)
@@ -302,6 +306,7 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
         row_spacing=args.row_spacing,
         params=_params(args.params),
         seed=args.seed,
+        faults=faults,
         report=lambda m: print(m, flush=True),
     )
     print(
@@ -310,7 +315,9 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
         f"{' (equal to the plan)' if s['record_equals_plan'] else ' (NOT equal to the plan)'}, "
         f"{s['photos_stored']}/{s['samples_planned']} photos stored; "
         f"{s['simulated_s']:.0f} s simulated in {s['wall_s']:.1f} s wall "
-        f"({s['simulated_s_per_wall_s']}x) -> {out}"
+        f"({s['simulated_s_per_wall_s']}x)"
+        + (f"; {s['messages_dropped']} messages dropped" if s["messages_dropped"] else "")
+        + f" -> {out}"
     )
     ok = s["completed"] and s["record_equals_plan"] and s["every_sample_photographed"]
     return 0 if ok else 1
@@ -351,6 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
     _plan_options(fs)
     fs.add_argument("--out", required=True, help="output directory")
     fs.add_argument("--seed", type=int, default=0, help="sensor noise and ground seed")
+    fs.add_argument("--faults", help='FAULTS.json: {"drop_rate": 0.05, "seed": 1}')
     fs.set_defaults(func=cmd_field_sim)
 
     d = sub.add_parser("demo", help="run the demonstration")

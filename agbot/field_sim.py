@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from planner.mission import Plan
 from protocol.geometry import Pose2D
@@ -32,6 +33,7 @@ from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
 from server.bridge import Bridge
 from server.zenoh_session import open_session
+from vehicle_agent.link.faults import MessageLoss
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.sim import SimPlatform, world_for
@@ -39,6 +41,43 @@ from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.analysis import Stats, wheel_lane_offsets, wheel_positions
 from vehicle_agent.sim.replay import write_csv
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
+
+
+class Faults(BaseModel):
+    """FAULTS.json. `drop_rate`: the fraction of protocol messages dropped each way (queries,
+    their replies, telemetry, events), seeded by `seed`."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    drop_rate: float = Field(default=0.0, ge=0.0, lt=1.0)
+    seed: int = 0
+
+    @classmethod
+    def load(cls, path: str | Path) -> Faults:
+        """Read FAULTS.json; raises ValueError naming the problem."""
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ValueError(f"{path}: no such file") from None
+        except json.JSONDecodeError as e:
+            raise ValueError(f"{path}: not valid JSON: line {e.lineno}: {e.msg}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{path}: expected a JSON object of fault keys")
+        later = sorted(set(data) & set(NOT_YET))
+        if later:
+            raise ValueError(
+                f"{path}: {', '.join(later)}: not supported by this build yet"
+                " (supported: drop_rate, seed)"
+            )
+        try:
+            return cls.model_validate(data)
+        except ValidationError as e:
+            err = e.errors()[0]
+            raise ValueError(f"{path}: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+
+
+# fault keys of the issue's contract that this build does not inject yet
+NOT_YET = ("link_cuts", "gps_outages", "agent_restarts", "base_restarts")
 
 FARM = "field-sim"
 VEHICLE = "sim01"
@@ -70,6 +109,7 @@ def run_field_sim(
     row_spacing: float,
     params: VehicleParams | None = None,
     seed: int = 0,
+    faults: Faults | None = None,
     report: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run the mission of `plan` through base and agent over Zenoh; write DIR's files and
@@ -88,7 +128,9 @@ def run_field_sim(
         try:
             bridge = Bridge(base_s, FARM, Path(tmp) / "base")
             bridge.assign(VEHICLE, mission)
-            link = AgentLink(agent_s, VehicleKeys(FARM, VEHICLE))
+            faults = faults or Faults()
+            loss = MessageLoss(faults.drop_rate, faults.seed) if faults.drop_rate > 0 else None
+            link = AgentLink(agent_s, VehicleKeys(FARM, VEHICLE), loss=loss)
             client = MissionClient.open(mission.mission_id, Path(tmp) / "agent" / "mission.json")
             platform = SimPlatform(
                 mission.legs[0],
@@ -158,6 +200,8 @@ def run_field_sim(
         "every_sample_photographed": sorted(p["sample_id"] for p in photo_rows) == sorted(samples),
         "leg_serves": sum(r.served for r in legs),
         "events_received_by_base": len(base_events),
+        "messages_dropped": loss.dropped if loss is not None else 0,
+        "messages_passed": loss.passed if loss is not None else None,
         "wheel_lane_offset_m": lane,
         "max_distance_from_planned_path_m": off_path(plan, tel),
         "ticks_with_a_wheel_outside_the_field": wheels_outside(plan, tel, params),

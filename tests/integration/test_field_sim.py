@@ -26,14 +26,17 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def _check_outputs(out: Path, summary: dict[str, object]) -> None:
+def _check_outputs(out: Path, summary: dict[str, object], *, lossy: bool = False) -> None:
     mission = json.loads((out / "mission.json").read_text())
     n = len(mission["legs"])
     legs = _rows(out / "legs.csv")
     # the base's record equals the plan: every leg once, in order, each served once
     assert [int(r["seq"]) for r in legs] == list(range(n))
     assert all(r["completed_s"] != "" for r in legs)
-    assert all(int(r["attempts"]) == 1 for r in legs)
+    # a leg is served again only when its reply was lost
+    assert all(int(r["attempts"]) >= 1 for r in legs)
+    if not lossy:
+        assert all(int(r["attempts"]) == 1 for r in legs)
     done = [float(r["completed_s"]) for r in legs]
     started = [float(r["started_s"]) for r in legs]
     assert all(a <= b for a, b in zip(started, done, strict=True))
@@ -57,6 +60,58 @@ def _check_outputs(out: Path, summary: dict[str, object]) -> None:
     assert summary["ticks_with_a_wheel_outside_the_field"] == 0
     assert summary["wheel_lane_offset_m"]["max"] < 0.06  # type: ignore[index]
     assert summary["every_sample_photographed"]
+
+
+def _small_field(tmp_path: Path) -> Path:
+    lon, lat, dlon, dlat = 5.0, 52.0, 0.0006, 0.0003  # about 41 m by 33 m
+    ring = [[lon, lat], [lon + dlon, lat], [lon + dlon, lat + dlat], [lon, lat + dlat], [lon, lat]]
+    field = tmp_path / "field.geojson"
+    field.write_text(json.dumps({"type": "Polygon", "coordinates": [ring]}))
+    return field
+
+
+SMALL = ["--row-spacing", "0.5", "--sowing-direction-deg", "0", "--sample-spacing", "10"]
+
+
+def test_five_percent_of_messages_dropped_each_way_gives_the_same_records(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    field = _small_field(tmp_path)
+    clean, lossy = tmp_path / "clean", tmp_path / "lossy"
+    faults = tmp_path / "faults.json"
+    faults.write_text(json.dumps({"drop_rate": 0.05, "seed": 3}))
+    assert main(["field-sim", str(field), *SMALL, "--out", str(clean)]) == 0
+    assert (
+        main(["field-sim", str(field), *SMALL, "--faults", str(faults), "--out", str(lossy)]) == 0
+    )
+    assert "messages dropped" in capsys.readouterr().out
+    summary = json.loads((lossy / "summary.json").read_text())
+    assert summary["messages_dropped"] > 20
+    _check_outputs(lossy, summary, lossy=True)
+    a, b = _rows(clean / "legs.csv"), _rows(lossy / "legs.csv")
+    assert [r["seq"] for r in a] == [r["seq"] for r in b]
+    assert sum(int(r["attempts"]) for r in b) > len(b)  # some replies were lost and re-served
+    pa, pb = _rows(clean / "photos.csv"), _rows(lossy / "photos.csv")
+    assert [r["sample_id"] for r in pa] == [r["sample_id"] for r in pb]
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        ({"link_cuts": [[10, 20]]}, "link_cuts: not supported by this build yet"),
+        ({"drop_rate": 1.5}, "drop_rate"),
+        ({"drop_rat": 0.1}, "drop_rat"),
+        ([0.1], "expected a JSON object"),
+    ],
+)
+def test_bad_faults_name_the_problem(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], content: object, message: str
+) -> None:
+    faults = tmp_path / "faults.json"
+    faults.write_text(json.dumps(content))
+    code = main(["field-sim", "nowhere.wkt", *SMALL, "--faults", str(faults), "--out", "x"])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and err.startswith("agbot: --faults:")
 
 
 def test_cli_runs_a_small_field_end_to_end(

@@ -22,6 +22,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.transport import ZenohEndpoints
+from vehicle_agent.link.faults import MessageLoss
 
 log = logging.getLogger(__name__)
 
@@ -36,8 +37,18 @@ def open_session(endpoints: ZenohEndpoints) -> Any:
 class AgentLink:
     """One vehicle's end of the protocol over a Zenoh session."""
 
-    def __init__(self, session: Any, keys: VehicleKeys, *, timeout_s: float = 1.0) -> None:
+    def __init__(
+        self,
+        session: Any,
+        keys: VehicleKeys,
+        *,
+        timeout_s: float = 1.0,
+        loss: MessageLoss | None = None,
+    ) -> None:
+        """`loss`: drop that fraction of messages each way (fault injection): a query's
+        request before it is sent, or its reply after the base has handled it; puts too."""
         self.session = session
+        self.loss = loss
         self.keys = keys
         self.timeout_s = timeout_s
         self._telemetry = session.declare_publisher(
@@ -57,6 +68,8 @@ class AgentLink:
 
     def _query(self, topic: Topic, msg: Any, expect: type) -> Any | None:
         """One query; the decoded reply, or None on timeout, error reply or garbage."""
+        if self.loss is not None and self.loss.drop():
+            return None  # lost on the way out: the base never sees it
         try:
             replies = self.session.get(
                 self.keys.key(topic),
@@ -71,6 +84,8 @@ class AgentLink:
                         "%s: the base answered an error: %s", topic, r.err.payload.to_bytes()
                     )
                     continue
+                if self.loss is not None and self.loss.drop():
+                    return None  # lost on the way back, after the base acted on it
                 try:
                     return decode(r.ok.payload.to_bytes(), expect=expect)
                 except ProtocolError as e:
@@ -106,13 +121,17 @@ class AgentLink:
 
     def publish(self, msg: Any) -> None:
         """Telemetry (dropped rather than queued when the link is congested)."""
-        self._telemetry.put(encode(msg))
+        self._put(self._telemetry, msg)
 
     def publish_event(self, msg: Event) -> None:
-        self._events.put(encode(msg))
+        self._put(self._events, msg)
 
     def publish_heartbeat(self, msg: Heartbeat) -> None:
-        self._heartbeat.put(encode(msg))
+        self._put(self._heartbeat, msg)
+
+    def _put(self, publisher: Any, msg: Any) -> None:
+        if self.loss is None or not self.loss.drop():
+            publisher.put(encode(msg))
 
     def close(self) -> None:
         self._alive.undeclare()
