@@ -27,7 +27,7 @@ from planner.mission import Plan
 from protocol.geometry import Pose2D
 from protocol.keys import VehicleKeys
 from protocol.messages import Event
-from protocol.mission import MissionLeg
+from protocol.mission import Mission, MissionLeg
 from protocol.potentials import LinePotential, PointPotential
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
@@ -45,12 +45,14 @@ from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
 class Faults(BaseModel):
     """FAULTS.json. `drop_rate`: the fraction of protocol messages dropped each way (queries,
-    their replies, telemetry, events), seeded by `seed`."""
+    their replies, telemetry, events), seeded by `seed`. `base_restarts`: simulated times at
+    which the base station is closed and opened again on its store."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     drop_rate: float = Field(default=0.0, ge=0.0, lt=1.0)
     seed: int = 0
+    base_restarts: list[float] = Field(default_factory=list)  # simulated times [s]
 
     @classmethod
     def load(cls, path: str | Path) -> Faults:
@@ -67,7 +69,7 @@ class Faults(BaseModel):
         if later:
             raise ValueError(
                 f"{path}: {', '.join(later)}: not supported by this build yet"
-                " (supported: drop_rate, seed)"
+                " (supported: drop_rate, seed, base_restarts)"
             )
         try:
             return cls.model_validate(data)
@@ -77,7 +79,7 @@ class Faults(BaseModel):
 
 
 # fault keys of the issue's contract that this build does not inject yet
-NOT_YET = ("link_cuts", "gps_outages", "agent_restarts", "base_restarts")
+NOT_YET = ("link_cuts", "gps_outages", "agent_restarts")
 
 FARM = "field-sim"
 VEHICLE = "sim01"
@@ -123,11 +125,9 @@ def run_field_sim(
     with tempfile.TemporaryDirectory(prefix="agbot-field-sim-") as tmp:
         router = open_session(ZenohEndpoints(mode="router", listen=[endpoint]))
         client_ep = ZenohEndpoints(mode="client", connect=[endpoint])
-        base_s = open_session(client_ep)
         agent_s = open_session(client_ep)
+        base = _Base(client_ep, Path(tmp) / "base", mission)
         try:
-            bridge = Bridge(base_s, FARM, Path(tmp) / "base")
-            bridge.assign(VEHICLE, mission)
             faults = faults or Faults()
             loss = MessageLoss(faults.drop_rate, faults.seed) if faults.drop_rate > 0 else None
             link = AgentLink(agent_s, VehicleKeys(FARM, VEHICLE), loss=loss)
@@ -152,7 +152,21 @@ def run_field_sim(
                     )
 
             agent = MissionAgent(link, client, platform, on_leg=on_leg)
+            restarts = sorted(faults.base_restarts)
+            agent_tick = platform.on_tick
+
+            def on_tick(t: float) -> None:
+                if agent_tick is not None:
+                    agent_tick(t)
+                if restarts and t >= restarts[0]:
+                    restarts.pop(0)
+                    base.restart()
+                    agent.event("fault", "base station restarted", agent.seq)
+                    report(f"  base station restarted at {t:.1f} s simulated")
+
+            platform.on_tick = on_tick
             completed = agent.run()
+            bridge = base.bridge
             # events are reliable: give the last ones a moment to land before counting
             deadline = time.perf_counter() + 2.0
             while (
@@ -166,9 +180,9 @@ def run_field_sim(
             legs = sorted(progress.records.values(), key=lambda r: r.seq)
             photo_rows = _copy_photos(bridge, out / "photos")
             base_events = list(bridge.events[VEHICLE])
-            bridge.close()
         finally:
-            for s in (agent_s, base_s, router):
+            base.close()
+            for s in (agent_s, router):
                 s.close()
     wall = time.perf_counter() - wall0
     sim_s = platform.time
@@ -201,6 +215,7 @@ def run_field_sim(
         "leg_serves": sum(r.served for r in legs),
         "events_received_by_base": len(base_events),
         "messages_dropped": loss.dropped if loss is not None else 0,
+        "base_restarts": base.restarts,
         "messages_passed": loss.passed if loss is not None else None,
         "wheel_lane_offset_m": lane,
         "max_distance_from_planned_path_m": off_path(plan, tel),
@@ -298,6 +313,30 @@ def plot_run(
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+class _Base:
+    """The base station's side: a session and the bridge on a persistent store, which can be
+    restarted (closed and opened again on the same store) mid-mission."""
+
+    def __init__(self, endpoints: ZenohEndpoints, store: Path, mission: Mission) -> None:
+        self.endpoints, self.store, self.mission = endpoints, store, mission
+        self.restarts = 0
+        self._open()
+
+    def _open(self) -> None:
+        self.session = open_session(self.endpoints)
+        self.bridge = Bridge(self.session, FARM, self.store)
+        self.bridge.assign(VEHICLE, self.mission)
+
+    def restart(self) -> None:
+        self.close()
+        self._open()
+        self.restarts += 1
+
+    def close(self) -> None:
+        self.bridge.close()
+        self.session.close()
 
 
 def _num(v: float | None) -> str:

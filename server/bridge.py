@@ -67,7 +67,9 @@ class Bridge:
         return self._progress.get(vehicle)
 
     def close(self) -> None:
-        for d in self._decls:
+        """Undeclare everything (again: a no-op)."""
+        decls, self._decls = self._decls, []
+        for d in decls:
             d.undeclare()
 
     # --- handlers (Zenoh callback threads) ---------------------------------------------------

@@ -50,6 +50,11 @@ class MissionAgent:
     def __post_init__(self) -> None:
         self.platform.on_tick = self._tick
 
+    @property
+    def seq(self) -> int | None:
+        """The leg being driven (or last driven)."""
+        return self._seq
+
     def event(self, kind: str, detail: str = "", seq: int | None = None) -> None:
         ev = Event(t=self.platform.time, kind=kind, detail=detail, seq=seq)
         self.events.append(ev)

@@ -95,6 +95,19 @@ def test_five_percent_of_messages_dropped_each_way_gives_the_same_records(
     assert [r["sample_id"] for r in pa] == [r["sample_id"] for r in pb]
 
 
+def test_base_restarted_mid_mission_resumes_at_the_next_undone_leg(tmp_path: Path) -> None:
+    field = _small_field(tmp_path)
+    faults = tmp_path / "faults.json"
+    faults.write_text(json.dumps({"base_restarts": [30.0, 95.5, 160.0]}))
+    out = tmp_path / "run"
+    assert main(["field-sim", str(field), *SMALL, "--faults", str(faults), "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["base_restarts"] == 3
+    _check_outputs(out, summary)  # every leg once and served once: nothing lost or repeated
+    events = _rows(out / "events.csv")
+    assert sum(e["kind"] == "fault" for e in events) == 3
+
+
 @pytest.mark.parametrize(
     ("content", "message"),
     [
