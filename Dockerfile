@@ -6,7 +6,9 @@ COPY agbot ./agbot
 COPY protocol ./protocol
 COPY planner ./planner
 COPY vehicle_agent ./vehicle_agent
+COPY server ./server
 COPY scenarios ./scenarios
+COPY tests/data/fields ./fields
 RUN pip install --no-cache-dir .
 ENV MPLBACKEND=Agg
 ENTRYPOINT ["agbot"]

@@ -1,9 +1,17 @@
-# Until the base station exists this runs the headless demo; later issues add the server,
-# the Zenoh router and the simulated vehicle as services.
+# The demo: the thesis's four-row example, then the whole mission chain (an embedded Zenoh
+# router, the base station's bridge and a simulated vehicle) on a real field. The REST server
+# and the UI arrive as services with their own issues.
 services:
   demo:
     build: .
-    command: ["demo", "--out", "/data/demo", "--scenario", "/app/scenarios/fig7_17_four_rows.json"]
+    command:
+      - demo
+      - --out
+      - /data/demo
+      - --scenario
+      - /app/scenarios/fig7_17_four_rows.json
+      - --field
+      - /app/fields/nl_field_188.wkt
     volumes:
       - demo-data:/data
 volumes:
