@@ -65,6 +65,7 @@ DIAGNOSTIC_COLUMNS = (
     "speed_est",
 )
 Array = NDArray[np.float64]
+_AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; faster, it drives on
 # (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
 ControllerFn = Callable[
     [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
@@ -375,7 +376,7 @@ class Simulation:
 
     def _start_align(self, est: Estimate, t: float) -> None:
         tol = self.scenario.align_steering_rad
-        if tol is not None and est.speed < self.legs[self.seq.index].tolerance.speed + 0.05:
+        if tol is not None and est.speed < _AT_REST_MPS:
             self.align_until = t + self.scenario.align_timeout_s
 
     def _aligning(self, cmd: Command, est: Estimate, t: float) -> bool:
