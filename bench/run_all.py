@@ -7,7 +7,7 @@ import platform
 import time
 from pathlib import Path
 
-from bench import field_chain, planning, point, speed, tracking
+from bench import field_chain, planning, point, speed, telemetry_latency, tracking
 
 
 def main() -> None:
@@ -20,6 +20,7 @@ def main() -> None:
         ("point", point),
         ("planning", planning),
         ("field_chain", field_chain),
+        ("telemetry_latency", telemetry_latency),
     ):
         t0 = time.perf_counter()
         res = mod.run()
