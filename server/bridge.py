@@ -82,29 +82,28 @@ class Bridge:
             return None
         return vehicle
 
-    def _on_photo_query(self, query: Any) -> None:
-        key = str(query.key_expr)
+    def _decode_query(self, query: Any, kind: type) -> Any | None:
+        """The query's message, or None after answering an error (garbage is counted)."""
         try:
             payload = query.payload.to_bytes() if query.payload is not None else b""
-            chunk = decode(payload, expect=PhotoChunk)
+            return decode(payload, expect=kind)
         except ProtocolError as e:
             self.rejected += 1
-            log.warning("rejected a photo chunk on %s: %s", key, e)
+            log.warning("rejected a query on %s: %s", query.key_expr, e)
             query.reply_err(f"protocol error: {e}".encode())
-            return
-        query.reply(key, encode(self.photos.on_chunk(chunk)))
+            return None
+
+    def _on_photo_query(self, query: Any) -> None:
+        chunk = self._decode_query(query, PhotoChunk)
+        if chunk is not None:
+            query.reply(str(query.key_expr), encode(self.photos.on_chunk(chunk)))
 
     def _answer(self, query: Any, kind: type, handle: Any) -> None:
         key = str(query.key_expr)
-        vehicle = self._vehicle(key)
-        try:
-            payload = query.payload.to_bytes() if query.payload is not None else b""
-            msg = decode(payload, expect=kind)
-        except ProtocolError as e:
-            self.rejected += 1
-            log.warning("rejected a query on %s: %s", key, e)
-            query.reply_err(f"protocol error: {e}".encode())
+        msg = self._decode_query(query, kind)
+        if msg is None:
             return
+        vehicle = self._vehicle(key)
         with self._lock:
             progress = self._progress.get(vehicle or "")
             if progress is None:

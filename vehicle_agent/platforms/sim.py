@@ -123,10 +123,6 @@ class SimPlatform:
         img = render(self.world, s.x, s.y, s.theta, self.camera)
         return Photo(png=png_bytes(img), t=self.time, x=s.x, y=s.y, theta=s.theta)
 
-    def pose(self) -> tuple[float, float, float]:
-        s = self.sim.state
-        return (s.x, s.y, s.theta)
-
 
 def world_for(legs: list[MissionLeg], *, row_spacing: float, track: float, seed: int = 0) -> World:
     """The synthetic ground of a mission: rows along its lanes every `row_spacing`, placed as
