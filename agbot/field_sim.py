@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from planner.mission import Plan
 from protocol.geometry import Pose2D
@@ -40,19 +40,49 @@ from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.analysis import Stats, wheel_lane_offsets, wheel_positions
 from vehicle_agent.sim.replay import write_csv
+from vehicle_agent.sim.scenario import Disturbances
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
+
+Window = tuple[float, float]
 
 
 class Faults(BaseModel):
-    """FAULTS.json. `drop_rate`: the fraction of protocol messages dropped each way (queries,
-    their replies, telemetry, events), seeded by `seed`. `base_restarts`: simulated times at
-    which the base station is closed and opened again on its store."""
+    """FAULTS.json; times are simulated seconds from the start.
+
+    `drop_rate`: the fraction of protocol messages dropped each way (queries, their replies,
+    telemetry, events, commands), seeded by `seed`. `link_cuts`: windows with no traffic
+    either way; once a cut link is back the harness, playing the operator, sends resume.
+    `gps_outages`: windows without a GPS fix. `agent_restarts`: times at which the agent is
+    killed (its session closed, propulsion unpowered) and started again `agent_down_s` later
+    on its persisted state. `base_restarts`: times at which the base station is closed and
+    opened again on its store."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     drop_rate: float = Field(default=0.0, ge=0.0, lt=1.0)
     seed: int = 0
-    base_restarts: list[float] = Field(default_factory=list)  # simulated times [s]
+    link_cuts: list[Window] = Field(default_factory=list)
+    gps_outages: list[Window] = Field(default_factory=list)
+    agent_restarts: list[float] = Field(default_factory=list)
+    agent_down_s: float = Field(default=3.0, gt=0.0)
+    base_restarts: list[float] = Field(default_factory=list)
+
+    @field_validator("link_cuts", "gps_outages")
+    @classmethod
+    def _windows(cls, v: list[Window]) -> list[Window]:
+        for t0, t1 in v:
+            if not (math.isfinite(t0) and math.isfinite(t1)) or t1 <= t0 or t0 < 0:
+                raise ValueError(
+                    f"window [{t0}, {t1}] must start at or after 0 and end after it starts"
+                )
+        return sorted(v)
+
+    @field_validator("agent_restarts", "base_restarts")
+    @classmethod
+    def _times(cls, v: list[float]) -> list[float]:
+        if any(not math.isfinite(t) or t < 0 for t in v):
+            raise ValueError("times must be finite and at or after 0")
+        return sorted(v)
 
     @classmethod
     def load(cls, path: str | Path) -> Faults:
@@ -65,12 +95,6 @@ class Faults(BaseModel):
             raise ValueError(f"{path}: not valid JSON: line {e.lineno}: {e.msg}") from None
         if not isinstance(data, dict):
             raise ValueError(f"{path}: expected a JSON object of fault keys")
-        later = sorted(set(data) & set(NOT_YET))
-        if later:
-            raise ValueError(
-                f"{path}: {', '.join(later)}: not supported by this build yet"
-                " (supported: drop_rate, seed, base_restarts)"
-            )
         try:
             return cls.model_validate(data)
         except ValidationError as e:
@@ -78,8 +102,9 @@ class Faults(BaseModel):
             raise ValueError(f"{path}: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
 
 
-# fault keys of the issue's contract that this build does not inject yet
-NOT_YET = ("link_cuts", "gps_outages", "agent_restarts")
+class AgentKilledError(Exception):
+    """Raised from a control tick to kill the agent mid-mission (fault injection)."""
+
 
 FARM = "field-sim"
 VEHICLE = "sim01"
@@ -121,57 +146,103 @@ def run_field_sim(
     out.mkdir(parents=True, exist_ok=True)
     (out / "mission.json").write_text(mission.model_dump_json(indent=1) + "\n", encoding="utf-8")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
+    faults = faults or Faults()
     wall0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="agbot-field-sim-") as tmp:
         router = open_session(ZenohEndpoints(mode="router", listen=[endpoint]))
         client_ep = ZenohEndpoints(mode="client", connect=[endpoint])
-        agent_s = open_session(client_ep)
         base = _Base(client_ep, Path(tmp) / "base", mission)
-        try:
-            faults = faults or Faults()
-            loss = MessageLoss(faults.drop_rate, faults.seed) if faults.drop_rate > 0 else None
-            link = AgentLink(agent_s, VehicleKeys(FARM, VEHICLE), loss=loss)
-            client = MissionClient.open(mission.mission_id, Path(tmp) / "agent" / "mission.json")
-            platform = SimPlatform(
-                mission.legs[0],
-                start=start_pose(plan),
-                world=world_for(
-                    mission.legs, row_spacing=row_spacing, track=params.track, seed=seed
-                ),
-                params=params,
-                seed=seed,
+        platform = SimPlatform(
+            mission.legs[0],
+            start=start_pose(plan),
+            world=world_for(mission.legs, row_spacing=row_spacing, track=params.track, seed=seed),
+            params=params,
+            seed=seed,
+            disturbances=Disturbances(gps_outages=list(faults.gps_outages)),
+        )
+        loss: MessageLoss | None = None
+        if faults.drop_rate > 0 or faults.link_cuts:
+            loss = MessageLoss(
+                faults.drop_rate,
+                faults.seed,
+                cuts=list(faults.link_cuts),
+                clock=lambda: platform.time,
             )
-            n = len(mission.legs)
-            step = max(1, n // 10)
+        n = len(mission.legs)
+        step = max(1, n // 10)
 
-            def on_leg(seq: int, t: float | None) -> None:
-                if t is not None and (seq % step == 0 or seq == n - 1):
-                    report(
-                        f"  leg {seq + 1}/{n} done at {t:7.1f} s simulated "
-                        f"({time.perf_counter() - wall0:.1f} s wall)"
-                    )
+        def on_leg(seq: int, t: float | None) -> None:
+            if t is not None and (seq % step == 0 or seq == n - 1):
+                report(
+                    f"  leg {seq + 1}/{n} done at {t:7.1f} s simulated "
+                    f"({time.perf_counter() - wall0:.1f} s wall)"
+                )
 
-            agent = MissionAgent(link, client, platform, on_leg=on_leg)
-            restarts = sorted(faults.base_restarts)
-            agent_tick = platform.on_tick
+        base_restarts = list(faults.base_restarts)
+        agent_restarts = list(faults.agent_restarts)
+        cuts_to_resume = [t1 for _, t1 in faults.link_cuts]
+        events: list[Event] = []  # the agent's, across restarts
+        harness: list[Event] = []  # what the harness did (faults, the operator)
+        agent_s: Any = None
+        completed = False
 
-            def on_tick(t: float) -> None:
-                if agent_tick is not None:
-                    agent_tick(t)
-                if restarts and t >= restarts[0]:
-                    restarts.pop(0)
-                    base.restart()
-                    agent.event("fault", "base station restarted", agent.seq)
-                    report(f"  base station restarted at {t:.1f} s simulated")
+        def _base_faults(t: float) -> None:
+            if base_restarts and t >= base_restarts[0]:
+                base_restarts.pop(0)
+                base.restart()
+                harness.append(Event(t=t, kind="fault", detail="base station restarted"))
+                report(f"  base station restarted at {t:.1f} s simulated")
+            if cuts_to_resume and t >= cuts_to_resume[0]:
+                hb = base.bridge.heartbeats.get(VEHICLE)
+                if hb is not None and hb.t >= cuts_to_resume[0]:
+                    # the operator sees the vehicle again and tells it to go on
+                    cuts_to_resume.pop(0)
+                    cmd = base.bridge.command(VEHICLE, "resume")
+                    harness.append(Event(t=t, kind="operator", detail=f"resume #{cmd.command_id}"))
+                    report(f"  link back: operator sent resume at {t:.1f} s simulated")
 
-            platform.on_tick = on_tick
-            completed = agent.run()
+        try:
+            while True:
+                agent_s = open_session(client_ep)
+                link = AgentLink(
+                    agent_s, VehicleKeys(FARM, VEHICLE), loss=loss, clock=lambda: platform.time
+                )
+                client = MissionClient.open(
+                    mission.mission_id, Path(tmp) / "agent" / "mission.json"
+                )
+                agent = MissionAgent(
+                    link, client, platform, geofence=mission.geofence, on_leg=on_leg
+                )
+                agent.events = events  # one log across restarts
+
+                def on_tick(t: float, agent: MissionAgent = agent) -> None:
+                    agent._tick(t)
+                    _base_faults(t)
+                    if agent_restarts and t >= agent_restarts[0]:
+                        agent_restarts.pop(0)
+                        harness.append(Event(t=t, kind="fault", detail="agent killed"))
+                        report(f"  agent killed at {t:.1f} s simulated")
+                        raise AgentKilledError
+
+                platform.on_tick = on_tick
+                try:
+                    completed = agent.run()
+                    break
+                except AgentKilledError:
+                    # the process is gone: no goodbye on the link, propulsion unpowered
+                    platform.stop("off")
+                    platform.on_tick = _base_faults
+                    agent_s.close()
+                    agent_s = None
+                    end = platform.time + faults.agent_down_s
+                    while platform.time < end:
+                        platform.tick()
+                    harness.append(Event(t=platform.time, kind="fault", detail="agent started"))
+                    report(f"  agent started again at {platform.time:.1f} s simulated")
             bridge = base.bridge
             # events are reliable: give the last ones a moment to land before counting
             deadline = time.perf_counter() + 2.0
-            while (
-                len(bridge.events[VEHICLE]) < len(agent.events) and time.perf_counter() < deadline
-            ):
+            while len(bridge.events[VEHICLE]) < len(events) and time.perf_counter() < deadline:
                 time.sleep(0.01)
             link.close()
             # the base's records
@@ -182,8 +253,9 @@ def run_field_sim(
             base_events = list(bridge.events[VEHICLE])
         finally:
             base.close()
-            for s in (agent_s, router):
-                s.close()
+            for sess in (agent_s, router):
+                if sess is not None:
+                    sess.close()
     wall = time.perf_counter() - wall0
     sim_s = platform.time
     with (out / "legs.csv").open("w", newline="", encoding="utf-8") as f:
@@ -196,7 +268,7 @@ def run_field_sim(
         w.writerow(["sample_id", "seq", "t", "x", "y", "sha256", "bytes"])
         for p in photo_rows:
             w.writerow([p["sample_id"], p["seq"], p["t"], p["x"], p["y"], p["sha256"], p["bytes"]])
-    _write_events(out / "events.csv", agent.events)
+    _write_events(out / "events.csv", sorted([*events, *harness], key=lambda e: e.t))
     tel = np.array(platform.sim.tel)
     write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, tel)
     lane = lane_tracking(tel, mission.legs, params)
@@ -215,6 +287,9 @@ def run_field_sim(
         "leg_serves": sum(r.served for r in legs),
         "events_received_by_base": len(base_events),
         "messages_dropped": loss.dropped if loss is not None else 0,
+        "messages_lost_in_link_cuts": loss.cut_dropped if loss is not None else 0,
+        "stops": [{"t": e.t, "seq": e.seq, "detail": e.detail} for e in events if e.kind == "stop"],
+        "agent_restarts": len(faults.agent_restarts) - len(agent_restarts),
         "base_restarts": base.restarts,
         "messages_passed": loss.passed if loss is not None else None,
         "wheel_lane_offset_m": lane,

@@ -40,6 +40,7 @@ from protocol.control import ControllerSettings
 from protocol.geometry import Point2D, Pose2D
 from protocol.mission import (
     AtRest,
+    Geofence,
     LegKind,
     Mission,
     MissionLeg,
@@ -390,8 +391,13 @@ def plan_mission(
             fwd = not fwd
 
     stats = _stats(lay, b, cropped, params, len(samples))
+    fence = Geofence(boundary=[(round(x, 3), round(y, 3)) for x, y in fld.boundary.exterior.coords])
     mission = Mission(
-        frame=fld.projector.frame, legs=b.legs, waypoints=b.waypoints, stats=stats
+        frame=fld.projector.frame,
+        legs=b.legs,
+        waypoints=b.waypoints,
+        stats=stats,
+        geofence=fence,
     ).with_id()
     outer = Polygon(fld.boundary.exterior)
     headland = outer.difference(outer.buffer(-crop.headland_m, join_style="mitre"))

@@ -114,7 +114,16 @@ class ParamUpdate(_Msg):
 # --- telemetry --------------------------------------------------------------------------------
 
 Mode = Literal[
-    "idle", "running", "paused", "holding", "manual", "stopped", "emergency_stop", "done", "failed"
+    "idle",
+    "running",
+    "paused",
+    "holding",
+    "manual",
+    "stopped",
+    "emergency_stop",
+    "aborted",
+    "done",
+    "failed",
 ]
 
 
@@ -146,10 +155,23 @@ class Telemetry(_Msg):
 
 
 class Heartbeat(_Msg):
+    """Agent -> base, a query at 1 Hz: its answer tells the agent the link is up.
+    `last_command_id`: the newest command the agent has handled (-1: none)."""
+
     type: Literal["heartbeat"] = "heartbeat"
     t: float = Field(allow_inf_nan=False)
     mode: Mode
     uptime_s: float = Field(ge=0)
+    last_command_id: int = Field(default=-1, ge=-1)
+    reasons: list[str] = Field(default_factory=list, description="active stop reasons")
+
+
+class BaseHeartbeat(_Msg):
+    """Base -> agent, the answer to a heartbeat: the commands the agent has not confirmed
+    yet (oldest first), so a command lost on the push key still arrives."""
+
+    type: Literal["base_heartbeat"] = "base_heartbeat"
+    commands: list[Command] = Field(default_factory=list)
 
 
 class Event(_Msg):
@@ -206,6 +228,7 @@ Message = Annotated[
     | ParamUpdate
     | Telemetry
     | Heartbeat
+    | BaseHeartbeat
     | Event
     | PhotoChunk
     | PhotoAck,

@@ -97,6 +97,14 @@ class MissionStats(_Data):
     wheel_crossings_in_crop: int
 
 
+class Geofence(_Data):
+    """Where the vehicle's centre may be: inside the field's outer boundary (local x, y [m],
+    a closed or open ring) grown by `margin` [m]. Beyond it the agent stops."""
+
+    boundary: list[tuple[float, float]] = Field(min_length=3)
+    margin: float = Field(default=1.0, ge=0)
+
+
 class Mission(_Data):
     schema_version: int = MISSION_SCHEMA_VERSION
     mission_id: str = ""
@@ -104,6 +112,7 @@ class Mission(_Data):
     legs: list[MissionLeg]
     waypoints: list[Waypoint]
     stats: MissionStats
+    geofence: Geofence | None = None
 
     def content_hash(self) -> str:
         body = self.model_dump(mode="json", exclude={"mission_id"})

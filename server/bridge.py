@@ -2,7 +2,9 @@
 
 It answers the agents' `mission/leg` and `mission/done` queries from each vehicle's stored
 mission and persisted progress (`server.progress`), and keeps the latest telemetry, heartbeat
-and events per vehicle. Anything undecodable is answered with a query error (or, on a
+and events per vehicle. Operator commands are pushed on the vehicle's `command` key and kept
+in a persisted outbox, answered with every heartbeat, until the agent confirms it has handled
+them. Anything undecodable is answered with a query error (or, on a
 subscription, dropped) and logged; the bridge carries on.
 """
 
@@ -10,12 +12,19 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections import defaultdict, deque
 from pathlib import Path
 from typing import Any
 
-from protocol.keys import Topic, VehicleKeys
+import zenoh
+
+from protocol.keys import Topic, VehicleKeys, check_id
 from protocol.messages import (
+    BaseHeartbeat,
+    Command,
+    CommandAck,
+    CommandName,
     Event,
     Heartbeat,
     LegDone,
@@ -27,6 +36,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.mission import Mission
+from protocol.store import JsonRecord
 from server.photos import PhotoStore
 from server.progress import MissionProgress
 
@@ -44,15 +54,18 @@ class Bridge:
         self.telemetry: dict[str, Telemetry] = {}
         self.heartbeats: dict[str, Heartbeat] = {}
         self.events: dict[str, deque[Event]] = defaultdict(lambda: deque(maxlen=1000))
+        self.command_acks: dict[str, list[CommandAck]] = defaultdict(list)
+        self.last_seen: dict[str, float] = {}  # vehicle -> wall time of its last heartbeat
         self.rejected = 0
         any_ = VehicleKeys.any_vehicle
         self._decls = [
             session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
             session.declare_queryable(any_(farm, Topic.LEG_DONE), self._on_done_query),
             session.declare_queryable(any_(farm, Topic.PHOTO), self._on_photo_query),
+            session.declare_queryable(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
             session.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
-            session.declare_subscriber(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
             session.declare_subscriber(any_(farm, Topic.EVENT), self._on_event),
+            session.declare_subscriber(any_(farm, Topic.COMMAND_ACK), self._on_command_ack),
         ]
 
     def assign(self, vehicle: str, mission: Mission) -> MissionProgress:
@@ -65,6 +78,40 @@ class Bridge:
 
     def progress(self, vehicle: str) -> MissionProgress | None:
         return self._progress.get(vehicle)
+
+    def command(self, vehicle: str, name: CommandName) -> Command:
+        """Send `vehicle` an operator command: pushed now, and repeated in every heartbeat
+        answer until the agent confirms it (the outbox survives a base restart)."""
+        check_id(vehicle, "vehicle id")
+        with self._lock:
+            box = self._outbox(vehicle)
+            data = box.load() or {"next_id": 0, "pending": []}
+            cmd = Command(command=name, command_id=int(data["next_id"]))
+            mission = self._progress.get(vehicle)
+            if mission is not None:
+                cmd = cmd.model_copy(update={"mission_id": mission.mission.mission_id})
+            data["next_id"] = cmd.command_id + 1
+            data["pending"] = [*data["pending"], cmd.model_dump(mode="json")]
+            box.save(data)
+        self.session.put(
+            VehicleKeys(self.farm, vehicle).key(Topic.COMMAND),
+            encode(cmd),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            priority=zenoh.Priority.INTERACTIVE_HIGH,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
+        return cmd
+
+    def pending_commands(self, vehicle: str) -> list[Command]:
+        data = self._outbox(vehicle).load() or {}
+        return [Command.model_validate(c) for c in data.get("pending", [])]
+
+    def _outbox(self, vehicle: str) -> JsonRecord:
+        return JsonRecord(self.data_dir / vehicle / "commands.json")
+
+    def connected(self, vehicle: str, *, within_s: float = 3.0) -> bool:
+        seen = self.last_seen.get(vehicle)
+        return seen is not None and time.monotonic() - seen <= within_s
 
     def close(self) -> None:
         """Undeclare everything (again: a no-op)."""
@@ -132,8 +179,29 @@ class Bridge:
     def _on_telemetry(self, sample: Any) -> None:
         self._on_sample(sample, Telemetry, self.telemetry.__setitem__)
 
-    def _on_heartbeat(self, sample: Any) -> None:
-        self._on_sample(sample, Heartbeat, self.heartbeats.__setitem__)
+    def _on_heartbeat(self, query: Any) -> None:
+        hb = self._decode_query(query, Heartbeat)
+        if hb is None:
+            return
+        key = str(query.key_expr)
+        vehicle = self._vehicle(key)
+        if vehicle is None:
+            query.reply_err(b"not a vehicle key")
+            return
+        with self._lock:
+            self.heartbeats[vehicle] = hb
+            self.last_seen[vehicle] = time.monotonic()
+            box = self._outbox(vehicle)
+            data = box.load()
+            pending = [] if data is None else list(data["pending"])
+            left = [c for c in pending if int(c["command_id"]) > hb.last_command_id]
+            if data is not None and len(left) != len(pending):
+                box.save({**data, "pending": left})
+        reply = BaseHeartbeat(commands=[Command.model_validate(c) for c in left])
+        query.reply(key, encode(reply))
+
+    def _on_command_ack(self, sample: Any) -> None:
+        self._on_sample(sample, CommandAck, lambda v, a: self.command_acks[v].append(a))
 
     def _on_event(self, sample: Any) -> None:
         self._on_sample(sample, Event, lambda v, e: self.events[v].append(e))

@@ -2,7 +2,10 @@
 upload the photo until the base has it, report the leg, and so on until the base says done.
 
 A leg is reported only after its photo is acknowledged, so the base's record of a leg means
-its photo is stored. Telemetry goes out at `telemetry_hz` and a heartbeat at 1 Hz, both in the
+its photo is stored. Every control tick the safety supervisor (`vehicle_agent.safety`) is fed
+the link's age, the GPS fix, the geofence and the operator's commands, and the platform is
+stopped or released as it decides. Telemetry goes out at `telemetry_hz`; the heartbeat query
+(which proves the link) at 1 Hz, retried every `heartbeat_retry_s` after a miss; both in the
 platform's time.
 """
 
@@ -11,13 +14,15 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
-from protocol.messages import Event, Heartbeat, Mode, Telemetry, chunks_of
-from protocol.mission import MissionLeg
+from protocol.messages import CommandAck, Event, Heartbeat, Mode, PhotoChunk, Telemetry, chunks_of
+from protocol.mission import Geofence, MissionLeg
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
 from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.base import Photo, Platform
+from vehicle_agent.safety import SafetyConfig, Supervisor
 
 log = logging.getLogger(__name__)
 
@@ -31,24 +36,57 @@ class PhotoRecord:
     uploads: int  # rounds of upload it took
 
 
+class Fence:
+    """A geofence prepared for fast point tests."""
+
+    def __init__(self, fence: Geofence) -> None:
+        import shapely
+        from shapely.geometry import Polygon
+
+        poly = Polygon(fence.boundary).buffer(fence.margin, join_style="mitre")
+        shapely.prepare(poly)
+        self._poly = poly
+        self._contains_xy = shapely.contains_xy
+
+    def contains(self, x: float, y: float) -> bool:
+        return bool(self._contains_xy(self._poly, x, y))
+
+
 @dataclass
 class MissionAgent:
     link: AgentLink
     client: MissionClient
     platform: Platform
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    geofence: Geofence | None = None
     telemetry_hz: float = 10.0
+    heartbeat_s: float = 1.0
+    heartbeat_retry_s: float = 0.2
+    retry_s: float = 0.5  # the vehicle holds this long between unanswered queries
     leg_budget_s: float = 600.0
-    photo_rounds: int = 5
     on_leg: Callable[[int, float | None], None] | None = None  # (seq, completed at or None)
     mode: Mode = "idle"
     photos: dict[str, PhotoRecord] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
+    supervisor: Supervisor = field(init=False)
     _next_tel: float = 0.0
     _next_hb: float = 0.0
     _seq: int | None = None
+    _halt: str | None = field(default="unknown")  # what the platform was last told; first tick says
+    _last_cmd: int = -1
+    _held: bool = False  # the platform was stopped at some point of the current drive call
+    _shots: dict[str, tuple[Photo, list[PhotoChunk], int]] = field(default_factory=dict)
+    _fence: Fence | None = None
+    _starved: bool = False  # braking because the next leg has not come
+    _ended: bool = False
 
     def __post_init__(self) -> None:
+        self.supervisor = Supervisor(self.safety)
+        if self.geofence is not None:
+            self._fence = Fence(self.geofence)
         self.platform.on_tick = self._tick
+        self._next_tel = self._next_hb = self.platform.time
+        self.link.last_answer = self.platform.time
 
     @property
     def seq(self) -> int | None:
@@ -65,7 +103,31 @@ class MissionAgent:
             self.event("mode", f"{self.mode} -> {mode}", self._seq)
             self.mode = mode
 
+    # --- every control tick -----------------------------------------------------------------
+
     def _tick(self, t: float) -> None:
+        self._commands()
+        if t + 1e-9 >= self._next_hb:
+            ok = self.link.heartbeat(
+                Heartbeat(
+                    t=t,
+                    mode=self.mode,
+                    uptime_s=max(t, 0.0),
+                    last_command_id=self._last_cmd,
+                    reasons=sorted(self.supervisor.reasons),
+                )
+            )
+            self._next_hb = t + (self.heartbeat_s if ok is not None else self.heartbeat_retry_s)
+        tel = self.platform.telemetry()
+        sup = self.supervisor
+        sup.update(
+            t,
+            link_age_s=t - self.link.last_answer,
+            gps_ok=bool(tel["gps_ok"]),
+            position_sigma=float(tel["position_sigma"]),
+            inside_fence=self._fence is None or self._fence.contains(tel["x"], tel["y"]),
+        )
+        self._apply()
         if t + 1e-9 >= self._next_tel:
             self._next_tel += 1.0 / self.telemetry_hz
             self.link.publish(
@@ -74,56 +136,126 @@ class MissionAgent:
                     mission_id=self.client.mission_id,
                     seq=self._seq,
                     mode=self.mode,
-                    **self.platform.telemetry(),
+                    errors=[f"{r}: {d}" for r, d in sup.reasons.items()],
+                    **tel,
                 )
             )
-        if t + 1e-9 >= self._next_hb:
-            self._next_hb += 1.0
-            self.link.publish_heartbeat(Heartbeat(t=t, mode=self.mode, uptime_s=t))
+
+    def _commands(self) -> None:
+        for cmd in self.link.take_commands():
+            if cmd.command_id <= self._last_cmd:
+                continue  # a repeat from the outbox: handled already
+            self._last_cmd = cmd.command_id
+            ok: bool
+            why: str | None
+            if cmd.mission_id is not None and cmd.mission_id != self.client.mission_id:
+                ok, why = False, f"for mission {cmd.mission_id[:12]}, not this one"
+            else:
+                ok, why = self.supervisor.command(cmd.command)
+            self.event("command", f"{cmd.command} ({'accepted' if ok else 'refused'})"
+                       + (f": {why}" if why else ""), self._seq)  # fmt: skip
+            self.link.acknowledge(
+                CommandAck(
+                    command_id=cmd.command_id, accepted=ok, mode=self.supervisor.mode(), reason=why
+                )
+            )
+
+    def _apply(self) -> None:
+        sup = self.supervisor
+        for ch in sup.changes():
+            self.event("stop" if ch.on else "clear", f"{ch.reason}: {ch.detail}", self._seq)
+        halt = sup.halt
+        if halt != self._halt:
+            if halt is None:
+                if self._starved:
+                    self.platform.stop("brake")  # still no leg to drive
+                else:
+                    self.platform.release()
+            else:
+                self.platform.stop(halt)
+                self._held = True
+            self._halt = halt
+        if not self._ended:
+            self._set_mode(sup.mode())
+        if sup.aborted:
+            self.platform.interrupt()
+
+    def _wait(self, seconds: float | None = None) -> None:
+        """Let `seconds` of platform time pass, braking to a hold: the vehicle never drives
+        on past the end of its leg while the base is not answering."""
+        if not self._starved:
+            self._starved = True
+            if self._halt is None:
+                self.platform.stop("brake")
+        end = self.platform.time + (self.retry_s if seconds is None else seconds)
+        while self.platform.time < end and not self.supervisor.aborted:
+            self.platform.tick()
+
+    # --- legs and photos --------------------------------------------------------------------
 
     def _drive(self, leg: MissionLeg) -> float | None:
         self._seq = leg.seq
-        self._set_mode("running")
         t = self._drive_and_photograph(leg)
         if self.on_leg is not None:
             self.on_leg(leg.seq, t)
         return t
 
     def _drive_and_photograph(self, leg: MissionLeg) -> float | None:
-        t = self.platform.drive_leg(leg, budget_s=self.leg_budget_s)
+        if self._starved:
+            self._starved = False
+            if self._halt is None:
+                self.platform.release()
+        while True:
+            self._held = self._halt is not None
+            t = self.platform.drive_leg(leg, budget_s=self.leg_budget_s)
+            if t is not None or self.supervisor.aborted:
+                break
+            if not self._held:
+                self.event("leg_timeout", f"not completed within {self.leg_budget_s:g} s", leg.seq)
+                return None
+            # it was stopped for part of the budget: go on driving it
         if t is None:
-            self.event("leg_timeout", f"not completed within {self.leg_budget_s:g} s", leg.seq)
             return None
         for action in leg.actions:
-            if action.sample_id in self.photos:
-                continue
-            if not self._photograph(leg, action.sample_id):
-                return None  # the base will serve this leg again; the photo is retried then
+            sid = action.sample_id
+            if sid not in self.client.photos and not self._photograph(leg, sid):
+                return None
         return t
 
     def _photograph(self, leg: MissionLeg, sample_id: str) -> bool:
-        photo = self.platform.photograph()
-        chunks = chunks_of(
-            photo.png,
-            sample_id=sample_id,
-            mission_id=self.client.mission_id,
-            seq=leg.seq,
-            x=photo.x,
-            y=photo.y,
-            theta=photo.theta,
-            t=photo.t,
-        )
-        for k in range(1, self.photo_rounds + 1):
-            if self.link.upload_photo(chunks):
-                self.photos[sample_id] = PhotoRecord(sample_id, leg.seq, photo, chunks[0].sha256, k)
+        """Photograph (once) and upload until acknowledged; False only if aborted."""
+        if sample_id not in self._shots:
+            photo = self.platform.photograph()
+            chunks = chunks_of(
+                photo.png,
+                sample_id=sample_id,
+                mission_id=self.client.mission_id,
+                seq=leg.seq,
+                x=photo.x,
+                y=photo.y,
+                theta=photo.theta,
+                t=photo.t,
+            )
+            self._shots[sample_id] = (photo, chunks, 0)
+        photo, chunks, rounds = self._shots[sample_id]
+        while not self.supervisor.aborted:
+            rounds += 1
+            if self.link.upload_photo(chunks, attempts=3):
+                del self._shots[sample_id]
+                self.client.photo_stored(sample_id)
+                self.photos[sample_id] = PhotoRecord(
+                    sample_id, leg.seq, photo, chunks[0].sha256, rounds
+                )
                 self.event("photo", f"{sample_id} {len(photo.png)} bytes", leg.seq)
                 return True
-            log.warning("photo %s not acknowledged yet (round %d)", sample_id, k)
-        self.event("photo_retry", f"{sample_id} not acknowledged", leg.seq)
+            if rounds % 5 == 0:
+                log.warning("photo %s not acknowledged after %d rounds", sample_id, rounds)
+            self._wait()
         return False
 
     def run(self, *, max_rounds: int = 1_000_000) -> bool:
-        """True once the base says the mission is done."""
+        """True once the base says the mission is done; False if it was aborted (or the
+        rounds ran out)."""
         self.event("start", self.client.mission_id)
         done = run_mission(
             self.link,
@@ -131,6 +263,17 @@ class MissionAgent:
             self._drive,
             max_rounds=max_rounds,
             clock=lambda: self.platform.time,
+            wait=self._wait,
+            stop=lambda: self.supervisor.aborted,
         )
-        self._set_mode("done" if done else "failed")
+        self._ended = True
+        if done:
+            self._set_mode("done")
+        elif self.supervisor.aborted:
+            self._set_mode("aborted")
+        else:
+            self._set_mode("failed")
         return done
+
+    def status(self) -> dict[str, Any]:
+        return {"mode": self.mode, "reasons": dict(self.supervisor.reasons), "seq": self._seq}

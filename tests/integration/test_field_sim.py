@@ -40,7 +40,9 @@ def _check_outputs(out: Path, summary: dict[str, object], *, lossy: bool = False
     done = [float(r["completed_s"]) for r in legs]
     started = [float(r["started_s"]) for r in legs]
     assert all(a <= b for a, b in zip(started, done, strict=True))
-    assert all(b <= a + 0.05 for a, b in zip(done, started[1:], strict=False))
+    # round trips take no simulated time; an unanswered query costs a 0.5 s hold before its retry
+    gap = 0.05 if not lossy else 5.0
+    assert all(b <= a + gap for a, b in zip(done, started[1:], strict=False))
     # every sample photographed, once, at the end of its leg, and the stored bytes are intact
     samples = {w["id"]: w for w in mission["waypoints"] if w["kind"] == "sample"}
     photos = _rows(out / "photos.csv")
@@ -56,7 +58,11 @@ def _check_outputs(out: Path, summary: dict[str, object], *, lossy: bool = False
     assert tel.shape[0] > 100 and np.isfinite(tel).all()
     assert summary["completed"] and summary["record_equals_plan"]
     # it drove the plan: never far from the planned path, wheels in their lanes on the lanes
-    assert summary["max_distance_from_planned_path_m"]["lane"] < 0.06  # type: ignore[index]
+    # (with losses the vehicle brakes at a leg's end while the next leg is not in, and
+    # overshoots the lane's end into the headland by up to its braking distance)
+    off = summary["max_distance_from_planned_path_m"]["lane"]  # type: ignore[index]
+    assert off < (0.06 if not lossy else 0.3)
+    assert summary["wheel_lane_offset_m"]["max"] < 0.06  # type: ignore[index]
     assert summary["ticks_with_a_wheel_outside_the_field"] == 0
     assert summary["wheel_lane_offset_m"]["max"] < 0.06  # type: ignore[index]
     assert summary["every_sample_photographed"]
@@ -111,7 +117,9 @@ def test_base_restarted_mid_mission_resumes_at_the_next_undone_leg(tmp_path: Pat
 @pytest.mark.parametrize(
     ("content", "message"),
     [
-        ({"link_cuts": [[10, 20]]}, "link_cuts: not supported by this build yet"),
+        ({"link_cuts": [[20, 10]]}, "link_cuts: Value error, window [20.0, 10.0]"),
+        ({"gps_outages": [[5, "x"]]}, "gps_outages.0.1"),
+        ({"agent_restarts": [-1]}, "agent_restarts"),
         ({"drop_rate": 1.5}, "drop_rate"),
         ({"drop_rat": 0.1}, "drop_rat"),
         ([0.1], "expected a JSON object"),

@@ -1,14 +1,15 @@
 """The agent's side of the mission exchange.
 
 It persists what it knows before acting on it: `acked` (the last leg the base acknowledged as
-done) and `pending` (a leg it completed but whose report is not yet acknowledged). After a
+done), `pending` (a leg it completed but whose report is not yet acknowledged) and `photos`
+(the samples whose photo the base has). After a
 restart it first re-reports a pending leg, never drives it again; an unfinished leg is driven
 again from its start (it was never done). Requests and reports are retried until answered.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
@@ -28,6 +29,7 @@ class MissionClient:
     pending_t: float = 0.0
     current: MissionLeg | None = None
     finished: bool = False
+    photos: set[str] = field(default_factory=set)  # samples whose photo the base acknowledged
     _request_id: int = 0
 
     @classmethod
@@ -40,6 +42,7 @@ class MissionClient:
             c.pending = data.get("pending")
             c.pending_t = float(data.get("pending_t", 0.0))
             c._request_id = int(data.get("request_id", 0))
+            c.photos = set(data.get("photos", []))
         c._save()
         return c
 
@@ -51,6 +54,7 @@ class MissionClient:
                 "pending": self.pending,
                 "pending_t": self.pending_t,
                 "request_id": self._request_id,
+                "photos": sorted(self.photos),
             }
         )
 
@@ -109,6 +113,11 @@ class MissionClient:
         else:  # the base expects another leg: drop the report and ask again
             self.pending = None
             self.acked = ack.next_seq - 1
+        self._save()
+
+    def photo_stored(self, sample_id: str) -> None:
+        """The base acknowledged this sample's photo: never take it again."""
+        self.photos.add(sample_id)
         self._save()
 
     def abandon_current(self) -> None:

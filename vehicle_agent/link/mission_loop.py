@@ -20,10 +20,16 @@ def run_mission(
     *,
     max_rounds: int = 1_000_000,
     clock: Callable[[], float] | None = None,
+    wait: Callable[[], None] | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> bool:
     """True once the base says the mission is done. `clock`: the agent's time, sent with each
-    request (the base records when a leg was first served)."""
+    request (the base records when a leg was first served). `wait`: called after a query
+    went unanswered, before it is asked again (the vehicle holds meanwhile). `stop`: end the
+    mission (aborted) when it says so."""
     for _ in range(max_rounds):
+        if stop is not None and stop():
+            return False
         nxt = client.next_message()
         if nxt is None:
             if client.finished:
@@ -43,8 +49,12 @@ def run_mission(
             reply = link.request_leg(msg)  # type: ignore[arg-type]
             if reply is not None:
                 client.on_reply(reply)
+            if (reply is None or reply.status == "error") and wait is not None:
+                wait()
         else:
             ack = link.report_done(msg)  # type: ignore[arg-type]
             if ack is not None:
                 client.on_ack(ack)
+            elif wait is not None:
+                wait()
     return client.finished

@@ -1,14 +1,28 @@
-"""The agent's Zenoh link: the mission queries (with timeouts) and its publications."""
+"""The agent's Zenoh link: the mission queries (with timeouts), the heartbeat query that
+proves the link is up, the operator's commands and the agent's publications.
+
+`last_answer` is the agent's time of the last answer from the base (any query); the safety
+supervisor stops the vehicle when it gets too old. Commands arrive on a subscription (and
+again in heartbeat answers until confirmed) and wait in `commands` for the control loop;
+anything undecodable on the listened keys is logged, counted in `rejected` and ignored.
+"""
 
 from __future__ import annotations
 
 import logging
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
 
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import (
+    BaseHeartbeat,
+    Command,
+    CommandAck,
     Event,
     Heartbeat,
     LegDone,
@@ -44,13 +58,26 @@ class AgentLink:
         *,
         timeout_s: float = 1.0,
         loss: MessageLoss | None = None,
+        clock: Callable[[], float] = time.monotonic,
     ) -> None:
         """`loss`: drop that fraction of messages each way (fault injection): a query's
-        request before it is sent, or its reply after the base has handled it; puts too."""
+        request before it is sent, or its reply after the base has handled it; puts and
+        received commands too. `clock`: the agent's time (simulated time in a simulation)."""
         self.session = session
         self.loss = loss
         self.keys = keys
         self.timeout_s = timeout_s
+        self.clock = clock
+        self.last_answer = clock()
+        self.rejected = 0
+        self.commands: deque[Command] = deque()
+        self._cmd_lock = threading.Lock()
+        self._command_sub = session.declare_subscriber(keys.key(Topic.COMMAND), self._on_command)
+        self._acks = session.declare_publisher(
+            keys.key(Topic.COMMAND_ACK),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+            reliability=zenoh.Reliability.RELIABLE,
+        )
         self._telemetry = session.declare_publisher(
             keys.key(Topic.TELEMETRY),
             congestion_control=zenoh.CongestionControl.DROP,
@@ -60,9 +87,6 @@ class AgentLink:
             keys.key(Topic.EVENT),
             congestion_control=zenoh.CongestionControl.BLOCK,
             reliability=zenoh.Reliability.RELIABLE,
-        )
-        self._heartbeat = session.declare_publisher(
-            keys.key(Topic.HEARTBEAT), congestion_control=zenoh.CongestionControl.DROP
         )
         self._alive = session.liveliness().declare_token(keys.key(Topic.ALIVE))
 
@@ -87,9 +111,13 @@ class AgentLink:
                 if self.loss is not None and self.loss.drop():
                     return None  # lost on the way back, after the base acted on it
                 try:
-                    return decode(r.ok.payload.to_bytes(), expect=expect)
+                    msg = decode(r.ok.payload.to_bytes(), expect=expect)
                 except ProtocolError as e:
+                    self.rejected += 1
                     log.warning("%s: ignored a reply: %s", topic, e)
+                    continue
+                self.last_answer = self.clock()
+                return msg
         except zenoh.ZError as e:
             log.warning("%s: query failed: %s", topic, e)
         return None
@@ -119,6 +147,38 @@ class AgentLink:
             todo = left or todo
         return False
 
+    def heartbeat(self, msg: Heartbeat) -> BaseHeartbeat | None:
+        """Ask the base whether it is there; its answer carries unconfirmed commands."""
+        reply: BaseHeartbeat | None = self._query(Topic.HEARTBEAT, msg, BaseHeartbeat)
+        if reply is not None:
+            self._queue(reply.commands)
+        return reply
+
+    def _on_command(self, sample: Any) -> None:
+        try:
+            cmd = decode(sample.payload.to_bytes(), expect=Command)
+        except ProtocolError as e:
+            self.rejected += 1
+            log.warning("ignored a message on %s: %s", sample.key_expr, e)
+            return
+        if self.loss is not None and self.loss.drop():
+            return
+        self._queue([cmd])
+
+    def _queue(self, cmds: list[Command]) -> None:
+        with self._cmd_lock:
+            self.commands.extend(cmds)
+
+    def take_commands(self) -> list[Command]:
+        """The commands received since the last call, in order (repeats included)."""
+        with self._cmd_lock:
+            out = list(self.commands)
+            self.commands.clear()
+        return out
+
+    def acknowledge(self, ack: CommandAck) -> None:
+        self._put(self._acks, ack)
+
     def publish(self, msg: Any) -> None:
         """Telemetry (dropped rather than queued when the link is congested)."""
         self._put(self._telemetry, msg)
@@ -126,14 +186,12 @@ class AgentLink:
     def publish_event(self, msg: Event) -> None:
         self._put(self._events, msg)
 
-    def publish_heartbeat(self, msg: Heartbeat) -> None:
-        self._put(self._heartbeat, msg)
-
     def _put(self, publisher: Any, msg: Any) -> None:
         if self.loss is None or not self.loss.drop():
             publisher.put(encode(msg))
 
     def close(self) -> None:
         self._alive.undeclare()
-        for pub in (self._telemetry, self._events, self._heartbeat):
+        self._command_sub.undeclare()
+        for pub in (self._telemetry, self._events, self._acks):
             pub.undeclare()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 from protocol.mission import MissionLeg
 
@@ -30,6 +30,28 @@ class Platform(Protocol):
         """Drive `leg` to its end; the time it was completed, or None if it was not within
         `budget_s`. Asked again for the same leg, it goes on driving it (or, if it is done,
         returns its completion time); a different leg while one is unfinished is an error."""
+        ...
+
+    def tick(self) -> None:
+        """Run one control tick on what the vehicle is doing now (holding, between legs)."""
+        ...
+
+    def interrupt(self) -> None:
+        """Make a running `drive_leg` return None after the current tick."""
+        ...
+
+    def stop(self, how: Literal["brake", "off"] = "brake") -> None:
+        """Override the controller: "brake" is a controlled stop that then holds, "off"
+        unpowers propulsion (emergency stop). Lasts until `release`."""
+        ...
+
+    def release(self) -> None:
+        """Hand back to the controller: the active leg goes on from where the vehicle is."""
+        ...
+
+    @property
+    def speed(self) -> float:
+        """Estimated speed [m/s]."""
         ...
 
     def photograph(self) -> Photo:

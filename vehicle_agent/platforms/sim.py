@@ -18,7 +18,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.platforms.base import Photo
 from vehicle_agent.sim.camera import CameraModel, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
-from vehicle_agent.sim.simulator import Simulation
+from vehicle_agent.sim.simulator import Halt, Simulation
 
 _MAX_S = 24 * 3600.0
 
@@ -69,6 +69,7 @@ class SimPlatform:
         self._first = first.seq
         self._k = 0
         self._seq: int | None = None
+        self._interrupted = False
         # called after every control tick with the time [s] (the agent publishes from it)
         self.on_tick: Callable[[float], None] | None = None
 
@@ -89,12 +90,33 @@ class SimPlatform:
         self._seq = leg.seq
         record = sim.records[-1]
         end = self.time + budget_s
-        while record.end_s is None and self.time < end and self._k < sim.n:
-            sim.step(self._k)
-            self._k += 1
-            if self.on_tick is not None:
-                self.on_tick(self.time)
+        self._interrupted = False
+        while record.end_s is None and self.time < end and not self._interrupted:
+            self.tick()
         return record.end_s
+
+    def tick(self) -> None:
+        """One control tick on whatever the vehicle is doing (holding, between legs)."""
+        if self._k >= self.sim.n:
+            raise RuntimeError("the simulation ran out of time")
+        self.sim.step(self._k)
+        self._k += 1
+        if self.on_tick is not None:
+            self.on_tick(self.time)
+
+    def interrupt(self) -> None:
+        """Make `drive_leg` return (None) after the current tick."""
+        self._interrupted = True
+
+    def stop(self, how: Halt = "brake") -> None:
+        self.sim.stop(how)
+
+    def release(self) -> None:
+        self.sim.release(self.time)
+
+    @property
+    def speed(self) -> float:
+        return float(self.sim.est.speed) if hasattr(self.sim, "est") else 0.0
 
     def telemetry(self) -> dict[str, Any]:
         """The fields of a `Telemetry` message from the estimate and the controller."""

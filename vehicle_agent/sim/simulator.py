@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import ModuleType
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,6 +67,10 @@ DIAGNOSTIC_COLUMNS = (
 )
 Array = NDArray[np.float64]
 _AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; faster, it drives on
+# Controlled stop: V_i = -BRAKE_GAIN * phidot_i adds D1 * BRAKE_GAIN to the motors' own D2
+# damping, about doubling it; with static friction 1 m/s comes to rest in well under a second.
+BRAKE_GAIN = 0.3  # [V s / rad]
+Halt = Literal["brake", "off"]
 # (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
 ControllerFn = Callable[
     [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
@@ -289,12 +294,15 @@ class Simulation:
         self.est: Estimate
         self.align_until: float | None = None  # aligning the steering until this time at most
         self.align_s = 0.0  # total time spent aligning
+        # "brake": a controlled stop and hold; "off": propulsion unpowered (emergency stop)
+        self.halt: Halt | None = None
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, sequence legs, control, log, then integrate."""
         t = k * self.dt
         seq, params, state = self.seq, self.params, self.state
         est = self.estimator.update(self.sensors.sample(t, state))
+        halted = self.halt is not None
         if self.ctrl is None:
             seq.begin(est)
             self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
@@ -316,14 +324,24 @@ class Simulation:
             m, seq.potential, seq.settings(est), self.ctrl, params, self.dt
         )
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
-        if self.align_until is not None and self._aligning(cmd, est, t):
+        if halted:
+            # the controller's state is frozen; the steering holds where it is
+            cmd = hold_command(cmd, state)
+            if self.halt == "brake":
+                v = params.voltage_max
+                w1, w2, w3, w4 = (max(-v, min(v, -BRAKE_GAIN * w)) for w in est.phidot)
+                volts = (w1, w2, w3, w4)
+            else:
+                volts = (0.0, 0.0, 0.0, 0.0)
+            cmd = cmd._replace(volts=volts, tau=(0.0, 0.0, 0.0, 0.0))
+        elif self.align_until is not None and self._aligning(cmd, est, t):
             # propulsion off and the controller's state (adaptive damping, integral) frozen
             # while the wheels turn to where the leg's potential points them
             cmd = cmd._replace(volts=(0.0, 0.0, 0.0, 0.0), tau=(0.0, 0.0, 0.0, 0.0))
             self.align_s += self.dt
         else:
             self.ctrl = ctrl_next
-        if self.holding:
+        if self.holding and not halted:
             cmd = hold_command(cmd, state)  # stopped at the end (thesis 8.1)
         kin = state.kin
         assert kin is not None
@@ -388,6 +406,23 @@ class Simulation:
             self.align_until = None
             return False
         return True
+
+    def stop(self, how: Halt = "brake") -> None:
+        """Override the controller from the next tick: "brake" comes to a controlled stop and
+        holds (steering held, propulsion braking the wheels); "off" unpowers propulsion."""
+        self.halt = how
+
+    def release(self, t: float) -> None:
+        """Hand back to the controller (time `t`, the next tick's): the active leg goes on
+        from where the vehicle stands, its adaptive damping and integral started afresh."""
+        if self.halt is None or self.ctrl is None:
+            self.halt = None
+            return
+        self.halt = None
+        pot, ctl = self.seq.potential, self.seq.leg.controller
+        kd = self._pbc.starting_kd(ctl, pot, self.params)
+        self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
+        self._start_align(self.est, t)
 
     def append_leg(self, leg: ScenarioLeg, t: float) -> None:
         """Add a leg after the last; a vehicle holding at the end of the last one starts it

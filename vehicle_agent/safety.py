@@ -1,0 +1,186 @@
+"""The agent's safety supervisor: which stops are active, and what they make the vehicle do.
+
+Pure logic, fed each tick with the time and what the agent knows (how long since the base
+last answered, the GPS fix, whether the estimate is inside the geofence, whether the control
+loop kept its rate) and with the operator's commands. A stop is a *reason*; several may be
+active at once and the vehicle moves only when none is:
+
+- paused: set by a pause command; cleared by resume.
+- link_lost: no answer from the base for `link_timeout_s`; cleared by resume once the link
+  is back (or by itself, if `auto_resume_on_link`).
+- gps_lost: no fix for `gps_outage_limit_s`, or the position sigma above
+  `position_sigma_max`; cleared by itself when the fix returns.
+- geofence: the estimate outside the fence; cleared by resume (refused while outside).
+- loop_stall: a control tick later than `loop_stall_s`; cleared by resume.
+- emergency_stop: an emergency_stop command; cleared by clear_emergency_stop, which leaves
+  the vehicle paused (a resume is still needed).
+- aborted: an abort command; never cleared, the mission is over.
+
+An emergency stop unpowers propulsion at once; every other reason is a controlled stop and
+hold. Commands are acknowledged with whether they were accepted and why not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from protocol.messages import CommandName, Mode
+
+Reason = Literal[
+    "paused", "link_lost", "gps_lost", "geofence", "loop_stall", "emergency_stop", "aborted"
+]
+_BY_RESUME: tuple[Reason, ...] = ("paused", "link_lost", "geofence", "loop_stall")
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    link_timeout_s: float = 2.0
+    auto_resume_on_link: bool = False
+    gps_outage_limit_s: float = 5.0
+    position_sigma_max: float = 0.30  # [m] beyond this the estimate is not good enough to drive
+    loop_stall_s: float = 0.2  # a control tick this late stops the vehicle
+    wait_for_start: bool = False  # idle until a start command (else start at once)
+
+
+@dataclass(frozen=True)
+class Change:
+    """A reason set (`on`) or cleared, with why: the agent logs it as an event."""
+
+    reason: Reason
+    on: bool
+    detail: str
+
+
+@dataclass
+class Supervisor:
+    config: SafetyConfig = field(default_factory=SafetyConfig)
+    reasons: dict[Reason, str] = field(default_factory=dict)  # active reasons and why
+    started: bool = False
+    _link_ok: bool = True
+    _last_fix_t: float | None = None
+    _inside: bool = True
+    _changes: list[Change] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.started = not self.config.wait_for_start
+
+    # --- what the vehicle does --------------------------------------------------------------
+
+    @property
+    def halt(self) -> Literal["brake", "off"] | None:
+        if "emergency_stop" in self.reasons:
+            return "off"
+        if self.reasons or not self.started:
+            return "brake"
+        return None
+
+    @property
+    def aborted(self) -> bool:
+        return "aborted" in self.reasons
+
+    def mode(self) -> Mode:
+        r = self.reasons
+        if "emergency_stop" in r:
+            return "emergency_stop"
+        if "aborted" in r:
+            return "aborted"
+        if "geofence" in r or "loop_stall" in r:
+            return "stopped"
+        if "link_lost" in r or "gps_lost" in r:
+            return "holding"
+        if "paused" in r:
+            return "paused"
+        return "running" if self.started else "idle"
+
+    def changes(self) -> list[Change]:
+        """The reasons set or cleared since the last call."""
+        out, self._changes = self._changes, []
+        return out
+
+    # --- inputs -------------------------------------------------------------------------------
+
+    def update(
+        self,
+        t: float,
+        *,
+        link_age_s: float,
+        gps_ok: bool,
+        position_sigma: float,
+        inside_fence: bool = True,
+        tick_late_s: float = 0.0,
+    ) -> None:
+        cfg = self.config
+        link_ok = link_age_s <= cfg.link_timeout_s
+        if not link_ok:
+            self._set("link_lost", f"no answer from the base for {link_age_s:.1f} s")
+        elif not self._link_ok and cfg.auto_resume_on_link:
+            self._clear("link_lost", "the link is back")
+        self._link_ok = link_ok
+
+        if gps_ok or self._last_fix_t is None:
+            self._last_fix_t = t
+        outage = t - self._last_fix_t if self._last_fix_t is not None else 0.0
+        if outage > cfg.gps_outage_limit_s:
+            self._set("gps_lost", f"no GPS fix for {outage:.1f} s")
+        elif position_sigma > cfg.position_sigma_max:
+            self._set("gps_lost", f"position uncertainty {position_sigma:.2f} m")
+        elif gps_ok and position_sigma <= cfg.position_sigma_max:
+            self._clear("gps_lost", "GPS fix back")
+
+        self._inside = inside_fence
+        if not inside_fence:
+            self._set("geofence", "outside the geofence")
+        if tick_late_s > cfg.loop_stall_s:
+            self._set("loop_stall", f"a control tick came {tick_late_s * 1e3:.0f} ms late")
+
+    def command(self, name: CommandName) -> tuple[bool, str | None]:
+        """Apply an operator command: (accepted, why not)."""
+        r = self.reasons
+        if name == "emergency_stop":
+            self._set("emergency_stop", "emergency stop")
+            return True, None
+        if name == "clear_emergency_stop":
+            if "emergency_stop" not in r:
+                return True, None
+            self._clear("emergency_stop", "emergency stop cleared by the operator")
+            self._set("paused", "waiting for resume after an emergency stop")
+            return True, None
+        if "aborted" in r:
+            return False, "the mission was aborted"
+        if name == "abort":
+            self._set("aborted", "aborted by the operator")
+            return True, None
+        if name == "start":
+            self.started = True
+            return True, None
+        if name == "pause":
+            self._set("paused", "paused by the operator")
+            return True, None
+        # resume
+        if "emergency_stop" in r:
+            return False, "emergency stop latched: clear it first"
+        if "link_lost" in r and not self._link_ok:
+            return False, "the base link is still down"
+        if not self._outside_ok():
+            return False, "outside the geofence: drive it back in manual mode"
+        self.started = True
+        for reason in _BY_RESUME:
+            self._clear(reason, "resumed by the operator")
+        if "gps_lost" in r:
+            return True, "resumed; still holding until the GPS fix returns"
+        return True, None
+
+    # --- internals ----------------------------------------------------------------------------
+
+    def _outside_ok(self) -> bool:
+        return "geofence" not in self.reasons or self._inside
+
+    def _set(self, reason: Reason, detail: str) -> None:
+        if reason not in self.reasons:
+            self.reasons[reason] = detail
+            self._changes.append(Change(reason, True, detail))
+
+    def _clear(self, reason: Reason, detail: str) -> None:
+        if self.reasons.pop(reason, None) is not None:
+            self._changes.append(Change(reason, False, detail))
