@@ -164,6 +164,11 @@ def test_velocity_is_continuous_through_the_singular_set_with_pair_switching(end
     path += [np.array(via) + (t2 - np.array(via)) * k / 300 for k in range(1, 301)]
     # a commanded twist sweeping close to zero turns the wheels arbitrarily fast: keep away
     assume(min(np.linalg.norm(t) for t in path) > 0.3)
+    # likewise an ICR sweeping across a wheel flips that wheel by up to pi in an instant
+    pos = np.array([w.position for w in P.wheels])
+    for t in path:
+        wheel_v = np.stack([t[0] - t[2] * pos[:, 1], t[1] + t[2] * pos[:, 0]], axis=1)
+        assume(np.linalg.norm(wheel_v, axis=1).min() > 0.05 * np.linalg.norm(t))
     params = P.model_copy(update={"d2": 1e-300, "tau_s0": 0.0})
     plant = Plant(params, static_friction=False)
     beta0 = steering_for_twist(t0, [0.0] * 4, params)
