@@ -184,6 +184,7 @@ def run_field_sim(
         events: list[Event] = []  # the agent's, across restarts
         harness: list[Event] = []  # what the harness did (faults, the operator)
         agent_s: Any = None
+        link: AgentLink | None = None
         completed = False
 
         def _base_faults(t: float) -> None:
@@ -198,6 +199,11 @@ def run_field_sim(
                     # the operator sees the vehicle again and tells it to go on
                     cuts_to_resume.pop(0)
                     cmd = base.bridge.command(VEHICLE, "resume")
+                    # the push lands in wall time; wait for it so that a run stays
+                    # repeatable in simulated time (if it was lost, a heartbeat brings it)
+                    deadline = time.perf_counter() + 1.0
+                    while link and not link.commands and time.perf_counter() < deadline:
+                        time.sleep(0.0005)
                     harness.append(Event(t=t, kind="operator", detail=f"resume #{cmd.command_id}"))
                     report(f"  link back: operator sent resume at {t:.1f} s simulated")
 

@@ -98,7 +98,6 @@ class Bridge:
             encode(cmd),
             congestion_control=zenoh.CongestionControl.BLOCK,
             priority=zenoh.Priority.INTERACTIVE_HIGH,
-            reliability=zenoh.Reliability.RELIABLE,
         )
         return cmd
 

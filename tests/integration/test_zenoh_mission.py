@@ -1,51 +1,16 @@
 """The mission exchange over a real Zenoh router on loopback."""
 
-import socket
 import threading
 import time
 
-import pytest
-
-from planner.field import local_polygon
-from planner.mission import plan_mission
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Telemetry
-from protocol.plan import CropSpec, SamplingSpec
-from protocol.transport import ZenohEndpoints
 from server.bridge import Bridge
-from server.zenoh_session import open_session
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
 from vehicle_agent.link.zenoh_link import AgentLink
-from vehicle_agent.link.zenoh_link import open_session as agent_session
 
-FARM = "test-farm"
-
-
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def mission(width):
-    return plan_mission(
-        local_polygon([(0, 0), (width, 0), (width, 20), (0, 20)]),
-        CropSpec(row_spacing=1.0, sowing_direction_deg=90.0, headland_m=4.0),
-        sampling=SamplingSpec(spacing_m=8.0, every_lanes=3),
-    ).mission
-
-
-@pytest.fixture
-def router():
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    r = open_session(ZenohEndpoints(mode="router", listen=[ep]))
-    yield ep
-    r.close()
-
-
-def client_session(ep):
-    return agent_session(ZenohEndpoints(mode="client", connect=[ep]))
+from .conftest import FARM, client_session, mission
 
 
 def test_a_mission_completes_over_zenoh_and_the_record_equals_the_plan(router, tmp_path):

@@ -1,0 +1,153 @@
+"""The safety supervisor: which stops latch, which clear by themselves, what resume may do."""
+
+from __future__ import annotations
+
+from hypothesis import given
+from hypothesis import strategies as st
+
+from vehicle_agent.safety import SafetyConfig, Supervisor
+
+
+def halt(sup: Supervisor) -> str | None:
+    """(A function, so that mypy does not narrow the property across calls.)"""
+    return sup.halt
+
+
+def _ok(sup: Supervisor, t: float, **kw: object) -> None:
+    args: dict[str, object] = {"link_age_s": 0.1, "gps_ok": True, "position_sigma": 0.02}
+    args.update(kw)
+    sup.update(t, **args)  # type: ignore[arg-type]
+
+
+def test_pause_brakes_and_resume_releases() -> None:
+    sup = Supervisor()
+    assert halt(sup) is None and sup.mode() == "running"
+    assert sup.command("pause") == (True, None)
+    assert halt(sup) == "brake" and sup.mode() == "paused"
+    assert sup.command("resume") == (True, None)
+    assert halt(sup) is None and sup.mode() == "running"
+    assert [(c.reason, c.on) for c in sup.changes()] == [("paused", True), ("paused", False)]
+
+
+def test_emergency_stop_latches_until_cleared_and_then_waits_for_resume() -> None:
+    sup = Supervisor()
+    sup.command("emergency_stop")
+    assert halt(sup) == "off" and sup.mode() == "emergency_stop"
+    ok, why = sup.command("resume")
+    assert not ok and why is not None and "clear it first" in why
+    _ok(sup, 10.0)  # nothing that clears by itself clears it
+    assert halt(sup) == "off"
+    assert sup.command("clear_emergency_stop")[0]
+    assert halt(sup) == "brake" and sup.mode() == "paused"  # not driving off by itself
+    assert sup.command("resume")[0] and halt(sup) is None
+
+
+def test_link_loss_holds_until_the_link_is_back_and_the_operator_resumes() -> None:
+    sup = Supervisor(SafetyConfig(link_timeout_s=2.0))
+    _ok(sup, 1.0, link_age_s=1.99)
+    assert halt(sup) is None
+    _ok(sup, 2.0, link_age_s=2.01)
+    assert sup.mode() == "holding" and halt(sup) == "brake"
+    ok, why = sup.command("resume")
+    assert not ok and why == "the base link is still down"
+    _ok(sup, 5.0, link_age_s=0.1)  # back, but it holds until told
+    assert sup.mode() == "holding"
+    assert sup.command("resume") == (True, None) and halt(sup) is None
+
+
+def test_link_loss_may_be_configured_to_resume_by_itself() -> None:
+    sup = Supervisor(SafetyConfig(auto_resume_on_link=True))
+    _ok(sup, 2.0, link_age_s=3.0)
+    assert halt(sup) == "brake"
+    _ok(sup, 5.0, link_age_s=0.1)
+    assert halt(sup) is None
+
+
+def test_gps_loss_stops_after_the_limit_and_clears_when_the_fix_returns() -> None:
+    sup = Supervisor(SafetyConfig(gps_outage_limit_s=5.0))
+    _ok(sup, 0.0)
+    for k in range(1, 51):  # 5 s without a fix, in 0.1 s ticks
+        _ok(sup, k * 0.1, gps_ok=False, position_sigma=0.05)
+    assert halt(sup) is None
+    _ok(sup, 5.02, gps_ok=False, position_sigma=0.05)
+    assert sup.mode() == "holding"
+    _ok(sup, 9.0)
+    assert halt(sup) is None and not sup.reasons
+
+
+def test_position_uncertainty_above_the_bound_stops_even_with_a_fix() -> None:
+    sup = Supervisor(SafetyConfig(position_sigma_max=0.3))
+    _ok(sup, 1.0, position_sigma=0.5)
+    assert "gps_lost" in sup.reasons
+
+
+def test_geofence_stop_refuses_resume_while_outside() -> None:
+    sup = Supervisor()
+    _ok(sup, 1.0, inside_fence=False)
+    assert sup.mode() == "stopped"
+    assert not sup.command("resume")[0]
+    _ok(sup, 2.0, inside_fence=True)
+    assert sup.command("resume")[0] and halt(sup) is None
+
+
+def test_a_stalled_loop_stops_until_resumed() -> None:
+    sup = Supervisor(SafetyConfig(loop_stall_s=0.2))
+    _ok(sup, 1.0, tick_late_s=0.19)
+    assert halt(sup) is None
+    _ok(sup, 2.0, tick_late_s=0.35)
+    assert sup.mode() == "stopped" and "350 ms" in sup.reasons["loop_stall"]
+    assert sup.command("resume")[0] and halt(sup) is None
+
+
+def test_abort_is_final() -> None:
+    sup = Supervisor()
+    sup.command("abort")
+    assert sup.aborted and sup.mode() == "aborted" and halt(sup) == "brake"
+    for name in ("resume", "start", "pause"):
+        assert not sup.command(name)[0]
+    assert sup.command("emergency_stop")[0] and halt(sup) == "off"
+
+
+def test_waiting_for_start_holds_until_started() -> None:
+    sup = Supervisor(SafetyConfig(wait_for_start=True))
+    assert sup.mode() == "idle" and halt(sup) == "brake"
+    assert sup.command("start")[0] and halt(sup) is None
+
+
+names = st.sampled_from(
+    ["start", "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop"]
+)
+inputs = st.fixed_dictionaries(
+    {
+        "link_age_s": st.floats(0, 5),
+        "gps_ok": st.booleans(),
+        "position_sigma": st.floats(0, 1),
+        "inside_fence": st.booleans(),
+        "tick_late_s": st.floats(0, 0.5),
+    }
+)
+
+
+@given(st.lists(st.one_of(names, inputs), max_size=40))
+def test_invariants_hold_for_any_sequence(steps: list[object]) -> None:
+    """Propulsion is off exactly while an e-stop is latched; the vehicle moves only with no
+    reason to stop; an e-stop is cleared by nothing but its clear command; abort is final."""
+    sup = Supervisor()
+    t = 0.0
+    estop = aborted = False
+    for step in steps:
+        t += 0.1
+        if isinstance(step, str):
+            sup.command(step)  # type: ignore[arg-type]
+            if step == "emergency_stop":
+                estop = True
+            elif step == "clear_emergency_stop":
+                estop = False
+            elif step == "abort" and not aborted:
+                aborted = True
+        else:
+            sup.update(t, **step)  # type: ignore[arg-type]
+        assert ("emergency_stop" in sup.reasons) == estop
+        assert (halt(sup) == "off") == estop
+        assert (halt(sup) is None) == (not sup.reasons and sup.started)
+        assert sup.aborted == aborted
