@@ -292,6 +292,8 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
         faults = Faults.load(args.faults) if args.faults else None
     except ValueError as e:
         raise CliError(f"--faults: {e}") from None
+    if not (math.isfinite(args.sowing_drift) and 0.0 <= args.sowing_drift <= 0.2):
+        raise CliError(f"--sowing-drift: {args.sowing_drift} is not in [0, 0.2] m")
     plan = _plan(args)
     st = plan.mission.stats
     out = Path(args.out)
@@ -307,6 +309,8 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
         params=_params(args.params),
         seed=args.seed,
         faults=faults,
+        sowing_drift=args.sowing_drift,
+        row_camera=not args.no_row_camera,
         report=lambda m: print(m, flush=True),
     )
     print(
@@ -359,6 +363,18 @@ def build_parser() -> argparse.ArgumentParser:
     fs.add_argument("--out", required=True, help="output directory")
     fs.add_argument("--seed", type=int, default=0, help="sensor noise and ground seed")
     fs.add_argument("--faults", help='FAULTS.json: {"drop_rate": 0.05, "seed": 1}')
+    fs.add_argument(
+        "--sowing-drift",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="rows sown off the plan by about M metres (seeded by --seed); 0: as planned",
+    )
+    fs.add_argument(
+        "--no-row-camera",
+        action="store_true",
+        help="drive the lanes on the plan's lines only, without the crop-row camera",
+    )
     fs.set_defaults(func=cmd_field_sim)
 
     d = sub.add_parser("demo", help="run the demonstration")

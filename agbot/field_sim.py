@@ -39,6 +39,7 @@ from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.analysis import Stats, wheel_lane_offsets, wheel_positions
+from vehicle_agent.sim.camera import SowingDrift, World
 from vehicle_agent.sim.replay import write_csv
 from vehicle_agent.sim.scenario import Disturbances
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
@@ -137,16 +138,21 @@ def run_field_sim(
     params: VehicleParams | None = None,
     seed: int = 0,
     faults: Faults | None = None,
+    sowing_drift: float = 0.0,
+    row_camera: bool = True,
     report: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run the mission of `plan` through base and agent over Zenoh; write DIR's files and
-    return the summary."""
+    return the summary. `sowing_drift`: the rows were sown off the plan by about this [m]
+    (`SowingDrift.seeded(seed)`); lane offsets are then measured from the lanes as sown.
+    `row_camera`: lane legs follow the rows seen by the crop-row camera."""
     params = params or VehicleParams()
     mission = plan.mission
     out.mkdir(parents=True, exist_ok=True)
     (out / "mission.json").write_text(mission.model_dump_json(indent=1) + "\n", encoding="utf-8")
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     faults = faults or Faults()
+    drift = SowingDrift.seeded(seed, scale=sowing_drift) if sowing_drift > 0 else SowingDrift()
     wall0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="agbot-field-sim-") as tmp:
         router = open_session(ZenohEndpoints(mode="router", listen=[endpoint]))
@@ -155,10 +161,13 @@ def run_field_sim(
         platform = SimPlatform(
             mission.legs[0],
             start=start_pose(plan),
-            world=world_for(mission.legs, row_spacing=row_spacing, track=params.track, seed=seed),
+            world=world_for(
+                mission.legs, row_spacing=row_spacing, track=params.track, seed=seed, drift=drift
+            ),
             params=params,
             seed=seed,
             disturbances=Disturbances(gps_outages=list(faults.gps_outages)),
+            row_camera=row_camera,
         )
         loss: MessageLoss | None = None
         if faults.drop_rate > 0 or faults.link_cuts:
@@ -277,7 +286,7 @@ def run_field_sim(
     _write_events(out / "events.csv", sorted([*events, *harness], key=lambda e: e.t))
     tel = np.array(platform.sim.tel)
     write_csv(out / "telemetry.csv", TELEMETRY_COLUMNS, tel)
-    lane = lane_tracking(tel, mission.legs, params)
+    lane = lane_tracking(tel, mission.legs, params, platform.world)
     plot_run(plan, tel, photo_rows, out / "map.png")
     samples = [w.id for w in mission.waypoints if w.kind == "sample"]
     recorded = [r.seq for r in legs if r.completed_t is not None]
@@ -311,20 +320,38 @@ def run_field_sim(
 
 
 def lane_tracking(
-    tel: NDArray[np.float64], legs: list[MissionLeg], params: VehicleParams
+    tel: NDArray[np.float64],
+    legs: list[MissionLeg],
+    params: VehicleParams,
+    world: World | None = None,
 ) -> dict[str, float]:
-    """Every wheel's offset from its inter-row lane over all lane legs (true state): RMS, p95
-    and max [m]."""
+    """Every wheel's offset from its inter-row lane as sown (`world`'s rows) over all lane
+    legs (true state): RMS, p95 and max [m]."""
     leg_col = tel[:, TELEMETRY_COLUMNS.index("leg")].astype(int)
     offsets = []
     for leg in legs:
         if leg.kind == "lane" and isinstance(leg.potential, LinePotential):
             rows = tel[leg_col == leg.seq]
             if rows.size:
-                offsets.append(wheel_lane_offsets(rows, leg.potential, params))
+                off = wheel_lane_offsets(rows, leg.potential, params)
+                if world is not None and world.drift != SowingDrift():
+                    off = off - _drift_across(rows, leg.potential, params, world)
+                offsets.append(off)
     if not offsets:
         return {"rms": math.nan, "p95": math.nan, "max": math.nan}
     return Stats.of(np.concatenate(offsets)).as_dict()
+
+
+def _drift_across(
+    rows: NDArray[np.float64], lane: LinePotential, params: VehicleParams, world: World
+) -> NDArray[np.float64]:
+    """The sowing drift at each wheel, (m, 4), across the lane towards its left normal (the
+    world's rows run along the lanes, one way or the other)."""
+    wx, wy = wheel_positions(rows[:, 1], rows[:, 2], rows[:, 3], params)
+    h = world.heading
+    sign = 1.0 if math.cos(lane.heading - h) >= 0.0 else -1.0
+    out: NDArray[np.float64] = sign * world.drift.at(math.cos(h) * wx + math.sin(h) * wy)
+    return out
 
 
 def off_path(plan: Plan, tel: NDArray[np.float64]) -> dict[str, float]:

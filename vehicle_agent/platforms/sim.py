@@ -15,8 +15,9 @@ from protocol.geometry import Pose2D
 from protocol.mission import AtRest, MissionLeg, Travelled
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.platforms.base import Photo
-from vehicle_agent.sim.camera import CameraModel, World, png_bytes, render
+from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
 from vehicle_agent.sim.simulator import Halt, Simulation
 
@@ -32,7 +33,11 @@ def scenario_leg(leg: MissionLeg) -> ScenarioLeg:
         assert isinstance(done, Travelled)
         tol = Tolerance(position=done.position)
     return ScenarioLeg(
-        potential=leg.potential, controller=leg.controller, tolerance=tol, name=f"{leg.seq}"
+        potential=leg.potential,
+        controller=leg.controller,
+        tolerance=tol,
+        name=f"{leg.seq}",
+        follow_rows=leg.kind == "lane",
     )
 
 
@@ -51,9 +56,12 @@ class SimPlatform:
         seed: int = 0,
         camera: CameraModel | None = None,
         align_steering_rad: float | None = 0.05,
+        row_camera: bool = True,
     ) -> None:
         """`align_steering_rad`: a leg begun at rest first steers to within this of its
-        references (None: drive at once); see `Scenario.align_steering_rad`."""
+        references (None: drive at once); see `Scenario.align_steering_rad`. `row_camera`:
+        lane legs follow the rows of `world` as sown, seen by the crop-row camera (the
+        world's rows without drift are taken as the plan's)."""
         scenario = Scenario(
             duration_s=_MAX_S,
             seed=seed,
@@ -63,7 +71,11 @@ class SimPlatform:
             legs=[scenario_leg(first)],
             align_steering_rad=align_steering_rad,
         )
-        self.sim = Simulation(scenario, params, stop_last=False)
+        rows = None
+        if row_camera and world.row_spacing is not None and world.row_offsets:
+            planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
+            rows = (world, planned)
+        self.sim = Simulation(scenario, params, stop_last=False, rows=rows)
         self.world = world
         self.camera = camera or CameraModel()
         self._first = first.seq
@@ -146,13 +158,27 @@ class SimPlatform:
         return Photo(png=png_bytes(img), t=self.time, x=s.x, y=s.y, theta=s.theta)
 
 
-def world_for(legs: list[MissionLeg], *, row_spacing: float, track: float, seed: int = 0) -> World:
+def world_for(
+    legs: list[MissionLeg],
+    *,
+    row_spacing: float,
+    track: float,
+    seed: int = 0,
+    drift: SowingDrift | None = None,
+) -> World:
     """The synthetic ground of a mission: rows along its lanes every `row_spacing`, placed as
     the planner places them (the lane's centre over the middle of the n = track / spacing rows
-    it straddles); rows continue through the headlands."""
+    it straddles), moved by `drift` where they were really sown; rows continue through the
+    headlands."""
     lane = next(leg.potential for leg in legs if isinstance(leg.potential, LinePotential))
     assert isinstance(lane, LinePotential)
     h = lane.heading
     n = round(track / row_spacing)
     across = -math.sin(h) * lane.origin.x + math.cos(h) * lane.origin.y - (n - 1) * row_spacing / 2
-    return World(heading=h, row_offsets=[across], row_spacing=row_spacing, seed=seed)
+    return World(
+        heading=h,
+        row_offsets=[across],
+        row_spacing=row_spacing,
+        seed=seed,
+        drift=drift or SowingDrift(),
+    )

@@ -16,6 +16,7 @@ import struct
 import zlib
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -33,15 +34,73 @@ class CameraModel:
 
 
 @dataclass(frozen=True)
+class SowingDrift:
+    """How far the rows as sown lie from the plan, across them [m] (towards the rows' left
+    normal), as a function of the distance `s` along them from the local origin [m]:
+    offset + slope * s + amplitude * sin(2 pi s / wavelength + phase). A drill steered a
+    little off its line gives the slope; a wandering one the sine."""
+
+    offset: float = 0.0
+    slope: float = 0.0
+    amplitude: float = 0.0
+    wavelength: float = 30.0
+    phase: float = 0.0
+
+    def at(self, s: Any) -> Any:
+        """The deviation at `s` (a float or an array of any shape)."""
+        w = 2.0 * math.pi / self.wavelength
+        return self.offset + self.slope * s + self.amplitude * np.sin(w * s + self.phase)
+
+    def angle_at(self, s: float) -> float:
+        """The rows' angle to the planned direction at `s` [rad]."""
+        w = 2.0 * math.pi / self.wavelength
+        return math.atan(self.slope + self.amplitude * w * math.cos(w * s + self.phase))
+
+    @classmethod
+    def seeded(cls, seed: int, *, scale: float = 0.05) -> SowingDrift:
+        """A random drift of about `scale` [m]: offset, a slope over 50 m and a wander."""
+        rng = np.random.default_rng(seed)
+        return cls(
+            offset=float(rng.normal(0.0, scale)),
+            slope=float(rng.normal(0.0, scale / 50.0)),
+            amplitude=float(abs(rng.normal(0.0, scale / 2))),
+            wavelength=float(rng.uniform(20.0, 60.0)),
+            phase=float(rng.uniform(0.0, 2.0 * math.pi)),
+        )
+
+
+@dataclass(frozen=True)
 class World:
     """Rows along `heading` (local angle), at the offsets `row_offsets` across it from the
-    origin, or, with `row_spacing`, at every `row_offsets[0] + k * row_spacing`."""
+    origin, or, with `row_spacing`, at every `row_offsets[0] + k * row_spacing`: where the
+    plan put them, moved across by `drift` where they were really sown."""
 
     heading: float
     row_offsets: Sequence[float]
     seed: int = 0
     row_spacing: float | None = None
     weed_density: Callable[[float, float], float] = lambda x, y: 0.05
+    drift: SowingDrift = SowingDrift()
+
+    def row_offset(self, x: float, y: float, theta: float) -> tuple[float, float] | None:
+        """What a downward camera at pose (x, y, theta) sees of the nearest real row: its
+        perpendicular distance from the camera [m], positive to the vehicle's left, and its
+        direction relative to the body x axis [rad], in (-pi/2, pi/2]. None without rows."""
+        if not self.row_offsets:
+            return None
+        h = self.heading
+        along = math.cos(h) * x + math.sin(h) * y
+        across = -math.sin(h) * x + math.cos(h) * y - float(self.drift.at(along))
+        if self.row_spacing is not None:
+            sp, ph = self.row_spacing, self.row_offsets[0]
+            row = ph + round((across - ph) / sp) * sp
+        else:
+            row = min(self.row_offsets, key=lambda o: abs(o - across))
+        # the row's left normal against the body's y axis: +1 driving with the rows, -1 against
+        sign = 1.0 if math.cos(theta - h) >= 0.0 else -1.0
+        angle = h + self.drift.angle_at(along) - theta
+        angle = (angle + math.pi / 2) % math.pi - math.pi / 2
+        return sign * (row - across), angle
 
     def _cell_weeds(self, i: int, j: int) -> list[tuple[float, float, float]]:
         h = hashlib.blake2b(f"{self.seed}:{i}:{j}".encode(), digest_size=16).digest()
@@ -78,8 +137,8 @@ def render(
     # crop rows: a narrow band with plants every 5 cm
     nx, ny = -math.sin(world.heading), math.cos(world.heading)
     ux, uy = math.cos(world.heading), math.sin(world.heading)
-    across = nx * gx + ny * gy
     along = ux * gx + uy * gy
+    across = nx * gx + ny * gy - world.drift.at(along)
     offsets: Sequence[float] = world.row_offsets
     if world.row_spacing is not None and offsets:
         sp, ph = world.row_spacing, offsets[0]

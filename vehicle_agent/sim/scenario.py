@@ -59,6 +59,8 @@ class ScenarioLeg(BaseModel):
     controller: ControllerSettings
     tolerance: Tolerance = Tolerance()
     name: str | None = None
+    # a line leg along the crop rows: with a row camera its line follows the rows as sown
+    follow_rows: bool = False
 
     @model_validator(mode="before")
     @classmethod
@@ -74,7 +76,7 @@ class ScenarioLeg(BaseModel):
             merged["kc"] = d.ARC_KC[merged.get("form", "heading")]
         ctrl = {k: merged.pop(k) for k in list(merged) if k in _CONTROLLER_KEYS}
         out: dict[str, Any] = {"controller": ctrl}
-        for k in ("tolerance", "name"):
+        for k in ("tolerance", "name", "follow_rows"):
             if k in merged:
                 out[k] = merged.pop(k)
         if kind != "point":

@@ -29,8 +29,10 @@ from vehicle_agent.control.pbc import (
     ControllerState,
     Measured,
 )
+from vehicle_agent.estimation.rows import RowFollower, RowPattern, shifted
 from vehicle_agent.estimation.simple import Estimate, EstimatorConfig, SimpleEstimator
 from vehicle_agent.model.dynamics import slope_force
+from vehicle_agent.sim.camera import World
 from vehicle_agent.sim.plant import (
     STATE_COLUMNS,
     Loads,
@@ -243,11 +245,15 @@ class Simulation:
         controller: ControllerFn | None = None,
         accelerated: bool = True,
         stop_last: bool = True,
+        rows: tuple[World, RowPattern] | None = None,
+        row_camera_hz: float = 25.0,
     ) -> None:
         """`controller`: default the PBC. `accelerated`: use the compiled plant and PBC when
         they are built and fresh (`vehicle_agent.accel`); False forces pure Python.
         `stop_last`: the last leg stops at its end (False when legs are appended as they come,
-        `append_leg`)."""
+        `append_leg`). `rows`: the world as sown and the rows as planned, for a crop-row camera
+        (`row_camera_hz`, 1 mm and 0.1 degree noise with realistic sensors) whose measurement
+        moves `follow_rows` legs onto the real rows (`vehicle_agent.estimation.rows`)."""
         self.scenario = scenario
         plant_mod = accel.load("plant", accelerated=accelerated)
         self._pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
@@ -296,6 +302,14 @@ class Simulation:
         self.align_s = 0.0  # total time spent aligning
         # "brake": a controlled stop and hold; "off": propulsion unpowered (emergency stop)
         self.halt: Halt | None = None
+        self._world: World | None = None
+        self.rows: RowFollower | None = None
+        if rows is not None:
+            self._world, self.rows = rows[0], RowFollower(rows[1])
+        self._row_every = max(1, round(scenario.control_hz / row_camera_hz))
+        self._row_rng = np.random.default_rng(scenario.seed + 0xC0FFEE)
+        self._row_noise = (0.0, 0.0) if scenario.sensors == "ideal" else (1e-3, math.radians(0.1))
+        self._row_pot: tuple[Potential, float, Potential] | None = None
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, sequence legs, control, log, then integrate."""
@@ -316,13 +330,14 @@ class Simulation:
         elif self.finished and not self.holding and seq.reached(est):
             self.holding = True
         self.est = est
+        pot = seq.potential
+        if self.rows is not None:
+            pot = self._follow_rows(k, est, pot)
         m = self._measured(
             est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
         )
         c0 = time.perf_counter()
-        cmd, ctrl_next = self.controller(
-            m, seq.potential, seq.settings(est), self.ctrl, params, self.dt
-        )
+        cmd, ctrl_next = self.controller(m, pot, seq.settings(est), self.ctrl, params, self.dt)
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if halted:
             # the controller's state is frozen; the steering holds where it is
@@ -372,6 +387,26 @@ class Simulation:
                 self.plant, state, cmd, self.dt, loads, self._substeps, self._masters
             )
 
+    def _follow_rows(self, k: int, est: Estimate, pot: Potential) -> Potential:
+        """The crop-row camera's tick, and the potential the controller should see."""
+        rows, world = self.rows, self._world
+        assert rows is not None and world is not None
+        if k % self._row_every == 0:
+            s = self.state
+            meas = world.row_offset(s.x, s.y, s.theta)
+            if meas is not None and self._row_noise[0] > 0.0:
+                e = self._row_rng.normal(0.0, 1.0, 2)
+                meas = (meas[0] + self._row_noise[0] * e[0], meas[1] + self._row_noise[1] * e[1])
+            rows.update(meas, est.x, est.y, est.theta, self._row_every * self.dt)
+        shift = rows.shift
+        if not (self.seq.leg.follow_rows and isinstance(pot, LinePotential)) or shift is None:
+            return pot
+        cached = self._row_pot
+        if cached is None or cached[0] is not pot or abs(cached[1] - shift) > 5e-4:
+            sign = 1.0 if math.cos(pot.heading - rows.pattern.heading) >= 0.0 else -1.0
+            self._row_pot = cached = (pot, shift, shifted(pot, sign * shift))
+        return cached[2]
+
     def _switch(self, est: Estimate, t: float) -> bool:
         """Begin the next leg, if there is one."""
         seq = self.seq
@@ -390,6 +425,8 @@ class Simulation:
         self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
         self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
         self._start_align(est, t)
+        if self.rows is not None and seq.leg.follow_rows:
+            self.rows.reset()  # this lane's rows, not the last one's
         return True
 
     def _start_align(self, est: Estimate, t: float) -> None:
