@@ -327,6 +327,55 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def cmd_agent(args: argparse.Namespace) -> int:
+    from agbot.agent import AgentError, AgentOptions, run_agent
+    from protocol.keys import check_id
+    from protocol.transport import ZenohEndpoints
+    from vehicle_agent.safety import SafetyConfig
+
+    try:
+        check_id(args.farm, "--farm")
+        check_id(args.vehicle, "--vehicle")
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    if not (0 < args.hz <= 1000) or not (0 < args.speed <= 100):
+        raise CliError("--hz must be in (0, 1000] and --speed in (0, 100]")
+    if not args.connect:
+        raise CliError("--connect ENDPOINT is needed (the base station's Zenoh router)")
+    try:
+        endpoints = ZenohEndpoints(mode="client", connect=args.connect)
+    except ValueError as e:
+        raise CliError(f"--connect: {e}") from None
+    opts = AgentOptions(
+        endpoints=endpoints,
+        farm=args.farm,
+        vehicle=args.vehicle,
+        data_dir=Path(args.data_dir),
+        platform=args.platform,
+        sim_mission=Path(args.sim_mission) if args.sim_mission else None,
+        row_spacing=args.row_spacing,
+        hz=args.hz,
+        speed=args.speed,
+        seed=args.seed,
+        wait_for_mission_s=args.wait_for_mission,
+        safety=SafetyConfig(link_timeout_s=args.link_timeout, auto_resume_on_link=args.auto_resume),
+        params=_params(args.params),
+    )
+    Path(args.data_dir).mkdir(parents=True, exist_ok=True)
+    try:
+        out = run_agent(opts, report=lambda m: print(m, flush=True))
+    except AgentError as e:
+        raise CliError(str(e)) from None
+    loop = out["loop"]
+    print(
+        f"{'completed' if out['completed'] else 'NOT completed'} ({out['mode']}): "
+        f"{out['photos']} photos, {out['simulated_s']:.0f} s in {out['wall_s']:.1f} s wall; "
+        f"loop jitter p50 {loop.get('jitter_p50_ms', 0):.2f} ms, "
+        f"p99 {loop.get('jitter_p99_ms', 0):.2f} ms, overruns {loop.get('overruns', 0)}"
+    )
+    return 0 if out["completed"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="agbot", description="Autonomous weed-mapping robot: model, control, simulation."
@@ -376,6 +425,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="drive the lanes on the plan's lines only, without the crop-row camera",
     )
     fs.set_defaults(func=cmd_field_sim)
+
+    ag = sub.add_parser("agent", help="the vehicle's agent: a real-time loop against a base")
+    ag.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh router")
+    ag.add_argument("--farm", required=True)
+    ag.add_argument("--vehicle", required=True)
+    ag.add_argument("--data-dir", required=True, help="where the agent persists its progress")
+    ag.add_argument("--platform", choices=["sim", "hardware"], default="sim")
+    ag.add_argument("--sim-mission", help="sim: the mission.json of the simulated field")
+    ag.add_argument("--row-spacing", type=float, default=0.5, help="sim: the field's rows [m]")
+    ag.add_argument("--hz", type=float, default=50.0, help="control loop rate")
+    ag.add_argument(
+        "--speed", type=float, default=1.0, help="sim: simulated seconds per wall second"
+    )
+    ag.add_argument("--seed", type=int, default=0)
+    ag.add_argument("--link-timeout", type=float, default=2.0, help="stop after this [s]")
+    ag.add_argument("--auto-resume", action="store_true", help="resume when the link is back")
+    ag.add_argument("--wait-for-mission", type=float, default=60.0, metavar="S")
+    ag.add_argument("--params", help="vehicle parameters, TOML or JSON")
+    ag.set_defaults(func=cmd_agent)
 
     d = sub.add_parser("demo", help="run the demonstration")
     d.add_argument("--out", default="artifacts/demo")

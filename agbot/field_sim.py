@@ -28,7 +28,7 @@ from protocol.geometry import Pose2D
 from protocol.keys import VehicleKeys
 from protocol.messages import Event
 from protocol.mission import Mission, MissionLeg
-from protocol.potentials import LinePotential, PointPotential
+from protocol.potentials import LinePotential
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
 from server.bridge import Bridge
@@ -119,15 +119,8 @@ def free_port() -> int:
 
 
 def start_pose(plan: Plan) -> Pose2D:
-    """Where the vehicle sets off, facing along the rows."""
-    first = plan.mission.legs[0].potential
-    if isinstance(first, PointPotential):
-        theta = first.target.theta
-    elif isinstance(first, LinePotential):
-        theta = first.heading
-    else:
-        theta = 0.0
-    return Pose2D(x=plan.start[0], y=plan.start[1], theta=theta)
+    """Where the vehicle sets off, facing its first leg."""
+    return plan.mission.set_off or Pose2D(x=plan.start[0], y=plan.start[1], theta=0.0)
 
 
 def run_field_sim(

@@ -392,12 +392,21 @@ def plan_mission(
 
     stats = _stats(lay, b, cropped, params, len(samples))
     fence = Geofence(boundary=[(round(x, 3), round(y, 3)) for x, y in fld.boundary.exterior.coords])
+    first_pot = b.legs[0].potential
+    theta = (
+        first_pot.target.theta
+        if isinstance(first_pot, PointPotential)
+        else first_pot.heading
+        if isinstance(first_pot, LinePotential)
+        else 0.0
+    )
     mission = Mission(
         frame=fld.projector.frame,
         legs=b.legs,
         waypoints=b.waypoints,
         stats=stats,
         geofence=fence,
+        set_off=Pose2D(x=set_off[0], y=set_off[1], theta=theta),  # facing its first leg
     ).with_id()
     outer = Polygon(fld.boundary.exterior)
     headland = outer.difference(outer.buffer(-crop.headland_m, join_style="mitre"))

@@ -168,10 +168,12 @@ class Heartbeat(_Msg):
 
 class BaseHeartbeat(_Msg):
     """Base -> agent, the answer to a heartbeat: the commands the agent has not confirmed
-    yet (oldest first), so a command lost on the push key still arrives."""
+    yet (oldest first), so a command lost on the push key still arrives, and the mission the
+    base has assigned to the vehicle (an agent that starts without one waits for it)."""
 
     type: Literal["base_heartbeat"] = "base_heartbeat"
     commands: list[Command] = Field(default_factory=list)
+    mission_id: str | None = Field(default=None, description="the mission assigned, if any")
 
 
 class Event(_Msg):

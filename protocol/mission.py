@@ -13,6 +13,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from protocol.control import ControllerSettings
+from protocol.geometry import Pose2D
 from protocol.potentials import Potential
 
 MISSION_SCHEMA_VERSION = 1
@@ -113,6 +114,7 @@ class Mission(_Data):
     waypoints: list[Waypoint]
     stats: MissionStats
     geofence: Geofence | None = None
+    set_off: Pose2D | None = Field(default=None, description="where the vehicle sets off")
 
     def content_hash(self) -> str:
         body = self.model_dump(mode="json", exclude={"mission_id"})

@@ -196,7 +196,11 @@ class Bridge:
             left = [c for c in pending if int(c["command_id"]) > hb.last_command_id]
             if data is not None and len(left) != len(pending):
                 box.save({**data, "pending": left})
-        reply = BaseHeartbeat(commands=[Command.model_validate(c) for c in left])
+            progress = self._progress.get(vehicle)
+        reply = BaseHeartbeat(
+            commands=[Command.model_validate(c) for c in left],
+            mission_id=progress.mission.mission_id if progress is not None else None,
+        )
         query.reply(key, encode(reply))
 
     def _on_command_ack(self, sample: Any) -> None:

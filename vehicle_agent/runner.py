@@ -12,6 +12,7 @@ platform's time.
 from __future__ import annotations
 
 import logging
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -64,6 +65,8 @@ class MissionAgent:
     heartbeat_retry_s: float = 0.2
     retry_s: float = 0.5  # the vehicle holds this long between unanswered queries
     leg_budget_s: float = 600.0
+    # True on a real-time loop: the heartbeat query runs on its own thread, never in a tick
+    heartbeat_thread: bool = False
     on_leg: Callable[[int, float | None], None] | None = None  # (seq, completed at or None)
     mode: Mode = "idle"
     photos: dict[str, PhotoRecord] = field(default_factory=dict)
@@ -79,13 +82,14 @@ class MissionAgent:
     _fence: Fence | None = None
     _starved: bool = False  # braking because the next leg has not come
     _ended: bool = False
+    _t_start: float = 0.0
 
     def __post_init__(self) -> None:
         self.supervisor = Supervisor(self.safety)
         if self.geofence is not None:
             self._fence = Fence(self.geofence)
         self.platform.on_tick = self._tick
-        self._next_tel = self._next_hb = self.platform.time
+        self._next_tel = self._next_hb = self._t_start = self.platform.time
         self.link.last_answer = self.platform.time
 
     @property
@@ -105,19 +109,30 @@ class MissionAgent:
 
     # --- every control tick -----------------------------------------------------------------
 
+    def _heartbeat(self, t: float) -> None:
+        ok = self.link.heartbeat(
+            Heartbeat(
+                t=t,
+                mode=self.mode,
+                uptime_s=max(t - self._t_start, 0.0),
+                last_command_id=self._last_cmd,
+                reasons=sorted(self.supervisor.reasons),
+            )
+        )
+        self._next_hb = t + (self.heartbeat_s if ok is not None else self.heartbeat_retry_s)
+
+    def _heartbeats(self, stop: threading.Event) -> None:
+        """The heartbeat thread: on the platform's clock, which the link's age is measured on."""
+        while not stop.is_set():
+            t = self.platform.time
+            if t + 1e-9 >= self._next_hb:
+                self._heartbeat(t)
+            stop.wait(0.005)
+
     def _tick(self, t: float) -> None:
         self._commands()
-        if t + 1e-9 >= self._next_hb:
-            ok = self.link.heartbeat(
-                Heartbeat(
-                    t=t,
-                    mode=self.mode,
-                    uptime_s=max(t, 0.0),
-                    last_command_id=self._last_cmd,
-                    reasons=sorted(self.supervisor.reasons),
-                )
-            )
-            self._next_hb = t + (self.heartbeat_s if ok is not None else self.heartbeat_retry_s)
+        if not self.heartbeat_thread and t + 1e-9 >= self._next_hb:
+            self._heartbeat(t)
         tel = self.platform.telemetry()
         sup = self.supervisor
         sup.update(
@@ -126,6 +141,7 @@ class MissionAgent:
             gps_ok=bool(tel["gps_ok"]),
             position_sigma=float(tel["position_sigma"]),
             inside_fence=self._fence is None or self._fence.contains(tel["x"], tel["y"]),
+            tick_late_s=self.platform.tick_late_s,
         )
         self._apply()
         if t + 1e-9 >= self._next_tel:
@@ -257,15 +273,24 @@ class MissionAgent:
         """True once the base says the mission is done; False if it was aborted (or the
         rounds ran out)."""
         self.event("start", self.client.mission_id)
-        done = run_mission(
-            self.link,
-            self.client,
-            self._drive,
-            max_rounds=max_rounds,
-            clock=lambda: self.platform.time,
-            wait=self._wait,
-            stop=lambda: self.supervisor.aborted,
-        )
+        stop = threading.Event()
+        beats = threading.Thread(target=self._heartbeats, args=(stop,), daemon=True)
+        if self.heartbeat_thread:
+            beats.start()
+        try:
+            done = run_mission(
+                self.link,
+                self.client,
+                self._drive,
+                max_rounds=max_rounds,
+                clock=lambda: self.platform.time,
+                wait=self._wait,
+                stop=lambda: self.supervisor.aborted,
+            )
+        finally:
+            stop.set()
+            if beats.is_alive():
+                beats.join(5.0)
         self._ended = True
         if done:
             self._set_mode("done")

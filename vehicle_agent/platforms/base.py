@@ -54,6 +54,11 @@ class Platform(Protocol):
         """Estimated speed [m/s]."""
         ...
 
+    @property
+    def tick_late_s(self) -> float:
+        """How late the last control tick started [s] (0 in simulated time)."""
+        ...
+
     def photograph(self) -> Photo:
         """Trigger the camera (the vehicle is at rest)."""
         ...

@@ -89,7 +89,8 @@ class SimPlatform:
     def time(self) -> float:
         return self._k * self.sim.dt
 
-    def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
+    def begin_leg(self, leg: MissionLeg) -> None:
+        """Make `leg` the one being driven (the same one again: go on with it)."""
         sim = self.sim
         if self._seq is None:
             if leg.seq != self._first:
@@ -98,14 +99,23 @@ class SimPlatform:
             if sim.records[-1].end_s is None:
                 raise ValueError(f"leg {leg.seq} asked for while leg {self._seq} is unfinished")
             sim.append_leg(scenario_leg(leg), self.time)
-        # the same leg again (after an interruption) goes on where it was
         self._seq = leg.seq
-        record = sim.records[-1]
+
+    def leg_end(self) -> float | None:
+        """When the leg being driven was completed, or None while it is not."""
+        return self.sim.records[-1].end_s
+
+    def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
+        self.begin_leg(leg)
         end = self.time + budget_s
         self._interrupted = False
-        while record.end_s is None and self.time < end and not self._interrupted:
+        while self.leg_end() is None and self.time < end and not self._interrupted:
             self.tick()
-        return record.end_s
+        return self.leg_end()
+
+    @property
+    def tick_late_s(self) -> float:
+        return 0.0  # simulated time never runs late
 
     def tick(self) -> None:
         """One control tick on whatever the vehicle is doing (holding, between legs)."""
@@ -152,10 +162,19 @@ class SimPlatform:
             "position_sigma": est.position_sigma,
         }
 
-    def photograph(self) -> Photo:
+    def pose(self) -> tuple[float, float, float]:
+        """The true pose (x, y, theta): where the camera really is."""
         s = self.sim.state
-        img = render(self.world, s.x, s.y, s.theta, self.camera)
-        return Photo(png=png_bytes(img), t=self.time, x=s.x, y=s.y, theta=s.theta)
+        return (s.x, s.y, s.theta)
+
+    def render(self, pose: tuple[float, float, float], t: float) -> Photo:
+        """The photo the camera takes at `pose` (no state touched: safe off the loop)."""
+        x, y, theta = pose
+        img = render(self.world, x, y, theta, self.camera)
+        return Photo(png=png_bytes(img), t=t, x=x, y=y, theta=theta)
+
+    def photograph(self) -> Photo:
+        return self.render(self.pose(), self.time)
 
 
 def world_for(

@@ -1,0 +1,161 @@
+"""`agbot agent`: the vehicle's agent in real time.
+
+It opens a Zenoh session, waits until the base station has assigned the vehicle a mission
+(the heartbeat's answer names it), builds the platform, starts the fixed-rate control loop
+on its own thread and carries out the mission: legs and photos through the base, safety
+stops, the operator's commands. Its progress persists in DATA_DIR, so a restarted agent goes
+on at the next undone leg. The loop's jitter and overruns go out with the telemetry and are
+written to DATA_DIR/loop.json at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from planner.potentials import path_end
+from protocol.geometry import Pose2D
+from protocol.keys import VehicleKeys
+from protocol.messages import Heartbeat
+from protocol.mission import Mission
+from protocol.potentials import PointPotential, Potential
+from protocol.transport import ZenohEndpoints
+from protocol.vehicle import VehicleParams
+from vehicle_agent.link.mission_client import MissionClient
+from vehicle_agent.link.zenoh_link import AgentLink, open_session
+from vehicle_agent.loop import RealtimePlatform
+from vehicle_agent.platforms.sim import SimPlatform, world_for
+from vehicle_agent.runner import MissionAgent
+from vehicle_agent.safety import SafetyConfig
+
+
+class AgentError(RuntimeError):
+    """A problem an operator must fix (the message says which)."""
+
+
+@dataclass(frozen=True)
+class AgentOptions:
+    endpoints: ZenohEndpoints
+    farm: str
+    vehicle: str
+    data_dir: Path
+    platform: Literal["sim", "hardware"] = "sim"
+    sim_mission: Path | None = None
+    row_spacing: float = 0.5
+    hz: float = 50.0
+    speed: float = 1.0
+    seed: int = 0
+    wait_for_mission_s: float = 60.0
+    safety: SafetyConfig = field(default_factory=SafetyConfig)
+    params: VehicleParams = field(default_factory=VehicleParams)
+
+
+def wait_for_mission(link: AgentLink, *, timeout_s: float, report: Callable[[str], None]) -> str:
+    """Heartbeat the base until it names the mission assigned to this vehicle."""
+    t0 = time.monotonic()
+    said = False
+    while time.monotonic() - t0 < timeout_s:
+        reply = link.heartbeat(Heartbeat(t=0.0, mode="idle", uptime_s=time.monotonic() - t0))
+        if reply is not None and reply.mission_id:
+            return reply.mission_id
+        if not said:
+            report("  waiting for the base station to assign a mission ...")
+            said = True
+        time.sleep(0.5)
+    raise AgentError(f"no mission assigned within {timeout_s:g} s (is the base station up?)")
+
+
+def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> SimPlatform:
+    """The simulated vehicle, set where the mission stands: at its set-off point, or at the
+    end of the last leg the base acknowledged (a restarted simulation starts there)."""
+    nxt = client.pending if client.pending is not None else client.acked + 1
+    nxt = min(max(nxt, 0), len(mission.legs) - 1)
+    start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
+    if client.acked >= 0 and nxt > 0:
+        end = _leg_end(mission.legs[client.acked].potential)
+        if end is not None:
+            start = Pose2D(x=end[0], y=end[1], theta=end[2])
+    return SimPlatform(
+        mission.legs[nxt],
+        start=start,
+        world=world_for(
+            mission.legs, row_spacing=opts.row_spacing, track=opts.params.track, seed=opts.seed
+        ),
+        params=opts.params,
+        seed=opts.seed,
+    )
+
+
+def _leg_end(pot: Potential) -> tuple[float, float, float] | None:
+    if isinstance(pot, PointPotential):
+        return (pot.target.x, pot.target.y, pot.target.theta)
+    return path_end(pot)
+
+
+def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> dict[str, Any]:
+    """Run until the mission is done, aborted or failed; the outcome and the loop's figures."""
+    mission: Mission | None = None
+    if opts.platform == "sim":
+        if opts.sim_mission is None:
+            raise AgentError("--platform sim needs --sim-mission: the simulated field's mission")
+        try:
+            mission = Mission.model_validate_json(opts.sim_mission.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as e:
+            raise AgentError(f"--sim-mission {opts.sim_mission}: {e}") from None
+    elif opts.platform == "hardware":
+        raise AgentError("--platform hardware: not built yet (issue 4's CAN platform)")
+    assert mission is not None
+    session = open_session(opts.endpoints)
+    link = AgentLink(session, VehicleKeys(opts.farm, opts.vehicle))
+    rt: RealtimePlatform | None = None
+    try:
+        mission_id = wait_for_mission(link, timeout_s=opts.wait_for_mission_s, report=report)
+        if mission_id != mission.mission_id:
+            raise AgentError(
+                f"the base assigned mission {mission_id[:12]}, but --sim-mission is "
+                f"{mission.mission_id[:12]}: the simulated field must be the mission's"
+            )
+        client = MissionClient.open(mission_id, opts.data_dir / "mission.json")
+        rt = RealtimePlatform(sim_platform(mission, client, opts), hz=opts.hz, speed=opts.speed)
+        link.clock = lambda: rt.time if rt is not None else 0.0
+        agent = MissionAgent(
+            link,
+            client,
+            rt,
+            safety=opts.safety,
+            geofence=mission.geofence,
+            heartbeat_thread=True,
+        )
+        report(
+            f"agbot agent {opts.vehicle}: mission {mission_id[:12]}, {len(mission.legs)} legs, "
+            f"control loop {opts.hz:g} Hz" + (f" at {opts.speed:g}x" if opts.speed != 1 else "")
+        )
+        rt.start()
+        wall0 = time.perf_counter()
+        try:
+            done = agent.run()
+        except KeyboardInterrupt:
+            rt.stop("brake")
+            report("  interrupted: braking to a stop")
+            done = False
+        stats = rt.loop.stats.summary()
+        out = {
+            "mission_id": mission_id,
+            "completed": done,
+            "mode": agent.mode,
+            "photos": len(client.photos),
+            "simulated_s": round(rt.time, 2),
+            "wall_s": round(time.perf_counter() - wall0, 2),
+            "loop": stats,
+        }
+        (opts.data_dir / "loop.json").write_text(json.dumps(out, indent=2) + "\n")
+        return out
+    finally:
+        if rt is not None:
+            rt.close()
+        link.close()
+        session.close()

@@ -1,0 +1,98 @@
+"""`agbot agent` as its own process against a base bridge on a real router: a mission in
+(sped-up) real time, and the agent process killed with SIGKILL mid-mission and started again."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from server.bridge import Bridge
+
+from .conftest import FARM, client_session, small_plan
+
+AGBOT = str(Path(sys.executable).with_name("agbot"))
+
+
+def _agent(router: str, tmp: Path, mission_file: Path, *extra: str) -> subprocess.Popen[str]:
+    return subprocess.Popen(
+        [
+            AGBOT, "agent", "--connect", router, "--farm", FARM, "--vehicle", "av01",
+            "--data-dir", str(tmp / "agent"), "--sim-mission", str(mission_file),
+            "--speed", "10", *extra,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )  # fmt: skip
+
+
+def test_the_agent_process_runs_a_mission_on_its_real_time_loop(
+    router: str, tmp_path: Path
+) -> None:
+    plan = small_plan(12)
+    mission_file = tmp_path / "mission.json"
+    mission_file.write_text(plan.mission.model_dump_json())
+    s = client_session(router)
+    bridge = Bridge(s, FARM, tmp_path / "base")
+    try:
+        bridge.assign("av01", plan.mission)
+        proc = _agent(router, tmp_path, mission_file)
+        out, _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, out
+        assert "completed (done)" in out
+        p = bridge.progress("av01")
+        assert p is not None and p.finished
+        assert all(r.served == 1 for r in p.records.values())
+        loop = json.loads((tmp_path / "agent" / "loop.json").read_text())
+        assert loop["completed"] and loop["loop"]["ticks"] > 1000
+        assert loop["photos"] == plan.mission.stats.samples
+        # telemetry carried the loop's jitter to the base, the events the end
+        assert bridge.telemetry["av01"].loop_jitter_ms >= 0.0
+        deadline = time.time() + 3
+        while not bridge.events["av01"][-1].detail.endswith("-> done") and time.time() < deadline:
+            time.sleep(0.05)
+        assert bridge.events["av01"][-1].detail == "running -> done"
+    finally:
+        bridge.close()
+        s.close()
+
+
+def test_an_agent_process_killed_mid_mission_goes_on_at_the_next_undone_leg(
+    router: str, tmp_path: Path
+) -> None:
+    plan = small_plan(12)
+    n = len(plan.mission.legs)
+    mission_file = tmp_path / "mission.json"
+    mission_file.write_text(plan.mission.model_dump_json())
+    s = client_session(router)
+    bridge = Bridge(s, FARM, tmp_path / "base")
+    try:
+        p = bridge.assign("av01", plan.mission)
+        proc = _agent(router, tmp_path, mission_file)
+        deadline = time.time() + 120
+        while p.done < n // 2 and time.time() < deadline and proc.poll() is None:
+            time.sleep(0.05)
+        assert proc.poll() is None, "the agent ended before it could be killed"
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+        killed_at = p.done
+        assert 0 < killed_at < n - 1
+        proc = _agent(router, tmp_path, mission_file)
+        out, _ = proc.communicate(timeout=240)
+        assert proc.returncode == 0, out
+        assert p.finished and sorted(p.records) == list(range(n))
+        # only the leg being driven when it was killed was served again
+        again = [r.seq for r in p.records.values() if r.served > 1]
+        assert len(again) <= 1 and all(seq > killed_at - 1 for seq in again)
+        photos = {
+            json.loads(f.read_text())["sample_id"] for f in bridge.photos.root.glob("*/*.json")
+        }
+        assert len(photos) == plan.mission.stats.samples
+    finally:
+        bridge.close()
+        s.close()
