@@ -9,10 +9,11 @@ from typing import Any
 import numpy as np
 
 from bench.cases import DRAG_START_S, SEEDS, circle, line
+from vehicle_agent.control.autopilot import ControllerFn
 from vehicle_agent.control.baseline import baseline_step
 from vehicle_agent.control.pbc import pbc_step
 from vehicle_agent.sim.analysis import arc_errors, lane_offsets, recovery_time
-from vehicle_agent.sim.simulator import ControllerFn, run_scenario
+from vehicle_agent.sim.simulator import run_scenario
 
 CONTROLLERS: dict[str, ControllerFn] = {"pbc": pbc_step, "stanley-4ws": baseline_step}
 

@@ -15,11 +15,12 @@ from protocol.geometry import Pose2D
 from protocol.mission import AtRest, MissionLeg, Travelled
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.platforms.base import Photo
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
-from vehicle_agent.sim.simulator import Halt, Simulation
+from vehicle_agent.sim.simulator import Simulation
 
 _MAX_S = 24 * 3600.0
 

@@ -1,0 +1,335 @@
+"""The vehicle's autopilot: the leg sequence and the PBC, one control tick at a time.
+
+Platform-neutral: each tick it takes the estimate (and, when the platform has a crop-row
+camera, its measurement) and returns the command: the propulsion voltages and the steering
+references. It sequences the legs (an arc that starts where the vehicle is, a path leg that
+stops at its end, holding at the last one), steers before driving off from rest, follows the
+rows as sown on lane legs, and carries out the supervisor's stops: a controlled stop and hold
+(the steering held, each wheel braked by V = -BRAKE_GAIN * phidot) or propulsion off. The
+simulator runs it against the plant; the hardware platform against the wheel controllers.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Literal
+
+from planner.potentials import path_end, path_length, progress
+from protocol.control import ControllerSettings
+from protocol.geometry import wrap_angle
+from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
+from protocol.vehicle import VehicleParams
+from vehicle_agent.control.pbc import Command, ControllerState, Measured
+from vehicle_agent.estimation.rows import RowFollower, shifted
+from vehicle_agent.estimation.simple import Estimate
+from vehicle_agent.sim.scenario import ScenarioLeg
+
+_AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; faster, it drives on
+# Controlled stop: V_i = -BRAKE_GAIN * phidot_i adds D1 * BRAKE_GAIN to the motors' own D2
+# damping, about doubling it; with static friction 1 m/s comes to rest in well under a second.
+BRAKE_GAIN = 0.3  # [V s / rad]
+Halt = Literal["brake", "off"]
+# (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
+ControllerFn = Callable[
+    [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
+    tuple[Command, ControllerState],
+]
+
+
+@dataclass
+class LegRecord:
+    index: int
+    kind: str
+    start_s: float
+    end_s: float | None = None
+
+
+class LegSequencer:
+    """Which leg is active; resolves arcs that start where the vehicle is."""
+
+    def __init__(self, legs: list[ScenarioLeg]) -> None:
+        self.legs = legs
+        self.index = 0
+        self.potential: Potential = legs[0].potential
+        self._fading = [leg.controller.model_copy(update={"v_ref": None}) for leg in legs]
+        self._arc_travel = 0.0
+        self._arc_prev: float | None = None
+        self._can_fade = False
+        self._stop_end: tuple[float, float, float] | None = None
+
+    @property
+    def leg(self) -> ScenarioLeg:
+        return self.legs[self.index]
+
+    def begin(self, est: Estimate) -> None:
+        pot = self.leg.potential
+        if isinstance(pot, ArcPotential) and pot.start_angle is None:
+            pot = pot.model_copy(
+                update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)}
+            )
+        self.potential = pot
+        self._arc_travel = 0.0
+        self._arc_prev = None
+        # resolved once per leg, not per tick
+        stops = isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
+        self._stop_end = path_end(pot) if stops else None
+        self._can_fade = (
+            isinstance(pot, LinePotential | ArcPotential)
+            and pot.stop_at_end
+            and self.leg.controller.v_ref is not None
+        )
+
+    def reached(self, est: Estimate) -> bool:
+        pot = self.potential
+        if isinstance(pot, PointPotential):
+            tol = self.leg.tolerance
+            d = math.hypot(est.x - pot.target.x, est.y - pot.target.y)
+            e = abs(wrap_angle(est.theta - pot.target.theta))
+            return d <= tol.position and e <= tol.heading and est.speed <= tol.speed
+        if isinstance(pot, ArcPotential):
+            psi = math.atan2(est.y - pot.center.y, est.x - pot.center.x)
+            if self._arc_prev is not None:
+                self._arc_travel += pot.direction * wrap_angle(psi - self._arc_prev)
+            self._arc_prev = psi
+            return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
+        if isinstance(pot, LinePotential):
+            return progress(pot, (est.x, est.y, est.theta)) >= path_length(
+                pot
+            ) or self._stopped_near_end(est)
+        return False
+
+    def _stopped_near_end(self, est: Estimate) -> bool:
+        end = self._stop_end
+        if end is None:
+            return False
+        tol = self.leg.tolerance
+        return est.speed <= tol.speed and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
+
+    def settings(self, est: Estimate) -> ControllerSettings:
+        """The leg's controller settings; inside the fading pull of a leg that stops, the
+        adaptive damping is frozen (holding v_ref there would fight the fade)."""
+        pot = self.potential
+        if self._can_fade and isinstance(pot, LinePotential | ArcPotential):
+            remaining = path_length(pot) - (
+                progress(pot, (est.x, est.y, est.theta))
+                if isinstance(pot, LinePotential)
+                else pot.radius * self._arc_travel
+            )
+            if remaining <= pot.fade_length:
+                return self._fading[self.index]
+        return self.leg.controller
+
+    def outside_hold(self, est: Estimate) -> bool:
+        """True once a holding vehicle is more than twice its tolerance away from the end."""
+        pot = self.potential
+        tol = self.leg.tolerance
+        target: tuple[float, float, float] | None = None
+        if isinstance(pot, PointPotential):
+            target = (pot.target.x, pot.target.y, pot.target.theta)
+        elif isinstance(pot, LinePotential | ArcPotential):
+            target = path_end(pot)
+        if target is None:
+            return False
+        d = math.hypot(est.x - target[0], est.y - target[1])
+        e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
+        return d > 2.0 * tol.position or e > 2.0 * tol.heading
+
+    def append(self, leg: ScenarioLeg) -> None:
+        self.legs.append(leg)
+        self._fading.append(leg.controller.model_copy(update={"v_ref": None}))
+
+    def advance(self) -> bool:
+        if self.index + 1 >= len(self.legs):
+            return False
+        self.index += 1
+        return True
+
+
+class Autopilot:
+    """Leg sequencing, the controller and the stops; `control` is one tick."""
+
+    def __init__(
+        self,
+        legs: list[ScenarioLeg],
+        params: VehicleParams,
+        pbc: ModuleType,
+        *,
+        dt: float,
+        controller: ControllerFn | None = None,
+        align_steering_rad: float | None = None,
+        align_timeout_s: float = 10.0,
+        rows: RowFollower | None = None,
+    ) -> None:
+        """`pbc`: the controller module (pure Python or compiled, `vehicle_agent.accel`);
+        `controller`: default its `pbc_step`. `align_steering_rad`: a leg begun at rest first
+        steers to within this of its references (None: drive at once). `rows`: a crop-row
+        follower for `follow_rows` legs."""
+        self.params = params
+        self.dt = dt
+        self._pbc = pbc
+        self.controller: ControllerFn = controller or pbc.pbc_step
+        self._measured = pbc.Measured
+        self.legs = legs
+        self.align_steering_rad = align_steering_rad
+        self.align_timeout_s = align_timeout_s
+        self.seq = LegSequencer(self.legs)
+        self.records = [LegRecord(0, self.legs[0].potential.type, 0.0)]
+        self.ctrl: ControllerState | None = None
+        self.finished = False
+        self.holding = False
+        self.ctrl_us: list[float] = []
+        self.est: Estimate
+        self.align_until: float | None = None  # aligning the steering until this time at most
+        self.align_s = 0.0  # total time spent aligning
+        # "brake": a controlled stop and hold; "off": propulsion unpowered (emergency stop)
+        self.halt: Halt | None = None
+        self.rows = rows
+        self._row_pot: tuple[Potential, float, Potential] | None = None
+
+    def control(
+        self,
+        t: float,
+        est: Estimate,
+        beta_now: Sequence[float],
+        pair_now: tuple[int, int],
+        row_meas: tuple[tuple[float, float] | None, float] | None = None,
+    ) -> Command:
+        """One tick at time `t`: the command for the estimate `est`. `beta_now`, `pair_now`:
+        the steering as it stands (held on a hold). `row_meas`: a crop-row camera sample
+        this tick and the time since the last one, if the camera gave one."""
+        seq, params = self.seq, self.params
+        halted = self.halt is not None
+        if self.ctrl is None:
+            seq.begin(est)
+            self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
+            self._start_align(est, t)
+        elif not self.finished and seq.reached(est):
+            self.records[-1].end_s = t
+            if not self._switch(est, t):
+                self.finished = self.holding = True
+        elif self.holding and seq.outside_hold(est):
+            self.holding = False  # pushed away: the last leg's potential takes over again
+        elif self.finished and not self.holding and seq.reached(est):
+            self.holding = True
+        self.est = est
+        pot = seq.potential
+        if self.rows is not None:
+            if row_meas is not None:
+                self.rows.update(row_meas[0], est.x, est.y, est.theta, row_meas[1])
+            pot = self._follow_rows(pot)
+        m = self._measured(
+            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
+        )
+        c0 = time.perf_counter()
+        cmd, ctrl_next = self.controller(m, pot, seq.settings(est), self.ctrl, params, self.dt)
+        self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
+        if halted:
+            # the controller's state is frozen; the steering holds where it is
+            cmd = hold_command(cmd, beta_now, pair_now)
+            if self.halt == "brake":
+                v = params.voltage_max
+                w1, w2, w3, w4 = (max(-v, min(v, -BRAKE_GAIN * w)) for w in est.phidot)
+                volts = (w1, w2, w3, w4)
+            else:
+                volts = (0.0, 0.0, 0.0, 0.0)
+            cmd = cmd._replace(volts=volts, tau=(0.0, 0.0, 0.0, 0.0))
+        elif self.align_until is not None and self._aligning(cmd, est, t):
+            # propulsion off and the controller's state (adaptive damping, integral) frozen
+            # while the wheels turn to where the leg's potential points them
+            cmd = cmd._replace(volts=(0.0, 0.0, 0.0, 0.0), tau=(0.0, 0.0, 0.0, 0.0))
+            self.align_s += self.dt
+        else:
+            self.ctrl = ctrl_next
+        if self.holding and not halted:
+            cmd = hold_command(cmd, beta_now, pair_now)  # stopped at the end (thesis 8.1)
+        return cmd
+
+    def _follow_rows(self, pot: Potential) -> Potential:
+        """The potential the controller should see: a lane leg's line on the rows as sown."""
+        rows = self.rows
+        assert rows is not None
+        shift = rows.shift
+        if not (self.seq.leg.follow_rows and isinstance(pot, LinePotential)) or shift is None:
+            return pot
+        cached = self._row_pot
+        if cached is None or cached[0] is not pot or abs(cached[1] - shift) > 5e-4:
+            sign = 1.0 if math.cos(pot.heading - rows.pattern.heading) >= 0.0 else -1.0
+            self._row_pot = cached = (pot, shift, shifted(pot, sign * shift))
+        return cached[2]
+
+    def _switch(self, est: Estimate, t: float) -> bool:
+        """Begin the next leg, if there is one."""
+        seq = self.seq
+        assert self.ctrl is not None
+        prev = seq.leg.controller
+        if not seq.advance():
+            return False
+        seq.begin(est)
+        new = seq.leg.controller
+        if new.kd is None and prev.v_ref is not None and new.v_ref is not None:
+            # Speed-controlled legs in a row keep the adapted damping, rescaled to the
+            # new speed (the steady state has kd proportional to 1 / v).
+            kd = self.ctrl.kd * prev.v_ref / new.v_ref
+        else:
+            kd = self._pbc.starting_kd(new, seq.potential, self.params)
+        self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
+        self.records.append(LegRecord(seq.index, seq.leg.potential.type, t))
+        self._start_align(est, t)
+        if self.rows is not None and seq.leg.follow_rows:
+            self.rows.reset()  # this lane's rows, not the last one's
+        return True
+
+    def _start_align(self, est: Estimate, t: float) -> None:
+        if self.align_steering_rad is not None and est.speed < _AT_REST_MPS:
+            self.align_until = t + self.align_timeout_s
+
+    def _aligning(self, cmd: Command, est: Estimate, t: float) -> bool:
+        tol = self.align_steering_rad
+        assert tol is not None and self.align_until is not None
+        i, j = cmd.pair
+        err = max(abs(cmd.pair_refs[0] - est.beta[i]), abs(cmd.pair_refs[1] - est.beta[j]))
+        if err <= tol or t >= self.align_until:
+            self.align_until = None
+            return False
+        return True
+
+    def stop(self, how: Halt = "brake") -> None:
+        """Override the controller from the next tick: "brake" comes to a controlled stop and
+        holds (steering held, propulsion braking the wheels); "off" unpowers propulsion."""
+        self.halt = how
+
+    def release(self, t: float) -> None:
+        """Hand back to the controller (time `t`, the next tick's): the active leg goes on
+        from where the vehicle stands, its adaptive damping and integral started afresh."""
+        if self.halt is None or self.ctrl is None:
+            self.halt = None
+            return
+        self.halt = None
+        pot, ctl = self.seq.potential, self.seq.leg.controller
+        kd = self._pbc.starting_kd(ctl, pot, self.params)
+        self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
+        self._start_align(self.est, t)
+
+    def append_leg(self, leg: ScenarioLeg, t: float) -> None:
+        """Add a leg after the last; a vehicle holding at the end of the last one starts it
+        at once (time `t`, the next tick's)."""
+        self.seq.append(leg)
+        if self.finished and self.ctrl is not None:
+            self.finished = self.holding = False
+            self._switch(self.est, t)
+
+
+def hold_command(cmd: Command, beta: Sequence[float], pair: tuple[int, int]) -> Command:
+    """`cmd` with the steering held where it is (`beta`, defined by `pair`): at the end the
+    wheels stop re-steering, so the potential and the integral act along one fixed direction
+    (the thesis's assumption for integral action, section 7.4) instead of hunting after every
+    small error."""
+    return cmd._replace(
+        pair=pair,
+        pair_refs=(beta[pair[0]], beta[pair[1]]),
+        beta_ref=(beta[0], beta[1], beta[2], beta[3]),
+    )
