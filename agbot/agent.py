@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+from planner.field import Projector
 from planner.potentials import path_end
 from protocol.geometry import Pose2D
 from protocol.keys import VehicleKeys
@@ -28,6 +29,8 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.loop import RealtimePlatform
+from vehicle_agent.platforms.hardware import CanPlatform
+from vehicle_agent.platforms.nmea import NmeaReader
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.safety import SafetyConfig
@@ -44,7 +47,11 @@ class AgentOptions:
     vehicle: str
     data_dir: Path
     platform: Literal["sim", "hardware"] = "sim"
-    sim_mission: Path | None = None
+    sim_mission: Path | None = None  # the mission's plan (frame, geofence, the sim's field)
+    can_interface: str = "socketcan"
+    can_channel: str = "can0"
+    nmea_port: str = "/dev/ttyUSB0"  # or a pyserial URL (socket://host:port, loop://)
+    nmea_baud: int = 115200
     row_spacing: float = 0.5
     hz: float = 50.0
     speed: float = 1.0
@@ -96,19 +103,48 @@ def _leg_end(pot: Potential) -> tuple[float, float, float] | None:
     return path_end(pot)
 
 
+def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> CanPlatform:
+    """The vehicle on its CAN bus and NMEA line."""
+    import can
+    import serial
+
+    if mission.stats.samples > 0:
+        raise AgentError(
+            "--platform hardware: this build has no camera driver, and the mission has "
+            f"{mission.stats.samples} sample points to photograph"
+        )
+    nxt = client.pending if client.pending is not None else client.acked + 1
+    nxt = min(max(nxt, 0), len(mission.legs) - 1)
+    start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
+    try:
+        bus = can.Bus(channel=opts.can_channel, interface=opts.can_interface)
+    except (can.CanError, OSError, ValueError, ImportError) as e:
+        raise AgentError(f"CAN {opts.can_interface}:{opts.can_channel}: {e}") from None
+    try:
+        port = serial.serial_for_url(opts.nmea_port, baudrate=opts.nmea_baud, timeout=0)
+    except (serial.SerialException, ValueError) as e:
+        bus.shutdown()
+        raise AgentError(f"NMEA {opts.nmea_port}: {e}") from None
+    return CanPlatform(
+        mission.legs[nxt],
+        bus=bus,
+        nmea=NmeaReader(port, Projector.from_frame(mission.frame)),
+        start=start,
+        params=opts.params,
+        hz=opts.hz,
+    )
+
+
 def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> dict[str, Any]:
     """Run until the mission is done, aborted or failed; the outcome and the loop's figures."""
-    mission: Mission | None = None
-    if opts.platform == "sim":
-        if opts.sim_mission is None:
-            raise AgentError("--platform sim needs --sim-mission: the simulated field's mission")
-        try:
-            mission = Mission.model_validate_json(opts.sim_mission.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as e:
-            raise AgentError(f"--sim-mission {opts.sim_mission}: {e}") from None
-    elif opts.platform == "hardware":
-        raise AgentError("--platform hardware: not built yet (issue 4's CAN platform)")
-    assert mission is not None
+    if opts.sim_mission is None:
+        raise AgentError("--mission is needed: the plan (its frame, geofence and field)")
+    try:
+        mission = Mission.model_validate_json(opts.sim_mission.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise AgentError(f"--mission {opts.sim_mission}: {e}") from None
+    if opts.platform == "hardware" and opts.speed != 1.0:
+        raise AgentError("--speed: the hardware runs in real time only")
     session = open_session(opts.endpoints)
     link = AgentLink(session, VehicleKeys(opts.farm, opts.vehicle))
     rt: RealtimePlatform | None = None
@@ -117,10 +153,15 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
         if mission_id != mission.mission_id:
             raise AgentError(
                 f"the base assigned mission {mission_id[:12]}, but --sim-mission is "
-                f"{mission.mission_id[:12]}: the simulated field must be the mission's"
+                f"{mission.mission_id[:12]}: --mission must be the assigned one"
             )
         client = MissionClient.open(mission_id, opts.data_dir / "mission.json")
-        rt = RealtimePlatform(sim_platform(mission, client, opts), hz=opts.hz, speed=opts.speed)
+        inner: SimPlatform | CanPlatform = (
+            sim_platform(mission, client, opts)
+            if opts.platform == "sim"
+            else hardware_platform(mission, client, opts)
+        )
+        rt = RealtimePlatform(inner, hz=opts.hz, speed=opts.speed)
         link.clock = lambda: rt.time if rt is not None else 0.0
         agent = MissionAgent(
             link,

@@ -353,6 +353,10 @@ def cmd_agent(args: argparse.Namespace) -> int:
         data_dir=Path(args.data_dir),
         platform=args.platform,
         sim_mission=Path(args.sim_mission) if args.sim_mission else None,
+        can_interface=args.can_interface,
+        can_channel=args.can_channel,
+        nmea_port=args.nmea_port,
+        nmea_baud=args.nmea_baud,
         row_spacing=args.row_spacing,
         hz=args.hz,
         speed=args.speed,
@@ -432,7 +436,16 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--vehicle", required=True)
     ag.add_argument("--data-dir", required=True, help="where the agent persists its progress")
     ag.add_argument("--platform", choices=["sim", "hardware"], default="sim")
-    ag.add_argument("--sim-mission", help="sim: the mission.json of the simulated field")
+    ag.add_argument(
+        "--mission",
+        "--sim-mission",
+        dest="sim_mission",
+        help="the plan's mission.json (frame, geofence; the sim's field); legs come from the base",
+    )
+    ag.add_argument("--can-interface", default="socketcan", help="hardware: python-can interface")
+    ag.add_argument("--can-channel", default="can0", help="hardware: CAN channel")
+    ag.add_argument("--nmea-port", default="/dev/ttyUSB0", help="hardware: GPS/compass serial")
+    ag.add_argument("--nmea-baud", type=int, default=115200)
     ag.add_argument("--row-spacing", type=float, default=0.5, help="sim: the field's rows [m]")
     ag.add_argument("--hz", type=float, default=50.0, help="control loop rate")
     ag.add_argument(

@@ -54,6 +54,19 @@ class Projector:
         )
         return cls(frame, fwd, inv)
 
+    @classmethod
+    def from_frame(cls, frame: LocalFrame) -> Projector:
+        """The projector of a mission's frame (the vehicle turns its GPS fixes local)."""
+        fwd = Transformer.from_crs("EPSG:4326", frame.crs, always_xy=True)
+        inv = Transformer.from_crs(frame.crs, "EPSG:4326", always_xy=True)
+        return cls(frame, fwd, inv)
+
+    def point_to_wgs84(self, x: float, y: float) -> tuple[float, float]:
+        lon, lat = self._inv.transform(
+            x + self.frame.origin_easting, y + self.frame.origin_northing
+        )
+        return float(lon), float(lat)
+
     def to_local(self, geom: BaseGeometry) -> BaseGeometry:
         f = self.frame
 

@@ -96,3 +96,19 @@ def test_an_agent_process_killed_mid_mission_goes_on_at_the_next_undone_leg(
     finally:
         bridge.close()
         s.close()
+
+
+def test_bad_agent_options_name_the_problem(tmp_path: Path, capsys: object) -> None:
+    from agbot.cli import main
+
+    base = ["agent", "--farm", FARM, "--vehicle", "av01", "--data-dir", str(tmp_path)]
+    cases = [
+        ([*base], "--connect ENDPOINT is needed"),
+        (["agent", "--farm", "Bad/Farm", "--vehicle", "v", "--data-dir", "x"], "--farm"),
+        ([*base, "--connect", "tcp/127.0.0.1:1", "--hz", "0"], "--hz must be"),
+        ([*base, "--connect", "nonsense"], "--connect"),
+    ]
+    for argv, message in cases:
+        assert main(argv) == 2
+        err = capsys.readouterr().err  # type: ignore[attr-defined]
+        assert message in err and err.startswith("agbot: "), (argv, err)

@@ -15,7 +15,7 @@ from protocol.geometry import Pose2D
 from protocol.mission import AtRest, MissionLeg, Travelled
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.autopilot import Halt
+from vehicle_agent.control.autopilot import Autopilot, Halt
 from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.platforms.base import Photo
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
@@ -40,6 +40,32 @@ def scenario_leg(leg: MissionLeg) -> ScenarioLeg:
         name=f"{leg.seq}",
         follow_rows=leg.kind == "lane",
     )
+
+
+class LegFeed:
+    """Legs handed to an autopilot one at a time, as the base serves them."""
+
+    def __init__(self, autopilot: Autopilot, first: int, clock: Callable[[], float]) -> None:
+        self.autopilot = autopilot
+        self.first = first
+        self.clock = clock
+        self.seq: int | None = None
+
+    def begin(self, leg: MissionLeg) -> None:
+        """Make `leg` the one being driven (the same one again: go on with it)."""
+        ap = self.autopilot
+        if self.seq is None:
+            if leg.seq != self.first:
+                raise ValueError(f"the first leg driven must be {self.first}, not {leg.seq}")
+        elif leg.seq != self.seq:
+            if ap.records[-1].end_s is None:
+                raise ValueError(f"leg {leg.seq} asked for while leg {self.seq} is unfinished")
+            ap.append_leg(scenario_leg(leg), self.clock())
+        self.seq = leg.seq
+
+    def end(self) -> float | None:
+        """When the leg being driven was completed, or None while it is not."""
+        return self.autopilot.records[-1].end_s
 
 
 class SimPlatform:
@@ -77,11 +103,10 @@ class SimPlatform:
             planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
             rows = (world, planned)
         self.sim = Simulation(scenario, params, stop_last=False, rows=rows)
+        self.legs = LegFeed(self.sim, first.seq, lambda: self.time)
         self.world = world
         self.camera = camera or CameraModel()
-        self._first = first.seq
         self._k = 0
-        self._seq: int | None = None
         self._interrupted = False
         # called after every control tick with the time [s] (the agent publishes from it)
         self.on_tick: Callable[[float], None] | None = None
@@ -92,19 +117,11 @@ class SimPlatform:
 
     def begin_leg(self, leg: MissionLeg) -> None:
         """Make `leg` the one being driven (the same one again: go on with it)."""
-        sim = self.sim
-        if self._seq is None:
-            if leg.seq != self._first:
-                raise ValueError(f"the first leg driven must be {self._first}, not {leg.seq}")
-        elif leg.seq != self._seq:
-            if sim.records[-1].end_s is None:
-                raise ValueError(f"leg {leg.seq} asked for while leg {self._seq} is unfinished")
-            sim.append_leg(scenario_leg(leg), self.time)
-        self._seq = leg.seq
+        self.legs.begin(leg)
 
     def leg_end(self) -> float | None:
         """When the leg being driven was completed, or None while it is not."""
-        return self.sim.records[-1].end_s
+        return self.legs.end()
 
     def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
         self.begin_leg(leg)

@@ -1,0 +1,139 @@
+"""The hardware platform: its CAN frames and NMEA input, and a lane driven in real time on
+python-can's virtual bus against the fake wheel controllers and GPS."""
+
+from __future__ import annotations
+
+import math
+import time
+import uuid
+
+import can
+import numpy as np
+import pytest
+import serial
+from hypothesis import given
+from hypothesis import strategies as st
+
+from planner.field import Projector
+from protocol import defaults as d
+from protocol.control import ControllerSettings
+from protocol.geometry import Point2D, Pose2D
+from protocol.mission import AtRest, MissionLeg
+from protocol.potentials import LinePotential
+from protocol.vehicle import VehicleParams
+from vehicle_agent.loop import RealtimePlatform
+from vehicle_agent.platforms import can_frames as cf
+from vehicle_agent.platforms.fake_wheels import FakeVehicle
+from vehicle_agent.platforms.hardware import CanPlatform
+from vehicle_agent.platforms.nmea import NmeaReader, sentences
+from vehicle_agent.sim.analysis import wheel_lane_offsets
+
+angle = st.floats(-3.2, 3.2)
+
+
+@given(angle, st.floats(-30, 30), st.floats(-3.8, 3.8), st.booleans(), st.integers(0, 255))
+def test_wheel_commands_round_trip_to_their_resolution(
+    a: float, r: float, v: float, en: bool, k: int
+) -> None:
+    c = cf.decode_command(cf.encode_command(cf.WheelCommand(a, r, v, en, not en, k)))
+    assert abs(c.steer_ref - a) <= 0.5e-4 + 1e-12 and abs(c.steer_rate_ref - r) <= 0.5e-3 + 1e-12
+    assert abs(c.volts - v) <= 0.5e-3 + 1e-12
+    assert (c.enable, c.brake, c.counter) == (en, not en, k)
+
+
+@given(angle, st.floats(-30, 30), st.floats(-30, 30), st.integers(0, 7))
+def test_wheel_feedback_round_trips(a: float, r: float, w: float, status: int) -> None:
+    f = cf.decode_feedback(cf.encode_feedback(cf.WheelFeedback(a, r, w, status, 9)))
+    assert abs(f.steer - a) <= 0.5e-4 + 1e-12 and abs(f.phidot - w) <= 0.5e-3 + 1e-12
+    assert f.status == status
+
+
+def test_frames_out_of_range_or_short_are_refused() -> None:
+    with pytest.raises(ValueError, match="voltage"):
+        cf.encode_command(cf.WheelCommand(0.0, 0.0, 40.0, True, False, 0))
+    with pytest.raises(ValueError, match="8 bytes"):
+        cf.decode_feedback(b"\x00\x01")
+
+
+PROJ = Projector.for_point(5.0, 52.0)
+
+
+@given(st.floats(-500, 500), st.floats(-500, 500), angle, st.floats(-1, 1))
+def test_nmea_sentences_parse_back_to_the_local_pose(
+    x: float, y: float, theta: float, omega: float
+) -> None:
+    r = NmeaReader(serial.serial_for_url("loop://", timeout=0), PROJ)
+    text = sentences(PROJ, x=x, y=y, vx=0.5, vy=-0.2, theta=theta, omega=omega)
+    kinds = [r.feed(line, 1.0) for line in text.splitlines()]
+    assert kinds == ["GGA", "VTG", "HDT", "ROT"]
+    s = r.state
+    assert s.x is not None and s.y is not None
+    assert math.hypot(s.x - x, s.y - y) < 0.002 and s.quality == 4
+    assert s.heading is not None and abs(math.remainder(s.heading - theta, 2 * math.pi)) < 1e-4
+    assert s.rot == pytest.approx(omega, abs=1e-4)
+    assert s.vx == pytest.approx(0.5, abs=0.01) and s.vy == pytest.approx(-0.2, abs=0.01)
+
+
+def test_bad_nmea_is_counted_and_dropped() -> None:
+    port = serial.serial_for_url("loop://", timeout=0)
+    r = NmeaReader(port, PROJ)
+    good = sentences(PROJ, theta=0.3)
+    port.write(b"$GPGGA,garbage*00\r\n" + good.replace("*", "*F").encode() + b"\xff\xfe\n")
+    port.write(good.encode())
+    assert r.poll(0.0) == ["HDT"]
+    assert r.state.rejected == 3
+
+
+def _lane_leg() -> MissionLeg:
+    return MissionLeg(
+        seq=0,
+        kind="lane",
+        potential=LinePotential(
+            origin=Point2D(x=0.0, y=0.0), heading=0.0, length=8.0, stop_at_end=True,
+            **d.LINE_POTENTIAL,
+        ),
+        controller=ControllerSettings(**d.PATH_CONTROLLER),
+        done_when=AtRest(),
+    )  # fmt: skip
+
+
+def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers() -> None:
+    channel = f"agbot-{uuid.uuid4().hex[:8]}"
+    vehicle_bus = can.Bus(channel=channel, interface="virtual")
+    agent_bus = can.Bus(channel=channel, interface="virtual")
+    port = serial.serial_for_url("loop://", timeout=0)
+    start = Pose2D(x=0.0, y=0.0, theta=0.0)
+    fake = FakeVehicle(vehicle_bus, port, PROJ, start=start)
+    leg = _lane_leg()
+    hw = CanPlatform(leg, bus=agent_bus, nmea=NmeaReader(port, PROJ), start=start)
+    rt = RealtimePlatform(hw, hz=50.0)
+    poses: list[tuple[float, float, float]] = []
+    hw.on_tick = lambda t: poses.append(fake.pose())
+    fake.start()
+    rt.start()
+    try:
+        done = rt.drive_leg(leg, budget_s=40.0)
+        assert done is not None, hw.faults
+        assert not hw.faults and hw.rejected_frames == 0
+        # the fake vehicle (the truth) drove the lane: wheels in their inter-row lanes
+        tel = np.array([(0.0, *p) for p in poses])
+        moving = tel[tel[:, 1] > 0.5]
+        assert len(moving) > 100
+        off = wheel_lane_offsets(moving, leg.potential, VehicleParams())  # type: ignore[arg-type]
+        assert np.abs(off).max() < 0.03
+        x, y, _ = fake.pose()
+        assert x == pytest.approx(8.0, abs=0.15) and abs(y) < 0.03
+        # the estimate from CAN and NMEA agrees with the truth
+        ex, ey, _ = hw.pose()
+        assert math.hypot(ex - x, ey - y) < 0.05
+        assert rt.loop.stats.summary()["ticks"] > 200
+        # commands stop: the controllers' watchdog unpowers the motors
+        rt.close()
+        time.sleep(0.3)
+        assert all(c is not None and c.enable for c in fake.commands)
+        assert fake.t - max(fake._cmd_t) > cf.WATCHDOG_S
+    finally:
+        rt.close()
+        fake.close()
+        agent_bus.shutdown()
+        vehicle_bus.shutdown()

@@ -1,0 +1,213 @@
+"""The real vehicle: four wheel controllers on a CAN bus (python-can) and GPS and compass as
+NMEA on a serial line, driven by the same autopilot as the simulator.
+
+Each control tick: take every feedback frame that has arrived (steering encoders and wheel
+tachometers) and every NMEA sentence (RTK fix, course and speed, heading, rate of turn),
+update the estimator, run the autopilot, and send each wheel its steering reference and
+propulsion voltage (`can_frames`). Until every wheel has reported once, the wheels are sent
+disabled commands. A wheel whose feedback stops for `feedback_timeout_s` is a fault: the
+platform stops (propulsion off) and says so in its telemetry. The camera is a command to an
+external trigger; with none configured `photograph` raises.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable
+from typing import Any, Literal
+
+import can
+
+from protocol.geometry import Pose2D
+from protocol.mission import MissionLeg
+from protocol.vehicle import VehicleParams
+from vehicle_agent import accel
+from vehicle_agent.control.autopilot import Autopilot, Halt
+from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
+from vehicle_agent.platforms import can_frames as cf
+from vehicle_agent.platforms.base import Photo
+from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
+from vehicle_agent.platforms.sim import LegFeed, scenario_leg
+from vehicle_agent.sim.sensors import GpsFix, Readings
+
+log = logging.getLogger(__name__)
+
+
+class CanPlatform:
+    def __init__(
+        self,
+        first: MissionLeg,
+        *,
+        bus: can.BusABC,
+        nmea: NmeaReader,
+        start: Pose2D,
+        params: VehicleParams | None = None,
+        hz: float = 50.0,
+        clock: Callable[[], float] = time.monotonic,
+        feedback_timeout_s: float = 0.2,
+        camera: Callable[[tuple[float, float, float], float], Photo] | None = None,
+    ) -> None:
+        """`start`: the initial estimate (GPS and compass correct it as they come);
+        `camera(pose, t)`: triggers the camera and returns the photo."""
+        self.params = params = params or VehicleParams()
+        self.bus = bus
+        self.nmea = nmea
+        self.clock = clock
+        self._t0 = clock()
+        self.dt = 1.0 / hz
+        self.autopilot = Autopilot(
+            [scenario_leg(first)],
+            params,
+            accel.load("pbc"),
+            dt=self.dt,
+            align_steering_rad=0.05,
+        )
+        self.legs = LegFeed(self.autopilot, first.seq, lambda: self.time)
+        self.estimator = SimpleEstimator(
+            params, EstimatorConfig(), x=start.x, y=start.y, theta=start.theta
+        )
+        self.est = self.estimator.update(
+            Readings(0.0, None, False, None, None, (0.0,) * 4, (0.0,) * 4, None, None)
+        )
+        self.feedback: list[cf.WheelFeedback | None] = [None] * 4
+        self._fb_t = [-math.inf] * 4
+        self.feedback_timeout_s = feedback_timeout_s
+        self.faults: list[str] = []
+        self.rejected_frames = 0
+        self._counter = 0
+        self._camera = camera
+        self.on_tick: Callable[[float], None] | None = None
+        self.last_command: list[cf.WheelCommand] = []
+
+    # --- the loop's side -------------------------------------------------------------------------
+
+    @property
+    def time(self) -> float:
+        return self.clock() - self._t0
+
+    @property
+    def speed(self) -> float:
+        return float(self.est.speed)
+
+    def tick(self) -> None:
+        t = self.time
+        self._read_bus(t)
+        taken = self.nmea.poll(t)
+        ready = all(f is not None for f in self.feedback)
+        stale = [i + 1 for i in range(4) if ready and t - self._fb_t[i] > self.feedback_timeout_s]
+        if stale and not self.faults:
+            self.faults.append(f"no feedback from wheel(s) {stale}")
+            log.error("wheel controller feedback lost: %s", stale)
+        if ready:
+            readings = self._readings(t, taken)
+            self.est = self.estimator.update(readings)
+            cmd = self.autopilot.control(t, self.est, self.est.beta, self.est.pair)
+            off = self.autopilot.halt == "off" or bool(self.faults)
+            volts = (0.0,) * 4 if off else cmd.volts
+            self._send(cmd.beta_ref, volts, enable=not off)
+        else:
+            self._send((0.0,) * 4, (0.0,) * 4, enable=False)
+        if self.on_tick is not None:
+            self.on_tick(t)
+
+    def _read_bus(self, t: float) -> None:
+        while True:
+            msg = self.bus.recv(0.0)
+            if msg is None:
+                return
+            i = msg.arbitration_id - cf.FB_BASE - 1
+            if not 0 <= i < 4 or msg.is_extended_id:
+                continue  # not ours (commands echo, other nodes)
+            try:
+                self.feedback[i] = cf.decode_feedback(msg.data)
+                self._fb_t[i] = t
+            except ValueError as e:
+                self.rejected_frames += 1
+                log.warning("dropped a frame from wheel %d: %s", i + 1, e)
+
+    def _readings(self, t: float, taken: list[str]) -> Readings:
+        st = self.nmea.state
+        fb = self.feedback
+        rtk = st.quality in RTK_QUALITIES and st.fix_t is not None and t - st.fix_t < 1.0
+        gps = None
+        if "GGA" in taken and rtk and st.x is not None and st.y is not None:
+            gps = GpsFix(t, st.x, st.y, st.vx, st.vy)
+        return Readings(
+            t,
+            gps,
+            rtk,
+            st.heading if "HDT" in taken else None,
+            st.rot if "ROT" in taken else None,
+            tuple(f.steer for f in fb if f is not None),  # type: ignore[arg-type]
+            tuple(f.phidot for f in fb if f is not None),  # type: ignore[arg-type]
+            None,
+            None,
+        )
+
+    def _send(self, refs: tuple[float, ...], volts: tuple[float, ...], *, enable: bool) -> None:
+        self._counter = (self._counter + 1) & 0xFF
+        self.last_command = []
+        vmax = self.params.voltage_max
+        for i in range(4):
+            c = cf.WheelCommand(
+                refs[i], 0.0, max(-vmax, min(vmax, volts[i])), enable, not enable, self._counter
+            )
+            self.last_command.append(c)
+            self.bus.send(
+                can.Message(
+                    arbitration_id=cf.CMD_BASE + i + 1,
+                    data=cf.encode_command(c),
+                    is_extended_id=False,
+                )
+            )
+
+    # --- legs, stops, telemetry ------------------------------------------------------------------
+
+    def begin_leg(self, leg: MissionLeg) -> None:
+        self.legs.begin(leg)
+
+    def leg_end(self) -> float | None:
+        return self.legs.end()
+
+    def stop(self, how: Halt = "brake") -> None:
+        self.autopilot.stop(how)
+        if how == "off":
+            self.bus.send(can.Message(arbitration_id=cf.ESTOP_ID, data=[1], is_extended_id=False))
+
+    def release(self) -> None:
+        if self.autopilot.halt == "off":
+            self.bus.send(can.Message(arbitration_id=cf.ESTOP_ID, data=[0], is_extended_id=False))
+        self.autopilot.release(self.time)
+
+    def pose(self) -> tuple[float, float, float]:
+        return (self.est.x, self.est.y, self.est.theta)
+
+    def render(self, pose: tuple[float, float, float], t: float) -> Photo:
+        if self._camera is None:
+            raise RuntimeError("no camera configured on this vehicle")
+        return self._camera(pose, t)
+
+    def telemetry(self) -> dict[str, Any]:
+        est, ctrl = self.est, self.autopilot.ctrl
+        return {
+            "x": est.x,
+            "y": est.y,
+            "theta": est.theta,
+            "speed": est.speed,
+            "vx": est.vx,
+            "vy": est.vy,
+            "omega": est.omega,
+            "beta": est.beta,
+            "phidot": est.phidot,
+            "torque": (0.0,) * 4,
+            "kd": ctrl.kd if ctrl is not None else 0.0,
+            "p_i": ctrl.p_i if ctrl is not None else 0.0,
+            "gps_ok": est.gps_ok,
+            "position_sigma": est.position_sigma,
+        }
+
+    @property
+    def halted(self) -> Literal["brake", "off"] | None:
+        return self.autopilot.halt
