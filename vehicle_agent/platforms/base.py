@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 from protocol.mission import MissionLeg
+from vehicle_agent.control.pbc import ControllerState
+from vehicle_agent.estimation.simple import Estimate
 
 
 @dataclass(frozen=True)
@@ -18,6 +20,28 @@ class Photo:
     x: float
     y: float
     theta: float
+
+
+def telemetry_fields(
+    est: Estimate, ctrl: ControllerState | None, torque: Sequence[float]
+) -> dict[str, Any]:
+    """A platform's fields of a `Telemetry` message: the estimate and the controller."""
+    return {
+        "x": est.x,
+        "y": est.y,
+        "theta": est.theta,
+        "speed": est.speed,
+        "vx": est.vx,
+        "vy": est.vy,
+        "omega": est.omega,
+        "beta": est.beta,
+        "phidot": est.phidot,
+        "torque": tuple(torque),
+        "kd": ctrl.kd if ctrl is not None else 0.0,
+        "p_i": ctrl.p_i if ctrl is not None else 0.0,
+        "gps_ok": est.gps_ok,
+        "position_sigma": est.position_sigma,
+    }
 
 
 class Platform(Protocol):

@@ -27,7 +27,7 @@ from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, Halt
 from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
 from vehicle_agent.platforms import can_frames as cf
-from vehicle_agent.platforms.base import Photo
+from vehicle_agent.platforms.base import Photo, telemetry_fields
 from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
 from vehicle_agent.platforms.sim import LegFeed, scenario_leg
 from vehicle_agent.sim.sensors import GpsFix, Readings
@@ -190,23 +190,7 @@ class CanPlatform:
         return self._camera(pose, t)
 
     def telemetry(self) -> dict[str, Any]:
-        est, ctrl = self.est, self.autopilot.ctrl
-        return {
-            "x": est.x,
-            "y": est.y,
-            "theta": est.theta,
-            "speed": est.speed,
-            "vx": est.vx,
-            "vy": est.vy,
-            "omega": est.omega,
-            "beta": est.beta,
-            "phidot": est.phidot,
-            "torque": (0.0,) * 4,
-            "kd": ctrl.kd if ctrl is not None else 0.0,
-            "p_i": ctrl.p_i if ctrl is not None else 0.0,
-            "gps_ok": est.gps_ok,
-            "position_sigma": est.position_sigma,
-        }
+        return telemetry_fields(self.est, self.autopilot.ctrl, (0.0,) * 4)
 
     @property
     def halted(self) -> Literal["brake", "off"] | None:

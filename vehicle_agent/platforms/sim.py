@@ -17,7 +17,7 @@ from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.control.autopilot import Autopilot, Halt
 from vehicle_agent.estimation.rows import RowPattern
-from vehicle_agent.platforms.base import Photo
+from vehicle_agent.platforms.base import Photo, telemetry_fields
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
 from vehicle_agent.sim.simulator import Simulation
@@ -161,24 +161,8 @@ class SimPlatform:
     def telemetry(self) -> dict[str, Any]:
         """The fields of a `Telemetry` message from the estimate and the controller."""
         sim = self.sim
-        est, ctrl = sim.est, sim.ctrl
-        assert ctrl is not None
-        return {
-            "x": est.x,
-            "y": est.y,
-            "theta": est.theta,
-            "speed": est.speed,
-            "vx": est.vx,
-            "vy": est.vy,
-            "omega": est.omega,
-            "beta": est.beta,
-            "phidot": est.phidot,
-            "torque": tuple(sim.diag[-1][5:9]) if sim.diag else (0.0,) * 4,
-            "kd": ctrl.kd,
-            "p_i": ctrl.p_i,
-            "gps_ok": est.gps_ok,
-            "position_sigma": est.position_sigma,
-        }
+        torque = sim.diag[-1][5:9] if sim.diag else (0.0,) * 4
+        return telemetry_fields(sim.est, sim.ctrl, torque)
 
     def pose(self) -> tuple[float, float, float]:
         """The true pose (x, y, theta): where the camera really is."""
