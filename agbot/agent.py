@@ -15,7 +15,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from planner.field import Projector
 from planner.potentials import path_end
@@ -35,6 +35,9 @@ from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.safety import SafetyConfig
 
+if TYPE_CHECKING:
+    from vehicle_agent.viz import LiveView
+
 
 class AgentError(RuntimeError):
     """A problem an operator must fix (the message says which)."""
@@ -52,6 +55,7 @@ class AgentOptions:
     can_channel: str = "can0"
     nmea_port: str = "/dev/ttyUSB0"  # or a pyserial URL (socket://host:port, loop://)
     nmea_baud: int = 115200
+    viz_port: int | None = None  # the live 3D view (viser) on this port
     row_spacing: float = 0.5
     hz: float = 50.0
     speed: float = 1.0
@@ -95,6 +99,30 @@ def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) ->
         params=opts.params,
         seed=opts.seed,
     )
+
+
+def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> LiveView:
+    """The viser view of this vehicle, its buttons and slider wired to the agent."""
+    import viser
+
+    from vehicle_agent.viz import LiveView
+
+    server = viser.ViserServer(port=opts.viz_port or 8081, verbose=False)
+    view = LiveView(
+        server,
+        mission,
+        wheel_positions=[w.position for w in opts.params.wheels],
+        row_spacing=opts.row_spacing,
+        on_command=agent.local_command,
+        on_speed=lambda v: _tune_speed(agent, v),
+    )
+    agent.on_telemetry = view.feed
+    agent.on_event = view.feed
+    return view
+
+
+def _tune_speed(agent: MissionAgent, v: float) -> None:
+    agent.tune({"v_ref": v}, source="gui")  # a refusal is logged as an event
 
 
 def _leg_end(pot: Potential) -> tuple[float, float, float] | None:
@@ -171,6 +199,10 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
             geofence=mission.geofence,
             heartbeat_thread=True,
         )
+        view = None
+        if opts.viz_port is not None:
+            view = live_view(mission, agent, opts)
+            report(f"  live 3D view: http://localhost:{opts.viz_port}")
         report(
             f"agbot agent {opts.vehicle}: mission {mission_id[:12]}, {len(mission.legs)} legs, "
             f"control loop {opts.hz:g} Hz" + (f" at {opts.speed:g}x" if opts.speed != 1 else "")
@@ -194,6 +226,8 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
             "loop": stats,
         }
         (opts.data_dir / "loop.json").write_text(json.dumps(out, indent=2) + "\n")
+        if view is not None:
+            view.close()
         return out
     finally:
         if rt is not None:

@@ -311,6 +311,7 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
         faults=faults,
         sowing_drift=args.sowing_drift,
         row_camera=not args.no_row_camera,
+        viz_port=args.viz_port if args.viz else None,
         report=lambda m: print(m, flush=True),
     )
     print(
@@ -357,6 +358,7 @@ def cmd_agent(args: argparse.Namespace) -> int:
         can_channel=args.can_channel,
         nmea_port=args.nmea_port,
         nmea_baud=args.nmea_baud,
+        viz_port=args.viz_port if args.viz else None,
         row_spacing=args.row_spacing,
         hz=args.hz,
         speed=args.speed,
@@ -428,6 +430,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="drive the lanes on the plan's lines only, without the crop-row camera",
     )
+    fs.add_argument("--viz", action="store_true", help="serve the live 3D view (viser)")
+    fs.add_argument("--viz-port", type=int, default=8081)
     fs.set_defaults(func=cmd_field_sim)
 
     ag = sub.add_parser("agent", help="the vehicle's agent: a real-time loop against a base")
@@ -456,6 +460,8 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--auto-resume", action="store_true", help="resume when the link is back")
     ag.add_argument("--wait-for-mission", type=float, default=60.0, metavar="S")
     ag.add_argument("--params", help="vehicle parameters, TOML or JSON")
+    ag.add_argument("--viz", action="store_true", help="serve the live 3D view (viser)")
+    ag.add_argument("--viz-port", type=int, default=8081)
     ag.set_defaults(func=cmd_agent)
 
     d = sub.add_parser("demo", help="run the demonstration")

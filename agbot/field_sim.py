@@ -133,12 +133,14 @@ def run_field_sim(
     faults: Faults | None = None,
     sowing_drift: float = 0.0,
     row_camera: bool = True,
+    viz_port: int | None = None,
     report: Callable[[str], None] = print,
 ) -> dict[str, Any]:
     """Run the mission of `plan` through base and agent over Zenoh; write DIR's files and
     return the summary. `sowing_drift`: the rows were sown off the plan by about this [m]
     (`SowingDrift.seeded(seed)`); lane offsets are then measured from the lanes as sown.
-    `row_camera`: lane legs follow the rows seen by the crop-row camera."""
+    `row_camera`: lane legs follow the rows seen by the crop-row camera. `viz_port`: serve
+    the live 3D view there (it stays up until the run ends)."""
     params = params or VehicleParams()
     mission = plan.mission
     out.mkdir(parents=True, exist_ok=True)
@@ -187,6 +189,19 @@ def run_field_sim(
         harness: list[Event] = []  # what the harness did (faults, the operator)
         agent_s: Any = None
         link: AgentLink | None = None
+        view: Any = None
+        if viz_port is not None:
+            import viser
+
+            from vehicle_agent.viz import LiveView
+
+            view = LiveView(
+                viser.ViserServer(port=viz_port, verbose=False),
+                mission,
+                wheel_positions=[w.position for w in params.wheels],
+                row_spacing=row_spacing,
+            )
+            report(f"  live 3D view: http://localhost:{viz_port}")
         completed = False
 
         def _base_faults(t: float) -> None:
@@ -222,6 +237,8 @@ def run_field_sim(
                     link, client, platform, geofence=mission.geofence, on_leg=on_leg
                 )
                 agent.events = events  # one log across restarts
+                if view is not None:
+                    agent.on_telemetry = agent.on_event = view.feed
 
                 def on_tick(t: float, agent: MissionAgent = agent) -> None:
                     agent._tick(t)
@@ -260,6 +277,8 @@ def run_field_sim(
             photo_rows = _copy_photos(bridge, out / "photos")
             base_events = list(bridge.events[VEHICLE])
         finally:
+            if view is not None:
+                view.close()
             base.close()
             for sess in (agent_s, router):
                 if sess is not None:

@@ -151,6 +151,9 @@ class Telemetry(_Msg):
     position_sigma: float = Field(ge=0)
     errors: list[str] = Field(default_factory=list)
     loop_jitter_ms: float = Field(default=0.0, ge=0)
+    grad: tuple[float, float, float] | None = Field(
+        default=None, description="the potential's gradient at the vehicle (x, y, theta)"
+    )
     battery: float | None = Field(default=None, ge=0, le=1)
 
 

@@ -17,7 +17,19 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from protocol.messages import CommandAck, Event, Heartbeat, Mode, PhotoChunk, Telemetry, chunks_of
+from pydantic import ValidationError
+
+from protocol.control import ControllerSettings
+from protocol.messages import (
+    CommandAck,
+    CommandName,
+    Event,
+    Heartbeat,
+    Mode,
+    PhotoChunk,
+    Telemetry,
+    chunks_of,
+)
 from protocol.mission import Geofence, MissionLeg
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
@@ -53,6 +65,28 @@ class Fence:
         return bool(self._contains_xy(self._poly, x, y))
 
 
+V_REF_MAX = 2.0  # [m/s] about the vehicle's top speed on gravel (thesis section 8.2)
+
+
+def check_overrides(overrides: dict[str, Any]) -> str | None:
+    """Why these live settings are refused (unknown field, invalid value, v_ref above the
+    top speed, kd_min above kd_max), or None."""
+    unknown = sorted(set(overrides) - set(ControllerSettings.model_fields))
+    if unknown:
+        return f"unknown settings {unknown}"
+    try:
+        s = ControllerSettings.model_validate(overrides)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(x) for x in err["loc"]) or "settings"
+        return f"{where}: {err['msg']}"
+    if s.v_ref is not None and s.v_ref > V_REF_MAX:
+        return f"v_ref {s.v_ref} above {V_REF_MAX} m/s"
+    if s.kd_min > s.kd_max:
+        return f"kd_min {s.kd_min} above kd_max {s.kd_max}"
+    return None
+
+
 @dataclass
 class MissionAgent:
     link: AgentLink
@@ -71,6 +105,8 @@ class MissionAgent:
     mode: Mode = "idle"
     photos: dict[str, PhotoRecord] = field(default_factory=dict)
     events: list[Event] = field(default_factory=list)
+    on_telemetry: Callable[[Telemetry], None] | None = None  # e.g. the live view
+    on_event: Callable[[Event], None] | None = None
     supervisor: Supervisor = field(init=False)
     _next_tel: float = 0.0
     _next_hb: float = 0.0
@@ -83,6 +119,9 @@ class MissionAgent:
     _starved: bool = False  # braking because the next leg has not come
     _ended: bool = False
     _t_start: float = 0.0
+    _local: list[CommandName] = field(default_factory=list)  # from the vehicle's own GUI
+    _params: list[tuple[dict[str, Any], str]] = field(default_factory=list)
+    overrides: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         self.supervisor = Supervisor(self.safety)
@@ -101,6 +140,23 @@ class MissionAgent:
         ev = Event(t=self.platform.time, kind=kind, detail=detail, seq=seq)
         self.events.append(ev)
         self.link.publish_event(ev)
+        if self.on_event is not None:
+            self.on_event(ev)
+
+    def local_command(self, name: CommandName) -> None:
+        """An operator command from the vehicle's own GUI (the thesis's joystick station),
+        handled at the next tick with the same supervisor as the base's."""
+        self._local.append(name)
+
+    def tune(self, overrides: dict[str, Any], *, source: str = "local") -> str | None:
+        """Queue controller settings to apply at the next loop boundary; the reason they are
+        refused, or None. Every field of `ControllerSettings` may be given."""
+        why = check_overrides(overrides)
+        if why is not None:
+            self.event("params_refused", f"{source}: {why}", self._seq)
+            return why
+        self._params.append((dict(overrides), source))
+        return None
 
     def _set_mode(self, mode: Mode) -> None:
         if mode != self.mode:
@@ -146,24 +202,38 @@ class MissionAgent:
         self._apply()
         if t + 1e-9 >= self._next_tel:
             self._next_tel += 1.0 / self.telemetry_hz
-            self.link.publish(
-                Telemetry(
-                    t=t,
-                    mission_id=self.client.mission_id,
-                    seq=self._seq,
-                    mode=self.mode,
-                    errors=[f"{r}: {d}" for r, d in sup.reasons.items()],
-                    **tel,
-                )
+            msg = Telemetry(
+                t=t,
+                mission_id=self.client.mission_id,
+                seq=self._seq,
+                mode=self.mode,
+                errors=[f"{r}: {d}" for r, d in sup.reasons.items()],
+                **tel,
             )
+            self.link.publish(msg)
+            if self.on_telemetry is not None:
+                self.on_telemetry(msg)
 
     def _commands(self) -> None:
+        ok: bool
+        why: str | None
+        while self._local:
+            name = self._local.pop(0)
+            ok, why = self.supervisor.command(name)
+            self.event("command", f"{name} (local, {'accepted' if ok else 'refused'})"
+                       + (f": {why}" if why else ""), self._seq)  # fmt: skip
+        for upd in self.link.take_param_updates():
+            self.tune(upd.settings.model_dump(include=upd.settings.model_fields_set),
+                      source=f"base #{upd.update_id}")  # fmt: skip
+        while self._params:
+            overrides, source = self._params.pop(0)
+            self.overrides = {**self.overrides, **overrides}
+            self.platform.set_overrides(self.overrides)
+            self.event("params", f"{source}: {overrides}", self._seq)
         for cmd in self.link.take_commands():
             if cmd.command_id <= self._last_cmd:
                 continue  # a repeat from the outbox: handled already
             self._last_cmd = cmd.command_id
-            ok: bool
-            why: str | None
             if cmd.mission_id is not None and cmd.mission_id != self.client.mission_id:
                 ok, why = False, f"for mission {cmd.mission_id[:12]}, not this one"
             else:

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Literal
+from typing import Any, Literal
 
 from planner.potentials import path_end, path_length, progress
 from protocol.control import ControllerSettings
@@ -189,6 +189,9 @@ class Autopilot:
         self.halt: Halt | None = None
         self.rows = rows
         self._row_pot: tuple[Potential, float, Potential] | None = None
+        # live tuning: controller settings applied over every leg's own (validated upstream)
+        self.overrides: dict[str, Any] = {}
+        self._overridden: dict[int, tuple[ControllerSettings, ControllerSettings]] = {}
 
     def control(
         self,
@@ -225,7 +228,10 @@ class Autopilot:
             est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
         )
         c0 = time.perf_counter()
-        cmd, ctrl_next = self.controller(m, pot, seq.settings(est), self.ctrl, params, self.dt)
+        settings = seq.settings(est)
+        if self.overrides:
+            settings = self._override(settings)
+        cmd, ctrl_next = self.controller(m, pot, settings, self.ctrl, params, self.dt)
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if halted:
             # the controller's state is frozen; the steering holds where it is
@@ -247,6 +253,20 @@ class Autopilot:
         if self.holding and not halted:
             cmd = hold_command(cmd, beta_now, pair_now)  # stopped at the end (thesis 8.1)
         return cmd
+
+    def set_overrides(self, overrides: dict[str, Any]) -> None:
+        """Controller settings to use over every leg's own from the next tick (v_ref only on
+        the legs that have one); {} goes back to the legs' own."""
+        self.overrides = dict(overrides)
+        self._overridden.clear()
+
+    def _override(self, s: ControllerSettings) -> ControllerSettings:
+        hit = self._overridden.get(id(s))
+        if hit is None or hit[0] is not s:
+            upd = {k: v for k, v in self.overrides.items() if k != "v_ref" or s.v_ref is not None}
+            hit = (s, s.model_copy(update=upd))
+            self._overridden[id(s)] = hit
+        return hit[1]
 
     def _follow_rows(self, pot: Potential) -> Potential:
         """The potential the controller should see: a lane leg's line on the rows as sown."""

@@ -29,6 +29,7 @@ from protocol.messages import (
     LegDoneAck,
     LegReply,
     LegRequest,
+    ParamUpdate,
     PhotoAck,
     PhotoChunk,
     ProtocolError,
@@ -73,6 +74,8 @@ class AgentLink:
         self.commands: deque[Command] = deque()
         self._cmd_lock = threading.Lock()
         self._command_sub = session.declare_subscriber(keys.key(Topic.COMMAND), self._on_command)
+        self.param_updates: deque[ParamUpdate] = deque()
+        self._params_sub = session.declare_subscriber(keys.key(Topic.PARAMS), self._on_params)
         self._acks = session.declare_publisher(
             keys.key(Topic.COMMAND_ACK),
             congestion_control=zenoh.CongestionControl.BLOCK,
@@ -151,30 +154,48 @@ class AgentLink:
         """Ask the base whether it is there; its answer carries unconfirmed commands."""
         reply: BaseHeartbeat | None = self._query(Topic.HEARTBEAT, msg, BaseHeartbeat)
         if reply is not None:
-            self._queue(reply.commands)
+            self._queue(self.commands, reply.commands)
         return reply
 
-    def _on_command(self, sample: Any) -> None:
+    def _received(self, sample: Any, kind: type) -> Any | None:
+        """A pushed message on a listened key; None for garbage (logged, counted) or a drop."""
         try:
-            cmd = decode(sample.payload.to_bytes(), expect=Command)
+            msg = decode(sample.payload.to_bytes(), expect=kind)
         except ProtocolError as e:
             self.rejected += 1
             log.warning("ignored a message on %s: %s", sample.key_expr, e)
-            return
+            return None
         if self.loss is not None and self.loss.drop():
-            return
-        self._queue([cmd])
+            return None
+        return msg
 
-    def _queue(self, cmds: list[Command]) -> None:
+    def _on_command(self, sample: Any) -> None:
+        cmd = self._received(sample, Command)
+        if cmd is not None:
+            self._queue(self.commands, [cmd])
+
+    def _on_params(self, sample: Any) -> None:
+        upd = self._received(sample, ParamUpdate)
+        if upd is not None:
+            self._queue(self.param_updates, [upd])
+
+    def _queue(self, q: deque[Any], items: list[Any]) -> None:
         with self._cmd_lock:
-            self.commands.extend(cmds)
+            q.extend(items)
+
+    def _take(self, q: deque[Any]) -> list[Any]:
+        with self._cmd_lock:
+            out = list(q)
+            q.clear()
+        return out
 
     def take_commands(self) -> list[Command]:
         """The commands received since the last call, in order (repeats included)."""
-        with self._cmd_lock:
-            out = list(self.commands)
-            self.commands.clear()
-        return out
+        return self._take(self.commands)
+
+    def take_param_updates(self) -> list[ParamUpdate]:
+        """The controller-settings updates received since the last call."""
+        return self._take(self.param_updates)
 
     def acknowledge(self, ack: CommandAck) -> None:
         self._put(self._acks, ack)
@@ -193,5 +214,6 @@ class AgentLink:
     def close(self) -> None:
         self._alive.undeclare()
         self._command_sub.undeclare()
+        self._params_sub.undeclare()
         for pub in (self._telemetry, self._events, self._acks):
             pub.undeclare()

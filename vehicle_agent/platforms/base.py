@@ -23,7 +23,10 @@ class Photo:
 
 
 def telemetry_fields(
-    est: Estimate, ctrl: ControllerState | None, torque: Sequence[float]
+    est: Estimate,
+    ctrl: ControllerState | None,
+    torque: Sequence[float],
+    grad: Sequence[float] | None = None,
 ) -> dict[str, Any]:
     """A platform's fields of a `Telemetry` message: the estimate and the controller."""
     return {
@@ -41,6 +44,7 @@ def telemetry_fields(
         "p_i": ctrl.p_i if ctrl is not None else 0.0,
         "gps_ok": est.gps_ok,
         "position_sigma": est.position_sigma,
+        "grad": (grad[0], grad[1], grad[2]) if grad is not None else None,
     }
 
 
@@ -76,6 +80,10 @@ class Platform(Protocol):
     @property
     def speed(self) -> float:
         """Estimated speed [m/s]."""
+        ...
+
+    def set_overrides(self, overrides: dict[str, Any]) -> None:
+        """Controller settings over every leg's own, from the next tick (live tuning)."""
         ...
 
     @property

@@ -80,6 +80,7 @@ class CanPlatform:
         self._camera = camera
         self.on_tick: Callable[[float], None] | None = None
         self.last_command: list[cf.WheelCommand] = []
+        self._grad: tuple[float, float, float] | None = None
 
     # --- the loop's side -------------------------------------------------------------------------
 
@@ -104,6 +105,7 @@ class CanPlatform:
             readings = self._readings(t, taken)
             self.est = self.estimator.update(readings)
             cmd = self.autopilot.control(t, self.est, self.est.beta, self.est.pair)
+            self._grad = cmd.grad
             off = self.autopilot.halt == "off" or bool(self.faults)
             volts = (0.0,) * 4 if off else cmd.volts
             self._send(cmd.beta_ref, volts, enable=not off)
@@ -181,6 +183,9 @@ class CanPlatform:
             self.bus.send(can.Message(arbitration_id=cf.ESTOP_ID, data=[0], is_extended_id=False))
         self.autopilot.release(self.time)
 
+    def set_overrides(self, overrides: dict[str, Any]) -> None:
+        self.autopilot.set_overrides(overrides)
+
     def pose(self) -> tuple[float, float, float]:
         return (self.est.x, self.est.y, self.est.theta)
 
@@ -190,7 +195,7 @@ class CanPlatform:
         return self._camera(pose, t)
 
     def telemetry(self) -> dict[str, Any]:
-        return telemetry_fields(self.est, self.autopilot.ctrl, (0.0,) * 4)
+        return telemetry_fields(self.est, self.autopilot.ctrl, (0.0,) * 4, self._grad)
 
     @property
     def halted(self) -> Literal["brake", "off"] | None:

@@ -154,6 +154,9 @@ class SimPlatform:
     def release(self) -> None:
         self.sim.release(self.time)
 
+    def set_overrides(self, overrides: dict[str, Any]) -> None:
+        self.sim.set_overrides(overrides)
+
     @property
     def speed(self) -> float:
         return float(self.sim.est.speed) if hasattr(self.sim, "est") else 0.0
@@ -161,8 +164,9 @@ class SimPlatform:
     def telemetry(self) -> dict[str, Any]:
         """The fields of a `Telemetry` message from the estimate and the controller."""
         sim = self.sim
-        torque = sim.diag[-1][5:9] if sim.diag else (0.0,) * 4
-        return telemetry_fields(sim.est, sim.ctrl, torque)
+        last = sim.diag[-1] if sim.diag else None
+        torque = last[5:9] if last is not None else (0.0,) * 4
+        return telemetry_fields(sim.est, sim.ctrl, torque, last[13:16] if last else None)
 
     def pose(self) -> tuple[float, float, float]:
         """The true pose (x, y, theta): where the camera really is."""

@@ -1,0 +1,98 @@
+"""A vehicle's whole live view from protocol messages: the mission once, then telemetry and
+events as they come (from the agent in-process, or from the base's bridge).
+
+`feed` only queues a message: a thread of the view's own draws, so a control loop that feeds
+it never waits on the scene."""
+
+from __future__ import annotations
+
+import threading
+from collections import deque
+from collections.abc import Callable, Sequence
+
+import viser
+
+from protocol.messages import CommandName, Event, Telemetry
+from protocol.mission import Mission
+from vehicle_agent.viz._scene import FieldView, lane_error
+
+
+class LiveView:
+    def __init__(
+        self,
+        server: viser.ViserServer,
+        mission: Mission,
+        *,
+        wheel_positions: Sequence[tuple[float, float]],
+        row_spacing: float | None = None,
+        on_command: Callable[[CommandName], None] | None = None,
+        on_speed: Callable[[float], None] | None = None,
+    ) -> None:
+        """`wheel_positions` (4, 2): the wheels in the body frame [m]. With `on_command` and
+        `on_speed` the GUI gets the operator's buttons and the speed slider."""
+        self.mission = mission
+        view = FieldView(server)
+        self.field = view.add_mission(mission, row_spacing=row_spacing)
+        self.vehicle = view.add_vehicle(wheel_positions=wheel_positions)
+        self.plots = view.add_plots()
+        self.controls = None
+        self.v_ref_override: float | None = None
+        if on_command is not None:
+
+            def speed(v: float) -> None:
+                self.v_ref_override = v
+                if on_speed is not None:
+                    on_speed(v)
+
+            self.controls = view.add_controls(on_command=on_command, on_speed=speed)
+        self._samples_of = {w.seq: w.id for w in mission.waypoints if w.kind == "sample"}
+        self._mode = ""
+        self._queue: deque[Telemetry | Event] = deque(maxlen=20_000)
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="live-view", daemon=True)
+        self._thread.start()
+
+    def feed(self, msg: Telemetry | Event) -> None:
+        """Queue a message for the view (cheap: safe to call from the control loop)."""
+        self._queue.append(msg)
+        self._wake.set()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        self._thread.join(5.0)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._wake.wait(0.5)
+            self._wake.clear()
+            while self._queue:
+                msg = self._queue.popleft()
+                if isinstance(msg, Telemetry):
+                    self.telemetry(msg)
+                else:
+                    self.event(msg)
+
+    def telemetry(self, tel: Telemetry) -> None:
+        v_ref = 0.0
+        if tel.seq is not None and 0 <= tel.seq < len(self.mission.legs):
+            v_ref = self.mission.legs[tel.seq].controller.v_ref or 0.0
+            if self.v_ref_override is not None and v_ref:
+                v_ref = self.v_ref_override
+            sid = self._samples_of.get(tel.seq)
+            if sid is not None and self.field.states.get(sid) == "pending":
+                self.field.set_sample(sid, "current")
+        grad = (tel.grad[0], tel.grad[1]) if tel.grad is not None else None
+        self.vehicle.update(tel, gradient=grad)
+        self.plots.add(tel, v_ref=v_ref, lane_error=lane_error(self.mission, tel))
+        if self.controls is not None and tel.mode != self._mode:
+            self._mode = tel.mode
+            reasons = "; ".join(tel.errors)
+            self.controls.status.content = f"**mode:** {tel.mode}" + (
+                f"  \n{reasons}" if reasons else ""
+            )
+
+    def event(self, ev: Event) -> None:
+        if ev.kind == "photo":
+            self.field.set_sample(ev.detail.split(" ", 1)[0], "photographed")
