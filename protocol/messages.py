@@ -16,7 +16,7 @@ import hashlib
 import json
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
 from protocol.control import ControllerSettings
 from protocol.mission import MissionLeg
@@ -104,11 +104,22 @@ class CommandAck(_Msg):
 
 
 class ParamUpdate(_Msg):
-    """Base -> agent: controller settings to apply from the next loop boundary."""
+    """Base -> agent: controller settings to change from the next loop boundary. `changes`
+    names only the fields that change (any of `ControllerSettings`'); they must make valid
+    settings together."""
 
     type: Literal["param_update"] = "param_update"
     update_id: int = Field(ge=0)
-    settings: ControllerSettings
+    changes: dict[str, float | None] = Field(min_length=1)
+
+    @field_validator("changes")
+    @classmethod
+    def _known(cls, v: dict[str, float | None]) -> dict[str, float | None]:
+        unknown = sorted(set(v) - set(ControllerSettings.model_fields))
+        if unknown:
+            raise ValueError(f"unknown controller settings {unknown}")
+        ControllerSettings.model_validate(v)
+        return v
 
 
 # --- telemetry --------------------------------------------------------------------------------

@@ -29,6 +29,7 @@ from protocol.messages import (
     Heartbeat,
     LegDone,
     LegRequest,
+    ParamUpdate,
     PhotoChunk,
     ProtocolError,
     Telemetry,
@@ -57,6 +58,7 @@ class Bridge:
         self.command_acks: dict[str, list[CommandAck]] = defaultdict(list)
         self.last_seen: dict[str, float] = {}  # vehicle -> wall time of its last heartbeat
         self.rejected = 0
+        self._update_id = 0
         any_ = VehicleKeys.any_vehicle
         self._decls = [
             session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
@@ -100,6 +102,21 @@ class Bridge:
             priority=zenoh.Priority.INTERACTIVE_HIGH,
         )
         return cmd
+
+    def tune(self, vehicle: str, changes: dict[str, float | None]) -> ParamUpdate:
+        """Send `vehicle` live controller settings to change (raises ValueError for invalid
+        ones); the agent checks them again (its own limits), applies them at a loop boundary
+        and logs an event either way."""
+        check_id(vehicle, "vehicle id")
+        with self._lock:
+            self._update_id += 1
+            upd = ParamUpdate(update_id=self._update_id, changes=changes)
+        self.session.put(
+            VehicleKeys(self.farm, vehicle).key(Topic.PARAMS),
+            encode(upd),
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+        return upd
 
     def pending_commands(self, vehicle: str) -> list[Command]:
         data = self._outbox(vehicle).load() or {}

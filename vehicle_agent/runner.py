@@ -223,8 +223,7 @@ class MissionAgent:
             self.event("command", f"{name} (local, {'accepted' if ok else 'refused'})"
                        + (f": {why}" if why else ""), self._seq)  # fmt: skip
         for upd in self.link.take_param_updates():
-            self.tune(upd.settings.model_dump(include=upd.settings.model_fields_set),
-                      source=f"base #{upd.update_id}")  # fmt: skip
+            self.tune(dict(upd.changes), source=f"base #{upd.update_id}")
         while self._params:
             overrides, source = self._params.pop(0)
             self.overrides = {**self.overrides, **overrides}

@@ -270,3 +270,40 @@ def test_two_simulated_vehicles_on_one_router_without_crosstalk(
         r1.close()
         r2.close()
         s.close()
+
+
+def test_live_tuning_from_the_base_is_validated_applied_and_logged(
+    router: str, tmp_path: Path
+) -> None:
+    plan = small_plan(12)
+    rig = Rig(router, tmp_path, plan)
+    sent = {"done": False}
+    tick = rig.platform.on_tick
+    assert tick is not None
+
+    def operator(t: float) -> None:
+        tick(t)
+        if t >= 3.0 and not sent["done"]:
+            sent["done"] = True
+            rig.bridge.tune("av01", {"v_ref": 5.0})  # refused: too fast
+            rig.bridge.tune("av01", {"v_ref": 0.6})
+            deadline = time.perf_counter() + 2.0
+            while len(rig.link.param_updates) < 2 and time.perf_counter() < deadline:
+                time.sleep(0.001)
+
+    rig.platform.on_tick = operator
+    try:
+        assert rig.agent.run()
+        refused = [d for _, d in rig.events("params_refused")]
+        applied = [d for _, d in rig.events("params")]
+        assert refused == ["base #1: v_ref 5.0 above 2.0 m/s"]
+        assert applied == ["base #2: {'v_ref': 0.6}"]
+        # the lanes after it were driven at the new speed
+        tel = rig.tel()
+        leg = TELEMETRY_COLUMNS.index("leg")
+        lanes = [lg.seq for lg in plan.mission.legs if lg.kind == "lane"]
+        late = tel[(tel[:, 0] > 20.0) & np.isin(tel[:, leg], lanes)]
+        v = np.abs(late[:, V])
+        assert late.size and 0.55 < float(np.median(v)) < 0.65  # was 1.0
+    finally:
+        rig.close()

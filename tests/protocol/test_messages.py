@@ -7,7 +7,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from protocol.control import ControllerSettings
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import (
     Command,
@@ -70,7 +69,7 @@ MESSAGES = st.one_of(
     st.builds(
         ParamUpdate,
         update_id=st.integers(0, 10**6),
-        settings=st.just(ControllerSettings(v_ref=0.8)),
+        changes=st.fixed_dictionaries({"v_ref": st.floats(0.1, 2.0), "ki": st.floats(0, 5)}),
     ),
     st.builds(
         Telemetry,
