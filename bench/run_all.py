@@ -7,7 +7,15 @@ import platform
 import time
 from pathlib import Path
 
-from bench import field_chain, planning, point, speed, telemetry_latency, tracking
+from bench import (
+    field_chain,
+    loop_jitter,
+    planning,
+    point,
+    speed,
+    telemetry_latency,
+    tracking,
+)
 
 
 def main() -> None:
@@ -21,6 +29,7 @@ def main() -> None:
         ("planning", planning),
         ("field_chain", field_chain),
         ("telemetry_latency", telemetry_latency),
+        ("loop_jitter", loop_jitter),
     ):
         t0 = time.perf_counter()
         res = mod.run()
