@@ -206,6 +206,13 @@ def test_garbage_on_the_agents_keys_is_logged_and_ignored(router: str, tmp_path:
         b'{"v": 1, "type": "command", "command": "pause", "command_id": -4}',
         encode(Command(command="pause", command_id=0))[:-3],  # cut short
     ]
+    params_key = VehicleKeys(FARM, "av01").key(Topic.PARAMS)
+    bad_params = [
+        b"{}",
+        b'{"v": 1, "type": "param_update", "update_id": 1, "changes": {"warp": 9}}',
+        b'{"v": 1, "type": "param_update", "update_id": 1, "changes": {"v_ref": -1}}',
+        b'{"v": 1, "type": "param_update", "update_id": 1, "changes": {}}',
+    ]
     sent = {"done": False}
 
     def flood(t: float, tick: Any = rig.platform.on_tick) -> None:
@@ -214,16 +221,19 @@ def test_garbage_on_the_agents_keys_is_logged_and_ignored(router: str, tmp_path:
             sent["done"] = True
             for b in bad:
                 rogue.put(key, b)
+            for b in bad_params:
+                rogue.put(params_key, b)
             # a well-formed command for another mission: refused, not obeyed
             rogue.put(key, encode(Command(command="abort", command_id=7, mission_id="other")))
             deadline = time.perf_counter() + 2.0
-            while rig.link.rejected < len(bad) and time.perf_counter() < deadline:
+            while rig.link.rejected < len(bad) + len(bad_params) and time.perf_counter() < deadline:
                 time.sleep(0.001)
 
     rig.platform.on_tick = flood
     try:
         assert rig.agent.run()
-        assert rig.link.rejected == len(bad)
+        assert rig.link.rejected == len(bad) + len(bad_params)
+        assert rig.events("params") == []
         assert rig.events("command") == [
             (rig.events("command")[0][0], "abort (refused): for mission other, not this one")
         ]
