@@ -83,11 +83,11 @@ def wait_for_mission(link: AgentLink, *, timeout_s: float, report: Callable[[str
 def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> SimPlatform:
     """The simulated vehicle, set where the mission stands: at its set-off point, or at the
     end of the last leg the base acknowledged (a restarted simulation starts there)."""
-    nxt = client.pending if client.pending is not None else client.acked + 1
-    nxt = min(max(nxt, 0), len(mission.legs) - 1)
+    done = client.pending if client.pending is not None else client.acked  # driven to here
+    nxt = min(max(done + 1, 0), len(mission.legs) - 1)
     start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
-    if client.acked >= 0 and nxt > 0:
-        end = _leg_end(mission.legs[client.acked].potential)
+    if done >= 0:
+        end = _leg_end(mission.legs[done].potential)
         if end is not None:
             start = Pose2D(x=end[0], y=end[1], theta=end[2])
     return SimPlatform(
@@ -141,8 +141,8 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
             "--platform hardware: this build has no camera driver, and the mission has "
             f"{mission.stats.samples} sample points to photograph"
         )
-    nxt = client.pending if client.pending is not None else client.acked + 1
-    nxt = min(max(nxt, 0), len(mission.legs) - 1)
+    done = client.pending if client.pending is not None else client.acked
+    nxt = min(max(done + 1, 0), len(mission.legs) - 1)
     start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
     try:
         bus = can.Bus(channel=opts.can_channel, interface=opts.can_interface)

@@ -40,8 +40,6 @@ def test_legs_fed_one_by_one_all_complete_and_photos_are_taken_at_rest() -> None
         start=Pose2D(x=plan.start[0], y=plan.start[1], theta=plan.layout.frame.heading),
         world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
     )
-    with pytest.raises(ValueError, match="first leg"):
-        p.drive_leg(legs[1], budget_s=1.0)
     done = []
     for leg in legs:
         t = p.drive_leg(leg, budget_s=300.0)
@@ -70,3 +68,19 @@ def test_a_leg_cannot_be_skipped_while_one_is_unfinished() -> None:
     with pytest.raises(ValueError, match="unfinished"):
         p.drive_leg(legs[1], budget_s=1.0)
     assert p.drive_leg(legs[0], budget_s=300.0) is not None  # goes on where it was
+
+
+def test_a_resumed_mission_starts_on_the_leg_the_base_serves() -> None:
+    """Built for leg 0, the simulator starts on whichever leg comes first (after an agent
+    restart the base's record decides); once a leg is completed, none may be skipped."""
+    plan = _plan()
+    legs = plan.mission.legs
+    p = SimPlatform(
+        legs[0],
+        start=Pose2D(x=plan.start[0], y=plan.start[1], theta=0.0),
+        world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
+    )
+    assert p.drive_leg(legs[1], budget_s=300.0) is not None
+    assert len(p.sim.records) == 1 and p.sim.seq.leg.potential == legs[1].potential
+    with pytest.raises(ValueError, match="legs have been driven"):
+        p.sim.restart_with(p.sim.legs[0], p.time)

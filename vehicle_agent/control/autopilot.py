@@ -334,6 +334,17 @@ class Autopilot:
         self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
         self._start_align(self.est, t)
 
+    def restart_with(self, leg: ScenarioLeg, t: float) -> None:
+        """Make `leg` the first one after all (the base served another than expected): only
+        while no leg has been completed; the controller starts afresh on it next tick."""
+        if len(self.records) > 1 or self.records[0].end_s is not None:
+            raise ValueError("legs have been driven already")
+        self.legs[0] = leg
+        self.seq = LegSequencer(self.legs)
+        self.records = [LegRecord(0, leg.potential.type, t)]
+        self.ctrl = None
+        self.finished = self.holding = False
+
     def append_leg(self, leg: ScenarioLeg, t: float) -> None:
         """Add a leg after the last; a vehicle holding at the end of the last one starts it
         at once (time `t`, the next tick's)."""

@@ -56,7 +56,10 @@ class LegFeed:
         ap = self.autopilot
         if self.seq is None:
             if leg.seq != self.first:
-                raise ValueError(f"the first leg driven must be {self.first}, not {leg.seq}")
+                # the base's record decides where a mission resumes (an ack lost in a
+                # restart): start on the leg it serves
+                ap.restart_with(scenario_leg(leg), self.clock())
+                self.first = leg.seq
         elif leg.seq != self.seq:
             if ap.records[-1].end_s is None:
                 raise ValueError(f"leg {leg.seq} asked for while leg {self.seq} is unfinished")
