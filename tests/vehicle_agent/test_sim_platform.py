@@ -56,14 +56,18 @@ def test_legs_fed_one_by_one_all_complete_and_photos_are_taken_at_rest() -> None
     assert len(p.sim.records) == len(legs)
 
 
+def _platform(plan: Plan) -> SimPlatform:
+    return SimPlatform(
+        plan.mission.legs[0],
+        start=Pose2D(x=plan.start[0], y=plan.start[1], theta=0.0),
+        world=world_for(plan.mission.legs, row_spacing=0.5, track=VehicleParams().track),
+    )
+
+
 def test_a_leg_cannot_be_skipped_while_one_is_unfinished() -> None:
     plan = _plan()
     legs = plan.mission.legs
-    p = SimPlatform(
-        legs[0],
-        start=Pose2D(x=plan.start[0], y=plan.start[1], theta=0.0),
-        world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
-    )
+    p = _platform(plan)
     assert p.drive_leg(legs[0], budget_s=0.1) is None  # out of time: unfinished
     with pytest.raises(ValueError, match="unfinished"):
         p.drive_leg(legs[1], budget_s=1.0)
@@ -75,11 +79,7 @@ def test_a_resumed_mission_starts_on_the_leg_the_base_serves() -> None:
     restart the base's record decides); once a leg is completed, none may be skipped."""
     plan = _plan()
     legs = plan.mission.legs
-    p = SimPlatform(
-        legs[0],
-        start=Pose2D(x=plan.start[0], y=plan.start[1], theta=0.0),
-        world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
-    )
+    p = _platform(plan)
     assert p.drive_leg(legs[1], budget_s=300.0) is not None
     assert len(p.sim.records) == 1 and p.sim.seq.leg.potential == legs[1].potential
     with pytest.raises(ValueError, match="legs have been driven"):
