@@ -80,16 +80,21 @@ def wait_for_mission(link: AgentLink, *, timeout_s: float, report: Callable[[str
     raise AgentError(f"no mission assigned within {timeout_s:g} s (is the base station up?)")
 
 
-def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> SimPlatform:
-    """The simulated vehicle, set where the mission stands: at its set-off point, or at the
-    end of the last leg the base acknowledged (a restarted simulation starts there)."""
-    done = client.pending if client.pending is not None else client.acked  # driven to here
-    nxt = min(max(done + 1, 0), len(mission.legs) - 1)
+def resume_point(mission: Mission, client: MissionClient) -> tuple[int, Pose2D]:
+    """The leg to drive next (after the last completed, its report pending or not) and
+    where the vehicle stands then: the end of that leg, or the set-off point."""
+    done = client.pending if client.pending is not None else client.acked
     start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
     if done >= 0:
         end = _leg_end(mission.legs[done].potential)
         if end is not None:
             start = Pose2D(x=end[0], y=end[1], theta=end[2])
+    return min(max(done + 1, 0), len(mission.legs) - 1), start
+
+
+def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> SimPlatform:
+    """The simulated vehicle, set where the mission stands (`resume_point`)."""
+    nxt, start = resume_point(mission, client)
     return SimPlatform(
         mission.legs[nxt],
         start=start,
@@ -141,9 +146,7 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
             "--platform hardware: this build has no camera driver, and the mission has "
             f"{mission.stats.samples} sample points to photograph"
         )
-    done = client.pending if client.pending is not None else client.acked
-    nxt = min(max(done + 1, 0), len(mission.legs) - 1)
-    start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
+    nxt, start = resume_point(mission, client)  # the start is only the first estimate
     try:
         bus = can.Bus(channel=opts.can_channel, interface=opts.can_interface)
     except (can.CanError, OSError, ValueError, ImportError) as e:

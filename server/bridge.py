@@ -44,6 +44,37 @@ from server.progress import MissionProgress
 log = logging.getLogger(__name__)
 
 
+class CommandOutbox:
+    """One vehicle's commands not yet confirmed, in memory and persisted on every change
+    (read from disk once: a restarted base goes on with the same ids and pending ones)."""
+
+    def __init__(self, path: Path) -> None:
+        self._store = JsonRecord(path)
+        data = self._store.load() or {}
+        self.next_id = int(data.get("next_id", 0))
+        self.pending = [Command.model_validate(c) for c in data.get("pending", [])]
+
+    def add(self, name: CommandName, mission_id: str | None) -> Command:
+        cmd = Command(command=name, command_id=self.next_id, mission_id=mission_id)
+        self.next_id += 1
+        self.pending.append(cmd)
+        self._save()
+        return cmd
+
+    def confirm(self, last_handled: int) -> list[Command]:
+        """Drop what the agent has handled (ids up to `last_handled`); the rest."""
+        left = [c for c in self.pending if c.command_id > last_handled]
+        if len(left) != len(self.pending):
+            self.pending = left
+            self._save()
+        return list(left)
+
+    def _save(self) -> None:
+        self._store.save(
+            {"next_id": self.next_id, "pending": [c.model_dump(mode="json") for c in self.pending]}
+        )
+
+
 class Bridge:
     def __init__(self, session: Any, farm: str, data_dir: str | Path) -> None:
         self.session = session
@@ -59,6 +90,7 @@ class Bridge:
         self.last_seen: dict[str, float] = {}  # vehicle -> wall time of its last heartbeat
         self.rejected = 0
         self._update_id = 0
+        self._outboxes: dict[str, CommandOutbox] = {}
         any_ = VehicleKeys.any_vehicle
         self._decls = [
             session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
@@ -86,15 +118,10 @@ class Bridge:
         answer until the agent confirms it (the outbox survives a base restart)."""
         check_id(vehicle, "vehicle id")
         with self._lock:
-            box = self._outbox(vehicle)
-            data = box.load() or {"next_id": 0, "pending": []}
-            cmd = Command(command=name, command_id=int(data["next_id"]))
             mission = self._progress.get(vehicle)
-            if mission is not None:
-                cmd = cmd.model_copy(update={"mission_id": mission.mission.mission_id})
-            data["next_id"] = cmd.command_id + 1
-            data["pending"] = [*data["pending"], cmd.model_dump(mode="json")]
-            box.save(data)
+            cmd = self._outbox(vehicle).add(
+                name, mission.mission.mission_id if mission is not None else None
+            )
         self.session.put(
             VehicleKeys(self.farm, vehicle).key(Topic.COMMAND),
             encode(cmd),
@@ -119,11 +146,14 @@ class Bridge:
         return upd
 
     def pending_commands(self, vehicle: str) -> list[Command]:
-        data = self._outbox(vehicle).load() or {}
-        return [Command.model_validate(c) for c in data.get("pending", [])]
+        with self._lock:
+            return list(self._outbox(vehicle).pending)
 
-    def _outbox(self, vehicle: str) -> JsonRecord:
-        return JsonRecord(self.data_dir / vehicle / "commands.json")
+    def _outbox(self, vehicle: str) -> CommandOutbox:
+        box = self._outboxes.get(vehicle)
+        if box is None:
+            box = self._outboxes[vehicle] = CommandOutbox(self.data_dir / vehicle / "commands.json")
+        return box
 
     def connected(self, vehicle: str, *, within_s: float = 3.0) -> bool:
         seen = self.last_seen.get(vehicle)
@@ -207,15 +237,10 @@ class Bridge:
         with self._lock:
             self.heartbeats[vehicle] = hb
             self.last_seen[vehicle] = time.monotonic()
-            box = self._outbox(vehicle)
-            data = box.load()
-            pending = [] if data is None else list(data["pending"])
-            left = [c for c in pending if int(c["command_id"]) > hb.last_command_id]
-            if data is not None and len(left) != len(pending):
-                box.save({**data, "pending": left})
+            left = self._outbox(vehicle).confirm(hb.last_command_id)
             progress = self._progress.get(vehicle)
         reply = BaseHeartbeat(
-            commands=[Command.model_validate(c) for c in left],
+            commands=left,
             mission_id=progress.mission.mission_id if progress is not None else None,
         )
         query.reply(key, encode(reply))

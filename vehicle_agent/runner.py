@@ -19,13 +19,13 @@ from typing import Any
 
 from pydantic import ValidationError
 
-from protocol.control import ControllerSettings
 from protocol.messages import (
     CommandAck,
     CommandName,
     Event,
     Heartbeat,
     Mode,
+    ParamUpdate,
     PhotoChunk,
     Telemetry,
     chunks_of,
@@ -69,21 +69,17 @@ V_REF_MAX = 2.0  # [m/s] about the vehicle's top speed on gravel (thesis section
 
 
 def check_overrides(overrides: dict[str, Any]) -> str | None:
-    """Why these live settings are refused (unknown field, invalid value, v_ref above the
-    top speed, kd_min above kd_max), or None."""
-    unknown = sorted(set(overrides) - set(ControllerSettings.model_fields))
-    if unknown:
-        return f"unknown settings {unknown}"
+    """Why these live settings are refused (what `ParamUpdate` refuses: an unknown field, an
+    invalid value or combination; and v_ref above the top speed), or None."""
     try:
-        s = ControllerSettings.model_validate(overrides)
+        upd = ParamUpdate(update_id=0, changes=overrides)
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(x) for x in err["loc"]) or "settings"
         return f"{where}: {err['msg']}"
-    if s.v_ref is not None and s.v_ref > V_REF_MAX:
-        return f"v_ref {s.v_ref} above {V_REF_MAX} m/s"
-    if s.kd_min > s.kd_max:
-        return f"kd_min {s.kd_min} above kd_max {s.kd_max}"
+    v_ref = upd.changes.get("v_ref")
+    if v_ref is not None and v_ref > V_REF_MAX:
+        return f"v_ref {v_ref} above {V_REF_MAX} m/s"
     return None
 
 
@@ -116,7 +112,6 @@ class MissionAgent:
     _held: bool = False  # the platform was stopped at some point of the current drive call
     _shots: dict[str, tuple[Photo, list[PhotoChunk], int]] = field(default_factory=dict)
     _fence: Fence | None = None
-    _starved: bool = False  # braking because the next leg has not come
     _ended: bool = False
     _t_start: float = 0.0
     _local: list[CommandName] = field(default_factory=list)  # from the vehicle's own GUI
@@ -252,10 +247,7 @@ class MissionAgent:
         halt = sup.halt
         if halt != self._halt:
             if halt is None:
-                if self._starved:
-                    self.platform.stop("brake")  # still no leg to drive
-                else:
-                    self.platform.release()
+                self.platform.release()
             else:
                 self.platform.stop(halt)
                 self._held = True
@@ -266,12 +258,7 @@ class MissionAgent:
             self.platform.interrupt()
 
     def _wait(self, seconds: float | None = None) -> None:
-        """Let `seconds` of platform time pass, braking to a hold: the vehicle never drives
-        on past the end of its leg while the base is not answering."""
-        if not self._starved:
-            self._starved = True
-            if self._halt is None:
-                self.platform.stop("brake")
+        """Let `seconds` of platform time pass (with no leg to drive the platform holds)."""
         end = self.platform.time + (self.retry_s if seconds is None else seconds)
         while self.platform.time < end and not self.supervisor.aborted:
             self.platform.tick()
@@ -286,10 +273,6 @@ class MissionAgent:
         return t
 
     def _drive_and_photograph(self, leg: MissionLeg) -> float | None:
-        if self._starved:
-            self._starved = False
-            if self._halt is None:
-                self.platform.release()
         while True:
             self._held = self._halt is not None
             t = self.platform.drive_leg(leg, budget_s=self.leg_budget_s)
@@ -368,6 +351,3 @@ class MissionAgent:
         else:
             self._set_mode("failed")
         return done
-
-    def status(self) -> dict[str, Any]:
-        return {"mode": self.mode, "reasons": dict(self.supervisor.reasons), "seq": self._seq}

@@ -132,6 +132,7 @@ def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers() -> No
         time.sleep(0.3)
         assert all(c is not None and c.enable for c in fake.commands)
         assert fake.t - max(fake._cmd_t) > cf.WATCHDOG_S
+        assert all(st & cf.STATUS_WATCHDOG and not st & cf.STATUS_ENABLED for st in fake.status)
     finally:
         rt.close()
         fake.close()

@@ -5,7 +5,9 @@ camera, its measurement) and returns the command: the propulsion voltages and th
 references. It sequences the legs (an arc that starts where the vehicle is, a path leg that
 stops at its end, holding at the last one), steers before driving off from rest, follows the
 rows as sown on lane legs, and carries out the supervisor's stops: a controlled stop and hold
-(the steering held, each wheel braked by V = -BRAKE_GAIN * phidot) or propulsion off. The
+(the steering held, each wheel braked by V = -BRAKE_GAIN * phidot) or propulsion off. With
+no leg to drive (the first not handed over yet, or a pass-through leg done and the next not
+in) it brakes to a hold as well. The
 simulator runs it against the plant; the hardware platform against the wheel controllers.
 """
 
@@ -189,6 +191,8 @@ class Autopilot:
         self.halt: Halt | None = None
         self.rows = rows
         self._row_pot: tuple[Potential, float, Potential] | None = None
+        # True until a platform fed legs one by one hands over its first (it holds till then)
+        self.waiting = False
         # live tuning: controller settings applied over every leg's own (validated upstream)
         self.overrides: dict[str, Any] = {}
         self._overridden: dict[int, tuple[ControllerSettings, ControllerSettings]] = {}
@@ -205,11 +209,16 @@ class Autopilot:
         the steering as it stands (held on a hold). `row_meas`: a crop-row camera sample
         this tick and the time since the last one, if the camera gave one."""
         seq, params = self.seq, self.params
-        halted = self.halt is not None
+        halt = self.halt
+        if halt is None and (self.waiting or (self.finished and not _stops(seq.potential))):
+            halt = "brake"  # no leg to drive: never drive on past a way-point without one
+        halted = halt is not None
         if self.ctrl is None:
             seq.begin(est)
             self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
             self._start_align(est, t)
+        elif self.waiting:
+            pass  # the leg is not handed over: it cannot be reached yet
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
             if not self._switch(est, t):
@@ -236,7 +245,7 @@ class Autopilot:
         if halted:
             # the controller's state is frozen; the steering holds where it is
             cmd = hold_command(cmd, beta_now, pair_now)
-            if self.halt == "brake":
+            if halt == "brake":
                 v = params.voltage_max
                 w1, w2, w3, w4 = (max(-v, min(v, -BRAKE_GAIN * w)) for w in est.phidot)
                 volts = (w1, w2, w3, w4)
@@ -334,6 +343,13 @@ class Autopilot:
         self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)
         self._start_align(self.est, t)
 
+    def hand_over(self, t: float) -> None:
+        """The first leg is handed over (time `t`): drive it, steering first from rest."""
+        if self.waiting:
+            self.waiting = False
+            if self.ctrl is not None:
+                self._start_align(self.est, t)
+
     def restart_with(self, leg: ScenarioLeg, t: float) -> None:
         """Make `leg` the first one after all (the base served another than expected): only
         while no leg has been completed; the controller starts afresh on it next tick."""
@@ -352,6 +368,13 @@ class Autopilot:
         if self.finished and self.ctrl is not None:
             self.finished = self.holding = False
             self._switch(self.est, t)
+
+
+def _stops(pot: Potential) -> bool:
+    """Whether a leg comes to rest at its end (a pass-through one drives on past it)."""
+    if isinstance(pot, LinePotential | ArcPotential):
+        return pot.stop_at_end
+    return True
 
 
 def hold_command(cmd: Command, beta: Sequence[float], pair: tuple[int, int]) -> Command:

@@ -63,6 +63,7 @@ class FakeVehicle:
         self.estop = False
         self.t = 0.0
         self.frames_in = 0
+        self.status = [0, 0, 0, 0]  # the status each controller last reported
         self._counter = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="fake-wheels", daemon=True)
@@ -131,6 +132,7 @@ class FakeVehicle:
             status = cf.STATUS_ENABLED if volts[i] != 0.0 else 0
             if self.commands[i] is not None and t - self._cmd_t[i] > cf.WATCHDOG_S:
                 status |= cf.STATUS_WATCHDOG
+            self.status[i] = status
             fb = cf.WheelFeedback(r.beta[i], 0.0, r.phidot[i], status, self._counter)
             self.bus.send(
                 can.Message(

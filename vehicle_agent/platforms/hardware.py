@@ -16,7 +16,7 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from typing import Any, Literal
+from typing import Any
 
 import can
 
@@ -79,7 +79,6 @@ class CanPlatform:
         self._counter = 0
         self._camera = camera
         self.on_tick: Callable[[float], None] | None = None
-        self.last_command: list[cf.WheelCommand] = []
         self._grad: tuple[float, float, float] | None = None
 
     # --- the loop's side -------------------------------------------------------------------------
@@ -150,13 +149,11 @@ class CanPlatform:
 
     def _send(self, refs: tuple[float, ...], volts: tuple[float, ...], *, enable: bool) -> None:
         self._counter = (self._counter + 1) & 0xFF
-        self.last_command = []
         vmax = self.params.voltage_max
         for i in range(4):
             c = cf.WheelCommand(
                 refs[i], 0.0, max(-vmax, min(vmax, volts[i])), enable, not enable, self._counter
             )
-            self.last_command.append(c)
             self.bus.send(
                 can.Message(
                     arbitration_id=cf.CMD_BASE + i + 1,
@@ -196,7 +193,3 @@ class CanPlatform:
 
     def telemetry(self) -> dict[str, Any]:
         return telemetry_fields(self.est, self.autopilot.ctrl, (0.0,) * 4, self._grad)
-
-    @property
-    def halted(self) -> Literal["brake", "off"] | None:
-        return self.autopilot.halt

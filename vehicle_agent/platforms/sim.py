@@ -50,6 +50,7 @@ class LegFeed:
         self.first = first
         self.clock = clock
         self.seq: int | None = None
+        autopilot.waiting = True  # hold until the base serves a leg
 
     def begin(self, leg: MissionLeg) -> None:
         """Make `leg` the one being driven (the same one again: go on with it)."""
@@ -60,6 +61,7 @@ class LegFeed:
                 # restart): start on the leg it serves
                 ap.restart_with(scenario_leg(leg), self.clock())
                 self.first = leg.seq
+            ap.hand_over(self.clock())
         elif leg.seq != self.seq:
             if ap.records[-1].end_s is None:
                 raise ValueError(f"leg {leg.seq} asked for while leg {self.seq} is unfinished")
