@@ -6,6 +6,8 @@ STAMP := $(VENV)/.installed
 # the optional compiled hot path (vehicle_agent/accel.py: it lists the modules and checks
 # freshness by hash, so depending on every source only costs a rebuild)
 ACCEL := vehicle_agent/_accel/sources.json
+# Debian's chromium for the browser tests (Playwright drives it; no browser download)
+CHROMIUM := /usr/bin/chromium
 ACCEL_SRC := $(filter-out vehicle_agent/_accel/%,$(wildcard planner/*.py vehicle_agent/*.py vehicle_agent/*/*.py))
 
 .PHONY: demo test lint typecheck unit bench scenarios clean
@@ -19,6 +21,13 @@ $(STAMP): pyproject.toml
 $(ACCEL): $(STAMP) $(ACCEL_SRC) vehicle_agent/accel.py
 	-$(BIN)/python -m vehicle_agent.accel build
 
+$(CHROMIUM):
+	@if [ "$$(id -u)" = 0 ]; then \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; \
+	else \
+		echo "chromium is missing: run 'sudo apt-get install chromium'" >&2; exit 1; \
+	fi
+
 demo: $(STAMP) $(ACCEL)
 	$(BIN)/agbot demo --out artifacts/demo
 
@@ -29,7 +38,7 @@ lint: $(STAMP)
 typecheck: $(STAMP)
 	$(BIN)/mypy
 
-unit: $(STAMP) $(ACCEL)
+unit: $(STAMP) $(ACCEL) $(CHROMIUM)
 	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest
 
 test: lint typecheck unit

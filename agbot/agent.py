@@ -120,6 +120,7 @@ def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> Live
         row_spacing=opts.row_spacing,
         on_command=agent.local_command,
         on_speed=lambda v: _tune_speed(agent, v),
+        on_teleop=agent.teleop,
     )
     agent.on_telemetry = view.feed
     agent.on_event = view.feed

@@ -25,6 +25,7 @@ class Topic(StrEnum):
     COMMAND = "command"  # base -> agent: start, pause, resume, abort, e-stop
     COMMAND_ACK = "command/ack"  # agent -> base
     PARAMS = "params"  # base -> agent: live controller settings
+    TELEOP = "teleop"  # base -> agent: the joystick in manual mode, about 10 Hz
     PHOTO = "photo"  # queryable on the base: the agent uploads a photo chunk by chunk
     EVENT = "event"  # agent -> base: mode changes, faults, stops
 

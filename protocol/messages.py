@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import math
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
@@ -83,7 +84,16 @@ class LegDoneAck(_Msg):
 
 # --- commands and live settings ---------------------------------------------------------------
 
-CommandName = Literal["start", "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop"]
+CommandName = Literal[
+    "start",
+    "pause",
+    "resume",
+    "abort",
+    "emergency_stop",
+    "clear_emergency_stop",
+    "manual",  # hand the vehicle to teleoperation (the thesis's joystick)
+    "auto",  # back to the mission; the vehicle is left paused until a resume
+]
 
 
 class Command(_Msg):
@@ -120,6 +130,24 @@ class ParamUpdate(_Msg):
             raise ValueError(f"unknown controller settings {unknown}")
         ControllerSettings.model_validate(v)
         return v
+
+
+MANUAL_SPEED_MAX = 1.5  # [m/s] below the vehicle's top speed: a person walks beside it
+MANUAL_CURVATURE_MAX = 1.0  # [1/m] turns of 1 m radius and wider
+
+
+class Teleop(_Msg):
+    """Base or the vehicle's GUI -> agent, at about 10 Hz while an operator drives it in
+    manual mode: the joystick's state. The agent stops the vehicle when these stop coming
+    (a dead man's switch). `speed` [m/s] of the centre, negative backwards; `crab` [rad] the
+    direction of travel from the body's x axis; `curvature` [1/m] the turn per metre
+    travelled, positive to the left."""
+
+    type: Literal["teleop"] = "teleop"
+    t: float = Field(allow_inf_nan=False)
+    speed: float = Field(ge=-MANUAL_SPEED_MAX, le=MANUAL_SPEED_MAX)
+    crab: float = Field(default=0.0, ge=-math.pi / 2, le=math.pi / 2)
+    curvature: float = Field(default=0.0, ge=-MANUAL_CURVATURE_MAX, le=MANUAL_CURVATURE_MAX)
 
 
 # --- telemetry --------------------------------------------------------------------------------
@@ -242,6 +270,7 @@ Message = Annotated[
     | Command
     | CommandAck
     | ParamUpdate
+    | Teleop
     | Telemetry
     | Heartbeat
     | BaseHeartbeat

@@ -33,6 +33,7 @@ from protocol.messages import (
     PhotoChunk,
     ProtocolError,
     Telemetry,
+    Teleop,
     decode,
     encode,
 )
@@ -144,6 +145,17 @@ class Bridge:
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
         return upd
+
+    def teleop(self, vehicle: str, msg: Teleop) -> None:
+        """Pass the operator's joystick state to `vehicle` (in manual mode, about 10 Hz; the
+        agent stops the vehicle when these stop coming)."""
+        self.session.put(
+            VehicleKeys(self.farm, check_id(vehicle, "vehicle id")).key(Topic.TELEOP),
+            encode(msg),
+            congestion_control=zenoh.CongestionControl.DROP,
+            priority=zenoh.Priority.INTERACTIVE_HIGH,
+            express=True,
+        )
 
     def pending_commands(self, vehicle: str) -> list[Command]:
         with self._lock:

@@ -22,6 +22,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from protocol.mission import MissionLeg
+from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.platforms.base import Photo
 
 
@@ -40,6 +41,7 @@ class Steppable(Protocol):
     def stop(self, how: Literal["brake", "off"] = "brake") -> None: ...
     def release(self) -> None: ...
     def set_overrides(self, overrides: dict[str, Any]) -> None: ...
+    def manual(self, inp: ManualInput | None) -> None: ...
     def telemetry(self) -> dict[str, Any]: ...
     def pose(self) -> tuple[float, float, float]: ...
     def render(self, pose: tuple[float, float, float], t: float) -> Photo: ...
@@ -219,6 +221,10 @@ class RealtimePlatform:
     def set_overrides(self, overrides: dict[str, Any]) -> None:
         with self._lock:
             self.inner.set_overrides(overrides)
+
+    def manual(self, inp: ManualInput | None) -> None:
+        with self._lock:
+            self.inner.manual(inp)
 
     def telemetry(self) -> dict[str, Any]:
         with self._lock:

@@ -28,9 +28,11 @@ from protocol.messages import (
     ParamUpdate,
     PhotoChunk,
     Telemetry,
+    Teleop,
     chunks_of,
 )
 from protocol.mission import Geofence, MissionLeg
+from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
 from vehicle_agent.link.zenoh_link import AgentLink
@@ -117,6 +119,9 @@ class MissionAgent:
     _local: list[CommandName] = field(default_factory=list)  # from the vehicle's own GUI
     _params: list[tuple[dict[str, Any], str]] = field(default_factory=list)
     overrides: dict[str, Any] = field(default_factory=dict)
+    # manual mode: the newest joystick state and when (platform time) it came
+    _teleop: tuple[ManualInput, float] | None = None
+    _manual_sent: ManualInput | None = None
 
     def __post_init__(self) -> None:
         self.supervisor = Supervisor(self.safety)
@@ -142,6 +147,11 @@ class MissionAgent:
         """An operator command from the vehicle's own GUI (the thesis's joystick station),
         handled at the next tick with the same supervisor as the base's."""
         self._local.append(name)
+
+    def teleop(self, msg: Teleop) -> None:
+        """The joystick's state from the vehicle's own GUI (as from the base, `Topic.TELEOP`);
+        it drives only in manual mode, and stops the vehicle when it stops coming."""
+        self._teleop = (ManualInput(msg.speed, msg.crab, msg.curvature), self.platform.time)
 
     def tune(self, overrides: dict[str, Any], *, source: str = "local") -> str | None:
         """Queue controller settings to apply at the next loop boundary; the reason they are
@@ -182,6 +192,10 @@ class MissionAgent:
 
     def _tick(self, t: float) -> None:
         self._commands()
+        remote = self.link.take_teleop()
+        if remote is not None:
+            self._teleop = (ManualInput(remote.speed, remote.crab, remote.curvature), t)
+        teleop = self._teleop
         if not self.heartbeat_thread and t + 1e-9 >= self._next_hb:
             self._heartbeat(t)
         tel = self.platform.telemetry()
@@ -193,6 +207,7 @@ class MissionAgent:
             position_sigma=float(tel["position_sigma"]),
             inside_fence=self._fence is None or self._fence.contains(tel["x"], tel["y"]),
             tick_late_s=self.platform.tick_late_s,
+            teleop_age_s=t - teleop[1] if teleop is not None else float("inf"),
         )
         self._apply()
         if t + 1e-9 >= self._next_tel:
@@ -252,6 +267,18 @@ class MissionAgent:
                 self.platform.stop(halt)
                 self._held = True
             self._halt = halt
+        if sup.manual:
+            inp = self._teleop[0] if self._teleop is not None else ManualInput(0.0)
+            cap = sup.manual_speed_limit
+            if cap is not None and abs(inp.speed) > cap:
+                inp = inp._replace(speed=max(-cap, min(cap, inp.speed)))
+            if inp != self._manual_sent:
+                self.platform.manual(inp)
+                self._manual_sent = inp
+            self._held = True  # a leg driven by hand is not late
+        elif self._manual_sent is not None:
+            self.platform.manual(None)
+            self._manual_sent = None
         if not self._ended:
             self._set_mode(sup.mode())
         if sup.aborted:

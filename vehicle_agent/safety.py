@@ -18,6 +18,14 @@ active at once and the vehicle moves only when none is:
 
 An emergency stop unpowers propulsion at once; every other reason is a controlled stop and
 hold. Commands are acknowledged with whether they were accepted and why not.
+
+Manual mode (the `manual` command; `auto` hands back, leaving the vehicle paused): an operator
+drives by the joystick (`protocol.messages.Teleop`). There the vehicle stops for an emergency
+stop (propulsion off), a pause, a stalled loop, and for
+- teleop_lost: no joystick state for `teleop_timeout_s` (a dead man's switch); cleared by
+  itself when the joystick's states come again.
+A lost base link, GPS or geofence does not stop a driver who sees the vehicle, but limits it to
+`manual_creep_mps`: so a vehicle stopped by the geofence can be driven back in.
 """
 
 from __future__ import annotations
@@ -28,9 +36,20 @@ from typing import Literal
 from protocol.messages import CommandName, Mode
 
 Reason = Literal[
-    "paused", "link_lost", "gps_lost", "geofence", "loop_stall", "emergency_stop", "aborted"
+    "paused",
+    "link_lost",
+    "gps_lost",
+    "geofence",
+    "loop_stall",
+    "emergency_stop",
+    "aborted",
+    "teleop_lost",
 ]
 _BY_RESUME: tuple[Reason, ...] = ("paused", "link_lost", "geofence", "loop_stall")
+# what stops a vehicle in manual mode (besides the emergency stop, which unpowers it)
+_MANUAL_STOPS: tuple[Reason, ...] = ("paused", "loop_stall", "teleop_lost")
+# what limits it to a creep there: the operator sees it, the autonomy does not
+_MANUAL_CREEP: tuple[Reason, ...] = ("link_lost", "gps_lost", "geofence")
 
 
 @dataclass(frozen=True)
@@ -40,6 +59,8 @@ class SafetyConfig:
     gps_outage_limit_s: float = 5.0
     position_sigma_max: float = 0.30  # [m] beyond this the estimate is not good enough to drive
     loop_stall_s: float = 0.2  # a control tick this late stops the vehicle
+    teleop_timeout_s: float = 0.5  # in manual mode, no joystick state for this long stops it
+    manual_creep_mps: float = 0.3  # manual speed limit without link, GPS or inside the fence
     wait_for_start: bool = False  # idle until a start command (else start at once)
 
 
@@ -57,6 +78,7 @@ class Supervisor:
     config: SafetyConfig = field(default_factory=SafetyConfig)
     reasons: dict[Reason, str] = field(default_factory=dict)  # active reasons and why
     started: bool = False
+    manual: bool = False  # an operator drives it by the joystick
     _link_ok: bool = True
     _last_fix_t: float | None = None
     _inside: bool = True
@@ -71,8 +93,17 @@ class Supervisor:
     def halt(self) -> Literal["brake", "off"] | None:
         if "emergency_stop" in self.reasons:
             return "off"
+        if self.manual:
+            return "brake" if any(r in self.reasons for r in _MANUAL_STOPS) else None
         if self.reasons or not self.started:
             return "brake"
+        return None
+
+    @property
+    def manual_speed_limit(self) -> float | None:
+        """In manual mode, the creep speed [m/s] while the autonomy's own checks fail."""
+        if self.manual and any(r in self.reasons for r in _MANUAL_CREEP):
+            return self.config.manual_creep_mps
         return None
 
     @property
@@ -85,6 +116,8 @@ class Supervisor:
             return "emergency_stop"
         if "aborted" in r:
             return "aborted"
+        if self.manual:
+            return "manual"
         if "geofence" in r or "loop_stall" in r:
             return "stopped"
         if "link_lost" in r or "gps_lost" in r:
@@ -109,7 +142,9 @@ class Supervisor:
         position_sigma: float,
         inside_fence: bool = True,
         tick_late_s: float = 0.0,
+        teleop_age_s: float = 0.0,
     ) -> None:
+        """`teleop_age_s`: in manual mode, how long since the joystick's last state."""
         cfg = self.config
         link_ok = link_age_s <= cfg.link_timeout_s
         if not link_ok:
@@ -133,6 +168,11 @@ class Supervisor:
             self._set("geofence", "outside the geofence")
         if tick_late_s > cfg.loop_stall_s:
             self._set("loop_stall", f"a control tick came {tick_late_s * 1e3:.0f} ms late")
+        if self.manual:
+            if teleop_age_s > cfg.teleop_timeout_s:
+                self._set("teleop_lost", f"no joystick input for {teleop_age_s:.1f} s")
+            else:
+                self._clear("teleop_lost", "joystick input")
 
     def command(self, name: CommandName) -> tuple[bool, str | None]:
         """Apply an operator command: (accepted, why not)."""
@@ -157,9 +197,28 @@ class Supervisor:
         if name == "pause":
             self._set("paused", "paused by the operator")
             return True, None
+        if name == "manual":
+            if not self.manual:
+                self.manual = True
+                self._set("teleop_lost", "waiting for the joystick")
+            return True, None
+        if name == "auto":
+            if self.manual:
+                self.manual = False
+                self._clear("teleop_lost", "back to the mission")
+                self._set("paused", "waiting for resume after manual driving")
+            return True, None
         # resume
         if "emergency_stop" in r:
             return False, "emergency stop latched: clear it first"
+        if self.manual:
+            # what still holds (link, fence) only limits a manual driver's speed
+            for reason in _BY_RESUME:
+                if (reason != "link_lost" or self._link_ok) and (
+                    reason != "geofence" or self._inside
+                ):
+                    self._clear(reason, "resumed by the operator")
+            return True, None
         if "link_lost" in r and not self._link_ok:
             return False, "the base link is still down"
         if not self._outside_ok():

@@ -4,6 +4,7 @@ and two vehicles on one router."""
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from pathlib import Path
@@ -14,7 +15,7 @@ import numpy as np
 from agbot.field_sim import start_pose
 from planner.mission import Plan
 from protocol.keys import Topic, VehicleKeys
-from protocol.messages import Command, CommandName, encode
+from protocol.messages import Command, CommandName, Teleop, encode
 from server.bridge import Bridge
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink
@@ -315,5 +316,52 @@ def test_live_tuning_from_the_base_is_validated_applied_and_logged(
         late = tel[(tel[:, 0] > 20.0) & np.isin(tel[:, leg], lanes)]
         v = np.abs(late[:, V])
         assert late.size and 0.55 < float(np.median(v)) < 0.65  # was 1.0
+    finally:
+        rig.close()
+
+
+def test_manual_mode_over_the_base_link_drives_by_joystick_and_hands_back_paused(
+    router: str, tmp_path: Path
+) -> None:
+    """Manual at 10 s; the joystick (from the base, 10 Hz) crabs it sideways until 16 s and
+    then falls silent: the dead man's switch stops it. Back to auto, resumed: the same leg
+    goes on from where it stands and the mission completes as planned."""
+    plan = small_plan(12)
+    rig = Rig(router, tmp_path, plan, script={10.0: "manual", 24.0: "auto", 26.0: "resume"})
+    tick = rig.platform.on_tick
+    assert tick is not None
+    nxt = {"t": 10.5}
+
+    def joystick(t: float) -> None:
+        tick(t)
+        if nxt["t"] <= t < 16.0:
+            nxt["t"] += 0.1
+            rig.bridge.teleop("av01", Teleop(t=t, speed=0.4, crab=math.pi / 2))
+            deadline = time.perf_counter() + 2.0
+            while rig.link.teleop is None and time.perf_counter() < deadline:
+                time.sleep(0.0005)
+
+    rig.platform.on_tick = joystick
+    try:
+        assert rig.agent.run()
+        tel = rig.tel()
+        leg = TELEMETRY_COLUMNS.index("leg")
+        seq_at_10 = _window(tel, 9.9, 10.0)[-1, leg]
+        a, b = _window(tel, 10.0, 10.02)[0], _window(tel, 16.0, 16.02)[0]
+        dx, dy = b[1] - a[1], b[2] - a[2]
+        heading = a[3]
+        # sideways (90 degrees from the heading), about 0.4 m/s after the steering and ramp
+        assert abs(math.cos(math.atan2(dy, dx) - heading)) < 0.05
+        assert 1.2 < math.hypot(dx, dy) < 2.4
+        stopped = _window(tel, 17.2, 26.0)
+        assert np.abs(stopped[:, V]).max() < 0.01  # silent joystick: stopped within ~1 s
+        assert set(_window(tel, 10.0, 26.0)[:, leg]) == {seq_at_10}  # no leg done by hand
+        modes = [d for _, d in rig.events("mode")]
+        assert "running -> manual" in modes and "manual -> paused" in modes
+        stops = [d for _, d in rig.events("stop")]
+        assert any(d.startswith("teleop_lost: no joystick input") for d in stops)
+        p = rig.bridge.progress("av01")
+        assert p is not None and p.finished and all(r.served == 1 for r in p.records.values())
+        assert sorted(p.records) == list(range(len(plan.mission.legs)))
     finally:
         rig.close()

@@ -22,6 +22,7 @@ from protocol.messages import (
     PhotoChunk,
     ProtocolError,
     Telemetry,
+    Teleop,
     decode,
     encode,
 )
@@ -57,7 +58,9 @@ MESSAGES = st.one_of(
     ),
     st.builds(
         Command,
-        command=st.sampled_from(["start", "pause", "resume", "abort", "emergency_stop"]),
+        command=st.sampled_from(
+            ["start", "pause", "resume", "abort", "emergency_stop", "manual", "auto"]
+        ),
         command_id=st.integers(0, 10**9),
     ),
     st.builds(
@@ -70,6 +73,13 @@ MESSAGES = st.one_of(
         ParamUpdate,
         update_id=st.integers(0, 10**6),
         changes=st.fixed_dictionaries({"v_ref": st.floats(0.1, 2.0), "ki": st.floats(0, 5)}),
+    ),
+    st.builds(
+        Teleop,
+        t=finite,
+        speed=st.floats(-1.5, 1.5),
+        crab=st.floats(-1.5, 1.5),
+        curvature=st.floats(-1.0, 1.0),
     ),
     st.builds(
         Telemetry,

@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from typing import get_args
+
 from hypothesis import given
 from hypothesis import strategies as st
 
+from protocol.messages import CommandName
 from vehicle_agent.safety import SafetyConfig, Supervisor
 
 
@@ -114,9 +117,45 @@ def test_waiting_for_start_holds_until_started() -> None:
     assert sup.command("start")[0] and halt(sup) is None
 
 
-names = st.sampled_from(
-    ["start", "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop"]
-)
+def test_manual_mode_drives_on_the_joystick_and_stops_without_it() -> None:
+    sup = Supervisor(SafetyConfig(teleop_timeout_s=0.5))
+    assert sup.command("manual") == (True, None)
+    assert sup.mode() == "manual" and halt(sup) == "brake"  # no joystick state yet
+    _ok(sup, 1.0, teleop_age_s=0.05)
+    assert halt(sup) is None and sup.manual_speed_limit is None
+    _ok(sup, 1.6, teleop_age_s=0.6)  # the dead man's switch
+    assert halt(sup) == "brake" and "teleop_lost" in sup.reasons
+    _ok(sup, 1.7, teleop_age_s=0.0)
+    assert halt(sup) is None
+    sup.command("pause")
+    assert halt(sup) == "brake"
+    assert sup.command("resume")[0] and halt(sup) is None
+    sup.command("emergency_stop")
+    assert halt(sup) == "off"
+    sup.command("clear_emergency_stop")
+    assert sup.command("resume")[0] and halt(sup) is None
+
+
+def test_manual_mode_creeps_back_into_the_geofence_and_hands_back_paused() -> None:
+    sup = Supervisor(SafetyConfig(manual_creep_mps=0.3))
+    _ok(sup, 1.0, inside_fence=False)
+    assert sup.mode() == "stopped" and not sup.command("resume")[0]
+    sup.command("manual")
+    _ok(sup, 1.1, inside_fence=False)
+    assert halt(sup) is None and sup.manual_speed_limit == 0.3
+    assert sup.command("resume")[0] and "geofence" in sup.reasons  # still outside
+    _ok(sup, 5.0, inside_fence=True)
+    assert sup.command("resume")[0] and sup.manual_speed_limit is None
+    _ok(sup, 5.1, link_age_s=3.0)  # no base link: the driver sees it, but only creeps
+    assert halt(sup) is None and sup.manual_speed_limit == 0.3
+    _ok(sup, 5.2)
+    sup.command("resume")
+    sup.command("auto")
+    assert not sup.manual and sup.mode() == "paused" and halt(sup) == "brake"
+    assert sup.command("resume")[0] and halt(sup) is None and sup.mode() == "running"
+
+
+names = st.sampled_from(get_args(CommandName))
 inputs = st.fixed_dictionaries(
     {
         "link_age_s": st.floats(0, 5),
@@ -124,6 +163,7 @@ inputs = st.fixed_dictionaries(
         "position_sigma": st.floats(0, 1),
         "inside_fence": st.booleans(),
         "tick_late_s": st.floats(0, 0.5),
+        "teleop_age_s": st.floats(0, 1),
     }
 )
 
@@ -131,7 +171,8 @@ inputs = st.fixed_dictionaries(
 @given(st.lists(st.one_of(names, inputs), max_size=40))
 def test_invariants_hold_for_any_sequence(steps: list[object]) -> None:
     """Propulsion is off exactly while an e-stop is latched; the vehicle moves only with no
-    reason to stop; an e-stop is cleared by nothing but its clear command; abort is final."""
+    reason to stop (in manual mode: none of pause, stall, lost joystick); an e-stop is cleared
+    by nothing but its clear command; abort is final."""
     sup = Supervisor()
     t = 0.0
     estop = aborted = False
@@ -149,5 +190,13 @@ def test_invariants_hold_for_any_sequence(steps: list[object]) -> None:
             sup.update(t, **step)  # type: ignore[arg-type]
         assert ("emergency_stop" in sup.reasons) == estop
         assert (halt(sup) == "off") == estop
-        assert (halt(sup) is None) == (not sup.reasons and sup.started)
+        if sup.manual:
+            stops = {"emergency_stop", "paused", "loop_stall", "teleop_lost"}
+            assert (halt(sup) is None) == (not stops & set(sup.reasons))
+            assert (sup.manual_speed_limit is None) == (
+                not {"link_lost", "gps_lost", "geofence"} & set(sup.reasons)
+            )
+        else:
+            assert (halt(sup) is None) == (not sup.reasons and sup.started)
+            assert "teleop_lost" not in sup.reasons
         assert sup.aborted == aborted

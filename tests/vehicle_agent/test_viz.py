@@ -6,19 +6,23 @@ from __future__ import annotations
 import ast
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pytest
 import viser
 
 from agbot.field_sim import free_port
-from protocol.messages import Event, Mode, Telemetry
+from protocol.messages import Event, Mode, Telemetry, Teleop
 from protocol.vehicle import VehicleParams
 from vehicle_agent.viz import LiveView, lane_error
 
 from ..integration.conftest import small_plan
+
+if TYPE_CHECKING:
+    from playwright.sync_api import Browser
 
 VIZ = Path(__file__).resolve().parents[2] / "vehicle_agent" / "viz"
 
@@ -102,3 +106,59 @@ def test_lane_error_is_the_offset_from_the_lane_line() -> None:
         o.y + 2.0 * math.sin(h) + 0.03 * math.cos(h),
     )
     assert lane_error(m, _tel(0.0, x, y, leg.seq)) == pytest.approx(0.03, abs=1e-9)
+
+
+def _until(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+    deadline = time.time() + timeout
+    while not cond() and time.time() < deadline:
+        time.sleep(0.02)
+    return cond()
+
+
+def test_the_joystick_drives_only_in_manual_mode_and_while_a_browser_is_connected(
+    server: viser.ViserServer, browser: Browser
+) -> None:
+    """In a real browser: the Manual mode button asks for manual mode; the joystick's state
+    goes out once the vehicle says it is in manual mode; closing the tab stops it (the
+    vehicle's dead man's switch then stops the vehicle)."""
+    m = small_plan(12).mission
+    commands: list[str] = []
+    sent: list[Teleop] = []
+    view = LiveView(
+        server,
+        m,
+        wheel_positions=[w.position for w in VehicleParams().wheels],
+        on_command=commands.append,
+        on_speed=lambda v: None,
+        on_teleop=sent.append,
+        teleop_hz=20.0,
+    )
+    page = browser.new_page()
+    try:
+        page.goto(f"http://localhost:{server.get_port()}")
+        assert _until(lambda: len(server.get_clients()) == 1)
+        page.get_by_text("Manual driving").click()
+        page.get_by_role("button", name="Manual mode").click()
+        assert _until(lambda: commands == ["manual"])
+        time.sleep(0.3)
+        assert sent == []  # the vehicle has not said it is in manual mode
+        view.feed(_tel(1.0, 0.0, 0.0, 0, mode="manual"))
+        joy = view.joystick
+        assert joy is not None
+        joy.speed.value = 0.5  # type: ignore[misc]  # viser's setter, unseen by mypy
+        joy.curvature.value = -0.2  # type: ignore[misc]
+        assert _until(lambda: bool(sent) and sent[-1].speed == 0.5)
+        assert sent[-1].curvature == -0.2 and sent[-1].crab == 0.0
+        page.get_by_role("button", name="Zero speed").click()
+        assert _until(lambda: sent[-1].speed == 0.0)
+        page.get_by_role("button", name="Back to the mission").click()
+        assert _until(lambda: commands == ["manual", "auto"])
+        page.close()
+        assert _until(lambda: not server.get_clients())
+        n = len(sent)
+        time.sleep(0.3)
+        assert len(sent) == n  # no browser, no joystick
+    finally:
+        if not page.is_closed():
+            page.close()
+        view.close()

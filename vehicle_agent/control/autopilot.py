@@ -7,8 +7,9 @@ stops at its end, holding at the last one), steers before driving off from rest,
 rows as sown on lane legs, and carries out the supervisor's stops: a controlled stop and hold
 (the steering held, each wheel braked by V = -BRAKE_GAIN * phidot) or propulsion off. With
 no leg to drive (the first not handed over yet, or a pass-through leg done and the next not
-in) it brakes to a hold as well. The
-simulator runs it against the plant; the hardware platform against the wheel controllers.
+in) it brakes to a hold as well. In manual mode (`set_manual`) the joystick drives instead of
+the legs (`vehicle_agent.control.manual`), under the same stops. The simulator runs it against
+the plant; the hardware platform against the wheel controllers.
 """
 
 from __future__ import annotations
@@ -25,6 +26,7 @@ from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.manual import ManualInput, ManualState, manual_step
 from vehicle_agent.control.pbc import Command, ControllerState, Measured
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
@@ -196,6 +198,9 @@ class Autopilot:
         # live tuning: controller settings applied over every leg's own (validated upstream)
         self.overrides: dict[str, Any] = {}
         self._overridden: dict[int, tuple[ControllerSettings, ControllerSettings]] = {}
+        # manual mode: the joystick's state (None: the legs drive)
+        self.manual: ManualInput | None = None
+        self._manual = ManualState()
 
     def control(
         self,
@@ -210,6 +215,14 @@ class Autopilot:
         this tick and the time since the last one, if the camera gave one."""
         seq, params = self.seq, self.params
         halt = self.halt
+        if self.manual is not None:
+            self.est = est
+            if self.ctrl is None:  # a leg's controller to hand back to
+                seq.begin(est)
+                self.ctrl = self._pbc.initial_state(
+                    seq.leg.controller, seq.potential, params, est.beta
+                )
+            return self._drive_manual(self.manual, est, beta_now, pair_now)
         if halt is None and (self.waiting or (self.finished and not _stops(seq.potential))):
             halt = "brake"  # no leg to drive: never drive on past a way-point without one
         halted = halt is not None
@@ -242,16 +255,9 @@ class Autopilot:
             settings = self._override(settings)
         cmd, ctrl_next = self.controller(m, pot, settings, self.ctrl, params, self.dt)
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
-        if halted:
+        if halt is not None:
             # the controller's state is frozen; the steering holds where it is
-            cmd = hold_command(cmd, beta_now, pair_now)
-            if halt == "brake":
-                v = params.voltage_max
-                w1, w2, w3, w4 = (max(-v, min(v, -BRAKE_GAIN * w)) for w in est.phidot)
-                volts = (w1, w2, w3, w4)
-            else:
-                volts = (0.0, 0.0, 0.0, 0.0)
-            cmd = cmd._replace(volts=volts, tau=(0.0, 0.0, 0.0, 0.0))
+            cmd = self._halted(cmd, halt, est, beta_now, pair_now)
         elif self.align_until is not None and self._aligning(cmd, est, t):
             # propulsion off and the controller's state (adaptive damping, integral) frozen
             # while the wheels turn to where the leg's potential points them
@@ -262,6 +268,51 @@ class Autopilot:
         if self.holding and not halted:
             cmd = hold_command(cmd, beta_now, pair_now)  # stopped at the end (thesis 8.1)
         return cmd
+
+    def _halted(
+        self,
+        cmd: Command,
+        halt: Halt,
+        est: Estimate,
+        beta_now: Sequence[float],
+        pair_now: tuple[int, int],
+    ) -> Command:
+        cmd = hold_command(cmd, beta_now, pair_now)
+        if halt == "brake":
+            v = self.params.voltage_max
+            w1, w2, w3, w4 = (max(-v, min(v, -BRAKE_GAIN * w)) for w in est.phidot)
+            volts = (w1, w2, w3, w4)
+        else:
+            volts = (0.0, 0.0, 0.0, 0.0)
+        return cmd._replace(volts=volts, tau=(0.0, 0.0, 0.0, 0.0))
+
+    def _drive_manual(
+        self,
+        inp: ManualInput,
+        est: Estimate,
+        beta_now: Sequence[float],
+        pair_now: tuple[int, int],
+    ) -> Command:
+        m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair)
+        cmd, nxt = manual_step(m, inp, self._manual, self.params, self.dt)
+        if self.halt is not None:
+            self._manual = ManualState(pair=nxt.pair)  # from rest again after the stop
+            return self._halted(cmd, self.halt, est, beta_now, pair_now)
+        self._manual = nxt
+        return cmd
+
+    def set_manual(self, inp: ManualInput | None, t: float) -> None:
+        """Drive by the joystick's state `inp` from the next tick (time `t`), or, with None,
+        hand back to the legs: the active one goes on from where the vehicle stands, as after
+        a stop (`release`)."""
+        if inp is None and self.manual is not None:
+            self.manual = None
+            self._manual = ManualState()
+            if self.ctrl is not None:
+                self.holding = False  # driven away: back to its leg's potential
+                self._restart_leg(t)
+            return
+        self.manual = inp
 
     def set_overrides(self, overrides: dict[str, Any]) -> None:
         """Controller settings to use over every leg's own from the next tick (v_ref only on
@@ -338,6 +389,11 @@ class Autopilot:
             self.halt = None
             return
         self.halt = None
+        self._restart_leg(t)
+
+    def _restart_leg(self, t: float) -> None:
+        """The active leg from where the vehicle stands: fresh damping and integral."""
+        assert self.ctrl is not None
         pot, ctl = self.seq.potential, self.seq.leg.controller
         kd = self._pbc.starting_kd(ctl, pot, self.params)
         self.ctrl = self.ctrl._replace(kd=kd, p_i=0.0, integral_on=False)

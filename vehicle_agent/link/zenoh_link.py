@@ -33,6 +33,7 @@ from protocol.messages import (
     PhotoAck,
     PhotoChunk,
     ProtocolError,
+    Teleop,
     decode,
     encode,
 )
@@ -76,6 +77,9 @@ class AgentLink:
         self._command_sub = session.declare_subscriber(keys.key(Topic.COMMAND), self._on_command)
         self.param_updates: deque[ParamUpdate] = deque()
         self._params_sub = session.declare_subscriber(keys.key(Topic.PARAMS), self._on_params)
+        # only the newest joystick state matters
+        self.teleop: Teleop | None = None
+        self._teleop_sub = session.declare_subscriber(keys.key(Topic.TELEOP), self._on_teleop)
         self._acks = session.declare_publisher(
             keys.key(Topic.COMMAND_ACK),
             congestion_control=zenoh.CongestionControl.BLOCK,
@@ -179,6 +183,17 @@ class AgentLink:
         if upd is not None:
             self._queue(self.param_updates, [upd])
 
+    def _on_teleop(self, sample: Any) -> None:
+        msg = self._received(sample, Teleop)
+        if msg is not None:
+            self.teleop = msg
+
+    def take_teleop(self) -> Teleop | None:
+        """The newest joystick state received since the last call, if any."""
+        with self._cmd_lock:
+            msg, self.teleop = self.teleop, None
+        return msg
+
     def _queue(self, q: deque[Any], items: list[Any]) -> None:
         with self._cmd_lock:
             q.extend(items)
@@ -215,5 +230,6 @@ class AgentLink:
         self._alive.undeclare()
         self._command_sub.undeclare()
         self._params_sub.undeclare()
+        self._teleop_sub.undeclare()
         for pub in (self._telemetry, self._events, self._acks):
             pub.undeclare()

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 from protocol.mission import MissionLeg
+from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.control.pbc import ControllerState
 from vehicle_agent.estimation.simple import Estimate
 
@@ -84,6 +85,11 @@ class Platform(Protocol):
 
     def set_overrides(self, overrides: dict[str, Any]) -> None:
         """Controller settings over every leg's own, from the next tick (live tuning)."""
+        ...
+
+    def manual(self, inp: ManualInput | None) -> None:
+        """Drive by the joystick's state from the next tick (manual mode); None hands back to
+        the legs (the active one goes on from where the vehicle is). `stop` overrides it."""
         ...
 
     @property

@@ -25,6 +25,7 @@ from protocol.mission import MissionLeg
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, Halt
+from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.base import Photo, telemetry_fields
@@ -182,6 +183,9 @@ class CanPlatform:
 
     def set_overrides(self, overrides: dict[str, Any]) -> None:
         self.autopilot.set_overrides(overrides)
+
+    def manual(self, inp: ManualInput | None) -> None:
+        self.autopilot.set_manual(inp, self.time)
 
     def pose(self) -> tuple[float, float, float]:
         return (self.est.x, self.est.y, self.est.theta)

@@ -16,6 +16,7 @@ from protocol.mission import AtRest, MissionLeg, Travelled
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.control.autopilot import Autopilot, Halt
+from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.platforms.base import Photo, telemetry_fields
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
@@ -161,6 +162,9 @@ class SimPlatform:
 
     def set_overrides(self, overrides: dict[str, Any]) -> None:
         self.sim.set_overrides(overrides)
+
+    def manual(self, inp: ManualInput | None) -> None:
+        self.sim.set_manual(inp, self.time)
 
     @property
     def speed(self) -> float:

@@ -7,12 +7,13 @@ it never waits on the scene."""
 from __future__ import annotations
 
 import threading
+import time
 from collections import deque
 from collections.abc import Callable, Sequence
 
 import viser
 
-from protocol.messages import CommandName, Event, Telemetry
+from protocol.messages import CommandName, Event, Telemetry, Teleop
 from protocol.mission import Mission
 from vehicle_agent.viz._scene import FieldView, lane_error
 
@@ -27,9 +28,14 @@ class LiveView:
         row_spacing: float | None = None,
         on_command: Callable[[CommandName], None] | None = None,
         on_speed: Callable[[float], None] | None = None,
+        on_teleop: Callable[[Teleop], None] | None = None,
+        teleop_hz: float = 10.0,
     ) -> None:
         """`wheel_positions` (4, 2): the wheels in the body frame [m]. With `on_command` and
-        `on_speed` the GUI gets the operator's buttons and the speed slider."""
+        `on_speed` the GUI gets the operator's buttons and the speed slider; with `on_teleop`
+        as well, the manual-driving panel, whose joystick state goes to `on_teleop` at
+        `teleop_hz` while the vehicle is in manual mode and a browser is connected (the
+        vehicle stops when it stops coming: a closed tab is a released dead man's switch)."""
         self.mission = mission
         view = FieldView(server)
         self.field = view.add_mission(mission, row_spacing=row_spacing)
@@ -45,13 +51,24 @@ class LiveView:
                     on_speed(v)
 
             self.controls = view.add_controls(on_command=on_command, on_speed=speed)
+        self.joystick = None
+        if on_command is not None and on_teleop is not None:
+            self.joystick = view.add_joystick(on_command=on_command)
+            self._on_teleop = on_teleop
+            self._teleop_s = 1.0 / teleop_hz
         self._samples_of = {w.seq: w.id for w in mission.waypoints if w.kind == "sample"}
-        self._mode = ""
+        self._mode = ""  # the vehicle's mode, from its telemetry
+        self._shown = ""
         self._queue: deque[Telemetry | Event] = deque(maxlen=20_000)
         self._wake = threading.Event()
         self._stop = threading.Event()
+        self._server = server
         self._thread = threading.Thread(target=self._run, name="live-view", daemon=True)
         self._thread.start()
+        self._joy_thread: threading.Thread | None = None
+        if self.joystick is not None:
+            self._joy_thread = threading.Thread(target=self._send_joystick, daemon=True)
+            self._joy_thread.start()
 
     def feed(self, msg: Telemetry | Event) -> None:
         """Queue a message for the view (cheap: safe to call from the control loop)."""
@@ -62,6 +79,16 @@ class LiveView:
         self._stop.set()
         self._wake.set()
         self._thread.join(5.0)
+        if self._joy_thread is not None:
+            self._joy_thread.join(5.0)
+
+    def _send_joystick(self) -> None:
+        joy = self.joystick
+        assert joy is not None
+        while not self._stop.wait(self._teleop_s):
+            # the vehicle's own word on its mode: a refused "manual" sends nothing
+            if self._mode == "manual" and self._server.get_clients():
+                self._on_teleop(joy.teleop(time.time()))
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -86,8 +113,9 @@ class LiveView:
         grad = (tel.grad[0], tel.grad[1]) if tel.grad is not None else None
         self.vehicle.update(tel, gradient=grad)
         self.plots.add(tel, v_ref=v_ref, lane_error=lane_error(self.mission, tel))
-        if self.controls is not None and tel.mode != self._mode:
-            self._mode = tel.mode
+        self._mode = tel.mode
+        if self.controls is not None and tel.mode != self._shown:
+            self._shown = tel.mode
             reasons = "; ".join(tel.errors)
             self.controls.status.content = f"**mode:** {tel.mode}" + (
                 f"  \n{reasons}" if reasons else ""

@@ -21,7 +21,13 @@ import viser
 from numpy.typing import NDArray
 from viser import uplot
 
-from protocol.messages import CommandName, Telemetry
+from protocol.messages import (
+    MANUAL_CURVATURE_MAX,
+    MANUAL_SPEED_MAX,
+    CommandName,
+    Telemetry,
+    Teleop,
+)
 from protocol.mission import Mission
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 
@@ -159,6 +165,36 @@ class ControlsHandle:
     status: viser.GuiMarkdownHandle
 
 
+class JoystickHandle:
+    """Manual mode's panel: the mode buttons and the joystick's three sliders."""
+
+    buttons: dict[CommandName, viser.GuiButtonHandle]
+    speed: viser.GuiSliderHandle[float]
+    crab_deg: viser.GuiSliderHandle[float]
+    curvature: viser.GuiSliderHandle[float]
+    stop: viser.GuiButtonHandle
+
+    def __init__(
+        self,
+        buttons: dict[CommandName, viser.GuiButtonHandle],
+        speed: viser.GuiSliderHandle[float],
+        crab_deg: viser.GuiSliderHandle[float],
+        curvature: viser.GuiSliderHandle[float],
+        stop: viser.GuiButtonHandle,
+    ) -> None:
+        self.buttons = buttons
+        self.speed, self.crab_deg, self.curvature, self.stop = speed, crab_deg, curvature, stop
+
+    def teleop(self, t: float) -> Teleop:
+        """The joystick's state now."""
+        return Teleop(
+            t=t,
+            speed=float(self.speed.value),
+            crab=math.radians(float(self.crab_deg.value)),
+            curvature=float(self.curvature.value),
+        )
+
+
 class FieldView:
     """One vehicle's live view on a viser server."""
 
@@ -292,6 +328,36 @@ class FieldView:
                 on_speed(float(slider.value))
 
         return ControlsHandle(buttons, slider, status)
+
+    def add_joystick(self, *, on_command: Callable[[CommandName], None]) -> JoystickHandle:
+        """Manual mode (the thesis's joystick): buttons into and out of it calling
+        `on_command("manual" | "auto")`, and sliders for the speed [m/s], the crab angle [deg]
+        and the curvature [1/m]; Zero speed puts the speed back to zero."""
+        g = self.server.gui
+        with g.add_folder("Manual driving", expand_by_default=False):
+            into = g.add_button("Manual mode", color="violet")
+            back = g.add_button("Back to the mission", color="gray")
+            speed = g.add_slider("speed [m/s]", -MANUAL_SPEED_MAX, MANUAL_SPEED_MAX, 0.05, 0.0)
+            crab = g.add_slider("crab [deg]", -90.0, 90.0, 1.0, 0.0)
+            curv = g.add_slider(
+                "curvature [1/m]", -MANUAL_CURVATURE_MAX, MANUAL_CURVATURE_MAX, 0.02, 0.0
+            )
+            stop = g.add_button("Zero speed", color="red")
+
+        @into.on_click
+        def _(_: object) -> None:
+            speed.value = 0.0  # type: ignore[misc]  # viser's setter, unseen by mypy
+            on_command("manual")
+
+        @back.on_click
+        def _(_: object) -> None:
+            on_command("auto")
+
+        @stop.on_click
+        def _(_: object) -> None:
+            speed.value = 0.0  # type: ignore[misc]  # viser's setter, unseen by mypy
+
+        return JoystickHandle({"manual": into, "auto": back}, speed, crab, curv, stop)
 
 
 def lane_error(mission: Mission, tel: Telemetry) -> float:
