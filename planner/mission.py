@@ -109,9 +109,10 @@ class _Builder:
         self.time_s = 0.0
         self.turns = 0
         self.transitions = 0
-        c = dict(dflt.PATH_CONTROLLER, v_ref=options.speed)
+        # the vehicle's tilt sensor feeds gravity forward on sloped fields
+        c = dict(dflt.PATH_CONTROLLER, v_ref=options.speed, gravity_compensation=1.0)
         self.path_ctrl = ControllerSettings(**c)
-        self.point_ctrl = ControllerSettings(**dflt.POINT_CONTROLLER)
+        self.point_ctrl = ControllerSettings(**dflt.POINT_CONTROLLER, gravity_compensation=1.0)
 
     def lane(
         self,

@@ -25,6 +25,9 @@ class ControllerSettings(BaseModel):
     kd_min / kd_max: bounds of the adaptive damping (kd_min > 0 keeps the loop passive).
     friction_compensation: fraction of the estimated static friction fed forward along the
         energy-shaping force (0 = the thesis's controller as printed).
+    gravity_compensation: fraction of gravity's pull along the motion, from the tilt sensor's
+        pitch and roll, cancelled by the torques (0 = the thesis's controller; it closes the
+        gap a slope leaves with integral action instead, section 7.4).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -38,6 +41,7 @@ class ControllerSettings(BaseModel):
     kd_min: float = Field(default=4.0, gt=0.0, allow_inf_nan=False)
     kd_max: float = Field(default=400.0, gt=0.0, allow_inf_nan=False)
     friction_compensation: float = Field(default=0.0, ge=0.0, le=1.5, allow_inf_nan=False)
+    gravity_compensation: float = Field(default=0.0, ge=0.0, le=1.0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _bounds(self) -> Self:

@@ -194,6 +194,11 @@ class Telemetry(_Msg):
         default=None, description="the potential's gradient at the vehicle (x, y, theta)"
     )
     battery: float | None = Field(default=None, ge=0, le=1)
+    tilt: tuple[float, float] | None = Field(
+        default=None, description="(pitch, roll) [rad] from the tilt sensor, low-passed"
+    )
+    radar_speed: float | None = Field(default=None, ge=0, description="ground-speed radar")
+    wheel_slip: bool = Field(default=False, description="radar and tachometers disagree")
 
 
 class Heartbeat(_Msg):

@@ -122,6 +122,7 @@ class MissionAgent:
     # manual mode: the newest joystick state and when (platform time) it came
     _teleop: tuple[ManualInput, float] | None = None
     _manual_sent: ManualInput | None = None
+    _slip: bool = False
 
     def __post_init__(self) -> None:
         self.supervisor = Supervisor(self.safety)
@@ -210,6 +211,11 @@ class MissionAgent:
             teleop_age_s=t - teleop[1] if teleop is not None else float("inf"),
         )
         self._apply()
+        if bool(tel.get("wheel_slip")) != self._slip:
+            self._slip = not self._slip
+            radar = tel.get("radar_speed")
+            detail = f"ground speed (radar) {radar:.2f} m/s" if radar is not None else ""
+            self.event("wheel_slip" if self._slip else "grip", detail, self._seq)
         if t + 1e-9 >= self._next_tel:
             self._next_tel += 1.0 / self.telemetry_hz
             msg = Telemetry(

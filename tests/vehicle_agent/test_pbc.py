@@ -176,3 +176,42 @@ def test_controller_is_pure():
         measured(0, 0, 0, beta, [1, 1, 1, 1], 0.2), pot, ControllerSettings(ki=0.1), st0, P, 0.02
     )
     assert a == b
+
+
+@given(ang, ang, ang, st.floats(0.0, 0.35), ang, st.floats(-3, 3))
+def test_gravity_feed_forward_cancels_the_slope_in_5_6(b1, b2, th, slope, downhill, p1):
+    """With the tilt the sensor reads on a slope, tau_g makes (5.6)'s p1dot what it is on the
+    flat: Upsilon Sigma^T C2^T tau_g / r_w = -Upsilon Sigma^T R F_slope, any steering, any
+    heading."""
+    from vehicle_agent.model.dynamics import reduced_dynamics, slope_force
+    from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
+
+    assume(np.linalg.norm(sigma_thesis(b1, b2, P)) > 1e-2)
+    beta = icr_steering(b1, b2, P)
+    k = kinematics(beta, P)
+    phidot = np.array(k.x) * k.upsilon * p1 / P.r_w
+    tilt = SensorSuite(SensorConfig(mode="ideal"), P, seed=0, slope=(slope, downhill)).tilt_at(th)
+    pot = PointPotential(target=Pose2D(x=1.0, y=-2.0, theta=0.5), kp=(160, 80, 80))
+    state = ControllerState(kd=8.0, sigma=k.sigma)
+    m = Measured(0.3, 0.4, th, 0.0, tuple(beta), tuple(phidot))
+    with_g, _ = pbc_step(
+        m._replace(tilt=tilt),
+        pot,
+        ControllerSettings(kd=8.0, gravity_compensation=1.0),
+        state,
+        P,
+        0.02,
+    )
+    without, _ = pbc_step(m, pot, ControllerSettings(kd=8.0), state, P, 0.02)
+    tau_g = np.array(with_g.tau) - np.array(without.tau)
+    f = slope_force(slope, downhill, P)
+    _, p1dot, _ = reduced_dynamics((0.3, 0.4, th), p1, beta, tau_g, f, P, sigma_ref=k.sigma)
+    assert p1dot == pytest.approx(0.0, abs=1e-8 * (1 + np.linalg.norm(f)))
+    # along the same power-minimising distribution X = C2 Sigma
+    x = np.array(k.x)
+    assert np.allclose(tau_g, x * (tau_g @ x) / (x @ x), atol=1e-9)
+    # and none at all without a tilt sensor
+    blind, _ = pbc_step(
+        m, pot, ControllerSettings(kd=8.0, gravity_compensation=1.0), state, P, 0.02
+    )
+    assert blind.tau == without.tau

@@ -44,6 +44,18 @@ def test_fig_7_4_a_slope_stops_it_short():
     assert abs(res.final_state.p1) < 0.05  # it has stopped
 
 
+@pytest.mark.parametrize("sensors", ["ideal", "realistic"])
+def test_the_gravity_feed_forward_closes_the_slope_gap_without_integral_action(sensors):
+    """Fig. 7.4's slope with the tilt sensor's pitch and roll fed forward (no integral
+    action): it reaches the target. With the realistic 1 degree tilt noise, low-passed, the
+    residual pull leaves a few centimetres at most."""
+    data = json.loads((SCENARIOS / "fig7_4_point_slope.json").read_text())
+    data["legs"][0]["gravity_compensation"] = 1.0
+    data.update(sensors=sensors, duration_s=80)
+    res = run_scenario(Scenario.model_validate(data))
+    assert target_error(res, 10, -10) < (0.01 if sensors == "ideal" else 0.06)
+
+
 def test_fig_7_5_integral_action_closes_the_gap():
     res = run_scenario(load("fig7_5_point_slope_integral.json"))
     assert target_error(res, 10, -10) < 0.05

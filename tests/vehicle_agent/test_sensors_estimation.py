@@ -128,3 +128,38 @@ def test_a_rectangular_layout_tracks_its_rows():
     off = lane_offsets(res, res.legs[0].potential, res.column("t") > 10)
     assert np.sqrt(np.mean(off**2)) < 0.015
     assert abs(res.column("v")[res.column("t") > 10].mean() - 1.0) < 0.02
+
+
+def _slip_run(cfg: EstimatorConfig) -> tuple[list[tuple[float, bool, float]], SensorSuite]:
+    """2 V straight ahead (about 0.9 m/s), the wheels spinning 30 % over the ground from 10 to
+    20 s, and no GPS from 8 to 24 s: (t, slip flag, position error) per tick."""
+    plant = Plant(P)
+    s = plant.settle(PlantState(beta=[0.0] * 4))
+    suite = SensorSuite(
+        SensorConfig(gps_outages=[(8.0, 24.0)], wheel_slip=[(10.0, 20.0, 0.3)]), P, seed=2
+    )
+    est = SimpleEstimator(P, cfg, x=0.0, y=0.0, theta=0.0)
+    m = motor_masters((0.0, 0.0), (0.0, 0.0), P.steer_gain, P.steer_rate_max)
+    out = []
+    for k in range(round(24.0 / 0.02)):
+        t = k * 0.02
+        e = est.update(suite.sample(t, s))
+        out.append((t, e.slip, math.hypot(e.x - s.x, e.y - s.y)))
+        s = plant.advance(s, 0.02, [2.0] * 4, Loads(), m)
+    return out, suite
+
+
+def test_radar_against_the_tachometers_flags_wheel_slip_and_keeps_dead_reckoning_honest():
+    """Thesis section 2.1.4: the radar is there to detect slip. The flag rises within a
+    second of the wheels starting to spin and falls within one of their gripping again;
+    scaled to the radar meanwhile, dead reckoning through the GPS gap ends several times
+    closer than on the tachometers alone."""
+    log, _ = _slip_run(EstimatorConfig())
+    flagged = [t for t, slip, _ in log if slip]
+    assert flagged and 10.0 < flagged[0] < 11.0 and 20.0 < flagged[-1] < 21.0
+    assert not any(slip for t, slip, _ in log if t < 10.0 or t > 21.0)  # no false alarm
+    blind, _ = _slip_run(EstimatorConfig(slip_fraction=100.0))  # a radar never believed
+    assert not any(slip for _, slip, _ in blind)
+    with_radar, without = log[-1][2], blind[-1][2]
+    assert without > 2.0  # 30 % of about 9 m of spinning: the tachometers overstate it
+    assert with_radar < without / 4

@@ -247,7 +247,7 @@ class Autopilot:
                 self.rows.update(row_meas[0], est.x, est.y, est.theta, row_meas[1])
             pot = self._follow_rows(pot)
         m = self._measured(
-            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair
+            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair, est.tilt
         )
         c0 = time.perf_counter()
         settings = seq.settings(est)

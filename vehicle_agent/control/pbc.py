@@ -12,6 +12,14 @@ Sigma from the measured steering angles and X = C2 Sigma (7.7):
     beta_i = angle(g_xy + kappa_i g_theta e_i) - theta  nearest modulo pi      (7.13)
     V      = (tau + D2_est phidot) / D1, saturated              (the voltage trick, 5.10)
 
+Gravity feed-forward (`gravity_compensation`, off in the thesis's law): on a slope the reduced
+dynamics (5.6) gain Upsilon Sigma^T R F_ext, with R F_ext = -m g (sin pitch, sin roll, 0) in
+the body frame as the tilt sensor sees it. The torque along the same distribution X,
+
+    tau_g = -X r_w (Sigma^T R F_ext) / (Sigma^T C2^T X),
+
+cancels it exactly: energy shaping against the physical potential m g h.
+
 Integral action starts once |p1| <= integral_p1_bound and stays on (anti-windup: the thesis
 neither updates p_I nor feeds it back before). The optional friction compensation feeds the
 estimated static friction forward (see `ControllerSettings`); at 0 this is the thesis's law.
@@ -28,6 +36,7 @@ from planner.potentials import layout_of
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.model.dynamics import GRAVITY
 from vehicle_agent.model.kinematics import (
     PAIR_12,
     Geometry,
@@ -52,6 +61,7 @@ class Measured(NamedTuple):
 
     kin and pair, if given, are the kinematics the estimator already derived from these
     encoder readings (so they are not computed twice); the controller aligns their sign.
+    tilt: (pitch, roll) [rad] from the tilt sensor (nose up, left side up), if there is one.
     """
 
     x: float
@@ -62,6 +72,7 @@ class Measured(NamedTuple):
     phidot: Vec4
     kin: Kin | None = None
     pair: tuple[int, int] | None = None
+    tilt: tuple[float, float] | None = None
 
 
 class ControllerState(NamedTuple):
@@ -176,6 +187,27 @@ def _steering_references(
     return (out[0], out[1], out[2], out[3])
 
 
+def gravity_body_force(tilt: tuple[float, float], params: VehicleParams) -> tuple[float, float]:
+    """Gravity's pull [N] in the body frame on a vehicle pitched and rolled by `tilt` [rad]."""
+    w = params.mass * GRAVITY
+    return (-w * math.sin(tilt[0]), -w * math.sin(tilt[1]))
+
+
+def _add_gravity(
+    tau: list[float],
+    xs: Sequence[float],
+    xx: float,
+    sx: float,
+    sy: float,
+    tilt: tuple[float, float],
+    fraction: float,
+    params: VehicleParams,
+) -> list[float]:
+    fx, fy = gravity_body_force(tilt, params)
+    g = -fraction * params.r_w * (sx * fx + sy * fy) / xx
+    return [t + g * xi for t, xi in zip(tau, xs, strict=True)]
+
+
 def pbc_step(
     m: Measured,
     potential: Potential,
@@ -243,6 +275,9 @@ def pbc_step(
             t + f * math.copysign(1.0, xi) * min(1.0, abs(xi) * 1e3)
             for t, xi in zip(tau, xs, strict=True)
         ]
+
+    if settings.gravity_compensation > 0.0 and m.tilt is not None:
+        tau = _add_gravity(tau, xs, xx, sx, sy, m.tilt, settings.gravity_compensation, params)
 
     if settings.v_ref is not None:
         kd += dt * (m.speed - settings.v_ref) / settings.td

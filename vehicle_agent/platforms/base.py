@@ -46,6 +46,9 @@ def telemetry_fields(
         "gps_ok": est.gps_ok,
         "position_sigma": est.position_sigma,
         "grad": (grad[0], grad[1], grad[2]) if grad is not None else None,
+        "tilt": est.tilt,
+        "radar_speed": est.radar,
+        "wheel_slip": est.slip,
     }
 
 

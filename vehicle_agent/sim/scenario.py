@@ -95,12 +95,19 @@ class Disturbances(BaseModel):
     drag_n: float = Field(default=0.0, ge=0.0)
     drag_start_s: float = Field(default=0.0, ge=0.0)
     gps_outages: list[tuple[float, float]] = Field(default_factory=list)
+    # [t0, t1, excess]: the wheels turn by `excess` (0.2: 20 %) more than the ground passes
+    wheel_slip: list[tuple[float, float, float]] = Field(default_factory=list)
 
     @model_validator(mode="after")
     def _outages(self) -> Disturbances:
         for a, b in self.gps_outages:
             if b <= a:
                 raise ValueError(f"gps_outages: window [{a}, {b}] must end after it starts")
+        for a, b, excess in self.wheel_slip:
+            if b <= a:
+                raise ValueError(f"wheel_slip: window [{a}, {b}] must end after it starts")
+            if not 0.0 <= excess <= 5.0:
+                raise ValueError(f"wheel_slip: excess {excess} must be within [0, 5]")
         return self
 
 

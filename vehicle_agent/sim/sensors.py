@@ -7,8 +7,11 @@ bias drawn once (0.2 deg/s std, a fraction of the table's 0.4 deg/s full-tempera
 drifting as a random walk; steering encoders quantised to 0.0144 deg; tachometers at the
 control rate with 0.5 % scale noise and up to 0.005 rad/s noise (none at rest); ground-speed
 radar at 10 Hz with 5 % (below 0.9 m/s) or 3 % error; tilt sensor at 20 Hz with 1 deg noise
-(the table's +-4 deg is an accuracy bound). GPS drop-outs can be scheduled as [t0, t1]
-windows. Deterministic given the seed.
+(the table's +-4 deg is an accuracy bound) reading pitch and roll on the field's slope as the
+vehicle's heading meets it. GPS drop-outs can be scheduled as [t0, t1] windows, and wheel
+slip as [t0, t1, excess] windows: the wheels turn by `excess` more than the ground passes
+under them (spinning on a wet patch), as the tachometers see it; the plant itself keeps its
+no-slip dynamics. Deterministic given the seed.
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ class SensorConfig(BaseModel):
     tilt_hz: float = Field(default=20.0, gt=0)
     tilt_sigma_deg: float = Field(default=1.0, ge=0)
     gps_outages: list[tuple[float, float]] = Field(default_factory=list)
+    wheel_slip: list[tuple[float, float, float]] = Field(default_factory=list)
 
     @property
     def ideal(self) -> bool:
@@ -76,7 +80,7 @@ class Readings(NamedTuple):
     beta: tuple[float, float, float, float]
     phidot: tuple[float, float, float, float]
     radar: float | None
-    tilt: tuple[float, float] | None
+    tilt: tuple[float, float] | None  # (pitch, roll) [rad]: nose up, left side up positive
 
 
 class _Noise:
@@ -123,15 +127,18 @@ class SensorSuite:
         params: VehicleParams,
         *,
         seed: int,
-        tilt: tuple[float, float] = (0.0, 0.0),
+        slope: tuple[float, float] = (0.0, 0.0),
     ) -> None:
+        """`slope`: the field's (slope, downhill heading) [rad], as `slope_force`'s."""
         self.cfg = config
         self.params = params
         self._outages = tuple(config.gps_outages)
         self._ideal = config.ideal
         self._r_w = params.r_w
         self.n = _Noise(np.random.default_rng(seed))
-        self.tilt_true = tilt
+        self._slope = math.sin(slope[0])
+        self._downhill = slope[1]
+        self._slips = tuple(config.wheel_slip)
         self._gps = _Schedule(config.gps_hz)
         self._compass = _Schedule(config.compass_hz)
         self._gyro = _Schedule(config.gyro_hz)
@@ -145,6 +152,21 @@ class SensorSuite:
     def gps_available(self, t: float) -> bool:
         return not self._outages or not any(a <= t < b for a, b in self._outages)
 
+    def tilt_at(self, theta: float) -> tuple[float, float]:
+        """(pitch, roll) [rad] at heading `theta`: gravity's pull in the body frame is
+        -m g (sin pitch, sin roll), which is `slope_force` turned into the body frame."""
+        if self._slope == 0.0:
+            return (0.0, 0.0)
+        a = self._downhill - theta
+        return (-math.asin(self._slope * math.cos(a)), -math.asin(self._slope * math.sin(a)))
+
+    def slip_at(self, t: float) -> float:
+        """The wheels' excess turning over the ground at time `t` (0: rolling)."""
+        for a, b, excess in self._slips:
+            if a <= t < b:
+                return excess
+        return 0.0
+
     def sample(self, t: float, s: PlantState) -> Readings:
         cfg = self.cfg
         kin = s.kin
@@ -156,6 +178,8 @@ class SensorSuite:
         vy = ups_p * (si * sx + c * sy)
         omega = ups_p * st
         k_w = ups_p / self._r_w
+        if self._slips:
+            k_w *= 1.0 + self.slip_at(t)
         phidot = [xi * k_w for xi in kin.x]
         self._hist.append((t, s.x, s.y, vx, vy))
         avail = self.gps_available(t)
@@ -168,8 +192,8 @@ class SensorSuite:
                 omega,
                 (s.beta[0], s.beta[1], s.beta[2], s.beta[3]),
                 (phidot[0], phidot[1], phidot[2], phidot[3]),
-                ups_p * sx,
-                self.tilt_true,
+                abs(ups_p * sx),
+                self.tilt_at(s.theta),
             )
         n = self.n
         dt = t - self._last_t
@@ -211,7 +235,8 @@ class SensorSuite:
         tilt = None
         if self._tilt.due(t):
             ts = cfg.tilt_sigma_deg * DEG
-            tilt = (self.tilt_true[0] + ts * n(), self.tilt_true[1] + ts * n())
+            pitch, roll = self.tilt_at(s.theta)
+            tilt = (pitch + ts * n(), roll + ts * n())
         return Readings(t, gps, avail, compass, gyro, beta, tach, radar, tilt)  # type: ignore[arg-type]
 
     def _delayed(self, t: float) -> tuple[float, float, float, float, float]:

@@ -158,9 +158,16 @@ class Simulation(Autopilot):
         self.state: PlantState = self.plant.settle(
             impl.PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4)
         )
-        sens_cfg = SensorConfig(mode=scenario.sensors, gps_outages=list(dist.gps_outages))
+        sens_cfg = SensorConfig(
+            mode=scenario.sensors,
+            gps_outages=list(dist.gps_outages),
+            wheel_slip=list(dist.wheel_slip),
+        )
         self.sensors = SensorSuite(
-            sens_cfg, params, seed=scenario.seed, tilt=(0.0, math.radians(dist.slope_deg))
+            sens_cfg,
+            params,
+            seed=scenario.seed,
+            slope=(math.radians(dist.slope_deg), dist.downhill_heading),
         )
         est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
         self.estimator = SimpleEstimator(
