@@ -84,7 +84,27 @@ def test_bad_nmea_is_counted_and_dropped() -> None:
     assert r.state.rejected == 3
 
 
-def _lane_leg() -> MissionLeg:
+@given(st.floats(0, 65.5), st.booleans(), st.integers(0, 255))
+def test_radar_frames_round_trip_to_a_millimetre_per_second(
+    v: float, valid: bool, counter: int
+) -> None:
+    r = cf.decode_radar(cf.encode_radar(cf.RadarReading(v, valid, counter)))
+    assert abs(r.speed - v) <= 5e-4 and r.valid == valid and r.counter == counter
+
+
+@given(angle, st.floats(-0.5, 0.5), st.floats(-0.5, 0.5))
+def test_the_tilt_sensors_sentence_parses_back(theta: float, pitch: float, roll: float) -> None:
+    r = NmeaReader(serial.serial_for_url("loop://", timeout=0), PROJ)
+    (line,) = sentences(PROJ, theta=theta, tilt=(pitch, roll)).splitlines()[1:]
+    assert line.startswith("$PTNTHPR,") and r.feed(line, 2.0) == "HPR"
+    assert r.state.tilt is not None
+    assert np.allclose(r.state.tilt, (pitch, roll), atol=math.radians(0.06))
+    # an alarmed reading (status not N) is not used
+    r.state.tilt = None
+    assert r.feed("$PTNTHPR,85.9,N,-0.9,O,0.8,N*2D", 3.0) is None and r.state.tilt is None
+
+
+def _lane_leg(gravity: float = 1.0) -> MissionLeg:
     return MissionLeg(
         seq=0,
         kind="lane",
@@ -92,18 +112,27 @@ def _lane_leg() -> MissionLeg:
             origin=Point2D(x=0.0, y=0.0), heading=0.0, length=8.0, stop_at_end=True,
             **d.LINE_POTENTIAL,
         ),
-        controller=ControllerSettings(**d.PATH_CONTROLLER),
+        controller=ControllerSettings(**d.PATH_CONTROLLER, gravity_compensation=gravity),
         done_when=AtRest(),
     )  # fmt: skip
 
 
-def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers() -> None:
+@pytest.mark.parametrize("slope_deg", [0.0, 4.0])
+def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers(
+    slope_deg: float,
+) -> None:
+    """Flat, and climbing 4 degrees (the slope falls behind the lane): the tilt sensor's
+    pitch, fed forward, lets the leg's fading pull stop it at its end all the same. (Without
+    the feed-forward it stalls short of the end and the leg is not done within the 40 s;
+    `test_the_gravity_feed_forward_closes_the_slope_gap_without_integral_action` shows the
+    difference in simulated time.)"""
     channel = f"agbot-{uuid.uuid4().hex[:8]}"
     vehicle_bus = can.Bus(channel=channel, interface="virtual")
     agent_bus = can.Bus(channel=channel, interface="virtual")
     port = serial.serial_for_url("loop://", timeout=0)
     start = Pose2D(x=0.0, y=0.0, theta=0.0)
-    fake = FakeVehicle(vehicle_bus, port, PROJ, start=start)
+    slope = (math.radians(slope_deg), math.pi)
+    fake = FakeVehicle(vehicle_bus, port, PROJ, start=start, slope=slope)
     leg = _lane_leg()
     hw = CanPlatform(leg, bus=agent_bus, nmea=NmeaReader(port, PROJ), start=start)
     rt = RealtimePlatform(hw, hz=50.0)
@@ -126,6 +155,10 @@ def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers() -> No
         # the estimate from CAN and NMEA agrees with the truth
         ex, ey, _ = hw.pose()
         assert math.hypot(ex - x, ey - y) < 0.05
+        # pitch from the NMEA tilt sentence (nose up on the climb), the radar from the bus
+        assert hw.est.tilt is not None and hw.est.radar is not None
+        assert math.degrees(hw.est.tilt[0]) == pytest.approx(slope_deg, abs=0.7)
+        assert not hw.est.slip
         assert rt.loop.stats.summary()["ticks"] > 200
         # commands stop: the controllers' watchdog unpowers the motors
         rt.close()

@@ -13,6 +13,9 @@ ids, little-endian, 8 data bytes, at the control rate (50 Hz):
   bytes 0-1 steering angle (encoder), int16, 1e-4 rad; 2-3 steering rate, int16, 1e-3 rad/s;
   4-5 wheel speed phidot (tachometer), int16, 1e-3 rad/s; 6 status (bit 0 enabled, bit 1
   fault, bit 2 watchdog timeout); 7 counter.
+- 0x190, the rear-right controller (wheel 3: the radar is wired to it) -> agent, 10 Hz, the
+  ground-speed radar as the thesis's vehicle passed it on (section 2.2): bytes 0-1 speed,
+  uint16, 1 mm/s; 2 status (bit 0 valid); 7 counter.
 - 0x080, agent -> all: byte 0 = 1 emergency stop (every controller unpowers propulsion and
   latches), 0 release.
 
@@ -28,6 +31,7 @@ from typing import NamedTuple
 CMD_BASE = 0x200
 FB_BASE = 0x180
 ESTOP_ID = 0x080
+RADAR_ID = 0x190
 WATCHDOG_S = 0.1
 
 _ANGLE = 1e-4  # rad per count
@@ -108,3 +112,23 @@ def decode_feedback(data: bytes | bytearray) -> WheelFeedback:
         raise ValueError(f"wheel feedback has 8 bytes, not {len(data)}")
     a, r, w, status, counter = struct.unpack(_FMT, bytes(data))
     return WheelFeedback(a * _ANGLE, r * _RATE, w * _RATE, status, counter)
+
+
+class RadarReading(NamedTuple):
+    speed: float  # [m/s], the longitudinal ground speed's magnitude
+    valid: bool
+    counter: int
+
+
+def encode_radar(r: RadarReading) -> bytes:
+    mm = round(r.speed * 1e3)
+    if not 0 <= mm <= 65535:
+        raise ValueError(f"radar speed {r.speed:g} is outside the frame's range")
+    return struct.pack("<HBxxxxB", mm, 1 if r.valid else 0, r.counter & 0xFF)
+
+
+def decode_radar(data: bytes | bytearray) -> RadarReading:
+    if len(data) != 8:
+        raise ValueError(f"a radar frame has 8 bytes, not {len(data)}")
+    mm, status, counter = struct.unpack("<HBxxxxB", bytes(data))
+    return RadarReading(mm * 1e-3, bool(status & 1), counter)

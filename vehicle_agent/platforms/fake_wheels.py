@@ -6,8 +6,9 @@ frames between the handles of one process; a `socketcan` channel such as vcan0 w
 processes). Every `dt` it takes the newest command of each wheel (`can_frames`), advances the
 plant with those voltages and steering references (the steering motors as rate-limited
 position loops, as the simulator's), and answers with each wheel's encoder and tachometer;
-the GPS (10 Hz, RTK quality, the simulator's noise and latency) and the compass and gyro
-(20 Hz) go out as NMEA. A wheel without a command for `can_frames.WATCHDOG_S` unpowers its
+the GPS (10 Hz, RTK quality, the simulator's noise and latency), the compass and gyro
+(20 Hz) and the tilt sensor go out as NMEA, the ground-speed radar (10 Hz) on the bus. The
+field may be sloped and the wheels may slip, as in the simulator (`SensorSuite`). A wheel without a command for `can_frames.WATCHDOG_S` unpowers its
 motor, as the real controllers do; an emergency-stop frame unpowers all until released.
 """
 
@@ -24,6 +25,7 @@ from planner.field import Projector
 from protocol.geometry import Pose2D
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
+from vehicle_agent.model.dynamics import slope_force
 from vehicle_agent.model.kinematics import choose_pair
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.nmea import sentences
@@ -43,8 +45,11 @@ class FakeVehicle:
         params: VehicleParams | None = None,
         dt: float = 0.01,
         seed: int = 0,
+        slope: tuple[float, float] = (0.0, 0.0),
+        wheel_slip: list[tuple[float, float, float]] | None = None,
     ) -> None:
-        """`nmea_out`: where the NMEA goes (a serial port, or pyserial's loop://)."""
+        """`nmea_out`: where the NMEA goes (a serial port, or pyserial's loop://). `slope`:
+        (slope, downhill heading) [rad]; `wheel_slip`: [t0, t1, excess] windows [s]."""
         self.bus = bus
         self.nmea_out = nmea_out
         self.projector = projector
@@ -55,9 +60,15 @@ class FakeVehicle:
         self.state: PlantState = self.plant.settle(
             plant_mod.PlantState(x=start.x, y=start.y, theta=start.theta, beta=[0.0] * 4)
         )
-        self._loads = plant_mod.Loads(0.0, 0.0, 0.0)
+        f = slope_force(slope[0], slope[1], params)
+        self._loads = plant_mod.Loads(float(f[0]), float(f[1]), 0.0)
         self._masters = plant_mod.motor_masters
-        self.sensors = SensorSuite(SensorConfig(mode="realistic"), params, seed=seed)
+        self.sensors = SensorSuite(
+            SensorConfig(mode="realistic", wheel_slip=wheel_slip or []),
+            params,
+            seed=seed,
+            slope=slope,
+        )
         self.commands: list[cf.WheelCommand | None] = [None] * 4
         self._cmd_t = [-math.inf] * 4
         self.estop = False
@@ -141,10 +152,19 @@ class FakeVehicle:
                     is_extended_id=False,
                 )
             )
+        if r.radar is not None:
+            radar = cf.RadarReading(r.radar, True, self._counter)
+            self.bus.send(
+                can.Message(
+                    arbitration_id=cf.RADAR_ID, data=cf.encode_radar(radar), is_extended_id=False
+                )
+            )
         text = ""
         if r.gps is not None:
             text += sentences(self.projector, x=r.gps.x, y=r.gps.y, vx=r.gps.vx, vy=r.gps.vy)
         if r.compass is not None or r.gyro is not None:
             text += sentences(self.projector, theta=r.compass, omega=r.gyro)
+        if r.tilt is not None:
+            text += sentences(self.projector, theta=self.state.theta, tilt=r.tilt)
         if text:
             self.nmea_out.write(text.encode("ascii"))

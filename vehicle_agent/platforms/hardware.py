@@ -2,7 +2,8 @@
 NMEA on a serial line, driven by the same autopilot as the simulator.
 
 Each control tick: take every feedback frame that has arrived (steering encoders and wheel
-tachometers) and every NMEA sentence (RTK fix, course and speed, heading, rate of turn),
+tachometers, the ground-speed radar) and every NMEA sentence (RTK fix, course and speed,
+heading, rate of turn, pitch and roll),
 update the estimator, run the autopilot, and send each wheel its steering reference and
 propulsion voltage (`can_frames`). Until every wheel has reported once, the wheels are sent
 disabled commands. A wheel whose feedback stops for `feedback_timeout_s` is a fault: the
@@ -77,6 +78,7 @@ class CanPlatform:
         self.feedback_timeout_s = feedback_timeout_s
         self.faults: list[str] = []
         self.rejected_frames = 0
+        self._radar: float | None = None  # a new, valid radar reading this tick
         self._counter = 0
         self._camera = camera
         self.on_tick: Callable[[float], None] | None = None
@@ -115,10 +117,20 @@ class CanPlatform:
             self.on_tick(t)
 
     def _read_bus(self, t: float) -> None:
+        self._radar = None
         while True:
             msg = self.bus.recv(0.0)
             if msg is None:
                 return
+            if msg.arbitration_id == cf.RADAR_ID and not msg.is_extended_id:
+                try:
+                    radar = cf.decode_radar(msg.data)
+                except ValueError as e:
+                    self.rejected_frames += 1
+                    log.warning("dropped a radar frame: %s", e)
+                    continue
+                self._radar = radar.speed if radar.valid else None
+                continue
             i = msg.arbitration_id - cf.FB_BASE - 1
             if not 0 <= i < 4 or msg.is_extended_id:
                 continue  # not ours (commands echo, other nodes)
@@ -144,8 +156,8 @@ class CanPlatform:
             st.rot if "ROT" in taken else None,
             tuple(f.steer for f in fb if f is not None),  # type: ignore[arg-type]
             tuple(f.phidot for f in fb if f is not None),  # type: ignore[arg-type]
-            None,
-            None,
+            self._radar,
+            st.tilt if "HPR" in taken else None,
         )
 
     def _send(self, refs: tuple[float, ...], volts: tuple[float, ...], *, enable: bool) -> None:

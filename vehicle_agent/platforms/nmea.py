@@ -2,8 +2,10 @@
 GPS, a compass and a gyro).
 
 Sentences read: GGA (position, fix quality: 4 is RTK fixed, 5 RTK float), VTG (course and
-speed over ground, for the velocity), HDT (true heading from the compass) and ROT (rate of
-turn from the gyro). Positions become the mission's local frame through its projector.
+speed over ground, for the velocity), HDT (true heading from the compass), ROT (rate of
+turn from the gyro) and the Honeywell HMR3000's proprietary PTNTHPR (heading, pitch and roll
+from its tilt sensor, thesis table 2.3: pitch positive nose up, roll positive right side
+down; a field whose status is not N, normal, is not used). Positions become the mission's local frame through its projector.
 Sentences with a bad checksum or that do not parse are counted and dropped.
 """
 
@@ -44,6 +46,8 @@ class NmeaState:
     heading_t: float | None = None
     rot: float | None = None  # rate of turn [rad/s], counter-clockwise positive
     rot_t: float | None = None
+    tilt: tuple[float, float] | None = None  # (pitch, roll) [rad], nose up, left side up
+    tilt_t: float | None = None
     rejected: int = 0
 
 
@@ -81,6 +85,8 @@ class NmeaReader:
             log.debug("dropped an NMEA sentence %r: %s", line[:40], e)
             return None
         st = self.state
+        if isinstance(msg, pynmea2.ProprietarySentence):
+            return self._proprietary(msg, t)
         kind = str(msg.sentence_type)
         try:
             if kind == "GGA":
@@ -110,6 +116,24 @@ class NmeaReader:
             return None
         return kind
 
+    def _proprietary(self, msg: Any, t: float) -> str | None:
+        st = self.state
+        data = list(msg.data)
+        if msg.manufacturer != "TNT" or not data or data[0] != "HPR":
+            return None
+        try:
+            _, _hdg, _hs, pitch, ps, roll, rs = data[:7]
+            if ps != "N" or rs != "N":
+                return None  # the sensor says its reading is out of range or alarmed
+            # roll right side down is left side up: the same sign as ours
+            st.tilt = (math.radians(float(pitch)), math.radians(float(roll)))
+            st.tilt_t = t
+        except ValueError as e:
+            st.rejected += 1
+            log.debug("dropped a PTNTHPR: %s", e)
+            return None
+        return "HPR"
+
 
 def _nmea(body: str) -> str:
     cs = 0
@@ -127,6 +151,7 @@ def sentences(
     vy: float = 0.0,
     theta: float | None = None,
     omega: float | None = None,
+    tilt: tuple[float, float] | None = None,
     quality: int = 4,
     utc: str = "120000.00",
 ) -> str:
@@ -152,4 +177,8 @@ def sentences(
         out.append(_nmea(f"HEHDT,{hdg:.3f},T"))
     if omega is not None:
         out.append(_nmea(f"TIROT,{-math.degrees(omega) * 60.0:.3f},A"))
+    if tilt is not None:
+        hdg = math.degrees(math.pi / 2 - (theta or 0.0)) % 360.0
+        pitch, roll = math.degrees(tilt[0]), math.degrees(tilt[1])
+        out.append(_nmea(f"PTNTHPR,{hdg:.1f},N,{pitch:.1f},N,{roll:.1f},N"))
     return "".join(out)
