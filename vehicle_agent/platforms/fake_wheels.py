@@ -8,7 +8,8 @@ plant with those voltages and steering references (the steering motors as rate-l
 position loops, as the simulator's), and answers with each wheel's encoder and tachometer;
 the GPS (10 Hz, RTK quality, the simulator's noise and latency), the compass and gyro
 (20 Hz) and the tilt sensor go out as NMEA, the ground-speed radar (10 Hz) on the bus. The
-field may be sloped and the wheels may slip, as in the simulator (`SensorSuite`). A wheel without a command for `can_frames.WATCHDOG_S` unpowers its
+field may be sloped and the wheels may slip, as in the simulator (`SensorSuite`). A wheel
+without a command for `can_frames.WATCHDOG_S` unpowers its
 motor, as the real controllers do; an emergency-stop frame unpowers all until released.
 """
 

@@ -5,7 +5,8 @@ Sentences read: GGA (position, fix quality: 4 is RTK fixed, 5 RTK float), VTG (c
 speed over ground, for the velocity), HDT (true heading from the compass), ROT (rate of
 turn from the gyro) and the Honeywell HMR3000's proprietary PTNTHPR (heading, pitch and roll
 from its tilt sensor, thesis table 2.3: pitch positive nose up, roll positive right side
-down; a field whose status is not N, normal, is not used). Positions become the mission's local frame through its projector.
+down; a field whose status is not N, normal, is not used). Positions become the mission's
+local frame through its projector.
 Sentences with a bad checksum or that do not parse are counted and dropped.
 """
 
