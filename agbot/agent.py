@@ -29,6 +29,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.loop import RealtimePlatform
+from vehicle_agent.platforms.camera import Camera, CommandCamera, HttpSnapshotCamera
 from vehicle_agent.platforms.hardware import CanPlatform
 from vehicle_agent.platforms.nmea import NmeaReader
 from vehicle_agent.platforms.sim import SimPlatform, world_for
@@ -55,6 +56,8 @@ class AgentOptions:
     can_channel: str = "can0"
     nmea_port: str = "/dev/ttyUSB0"  # or a pyserial URL (socket://host:port, loop://)
     nmea_baud: int = 115200
+    camera_url: str | None = None  # the sample camera: an HTTP snapshot URL ...
+    camera_command: str | None = None  # ... or a capture command naming {out}
     viz_port: int | None = None  # the live 3D view (viser) on this port
     row_spacing: float = 0.5
     hz: float = 50.0
@@ -142,10 +145,11 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
     import can
     import serial
 
-    if mission.stats.samples > 0:
+    camera = hardware_camera(opts)
+    if camera is None and mission.stats.samples > 0:
         raise AgentError(
-            "--platform hardware: this build has no camera driver, and the mission has "
-            f"{mission.stats.samples} sample points to photograph"
+            f"--platform hardware: the mission has {mission.stats.samples} sample points to "
+            "photograph: give the camera with --camera-url or --camera-command"
         )
     nxt, start = resume_point(mission, client)  # the start is only the first estimate
     try:
@@ -164,7 +168,21 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
         start=start,
         params=opts.params,
         hz=opts.hz,
+        camera=camera,
     )
+
+
+def hardware_camera(opts: AgentOptions) -> Camera | None:
+    if opts.camera_url is not None and opts.camera_command is not None:
+        raise AgentError("--camera-url and --camera-command: give one camera, not both")
+    try:
+        if opts.camera_url is not None:
+            return HttpSnapshotCamera(opts.camera_url)
+        if opts.camera_command is not None:
+            return CommandCamera(opts.camera_command)
+    except ValueError as e:
+        raise AgentError(str(e)) from None
+    return None
 
 
 def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> dict[str, Any]:

@@ -328,6 +328,40 @@ def cmd_field_sim(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
+def _host_port(value: str, option: str) -> tuple[str, int]:
+    host, sep, port = value.rpartition(":")
+    if not sep or not host or not port.isdigit() or int(port) > 65535:
+        raise CliError(f"{option} {value!r}: expected HOST:PORT")
+    return host, int(port)
+
+
+def cmd_fake_vehicle(args: argparse.Namespace) -> int:
+    from agbot.fake_vehicle import FakeOptions, run_fake_vehicle
+
+    mission = Path(args.mission)
+    if not mission.is_file():
+        raise CliError(f"mission {mission}: no such file")
+    if not 0 <= args.slope_deg < 30:
+        raise CliError("--slope-deg must be in [0, 30)")
+    opts = FakeOptions(
+        mission=mission,
+        can_interface=args.can_interface,
+        can_channel=args.can_channel,
+        nmea_listen=_host_port(args.nmea_listen, "--nmea-listen"),
+        camera_listen=_host_port(args.camera_listen, "--camera-listen"),
+        row_spacing=args.row_spacing,
+        slope_deg=args.slope_deg,
+        downhill_deg=args.downhill_deg,
+        seed=args.seed,
+        trace=Path(args.trace) if args.trace else None,
+    )
+    try:
+        run_fake_vehicle(opts)
+    except (OSError, ValueError) as e:
+        raise CliError(f"fake-vehicle: {e}") from None
+    return 0
+
+
 def cmd_agent(args: argparse.Namespace) -> int:
     from agbot.agent import AgentError, AgentOptions, run_agent
     from protocol.keys import check_id
@@ -358,6 +392,8 @@ def cmd_agent(args: argparse.Namespace) -> int:
         can_channel=args.can_channel,
         nmea_port=args.nmea_port,
         nmea_baud=args.nmea_baud,
+        camera_url=args.camera_url,
+        camera_command=args.camera_command,
         viz_port=args.viz_port if args.viz else None,
         row_spacing=args.row_spacing,
         hz=args.hz,
@@ -450,6 +486,12 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--can-channel", default="can0", help="hardware: CAN channel")
     ag.add_argument("--nmea-port", default="/dev/ttyUSB0", help="hardware: GPS/compass serial")
     ag.add_argument("--nmea-baud", type=int, default=115200)
+    ag.add_argument("--camera-url", help="hardware: the sample camera's HTTP snapshot URL")
+    ag.add_argument(
+        "--camera-command",
+        help="hardware: a capture command writing the image to {out}, e.g. "
+        "'gphoto2 --capture-image-and-download --filename {out}'",
+    )
     ag.add_argument("--row-spacing", type=float, default=0.5, help="sim: the field's rows [m]")
     ag.add_argument("--hz", type=float, default=50.0, help="control loop rate")
     ag.add_argument(
@@ -463,6 +505,22 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--viz", action="store_true", help="serve the live 3D view (viser)")
     ag.add_argument("--viz-port", type=int, default=8081)
     ag.set_defaults(func=cmd_agent)
+
+    fv = sub.add_parser(
+        "fake-vehicle",
+        help="the vehicle's hardware simulated in a process: CAN wheels, NMEA, a camera",
+    )
+    fv.add_argument("mission", help="the mission.json the agent drives (frame, set-off, rows)")
+    fv.add_argument("--can-interface", default="udp_multicast")
+    fv.add_argument("--can-channel", default="239.74.163.2")
+    fv.add_argument("--nmea-listen", default="127.0.0.1:0", help="HOST:PORT for the NMEA")
+    fv.add_argument("--camera-listen", default="127.0.0.1:0", help="HOST:PORT for the camera")
+    fv.add_argument("--row-spacing", type=float, default=0.5)
+    fv.add_argument("--slope-deg", type=float, default=0.0)
+    fv.add_argument("--downhill-deg", type=float, default=0.0, help="counter-clockwise from east")
+    fv.add_argument("--seed", type=int, default=0)
+    fv.add_argument("--trace", help="write the true trajectory here (CSV) at the end")
+    fv.set_defaults(func=cmd_fake_vehicle)
 
     d = sub.add_parser("demo", help="run the demonstration")
     d.add_argument("--out", default="artifacts/demo")

@@ -37,6 +37,7 @@ from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
 from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.base import Photo, Platform
+from vehicle_agent.platforms.camera import CameraError
 from vehicle_agent.safety import SafetyConfig, Supervisor
 
 log = logging.getLogger(__name__)
@@ -96,6 +97,7 @@ class MissionAgent:
     heartbeat_s: float = 1.0
     heartbeat_retry_s: float = 0.2
     retry_s: float = 0.5  # the vehicle holds this long between unanswered queries
+    camera_retry_s: float = 2.0  # and this long between failed camera triggers
     leg_budget_s: float = 600.0
     # True on a real-time loop: the heartbeat query runs on its own thread, never in a tick
     heartbeat_thread: bool = False
@@ -323,12 +325,28 @@ class MissionAgent:
                 return None
         return t
 
+    def _take_photo(self, leg: MissionLeg, sample_id: str) -> Photo | None:
+        """Trigger the camera until it gives an image (the vehicle holds at the sample
+        meanwhile; a sample is never left out); None only if aborted."""
+        failures = 0
+        while not self.supervisor.aborted:
+            try:
+                return self.platform.photograph()
+            except CameraError as e:
+                failures += 1
+                if failures <= 3 or failures % 10 == 0:
+                    self.event("camera_error", f"{sample_id} (try {failures}): {e}", leg.seq)
+                self._wait(self.camera_retry_s)
+        return None
+
     def _photograph(self, leg: MissionLeg, sample_id: str) -> bool:
         """Photograph (once) and upload until acknowledged; False only if aborted."""
         if sample_id not in self._shots:
-            photo = self.platform.photograph()
+            photo = self._take_photo(leg, sample_id)
+            if photo is None:
+                return False
             chunks = chunks_of(
-                photo.png,
+                photo.image,
                 sample_id=sample_id,
                 mission_id=self.client.mission_id,
                 seq=leg.seq,
@@ -347,7 +365,7 @@ class MissionAgent:
                 self.photos[sample_id] = PhotoRecord(
                     sample_id, leg.seq, photo, chunks[0].sha256, rounds
                 )
-                self.event("photo", f"{sample_id} {len(photo.png)} bytes", leg.seq)
+                self.event("photo", f"{sample_id} {len(photo.image)} bytes", leg.seq)
                 return True
             if rounds % 5 == 0:
                 log.warning("photo %s not acknowledged after %d rounds", sample_id, rounds)

@@ -171,3 +171,22 @@ def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers(
         fake.close()
         agent_bus.shutdown()
         vehicle_bus.shutdown()
+
+
+def test_nmea_over_a_network_adapter_is_read_whole_each_poll() -> None:
+    """pyserial's socket:// says 1 byte waiting whatever has arrived: one poll must still
+    take every complete sentence (a reader a byte per tick behind is a vehicle blind)."""
+    import socket
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    port = serial.serial_for_url(f"socket://127.0.0.1:{srv.getsockname()[1]}", timeout=0)
+    conn, _ = srv.accept()
+    text = "".join(sentences(PROJ, x=float(k), y=2.0, theta=0.1) for k in range(100))
+    conn.sendall(text.encode())
+    r = NmeaReader(port, PROJ)
+    time.sleep(0.3)  # all of it has arrived
+    taken = r.poll(0.0)
+    assert len(taken) == 300 and r.state.x == pytest.approx(99.0, abs=0.01)
+    port.close()
+    conn.close()
+    srv.close()

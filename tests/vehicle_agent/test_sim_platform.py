@@ -51,7 +51,7 @@ def test_legs_fed_one_by_one_all_complete_and_photos_are_taken_at_rest() -> None
             photo = p.photograph()
             assert math.hypot(photo.x - wp.x, photo.y - wp.y) < 0.15
             assert p.sim.est.speed < 0.1
-            assert photo.png.startswith(b"\x89PNG")
+            assert photo.image.startswith(b"\x89PNG")
     assert done == sorted(done)
     assert len(p.sim.records) == len(legs)
 

@@ -14,9 +14,9 @@ from vehicle_agent.estimation.simple import Estimate
 
 @dataclass(frozen=True)
 class Photo:
-    """A PNG and the pose and time [s] it was taken at."""
+    """An image (PNG or JPEG bytes) and the pose and time [s] it was taken at."""
 
-    png: bytes
+    image: bytes
     t: float
     x: float
     y: float

@@ -1,16 +1,17 @@
 """A fake vehicle for testing the hardware platform: four wheel controllers on a CAN bus and
 a GPS receiver with a compass on an NMEA line, over the simulated plant.
 
-It runs on its own thread with its own bus handle (python-can's `virtual` interface passes
-frames between the handles of one process; a `socketcan` channel such as vcan0 works across
-processes). Every `dt` it takes the newest command of each wheel (`can_frames`), advances the
-plant with those voltages and steering references (the steering motors as rate-limited
-position loops, as the simulator's), and answers with each wheel's encoder and tachometer;
-the GPS (10 Hz, RTK quality, the simulator's noise and latency), the compass and gyro
-(20 Hz) and the tilt sensor go out as NMEA, the ground-speed radar (10 Hz) on the bus. The
-field may be sloped and the wheels may slip, as in the simulator (`SensorSuite`). A wheel
-without a command for `can_frames.WATCHDOG_S` unpowers its
-motor, as the real controllers do; an emergency-stop frame unpowers all until released.
+It runs on its own thread with its own bus handle: python-can's `virtual` interface passes
+frames between the handles of one process, `udp_multicast` between processes on one machine
+(`agbot fake-vehicle` runs it so), `socketcan` (vcan0) too. Every `dt` it takes the newest
+command of each wheel (`can_frames`), advances the plant with those voltages and steering
+references (the steering motors as rate-limited position loops, as the simulator's), and
+answers with each wheel's encoder and tachometer; the GPS (10 Hz, RTK quality, the
+simulator's noise and latency), the compass and gyro (20 Hz) and the tilt sensor go out as
+NMEA, the ground-speed radar (10 Hz) on the bus. The field may be sloped and the wheels may
+slip, as in the simulator (`SensorSuite`). A wheel without a command for
+`can_frames.WATCHDOG_S` unpowers its motor, as the real controllers do; an emergency-stop
+frame unpowers all until released.
 """
 
 from __future__ import annotations

@@ -7,8 +7,9 @@ heading, rate of turn, pitch and roll),
 update the estimator, run the autopilot, and send each wheel its steering reference and
 propulsion voltage (`can_frames`). Until every wheel has reported once, the wheels are sent
 disabled commands. A wheel whose feedback stops for `feedback_timeout_s` is a fault: the
-platform stops (propulsion off) and says so in its telemetry. The camera is a command to an
-external trigger; with none configured `photograph` raises.
+platform stops (propulsion off) and says so in its telemetry. The sample camera is a
+`vehicle_agent.platforms.camera.Camera` (an HTTP snapshot or a capture command); with none
+configured `photograph` raises.
 """
 
 from __future__ import annotations
@@ -30,6 +31,7 @@ from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.base import Photo, telemetry_fields
+from vehicle_agent.platforms.camera import Camera, CameraError
 from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
 from vehicle_agent.platforms.sim import LegFeed, scenario_leg
 from vehicle_agent.sim.sensors import GpsFix, Readings
@@ -49,10 +51,10 @@ class CanPlatform:
         hz: float = 50.0,
         clock: Callable[[], float] = time.monotonic,
         feedback_timeout_s: float = 0.2,
-        camera: Callable[[tuple[float, float, float], float], Photo] | None = None,
+        camera: Camera | None = None,
     ) -> None:
         """`start`: the initial estimate (GPS and compass correct it as they come);
-        `camera(pose, t)`: triggers the camera and returns the photo."""
+        `camera`: the sample camera."""
         self.params = params = params or VehicleParams()
         self.bus = bus
         self.nmea = nmea
@@ -203,9 +205,11 @@ class CanPlatform:
         return (self.est.x, self.est.y, self.est.theta)
 
     def render(self, pose: tuple[float, float, float], t: float) -> Photo:
+        """Trigger the camera (from the mission thread: the loop goes on meanwhile)."""
         if self._camera is None:
-            raise RuntimeError("no camera configured on this vehicle")
-        return self._camera(pose, t)
+            raise CameraError("no camera configured on this vehicle")
+        x, y, theta = pose
+        return Photo(image=self._camera.capture(), t=t, x=x, y=y, theta=theta)
 
     def telemetry(self) -> dict[str, Any]:
         return telemetry_fields(self.est, self.autopilot.ctrl, (0.0,) * 4, self._grad)

@@ -62,9 +62,13 @@ class NmeaReader:
     def poll(self, t: float) -> list[str]:
         """Read what has arrived (without blocking) and fold it in at time `t`; the kinds of
         sentences taken."""
+        # in_waiting is a byte count on a serial port, but only 0 or 1 on pyserial's
+        # socket:// (a network adapter): ask for more, a non-blocking read returns what is there
         n = self.source.in_waiting
-        if n:
-            self._buf += self.source.read(n)
+        while n:
+            chunk = self.source.read(max(n, 4096))
+            self._buf += chunk
+            n = self.source.in_waiting if len(chunk) >= 4096 else 0
         taken: list[str] = []
         while b"\n" in self._buf:
             line, self._buf = self._buf.split(b"\n", 1)

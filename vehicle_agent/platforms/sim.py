@@ -186,7 +186,7 @@ class SimPlatform:
         """The photo the camera takes at `pose` (no state touched: safe off the loop)."""
         x, y, theta = pose
         img = render(self.world, x, y, theta, self.camera)
-        return Photo(png=png_bytes(img), t=t, x=x, y=y, theta=theta)
+        return Photo(image=png_bytes(img), t=t, x=x, y=y, theta=theta)
 
     def photograph(self) -> Photo:
         return self.render(self.pose(), self.time)
