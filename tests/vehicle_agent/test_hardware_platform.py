@@ -48,6 +48,19 @@ def test_wheel_feedback_round_trips(a: float, r: float, w: float, status: int) -
     assert f.status == status
 
 
+@given(st.floats(-40, 40), st.floats(-40, 40))
+def test_steering_goes_on_the_bus_modulo_a_turn_and_comes_back_whole(a: float, prev: float) -> None:
+    """The wheels steer without end stops: an angle wound past pi is sent modulo 2 pi, and the
+    agent unwraps the encoder to the continuous angle nearest its last reading."""
+    c = cf.decode_command(cf.encode_command(cf.WheelCommand(a, 0.0, 0.0, True, False, 0)))
+    assert -math.pi - 1e-4 <= c.steer_ref <= math.pi + 1e-4
+    assert abs(math.remainder(c.steer_ref - a, 2 * math.pi)) <= 0.5e-4 + 1e-9
+    f = cf.decode_feedback(cf.encode_feedback(cf.WheelFeedback(a, 0.0, 0.0, 0, 0)))
+    whole = cf.unwrap(f.steer, prev)
+    assert abs(math.remainder(whole - a, 2 * math.pi)) <= 0.5e-4 + 1e-9
+    assert abs(whole - prev) <= math.pi + 1e-9
+
+
 def test_frames_out_of_range_or_short_are_refused() -> None:
     with pytest.raises(ValueError, match="voltage"):
         cf.encode_command(cf.WheelCommand(0.0, 0.0, 40.0, True, False, 0))

@@ -20,11 +20,16 @@ ids, little-endian, 8 data bytes, at the control rate (50 Hz):
   latches), 0 release.
 
 Wheel i is 1..4 in the thesis's numbering (front left, rear left, rear right, front right).
+Steering angles go on the bus modulo 2 pi, in [-pi, pi]: the wheels steer without end stops
+(the thesis's vehicle drives circles at a fixed heading, its wheels turning round and round),
+so a controller's position loop takes the shorter way to its reference, and the agent unwraps
+the encoder into a continuous angle (`unwrap`).
 A controller that sees no command for 100 ms unpowers its propulsion motor (watchdog).
 """
 
 from __future__ import annotations
 
+import math
 import struct
 from typing import NamedTuple
 
@@ -63,6 +68,18 @@ class WheelFeedback(NamedTuple):
     counter: int
 
 
+def wrap(angle: float) -> float:
+    """`angle` modulo 2 pi, in [-pi, pi]."""
+    return math.remainder(angle, 2.0 * math.pi)
+
+
+def unwrap(angle: float, previous: float | None) -> float:
+    """The angle equal to `angle` modulo 2 pi nearest to `previous` (a continuous reading)."""
+    if previous is None:
+        return angle
+    return previous + math.remainder(angle - previous, 2.0 * math.pi)
+
+
 def _count(value: float, scale: float, what: str) -> int:
     c = round(value / scale)
     if not -32768 <= c <= 32767:
@@ -74,7 +91,7 @@ def encode_command(c: WheelCommand) -> bytes:
     flags = (FLAG_ENABLE if c.enable else 0) | (FLAG_BRAKE if c.brake else 0)
     return struct.pack(
         _FMT,
-        _count(c.steer_ref, _ANGLE, "steering reference"),
+        _count(wrap(c.steer_ref), _ANGLE, "steering reference"),
         _count(c.steer_rate_ref, _RATE, "steering rate reference"),
         _count(c.volts, _VOLT, "voltage"),
         flags,
@@ -99,7 +116,7 @@ def decode_command(data: bytes | bytearray) -> WheelCommand:
 def encode_feedback(f: WheelFeedback) -> bytes:
     return struct.pack(
         _FMT,
-        _count(f.steer, _ANGLE, "steering angle"),
+        _count(wrap(f.steer), _ANGLE, "steering angle"),
         _count(f.steer_rate, _RATE, "steering rate"),
         _count(f.phidot, _RATE, "wheel speed"),
         f.status & 0xFF,

@@ -124,7 +124,8 @@ class FakeVehicle:
         for i, c in enumerate(self.commands):
             if c is None:
                 continue
-            refs[i] = c.steer_ref
+            # the bus carries angles modulo 2 pi: the position loop takes the shorter way
+            refs[i] = cf.unwrap(c.steer_ref, self.state.beta[i])
             fresh = t - self._cmd_t[i] <= cf.WATCHDOG_S
             if c.enable and fresh and not self.estop:
                 volts[i] = c.volts

@@ -137,7 +137,11 @@ class CanPlatform:
             if not 0 <= i < 4 or msg.is_extended_id:
                 continue  # not ours (commands echo, other nodes)
             try:
-                self.feedback[i] = cf.decode_feedback(msg.data)
+                fb = cf.decode_feedback(msg.data)
+                prev = self.feedback[i]
+                # the encoder reads modulo 2 pi: the estimator needs the wheel's whole turns
+                steer = cf.unwrap(fb.steer, prev.steer if prev is not None else None)
+                self.feedback[i] = fb._replace(steer=steer)
                 self._fb_t[i] = t
             except ValueError as e:
                 self.rejected_frames += 1
