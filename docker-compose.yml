@@ -1,7 +1,43 @@
-# The demo: the thesis's four-row example, then the whole mission chain (an embedded Zenoh
-# router, the base station's bridge and a simulated vehicle) on a real field. The REST server
-# and the UI arrive as services with their own issues.
+# The base station on PostgreSQL with its embedded Zenoh router, and the demo (the thesis's
+# four-row example, then the whole mission chain on a real field in one process).
+#   docker compose up server   -> http://localhost:8000/docs, Zenoh on tcp/localhost:7447
+#   docker compose run demo
 services:
+  postgres:
+    image: postgres:16
+    environment:
+      POSTGRES_DB: agbot
+      POSTGRES_HOST_AUTH_METHOD: trust
+    volumes:
+      - pg-data:/var/lib/postgresql/data
+    healthcheck:
+      test: ["CMD", "pg_isready", "-U", "postgres", "-d", "agbot"]
+      interval: 2s
+      retries: 30
+  server:
+    build: .
+    command:
+      - server
+      - --host
+      - 0.0.0.0
+      - --port
+      - "8000"
+      - --data-dir
+      - /data/server
+      - --db
+      - postgresql+psycopg://postgres@postgres:5432/agbot
+      - --zenoh-listen
+      - tcp/0.0.0.0:7447
+    environment:
+      AGBOT_ADMIN_TOKEN: ${AGBOT_ADMIN_TOKEN:-change-me}
+    ports:
+      - "8000:8000"
+      - "7447:7447"
+    volumes:
+      - server-data:/data
+    depends_on:
+      postgres:
+        condition: service_healthy
   demo:
     build: .
     command:
@@ -15,4 +51,6 @@ services:
     volumes:
       - demo-data:/data
 volumes:
+  pg-data:
+  server-data:
   demo-data:

@@ -8,6 +8,7 @@ import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from pydantic import ValidationError
 
@@ -154,6 +155,50 @@ def format_summary(s: dict[str, object]) -> str:
         f"  path {s['path_length_m']:.1f} m; {rt:.0f}x real time; controller step {us:.0f} µs"
     )
     return "\n".join(lines)
+
+
+def server_settings(args: argparse.Namespace) -> Any:
+    """The base station's settings: the environment's (AGBOT_*), then these options."""
+    from server.core.config import Settings
+
+    given = {
+        "data_dir": args.data_dir,
+        "host": args.host,
+        "port": args.port,
+        "db_url": args.db,
+        "farm": args.farm,
+        "zenoh_listen": [args.zenoh_listen] if args.zenoh_listen else None,
+        "zenoh_connect": [args.zenoh_connect] if args.zenoh_connect else None,
+    }
+    if args.zenoh_listen and args.zenoh_connect:
+        raise CliError("--zenoh-listen and --zenoh-connect: embed a router or use one, not both")
+    try:
+        s = Settings(**{k: v for k, v in given.items() if v is not None})
+        from protocol.transport import ZenohEndpoints
+
+        ZenohEndpoints(listen=s.zenoh_listen, connect=s.zenoh_connect)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(x) for x in err["loc"])
+        raise CliError(f"--{where.replace('_', '-')}: {err['msg']}") from None
+    return s
+
+
+def cmd_server(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+
+    s = server_settings(args)
+    zenoh = s.zenoh_connect or s.zenoh_listen
+    print(
+        f"agbot server: http://{s.host}:{s.port}/ (API /api/v1, docs /docs); "
+        f"database {s.database_url.split('://')[0]}; Zenoh "
+        f"{'client of ' if s.zenoh_connect else 'router on '}{', '.join(zenoh)}",
+        flush=True,
+    )
+    uvicorn.run(create_app(s), host=s.host, port=s.port, log_level="warning")
+    return 0
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -505,6 +550,16 @@ def build_parser() -> argparse.ArgumentParser:
     ag.add_argument("--viz", action="store_true", help="serve the live 3D view (viser)")
     ag.add_argument("--viz-port", type=int, default=8081)
     ag.set_defaults(func=cmd_agent)
+
+    sv = sub.add_parser("server", help="the base station: REST API, Zenoh bridge, jobs")
+    sv.add_argument("--data-dir", help="database, photos and progress (AGBOT_DATA_DIR)")
+    sv.add_argument("--host", help="listen address (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, help="HTTP port (default 8000)")
+    sv.add_argument("--db", help="SQLAlchemy URL; default SQLite in the data directory")
+    sv.add_argument("--farm", help="the farm id in the Zenoh keys")
+    sv.add_argument("--zenoh-listen", help="embed a router listening here (tcp/0.0.0.0:7447)")
+    sv.add_argument("--zenoh-connect", help="use an external router (zenohd) here instead")
+    sv.set_defaults(func=cmd_server)
 
     fv = sub.add_parser(
         "fake-vehicle",

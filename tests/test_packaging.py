@@ -24,16 +24,37 @@ def _in_image(path: str) -> Path:
 def test_compose_services_build_and_run_agbot():
     compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
     assert compose["services"], "no services"
-    for name, svc in compose["services"].items():
+    built = {n: s for n, s in compose["services"].items() if "build" in s}
+    assert {"demo", "server"} <= set(built)
+    for name, svc in built.items():
         assert (REPO / svc.get("build", ".") / "Dockerfile").is_file(), name
         args = build_parser().parse_args(svc["command"])  # the entrypoint is `agbot`
-        assert args.command == "demo"
-        scenario = Path(args.scenario)
-        assert scenario.is_absolute() and scenario.parts[:2] == ("/", "app")
-        assert (REPO / Path(*scenario.parts[2:])).is_file()
-        assert args.field is not None and _in_image(args.field).is_file(), args.field
+        if args.command == "demo":
+            scenario = Path(args.scenario)
+            assert scenario.is_absolute() and scenario.parts[:2] == ("/", "app")
+            assert (REPO / Path(*scenario.parts[2:])).is_file()
+            assert args.field is not None and _in_image(args.field).is_file(), args.field
+        for dep in svc.get("depends_on", {}):
+            assert dep in compose["services"], (name, dep)
         for vol in svc.get("volumes", []):
             assert vol.split(":")[0] in compose.get("volumes", {}), vol
+
+
+def test_the_compose_server_settings_are_valid_and_reach_its_database():
+    """The server service's options make valid settings; its database is the compose
+    PostgreSQL service's, its Zenoh router listens on the port it publishes."""
+    from agbot.cli import server_settings
+
+    compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
+    svc = compose["services"]["server"]
+    s = server_settings(build_parser().parse_args(svc["command"]))
+    assert s.database_url.startswith("postgresql+psycopg://")
+    host = s.database_url.split("@", 1)[1].split(":", 1)[0]
+    assert host in compose["services"] and host in svc["depends_on"]
+    assert compose["services"][host]["environment"]["POSTGRES_DB"] == s.database_url.rsplit("/")[-1]
+    assert f"{s.port}:{s.port}" in svc["ports"]
+    zport = s.zenoh_listen[0].rsplit(":", 1)[1]
+    assert f"{zport}:{zport}" in svc["ports"] and s.host == "0.0.0.0"
 
 
 def test_dockerfile_copies_what_exists():

@@ -1,0 +1,97 @@
+"""The routes' dependencies, as `Annotated` types."""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import Annotated, Any
+
+from fastapi import Depends, HTTPException, Request, status
+from fastapi.security import OAuth2PasswordBearer
+from sqlalchemy import Engine
+from sqlalchemy.orm import Session, sessionmaker
+
+from server.bridge import Bridge
+from server.core.config import Settings
+from server.core.security import LoginLimiter, decode_access_token
+from server.crud import get_user_by_id
+from server.models import User
+
+
+@dataclass
+class AppState:
+    settings: Settings
+    engine: Engine
+    sessions: sessionmaker[Session]
+    bridge: Bridge
+    limiter: LoginLimiter
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class Principal:
+    """Who is calling: a user, or the bootstrap admin token."""
+
+    username: str
+    role: str
+    user: User | None = None
+
+    @property
+    def is_admin(self) -> bool:
+        return self.role == "admin"
+
+
+oauth2 = OAuth2PasswordBearer(tokenUrl="/api/v1/auth/token", auto_error=False)
+
+
+def get_state(request: Request) -> AppState:
+    state: AppState = request.app.state.agbot
+    return state
+
+
+StateDep = Annotated[AppState, Depends(get_state)]
+
+
+def get_session(state: StateDep) -> Iterator[Session]:
+    with state.sessions() as s, s.begin():
+        yield s
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+TokenDep = Annotated[str | None, Depends(oauth2)]
+
+
+def _unauthorized(detail: str) -> HTTPException:
+    return HTTPException(
+        status_code=status.HTTP_401_UNAUTHORIZED,
+        detail=detail,
+        headers={"WWW-Authenticate": "Bearer"},
+    )
+
+
+def get_principal(state: StateDep, s: SessionDep, token: TokenDep) -> Principal:
+    if not token:
+        raise _unauthorized("not authenticated: log in at /api/v1/auth/token")
+    admin = state.settings.admin_token
+    if admin and secrets.compare_digest(token.encode(), admin.encode()):
+        return Principal("admin-token", "admin")
+    claims = decode_access_token(token, key=state.settings.jwt_key())
+    if claims is None:
+        raise _unauthorized("the token is invalid or has expired")
+    user = get_user_by_id(s, user_id=str(claims["sub"]))
+    if user is None:
+        raise _unauthorized("the token's user no longer exists")
+    return Principal(user.username, user.role, user)
+
+
+CurrentUser = Annotated[Principal, Depends(get_principal)]
+
+
+def get_admin(who: CurrentUser) -> Principal:
+    if not who.is_admin:
+        raise HTTPException(status_code=status.HTTP_403_FORBIDDEN, detail="admins only")
+    return who
+
+
+AdminUser = Annotated[Principal, Depends(get_admin)]

@@ -1,0 +1,61 @@
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, HTTPException, Request, status
+from fastapi.security import OAuth2PasswordRequestForm
+
+from server import crud
+from server.api.deps import AdminUser, CurrentUser, SessionDep, StateDep
+from server.core.security import create_access_token
+from server.models import aware
+from server.schemas import Token, UserCreate, UserPublic
+
+router = APIRouter(tags=["auth"])
+
+
+@router.post("/auth/token")
+def login(
+    request: Request,
+    form: Annotated[OAuth2PasswordRequestForm, Depends()],
+    state: StateDep,
+    s: SessionDep,
+) -> Token:
+    """OAuth2 password flow: a bearer token for the username and password."""
+    client = request.client.host if request.client else "?"
+    key = f"{form.username}@{client}"
+    wait = state.limiter.retry_after(key)
+    if wait is not None:
+        raise HTTPException(
+            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+            detail=f"too many failed logins: try again in {wait:.0f} s",
+            headers={"Retry-After": str(int(wait) + 1)},
+        )
+    user = crud.authenticate(s, username=form.username, password=form.password)
+    if user is None:
+        state.limiter.failed(key)
+        raise HTTPException(
+            status_code=status.HTTP_401_UNAUTHORIZED,
+            detail="wrong username or password",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    state.limiter.succeeded(key)
+    minutes = state.settings.access_token_minutes
+    token = create_access_token(user.id, key=state.settings.jwt_key(), minutes=minutes)
+    return Token(access_token=token, expires_in=minutes * 60)
+
+
+@router.get("/users/me")
+def me(who: CurrentUser) -> UserPublic:
+    if who.user is None:
+        raise HTTPException(status_code=404, detail="the bootstrap admin token is no user")
+    u = who.user
+    return UserPublic(id=u.id, username=u.username, role=u.role, created_at=aware(u.created_at))
+
+
+@router.post("/users", status_code=201)
+def create_user(body: UserCreate, s: SessionDep, _: AdminUser) -> UserPublic:
+    if crud.get_user(s, username=body.username) is not None:
+        raise HTTPException(status_code=409, detail=f"user {body.username!r} exists")
+    u = crud.create_user(s, username=body.username, password=body.password, role=body.role)
+    return UserPublic(id=u.id, username=u.username, role=u.role, created_at=aware(u.created_at))

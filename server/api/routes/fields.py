@@ -1,0 +1,139 @@
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
+from fastapi.exceptions import RequestValidationError
+from shapely.geometry import mapping
+
+from planner.field import Field, FieldError, build_field, read_field, to_geojson_geometry
+from server import crud
+from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.jobs import field_error_location, field_of
+from server.models import FieldRow, aware
+from server.schemas import FieldCreate, FieldPublic
+
+router = APIRouter(prefix="/fields", tags=["fields"])
+
+
+def _public(row: FieldRow, fld: Field | None = None) -> FieldPublic:
+    fld = fld or field_of(row)
+    return FieldPublic(
+        id=row.id,
+        geometry=to_geojson_geometry(fld.boundary, fld.projector),
+        properties={
+            "name": row.name,
+            "area_m2": round(row.area_m2, 2),
+            "area_ha": round(row.area_m2 / 1e4, 4),
+            "holes": len(row.holes),
+            "source": row.source,
+            "created_at": aware(row.created_at).isoformat(),
+        },
+    )
+
+
+def _invalid(loc: list[str | int], msg: str) -> RequestValidationError:
+    return RequestValidationError([{"loc": tuple(loc), "msg": msg, "type": "value_error"}])
+
+
+def _geometry(obj: dict[str, Any]) -> dict[str, Any]:
+    geom = obj.get("geometry") if obj.get("type") == "Feature" else obj
+    if not isinstance(geom, dict):
+        return obj
+    return geom
+
+
+@router.post("", status_code=201)
+def create_field(body: FieldCreate, s: SessionDep, _: CurrentUser) -> FieldPublic:
+    from shapely.geometry import shape
+
+    try:
+        boundary = shape(_geometry(body.boundary))
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        raise _invalid(["body", "boundary"], f"not a GeoJSON geometry: {e}") from None
+    holes = []
+    for i, h in enumerate(body.holes):
+        try:
+            holes.append((f"holes[{i}]", shape(_geometry(h))))
+        except (KeyError, TypeError, ValueError, AttributeError) as e:
+            raise _invalid(["body", "holes", i], f"not a GeoJSON geometry: {e}") from None
+    try:
+        fld = build_field(boundary, holes_wgs84=holes, name=body.name)
+    except FieldError as e:
+        raise _invalid(field_error_location(e), str(e)) from None
+    row = crud.create_field(
+        s,
+        name=body.name,
+        boundary=dict(mapping(boundary)),
+        holes=[dict(mapping(h)) for _, h in holes],
+        area_m2=float(fld.area_m2),
+    )
+    return _public(row, fld)
+
+
+@router.post("/import", status_code=201)
+async def import_field(
+    file: UploadFile,
+    s: SessionDep,
+    state: StateDep,
+    _: CurrentUser,
+    name: Annotated[str | None, Form(max_length=200)] = None,
+    feature: Annotated[str | None, Form(description="the boundary's feature name")] = None,
+) -> FieldPublic:
+    """A field from a file: GeoJSON (a geometry, Feature or FeatureCollection) or WKT."""
+    data = await file.read(state.settings.max_upload_bytes + 1)
+    if len(data) > state.settings.max_upload_bytes:
+        raise HTTPException(status_code=413, detail="the file is over the upload limit")
+    suffix = Path(file.filename or "field").suffix.lower() or ".geojson"
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / f"{Path(file.filename or 'field').stem}{suffix}"
+        path.write_bytes(data)
+        try:
+            fld = read_field(path, feature=feature)
+        except (FieldError, UnicodeDecodeError) as e:
+            msg = str(e).replace(str(path), file.filename or "file")
+            raise _invalid(["body", "file"], msg) from None
+    boundary = to_geojson_geometry(fld.boundary, fld.projector)
+    kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"
+    row = crud.create_field(
+        s,
+        name=name or fld.name or "field",
+        boundary=boundary,
+        holes=[],
+        area_m2=float(fld.area_m2),
+        source=kind,
+    )
+    return _public(row)
+
+
+@router.get("")
+def list_fields(
+    s: SessionDep, _: CurrentUser, offset: int = 0, limit: int = 100
+) -> list[FieldPublic]:
+    if offset < 0 or not 1 <= limit <= 1000:
+        raise _invalid(["query", "limit"], "offset >= 0 and 1 <= limit <= 1000")
+    return [_public(r) for r in crud.list_fields(s, offset=offset, limit=limit)]
+
+
+@router.get("/{field_id}")
+def get_field(field_id: str, s: SessionDep, _: CurrentUser) -> FieldPublic:
+    row = crud.get_field(s, field_id=field_id)
+    if row is None:
+        raise HTTPException(status_code=404, detail=f"no field {field_id}")
+    return _public(row)
+
+
+@router.delete("/{field_id}", status_code=204)
+def delete_field(field_id: str, s: SessionDep, _: CurrentUser) -> Response:
+    row = crud.get_field(s, field_id=field_id)
+    if row is None:
+        raise HTTPException(status_code=404, detail=f"no field {field_id}")
+    jobs = crud.jobs_of_field(s, field_id=field_id)
+    if jobs:
+        raise HTTPException(
+            status_code=409, detail=f"the field has {len(jobs)} job(s): delete them first"
+        )
+    crud.delete_field(s, row=row)
+    return Response(status_code=204)

@@ -1,0 +1,112 @@
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, HTTPException
+from fastapi.exceptions import RequestValidationError
+
+from planner.field import FieldError
+from server import crud
+from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.jobs import ConflictError, apply_command, plan_job, store_plan, summary, sync_progress
+from server.models import JobRow
+from server.schemas import JobCommand, JobCreate, JobPublic, JobStatus
+
+router = APIRouter(prefix="/jobs", tags=["jobs"])
+
+
+def _invalid(loc: tuple[str, ...], msg: str) -> RequestValidationError:
+    return RequestValidationError([{"loc": loc, "msg": msg, "type": "value_error"}])
+
+
+def _job(s: Any, job_id: str) -> JobRow:
+    job = crud.get_job(s, job_id=job_id)
+    if job is None:
+        raise HTTPException(status_code=404, detail=f"no job {job_id}")
+    return job
+
+
+@router.post("", status_code=201)
+def create_job(body: JobCreate, s: SessionDep, _: CurrentUser) -> JobPublic:
+    """Plan a job at once; the answer carries the plan's statistics."""
+    fld = crud.get_field(s, field_id=body.field_id)
+    if fld is None:
+        raise _invalid(("body", "field_id"), f"no field {body.field_id}")
+    if body.vehicle_id is not None and crud.get_vehicle(s, vehicle_id=body.vehicle_id) is None:
+        raise _invalid(("body", "vehicle_id"), f"no vehicle {body.vehicle_id}")
+    if body.sampling.adaptive is not None:
+        raise _invalid(
+            ("body", "sampling", "adaptive"),
+            "adaptive sampling needs a prior weed map: not available yet",
+        )
+    try:
+        plan = plan_job(fld, body)
+    except FieldError as e:
+        loc = ("body", "row_spacing") if "row spacing" in str(e) else ("body", "field_id")
+        raise _invalid(loc, str(e)) from None
+    job = crud.create_job(
+        s,
+        field_id=fld.id,
+        vehicle_id=body.vehicle_id,
+        spec=body.model_dump(mode="json"),
+        start_at=body.start_at,
+    )
+    store_plan(job, plan)
+    s.flush()
+    return JobPublic.model_validate(summary(job))
+
+
+@router.get("")
+def list_jobs(
+    s: SessionDep,
+    state: StateDep,
+    _: CurrentUser,
+    status: JobStatus | None = None,
+    offset: int = 0,
+    limit: int = 100,
+) -> list[JobPublic]:
+    jobs = crud.list_jobs(s, status=status, offset=max(0, offset), limit=min(max(1, limit), 1000))
+    for j in jobs:
+        sync_progress(j, state.bridge)
+    return [JobPublic.model_validate(summary(j)) for j in jobs]
+
+
+@router.get("/{job_id}")
+def get_job(job_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPublic:
+    job = _job(s, job_id)
+    sync_progress(job, state.bridge)
+    return JobPublic.model_validate(summary(job))
+
+
+def _planned(job: JobRow, what: dict[str, Any] | None) -> dict[str, Any]:
+    if what is None:
+        raise HTTPException(status_code=409, detail={"msg": "not planned", "status": job.status})
+    return what
+
+
+@router.get("/{job_id}/plan")
+def get_plan(job_id: str, s: SessionDep, _: CurrentUser) -> dict[str, Any]:
+    """The mission (protocol.mission.Mission) the vehicle is served."""
+    job = _job(s, job_id)
+    return _planned(job, job.mission)
+
+
+@router.get("/{job_id}/plan.geojson")
+def get_plan_geojson(job_id: str, s: SessionDep, _: CurrentUser) -> dict[str, Any]:
+    """The plan as the planner's GeoJSON FeatureCollection (WGS84)."""
+    job = _job(s, job_id)
+    return _planned(job, job.plan_geojson)
+
+
+@router.post("/{job_id}/commands")
+def command_job(
+    job_id: str, body: JobCommand, s: SessionDep, state: StateDep, _: CurrentUser
+) -> JobPublic:
+    job = _job(s, job_id)
+    sync_progress(job, state.bridge)
+    try:
+        apply_command(s, job, body.command, state.bridge)
+    except ConflictError as e:
+        raise HTTPException(status_code=409, detail={"msg": str(e), "status": e.status}) from None
+    s.flush()
+    return JobPublic.model_validate(summary(job))

@@ -1,0 +1,46 @@
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+
+from server import crud
+from server.api.deps import AdminUser, CurrentUser, SessionDep, StateDep
+from server.schemas import VehicleCreate, VehicleCreated, VehiclePublic
+
+router = APIRouter(prefix="/vehicles", tags=["vehicles"])
+
+
+@router.post("", status_code=201)
+def create_vehicle(body: VehicleCreate, s: SessionDep, _: AdminUser) -> VehicleCreated:
+    """Register a vehicle; its Zenoh credentials are in this answer only."""
+    if crud.get_vehicle(s, vehicle_id=body.id) is not None:
+        raise HTTPException(status_code=409, detail=f"vehicle {body.id!r} exists")
+    row, password = crud.create_vehicle(s, vehicle_id=body.id, name=body.name)
+    return VehicleCreated(
+        id=row.id, name=row.name, zenoh_user=row.zenoh_user, zenoh_password=password
+    )
+
+
+@router.get("")
+def list_vehicles(s: SessionDep, state: StateDep, _: CurrentUser) -> list[VehiclePublic]:
+    """Each vehicle with its live state from the bridge."""
+    out = []
+    for v in crud.list_vehicles(s):
+        tel = state.bridge.telemetry.get(v.id)
+        hb = state.bridge.heartbeats.get(v.id)
+        # mode changes come as reliable events, telemetry may stop before the last one
+        modes = [e for e in state.bridge.events.get(v.id, ()) if e.kind == "mode"]
+        mode = modes[-1].detail.rsplit("-> ", 1)[-1] if modes else None
+        job = crud.active_job_of(s, vehicle_id=v.id)
+        out.append(
+            VehiclePublic(
+                id=v.id,
+                name=v.name,
+                connected=state.bridge.connected(v.id),
+                mode=mode
+                or (tel.mode if tel is not None else (hb.mode if hb is not None else None)),
+                pose=(tel.x, tel.y, tel.theta) if tel is not None else None,
+                battery=tel.battery if tel is not None else None,
+                job_id=job.id if job is not None else None,
+            )
+        )
+    return out

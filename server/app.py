@@ -1,0 +1,93 @@
+"""The base station's FastAPI application: `create_app(settings)`.
+
+On start it brings the database to the newest migration, opens Zenoh (embedding a router on
+`zenoh_listen`, or as a client of `zenoh_connect`), mounts the protocol bridge on it and
+starts the job supervisor; on stop it closes them in reverse.
+"""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.middleware.cors import CORSMiddleware
+from fastapi.responses import JSONResponse
+
+from protocol.transport import ZenohEndpoints
+from server.api.deps import AppState
+from server.api.routes import auth, fields, health, jobs, vehicles
+from server.bridge import Bridge
+from server.core.config import Settings
+from server.core.db import make_engine, migrate, session_factory
+from server.core.security import LoginLimiter
+from server.jobs import JobSupervisor
+from server.zenoh_session import open_session
+
+API = "/api/v1"
+
+
+def zenoh_endpoints(settings: Settings) -> ZenohEndpoints:
+    if settings.zenoh_connect:
+        return ZenohEndpoints(mode="client", connect=settings.zenoh_connect)
+    return ZenohEndpoints(mode="router", listen=settings.zenoh_listen)
+
+
+def create_app(settings: Settings) -> FastAPI:
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        engine = make_engine(settings.database_url)
+        migrate(engine)
+        session = open_session(zenoh_endpoints(settings))
+        bridge = Bridge(session, settings.farm, settings.data_dir / "bridge")
+        sessions = session_factory(engine)
+        state = AppState(
+            settings=settings,
+            engine=engine,
+            sessions=sessions,
+            bridge=bridge,
+            limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
+        )
+        supervisor = JobSupervisor(sessions, bridge)
+        supervisor.start()
+        app.state.agbot = state
+        try:
+            yield
+        finally:
+            supervisor.close()
+            bridge.close()
+            session.close()
+            engine.dispose()
+
+    app = FastAPI(
+        title="agbot base station",
+        version="1",
+        lifespan=lifespan,
+        openapi_url=f"{API}/openapi.json",
+        docs_url="/docs",
+    )
+    if settings.cors_origins:
+        app.add_middleware(
+            CORSMiddleware,
+            allow_origins=settings.cors_origins,
+            allow_methods=["*"],
+            allow_headers=["*"],
+        )
+
+    @app.middleware("http")
+    async def upload_limit(request: Request, call_next: Any) -> Any:
+        length = request.headers.get("content-length")
+        if length is not None and length.isdigit() and int(length) > settings.max_upload_bytes:
+            return JSONResponse(
+                status_code=413,
+                content={"detail": f"the body is over the {settings.max_upload_mb:g} MB limit"},
+            )
+        return await call_next(request)
+
+    api = APIRouter(prefix=API)
+    for r in (health.router, auth.router, fields.router, vehicles.router, jobs.router):
+        api.include_router(r)
+    app.include_router(api)
+    return app

@@ -1,0 +1,1 @@
+"""The base station's configuration, security and database plumbing."""

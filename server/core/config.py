@@ -1,0 +1,75 @@
+"""The base station's settings: from the environment (prefix `AGBOT_`) or the command line.
+
+Everything has an embedded default, so `agbot server` alone runs a whole base station: SQLite
+in the data directory, a Zenoh router embedded on `zenoh_listen`.
+"""
+
+from __future__ import annotations
+
+import secrets
+from pathlib import Path
+from typing import Annotated
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+from protocol.keys import check_id
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="AGBOT_", extra="forbid", frozen=True)
+
+    data_dir: Path = Path("agbot-data")
+    db_url: str | None = Field(
+        default=None,
+        description="SQLAlchemy URL; default SQLite (WAL) in the data directory. "
+        "PostgreSQL: postgresql+psycopg://user@host:5432/db",
+    )
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    farm: str = "farm"
+    zenoh_listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:7447"])
+    zenoh_connect: list[str] = Field(
+        default_factory=list, description="an external router (zenohd): then nothing is embedded"
+    )
+    viser_port: int | None = Field(default=None, ge=0, le=65535)
+    secret_key: str | None = Field(
+        default=None, description="signs the JWTs; default a random one kept in the data dir"
+    )
+    admin_token: str | None = Field(default=None, description="a bootstrap admin bearer token")
+    access_token_minutes: int = Field(default=8 * 60, ge=1, le=30 * 24 * 60)
+    login_failures_max: int = Field(default=5, ge=1)
+    login_window_s: float = Field(default=300.0, gt=0)
+    cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    max_upload_mb: float = Field(default=20.0, gt=0)
+
+    @field_validator("farm")
+    @classmethod
+    def _farm(cls, v: str) -> str:
+        return check_id(v, "farm id")
+
+    @field_validator("cors_origins", mode="before")
+    @classmethod
+    def _origins(cls, v: object) -> object:
+        if isinstance(v, str):  # AGBOT_CORS_ORIGINS="http://a,http://b"
+            return [o.strip() for o in v.split(",") if o.strip()]
+        return v
+
+    @property
+    def database_url(self) -> str:
+        return self.db_url or f"sqlite:///{(self.data_dir / 'agbot.db').resolve()}"
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 1024 * 1024)
+
+    def jwt_key(self) -> str:
+        """The signing key: the configured one, or one made once and kept in the data dir."""
+        if self.secret_key:
+            return self.secret_key
+        path = self.data_dir / "secret_key"
+        if not path.exists():
+            self.data_dir.mkdir(parents=True, exist_ok=True)
+            path.write_text(secrets.token_urlsafe(48))
+            path.chmod(0o600)
+        return path.read_text().strip()

@@ -1,0 +1,139 @@
+"""Storage functions: one session in, rows out; keyword-only arguments throughout."""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Sequence
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from server.core.security import hash_password, verify_password
+from server.models import FieldRow, JobRow, User, VehicleRow
+
+
+def create_user(s: Session, *, username: str, password: str, role: str = "farmer") -> User:
+    user = User(username=username, hashed_password=hash_password(password), role=role)
+    s.add(user)
+    s.flush()
+    return user
+
+
+def get_user(s: Session, *, username: str) -> User | None:
+    return s.scalar(select(User).where(User.username == username))
+
+
+def get_user_by_id(s: Session, *, user_id: str) -> User | None:
+    return s.get(User, user_id)
+
+
+def authenticate(s: Session, *, username: str, password: str) -> User | None:
+    user = get_user(s, username=username)
+    if user is None:
+        verify_password(password, _DUMMY_HASH)  # the same time whether or not the user exists
+        return None
+    return user if verify_password(password, user.hashed_password) else None
+
+
+_DUMMY_HASH = hash_password(secrets.token_urlsafe(16))
+
+
+def create_field(
+    s: Session,
+    *,
+    name: str,
+    boundary: dict[str, Any],
+    holes: Sequence[dict[str, Any]],
+    area_m2: float,
+    guidance: Sequence[Any] = (),
+    source: str = "geojson",
+) -> FieldRow:
+    row = FieldRow(
+        name=name,
+        boundary=boundary,
+        holes=list(holes),
+        area_m2=area_m2,
+        guidance=list(guidance),
+        source=source,
+    )
+    s.add(row)
+    s.flush()
+    return row
+
+
+def list_fields(s: Session, *, offset: int = 0, limit: int = 100) -> list[FieldRow]:
+    q = select(FieldRow).order_by(FieldRow.created_at, FieldRow.id).offset(offset).limit(limit)
+    return list(s.scalars(q))
+
+
+def get_field(s: Session, *, field_id: str) -> FieldRow | None:
+    return s.get(FieldRow, field_id)
+
+
+def delete_field(s: Session, *, row: FieldRow) -> None:
+    s.delete(row)
+    s.flush()
+
+
+def jobs_of_field(s: Session, *, field_id: str) -> list[JobRow]:
+    return list(s.scalars(select(JobRow).where(JobRow.field_id == field_id)))
+
+
+def create_vehicle(s: Session, *, vehicle_id: str, name: str) -> tuple[VehicleRow, str]:
+    """The new vehicle and its Zenoh password (returned once, stored hashed)."""
+    password = secrets.token_urlsafe(24)
+    row = VehicleRow(
+        id=vehicle_id,
+        name=name or vehicle_id,
+        zenoh_user=vehicle_id,
+        zenoh_password_hash=hash_password(password),
+    )
+    s.add(row)
+    s.flush()
+    return row, password
+
+
+def list_vehicles(s: Session) -> list[VehicleRow]:
+    return list(s.scalars(select(VehicleRow).order_by(VehicleRow.id)))
+
+
+def get_vehicle(s: Session, *, vehicle_id: str) -> VehicleRow | None:
+    return s.get(VehicleRow, vehicle_id)
+
+
+def create_job(
+    s: Session,
+    *,
+    field_id: str,
+    vehicle_id: str | None,
+    spec: dict[str, Any],
+    start_at: datetime | None,
+) -> JobRow:
+    row = JobRow(
+        field_id=field_id, vehicle_id=vehicle_id, spec=spec, start_at=start_at, status="draft"
+    )
+    s.add(row)
+    s.flush()
+    return row
+
+
+def list_jobs(
+    s: Session, *, status: str | None = None, offset: int = 0, limit: int = 100
+) -> list[JobRow]:
+    q = select(JobRow)
+    if status is not None:
+        q = q.where(JobRow.status == status)
+    return list(s.scalars(q.order_by(JobRow.created_at, JobRow.id).offset(offset).limit(limit)))
+
+
+def get_job(s: Session, *, job_id: str) -> JobRow | None:
+    return s.get(JobRow, job_id)
+
+
+def active_job_of(s: Session, *, vehicle_id: str) -> JobRow | None:
+    q = select(JobRow).where(
+        JobRow.vehicle_id == vehicle_id, JobRow.status.in_(("running", "paused"))
+    )
+    return s.scalar(q)

@@ -1,0 +1,141 @@
+"""The REST API's bodies: separate Create / Public models per resource, strict on input
+(`extra="forbid"`: a misspelt field is a 422 naming it)."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any, Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from protocol.plan import AbLine
+
+JobStatus = Literal[
+    "draft", "planned", "scheduled", "running", "paused", "done", "aborted", "failed"
+]
+JobCommandName = Literal["start", "pause", "resume", "abort"]
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class Token(BaseModel):
+    access_token: str
+    token_type: Literal["bearer"] = "bearer"
+    expires_in: int = Field(description="seconds")
+
+
+class UserCreate(_In):
+    username: str = Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
+    password: str = Field(min_length=8, max_length=256)
+    role: Literal["farmer", "admin"] = "farmer"
+
+
+class UserPublic(BaseModel):
+    id: str
+    username: str
+    role: str
+    created_at: datetime
+
+
+class FieldCreate(_In):
+    """A boundary as a GeoJSON Polygon or MultiPolygon geometry (or a Feature of one) in WGS84,
+    longitude first; `holes` (obstacles, ponds) are subtracted."""
+
+    name: str = Field(min_length=1, max_length=200)
+    boundary: dict[str, Any]
+    holes: list[dict[str, Any]] = Field(default_factory=list, max_length=200)
+
+
+class FieldPublic(BaseModel):
+    """A GeoJSON Feature: the boundary (holes as inner rings) with its properties."""
+
+    type: Literal["Feature"] = "Feature"
+    id: str
+    geometry: dict[str, Any]
+    properties: dict[str, Any]
+
+
+class VehicleCreate(_In):
+    id: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,62}$", description="its Zenoh key id")
+    name: str = Field(default="", max_length=200)
+
+
+class VehicleCreated(BaseModel):
+    """Returned once: the password is not stored, only its hash."""
+
+    id: str
+    name: str
+    zenoh_user: str
+    zenoh_password: str
+
+
+class VehiclePublic(BaseModel):
+    id: str
+    name: str
+    connected: bool
+    mode: str | None = None
+    pose: tuple[float, float, float] | None = Field(
+        default=None, description="x, y [m] in its job's local frame, heading [rad]"
+    )
+    battery: float | None = None
+    job_id: str | None = None
+
+
+class AdaptiveSampling(_In):
+    prior_job_id: str
+    budget: int = Field(ge=1, le=10_000)
+
+
+class SamplingCreate(_In):
+    spacing_m: float = Field(default=20.0, gt=0, le=1000, allow_inf_nan=False)
+    every_lanes: int = Field(default=4, ge=1, le=1000)
+    adaptive: AdaptiveSampling | None = None
+
+
+class JobCreate(_In):
+    field_id: str
+    row_spacing: float = Field(gt=0, le=5, allow_inf_nan=False)
+    sowing_direction_deg: float | None = Field(
+        default=None, ge=-360, le=360, description="clockwise from north", allow_inf_nan=False
+    )
+    ab_line: AbLine | None = None
+    headland_m: float = Field(default=4.0, ge=0, le=100, allow_inf_nan=False)
+    sampling: SamplingCreate = Field(default_factory=SamplingCreate)
+    speed: float = Field(default=1.0, gt=0, le=2.0, allow_inf_nan=False)
+    start_at: datetime | None = None
+    vehicle_id: str | None = None
+
+    @model_validator(mode="after")
+    def _direction(self) -> Self:
+        if (self.sowing_direction_deg is None) == (self.ab_line is None):
+            raise ValueError("give exactly one of sowing_direction_deg and ab_line")
+        if self.start_at is not None and self.start_at.tzinfo is None:
+            raise ValueError("start_at needs a time zone (e.g. 2027-04-01T06:00:00+02:00)")
+        return self
+
+
+class JobPublic(BaseModel):
+    id: str
+    field_id: str
+    vehicle_id: str | None
+    status: JobStatus
+    stats: dict[str, Any] | None
+    start_at: datetime | None
+    legs_done: int
+    legs_total: int
+    error: str | None
+    created_at: datetime
+    updated_at: datetime
+
+
+class JobCommand(_In):
+    command: JobCommandName
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    version: str
+    database: str
+    zenoh: str

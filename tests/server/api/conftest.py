@@ -1,0 +1,109 @@
+"""The base station under FastAPI's TestClient, on SQLite and on a real PostgreSQL.
+
+PostgreSQL: `AGBOT_TEST_PG_URL` (default the machine's, trust auth, database `test`); each
+test gets a database of its own, dropped after. Where PostgreSQL does not answer the
+PostgreSQL cases are skipped, except under CI (`AGBOT_CI=1`, set by .ci/run, which starts one
+when the machine has none): there they fail.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+from agbot.field_sim import free_port
+from server.app import create_app
+from server.core.config import Settings
+
+PG_URL = os.environ.get("AGBOT_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
+ADMIN_TOKEN = "test-admin-token-" + uuid.uuid4().hex
+
+
+def _pg_admin() -> Any:
+    import psycopg
+
+    return psycopg.connect(PG_URL.replace("postgresql+psycopg", "postgresql"), autocommit=True)
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'agbot.db'}"
+        return
+    try:
+        admin = _pg_admin()
+    except Exception as e:
+        if os.environ.get("AGBOT_CI"):
+            raise
+        pytest.skip(f"no PostgreSQL at {PG_URL}: {e}")
+    name = f"agbot_{uuid.uuid4().hex[:12]}"
+    admin.execute(f'CREATE DATABASE "{name}"')
+    try:
+        yield PG_URL.rsplit("/", 1)[0] + f"/{name}"
+    finally:
+        admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
+        admin.close()
+
+
+@pytest.fixture
+def settings_for(db_url: str, tmp_path: Path) -> Callable[..., Settings]:
+    def make(**changes: Any) -> Settings:
+        base: dict[str, Any] = {
+            "data_dir": tmp_path / "data",
+            "db_url": db_url,
+            "zenoh_listen": [f"tcp/127.0.0.1:{free_port()}"],
+            "admin_token": ADMIN_TOKEN,
+            "secret_key": "k" * 48,
+        }
+        base.update(changes)
+        return Settings(**base)
+
+    return make
+
+
+@pytest.fixture
+def client(settings_for: Callable[..., Settings]) -> Iterator[TestClient]:
+    with TestClient(create_app(settings_for())) as c:
+        yield c
+
+
+def admin_headers() -> dict[str, str]:
+    return {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+
+
+def login(c: TestClient, username: str, password: str) -> dict[str, str]:
+    r = c.post("/api/v1/auth/token", data={"username": username, "password": password})
+    assert r.status_code == 200, r.text
+    return {"Authorization": f"Bearer {r.json()['access_token']}"}
+
+
+def farmer(c: TestClient, username: str = "anna") -> dict[str, str]:
+    r = c.post(
+        "/api/v1/users",
+        json={"username": username, "password": "correct horse battery"},
+        headers=admin_headers(),
+    )
+    assert r.status_code == 201, r.text
+    return login(c, username, "correct horse battery")
+
+
+# a 40 x 60 m rectangle near Wageningen, in WGS84
+LON0, LAT0 = 5.6650, 51.9850
+DLON, DLAT = 40 / (111_320 * 0.6157), 60 / 111_320
+
+
+def rectangle(w: float = 1.0, h: float = 1.0) -> dict[str, Any]:
+    ring = [
+        [LON0, LAT0],
+        [LON0 + w * DLON, LAT0],
+        [LON0 + w * DLON, LAT0 + h * DLAT],
+        [LON0, LAT0 + h * DLAT],
+        [LON0, LAT0],
+    ]
+    return {"type": "Polygon", "coordinates": [ring]}

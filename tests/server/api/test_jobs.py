@@ -1,0 +1,137 @@
+"""Jobs: planned at once with the plan's statistics, the plan and its GeoJSON, the status
+machine (409 naming the current status), and everything intact across a restart."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+from fastapi.testclient import TestClient
+
+from server.app import create_app
+from server.core.config import Settings
+
+from .conftest import admin_headers, farmer, rectangle
+
+JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
+       "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
+
+
+def _field(c: TestClient, h: dict[str, str]) -> str:
+    r = c.post("/api/v1/fields", json={"name": "f", "boundary": rectangle()}, headers=h)
+    assert r.status_code == 201, r.text
+    return str(r.json()["id"])
+
+
+def _vehicle(c: TestClient, vid: str = "av01") -> dict[str, Any]:
+    r = c.post("/api/v1/vehicles", json={"id": vid, "name": "Robot"}, headers=admin_headers())
+    assert r.status_code == 201, r.text
+    return dict(r.json())
+
+
+def test_a_job_is_planned_at_once_with_its_statistics(client: TestClient) -> None:
+    h = farmer(client)
+    fid = _field(client, h)
+    r = client.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h)
+    assert r.status_code == 201, r.text
+    job = r.json()
+    assert job["status"] == "planned" and job["legs_total"] > 10
+    st = job["stats"]
+    assert st["samples"] > 0 and st["path_length_m"] > 100 and st["coverage"] > 0.9
+    plan = client.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json()
+    assert len(plan["legs"]) == job["legs_total"] and plan["mission_id"]
+    gj = client.get(f"/api/v1/jobs/{job['id']}/plan.geojson", headers=h).json()
+    assert gj["type"] == "FeatureCollection"
+    kinds = {f["properties"]["kind"] for f in gj["features"]}
+    assert {"lane", "sample"} <= kinds
+    assert [j["id"] for j in client.get("/api/v1/jobs", headers=h).json()] == [job["id"]]
+    listed = client.get("/api/v1/jobs?status=running", headers=h).json()
+    assert listed == []
+
+
+def test_bad_jobs_name_the_field_at_fault(client: TestClient) -> None:
+    h = farmer(client)
+    fid = _field(client, h)
+    cases: list[tuple[dict[str, Any], list[Any]]] = [
+        ({**JOB, "field_id": "nope"}, ["body", "field_id"]),
+        ({**JOB, "field_id": fid, "row_spacing": 0.3}, ["body", "row_spacing"]),
+        ({**JOB, "field_id": fid, "row_spacing": -1}, ["body", "row_spacing"]),
+        ({k: v for k, v in JOB.items() if k != "sowing_direction_deg"} | {"field_id": fid},
+         ["body"]),
+        ({**JOB, "field_id": fid, "speed": 9}, ["body", "speed"]),
+        ({**JOB, "field_id": fid, "vehicle_id": "ghost"}, ["body", "vehicle_id"]),
+        ({**JOB, "field_id": fid, "sampling": {"spacing_m": 0}}, ["body", "sampling", "spacing_m"]),
+        ({**JOB, "field_id": fid, "start_at": "2027-04-01T06:00:00"}, ["body"]),
+        ({**JOB, "field_id": fid, "tractor": True}, ["body", "tractor"]),
+    ]  # fmt: skip
+    for body, loc in cases:
+        r = client.post("/api/v1/jobs", json=body, headers=h)
+        assert r.status_code == 422, (body, r.text)
+        assert r.json()["detail"][0]["loc"][: len(loc)] == loc, (body, r.json())
+    assert client.get("/api/v1/jobs", headers=h).json() == []
+    assert client.get("/api/v1/jobs/nope", headers=h).status_code == 404
+    # a field with jobs is not deleted under them
+    client.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h)
+    assert client.delete(f"/api/v1/fields/{fid}", headers=h).status_code == 409
+
+
+def test_the_status_machine_answers_409_with_the_current_status(client: TestClient) -> None:
+    h = farmer(client)
+    fid = _field(client, h)
+    no_vehicle = client.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h).json()
+    r = client.post(f"/api/v1/jobs/{no_vehicle['id']}/commands", json={"command": "start"},
+                    headers=h)  # fmt: skip
+    assert r.status_code == 409 and r.json()["detail"]["status"] == "planned"
+    _vehicle(client)
+    job = client.post(
+        "/api/v1/jobs", json={**JOB, "field_id": fid, "vehicle_id": "av01"}, headers=h
+    ).json()
+
+    def cmd(name: str) -> Any:
+        return client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": name}, headers=h)
+
+    assert cmd("pause").status_code == 409
+    r = cmd("start")
+    assert r.status_code == 200 and r.json()["status"] == "running"
+    r = cmd("start")
+    assert r.status_code == 409 and r.json()["detail"]["status"] == "running"
+    assert cmd("pause").json()["status"] == "paused"
+    assert cmd("resume").json()["status"] == "running"
+    # the vehicle is busy: another job cannot start on it
+    other = client.post(
+        "/api/v1/jobs", json={**JOB, "field_id": fid, "vehicle_id": "av01"}, headers=h
+    ).json()
+    r = client.post(f"/api/v1/jobs/{other['id']}/commands", json={"command": "start"}, headers=h)
+    assert r.status_code == 409 and "av01" in r.json()["detail"]["msg"]
+    assert cmd("abort").json()["status"] == "aborted"
+    assert cmd("resume").status_code == 409
+    bad = client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "fly"}, headers=h)
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "command"]
+
+
+def test_vehicles_get_their_credentials_once_and_show_live_state(client: TestClient) -> None:
+    h = farmer(client)
+    v = _vehicle(client)
+    assert v["zenoh_user"] == "av01" and len(v["zenoh_password"]) >= 24
+    listed = client.get("/api/v1/vehicles", headers=h).json()
+    assert listed == [{"id": "av01", "name": "Robot", "connected": False, "mode": None,
+                       "pose": None, "battery": None, "job_id": None}]  # fmt: skip
+    assert "zenoh_password" not in str(listed)
+    r = client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers())
+    assert r.status_code == 409
+    r = client.post("/api/v1/vehicles", json={"id": "Bad/Id"}, headers=admin_headers())
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "id"]
+    assert client.post("/api/v1/vehicles", json={"id": "av02"}, headers=h).status_code == 403
+
+
+def test_jobs_and_fields_survive_a_restart(settings_for: Callable[..., Settings]) -> None:
+    s = settings_for()
+    with TestClient(create_app(s)) as c:
+        h = farmer(c)
+        fid = _field(c, h)
+        job = c.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h).json()
+        plan = c.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json()
+    with TestClient(create_app(s)) as c:
+        again = c.get(f"/api/v1/jobs/{job['id']}", headers=h).json()
+        assert again == job
+        assert c.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json() == plan
