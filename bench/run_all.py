@@ -15,6 +15,7 @@ from bench import (
     speed,
     telemetry_latency,
     tracking,
+    weedmap,
 )
 
 
@@ -30,6 +31,7 @@ def main() -> None:
         ("field_chain", field_chain),
         ("telemetry_latency", telemetry_latency),
         ("loop_jitter", loop_jitter),
+        ("weedmap", weedmap),
     ):
         t0 = time.perf_counter()
         res = mod.run()

@@ -17,7 +17,7 @@ from fastapi.responses import JSONResponse
 
 from protocol.transport import ZenohEndpoints
 from server.api.deps import AppState
-from server.api.routes import auth, fields, health, jobs, vehicles
+from server.api.routes import auth, events, fields, health, jobs, photos, vehicles
 from server.bridge import Bridge
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
@@ -87,7 +87,8 @@ def create_app(settings: Settings) -> FastAPI:
         return await call_next(request)
 
     api = APIRouter(prefix=API)
-    for r in (health.router, auth.router, fields.router, vehicles.router, jobs.router):
+    routers = (health, auth, fields, vehicles, jobs, events, photos)
+    for r in (m.router for m in routers):
         api.include_router(r)
     app.include_router(api)
     return app

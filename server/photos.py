@@ -97,6 +97,23 @@ class PhotoStore:
         )
         return PhotoAck(sha256=c.sha256, index=c.index, complete=True)
 
+    def meta(self, sha256: str) -> dict[str, Any] | None:
+        """A stored photo's metadata (sample, mission, leg, pose, time, size), or None."""
+        try:
+            meta: dict[str, Any] = json.loads(self.meta_path(sha256).read_text())
+        except (OSError, ValueError):
+            return None
+        return {**meta, "sha256": sha256}
+
+    def of_mission(self, mission_id: str) -> list[dict[str, Any]]:
+        """The metadata of every stored photo of a mission, by leg."""
+        out = []
+        for p in self.root.glob("*/*.json"):
+            m = self.meta(p.stem)
+            if m is not None and m.get("mission_id") == mission_id and self.has(p.stem):
+                out.append(m)
+        return sorted(out, key=lambda m: (m.get("seq") or 0, m.get("sample_id") or ""))
+
     @staticmethod
     def _write(path: Path, data: bytes) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

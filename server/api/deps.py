@@ -70,7 +70,9 @@ def _unauthorized(detail: str) -> HTTPException:
     )
 
 
-def get_principal(state: StateDep, s: SessionDep, token: TokenDep) -> Principal:
+def get_principal(request: Request, state: StateDep, s: SessionDep, token: TokenDep) -> Principal:
+    # a browser's EventSource cannot set headers: it may pass the token in the query
+    token = token or request.query_params.get("access_token")
     if not token:
         raise _unauthorized("not authenticated: log in at /api/v1/auth/token")
     admin = state.settings.admin_token

@@ -22,6 +22,7 @@ from vehicle_agent.platforms.base import Photo, telemetry_fields
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
 from vehicle_agent.sim.simulator import Simulation
+from vehicle_agent.sim.weeds import WeedField
 
 _MAX_S = 24 * 3600.0
 
@@ -199,11 +200,12 @@ def world_for(
     track: float,
     seed: int = 0,
     drift: SowingDrift | None = None,
+    weeds: WeedField | None = None,
 ) -> World:
     """The synthetic ground of a mission: rows along its lanes every `row_spacing`, placed as
     the planner places them (the lane's centre over the middle of the n = track / spacing rows
     it straddles), moved by `drift` where they were really sown; rows continue through the
-    headlands."""
+    headlands. `weeds`: the ground truth the weeds are drawn from (default a uniform few)."""
     lane = next(leg.potential for leg in legs if isinstance(leg.potential, LinePotential))
     assert isinstance(lane, LinePotential)
     h = lane.heading
@@ -215,4 +217,5 @@ def world_for(
         row_spacing=row_spacing,
         seed=seed,
         drift=drift or SowingDrift(),
+        **({"weed_density": weeds.density} if weeds is not None else {}),
     )

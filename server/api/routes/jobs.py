@@ -1,16 +1,18 @@
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Query
 from fastapi.exceptions import RequestValidationError
 
 from planner.field import FieldError
+from protocol.mission import Mission
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
 from server.jobs import ConflictError, apply_command, plan_job, store_plan, summary, sync_progress
 from server.models import JobRow
 from server.schemas import JobCommand, JobCreate, JobPublic, JobStatus
+from server.weeds import job_weed_map, photo_analyses
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -110,3 +112,30 @@ def command_job(
         raise HTTPException(status_code=409, detail={"msg": str(e), "status": e.status}) from None
     s.flush()
     return JobPublic.model_validate(summary(job))
+
+
+@router.get("/{job_id}/weedmap")
+def get_weed_map(
+    job_id: str,
+    s: SessionDep,
+    state: StateDep,
+    _: CurrentUser,
+    cell_m: Annotated[float, Query(ge=0.25, le=20.0)] = 1.0,
+) -> dict[str, Any]:
+    """The weed cover map from the job's photos so far: GeoJSON cells (WGS84) with cover %
+    per class and an uncertainty (see server/weedmap.py)."""
+    job = _job(s, job_id)
+    mission = _planned(job, job.mission)
+    fld = crud.get_field(s, field_id=job.field_id)
+    assert fld is not None  # a job's field cannot be deleted under it
+    photos = photo_analyses(
+        state.bridge,
+        Mission.model_validate(mission),
+        row_spacing=float(job.spec["row_spacing"]),
+        cache=state.settings.data_dir / "analysis",
+    )
+    if not photos:
+        raise HTTPException(
+            status_code=409, detail={"msg": "no photos analysed yet", "status": job.status}
+        )
+    return job_weed_map(fld, photos, cell_m=cell_m)[1]
