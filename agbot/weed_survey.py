@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from planner.field import local_polygon
+from planner.field import Field, local_polygon
 from planner.mission import plan_mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential
@@ -28,6 +28,8 @@ class Survey:
     cells: int
     truth_mean_pct: float
     map: WeedMap
+    field: Field
+    truth: WeedField
 
 
 def survey(
@@ -75,4 +77,6 @@ def survey(
         cells=len(m.cells),
         truth_mean_pct=float(want.mean()),
         map=m,
+        field=fld,
+        truth=truth,
     )

@@ -29,6 +29,11 @@ class WeedMap:
     cover_pct: NDArray[np.float64]  # (n,)
     spread_pct: NDArray[np.float64]  # (n,) weighted std of the samples used
     nearest_m: NDArray[np.float64]  # (n,)
+    origin: tuple[float, float]  # the grid's south-west corner, local frame [m]
+    shape: tuple[int, int]  # (rows, columns) of the whole grid
+    index: NDArray[np.int64]  # (n, 2): each cell's (row from the south, column from the west)
+    samples: NDArray[np.float64]  # (k, 2) where the photos were taken
+    values: NDArray[np.float64]  # (k,) their cover [%]
 
 
 def idw(
@@ -65,16 +70,78 @@ def weed_map(
     if cell_m <= 0:
         raise ValueError("cell_m must be positive")
     x0, y0, x1, y1 = field_local.bounds
-    xs = np.arange(x0, x1, cell_m)
-    ys = np.arange(y0, y1, cell_m)
-    grid = [box(x, y, x + cell_m, y + cell_m) for y in ys for x in xs]
+    ncols = max(1, int(np.ceil((x1 - x0) / cell_m - 1e-9)))
+    nrows = max(1, int(np.ceil((y1 - y0) / cell_m - 1e-9)))
     shapely.prepare(field_local)
-    keep = [g for g in grid if field_local.intersects(g)]
-    cells = [field_local.intersection(g) for g in keep]
-    cells = [c for c in cells if not c.is_empty and c.area > 1e-6 * cell_m * cell_m]
+    cells: list[Polygon] = []
+    index: list[tuple[int, int]] = []
+    for r in range(nrows):
+        for c in range(ncols):
+            g = box(x0 + c * cell_m, y0 + r * cell_m, x0 + (c + 1) * cell_m, y0 + (r + 1) * cell_m)
+            if not field_local.intersects(g):
+                continue
+            part = field_local.intersection(g)
+            if part.is_empty or part.area <= 1e-6 * cell_m * cell_m:
+                continue
+            cells.append(part)  # type: ignore[arg-type]
+            index.append((r, c))
     centres = np.array([[c.centroid.x, c.centroid.y] for c in cells], dtype=np.float64)
     est, spread, near = idw(samples, cover_pct, centres)
-    return WeedMap(cell_m, centres, cells, est, spread, near)  # type: ignore[arg-type]
+    return WeedMap(
+        cell_m,
+        centres,
+        cells,
+        est,
+        spread,
+        near,
+        origin=(x0, y0),
+        shape=(nrows, ncols),
+        index=np.array(index, dtype=np.int64).reshape(-1, 2),
+        samples=np.asarray(samples, dtype=np.float64),
+        values=np.asarray(cover_pct, dtype=np.float64),
+    )
+
+
+NODATA = -9999.0
+
+
+def to_geotiff(m: WeedMap, projector: Projector) -> bytes:
+    """A GeoTIFF in the field's UTM zone (the local frame is UTM shifted to an origin, so the
+    map's cells are the raster's pixels): band 1 cover [%], band 2 uncertainty [%]; nodata
+    outside the field."""
+    import rasterio
+    from affine import Affine
+    from rasterio.io import MemoryFile
+
+    rows, cols = m.shape
+    bands = np.full((2, rows, cols), NODATA, dtype=np.float32)
+    # raster rows run from the north; the map's from the south
+    r = rows - 1 - m.index[:, 0]
+    c = m.index[:, 1]
+    bands[0, r, c] = m.cover_pct
+    bands[1, r, c] = m.spread_pct
+    f = projector.frame
+    west = f.origin_easting + m.origin[0]
+    north = f.origin_northing + m.origin[1] + rows * m.cell_m
+    profile = {
+        "driver": "GTiff",
+        "width": cols,
+        "height": rows,
+        "count": 2,
+        "dtype": "float32",
+        "crs": rasterio.crs.CRS.from_string(f.crs),
+        "transform": Affine(m.cell_m, 0.0, west, 0.0, -m.cell_m, north),
+        "nodata": NODATA,
+        "compress": "deflate",
+    }
+    with MemoryFile() as mem:
+        with mem.open(**profile) as ds:
+            ds.write(bands)
+            ds.set_band_description(1, "weed cover [%]")
+            ds.set_band_description(2, "uncertainty [%]")
+            ds.update_tags(method="idw", classes="weed")
+        data: bytes = mem.read()
+    return data
 
 
 def to_geojson(m: WeedMap, projector: Projector) -> dict[str, Any]:

@@ -9,10 +9,12 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from shapely.geometry import Point
 
-from agbot.weed_survey import survey
+from agbot.weed_survey import Survey, survey
 from server.analysis import analyse, decode_image, otsu
-from server.weedmap import idw
+from server.isoxml import prescription
+from server.weedmap import idw, to_geotiff
 from vehicle_agent.sim.camera import WEED, SowingDrift, World, png_bytes, render
 
 
@@ -64,3 +66,63 @@ def test_the_map_correlates_with_the_ground_truth() -> None:
     assert s.photos > 150 and s.cells > 2000
     assert s.pearson_r >= 0.8, (s.pearson_r, s.mae_pct)
     assert s.mae_pct < 0.5 * s.truth_mean_pct
+
+
+@pytest.fixture(scope="module")
+def surveyed() -> Survey:
+    return survey(seed=2, width_m=20.0, length_m=30.0, spacing_m=3.0)
+
+
+def test_the_geotiff_is_the_map_in_utm(surveyed: Survey) -> None:
+    import rasterio
+    from rasterio.io import MemoryFile
+
+    m, f = surveyed.map, surveyed.field
+    with MemoryFile(to_geotiff(m, f.projector)) as mem, mem.open() as ds:
+        assert ds.crs == rasterio.crs.CRS.from_string(f.projector.frame.crs)
+        assert ds.count == 2 and ds.res == (m.cell_m, m.cell_m)
+        assert (ds.height, ds.width) == m.shape
+        band = ds.read(1)
+        # each map cell is the pixel under its centre, in UTM
+        for k in range(0, len(m.cells), 37):
+            e = f.projector.frame.origin_easting + m.centres[k, 0]
+            n = f.projector.frame.origin_northing + m.centres[k, 1]
+            r, c = ds.index(e, n)
+            assert band[r, c] == pytest.approx(m.cover_pct[k], abs=1e-3)
+        assert (band == ds.nodata).sum() == m.shape[0] * m.shape[1] - len(m.cells)
+
+
+def test_the_isoxml_prescription_sprays_where_the_weeds_are(surveyed: Survey) -> None:
+    import io
+    import xml.etree.ElementTree as ET
+    import zipfile
+
+    m, f = surveyed.map, surveyed.field
+    data, summary = prescription(m, f.boundary, f.projector, name="plot", rate_l_ha=150.0,
+                                 threshold_pct=float(np.median(m.cover_pct)))  # fmt: skip
+    z = zipfile.ZipFile(io.BytesIO(data))
+    assert set(z.namelist()) == {"TASKDATA/TASKDATA.XML", "TASKDATA/GRD00001.BIN"}
+    root = ET.fromstring(z.read("TASKDATA/TASKDATA.XML"))
+    assert root.tag == "ISO11783_TaskData" and root.get("VersionMajor") == "4"
+    grd = root.find("TSK/GRD")
+    assert grd is not None and grd.get("I") == "2" and grd.get("G") == "GRD00001"
+    cols, rows = int(grd.get("E", "0")), int(grd.get("F", "0"))
+    blob = z.read("TASKDATA/GRD00001.BIN")
+    assert len(blob) == cols * rows * 4 == int(grd.get("H", "0"))
+    vals = np.frombuffer(blob, dtype="<i4").reshape(rows, cols)
+    assert set(np.unique(vals)) <= {0, 15000}  # 150 L/ha in mm^3/m^2
+    # about half the field sprayed (the threshold is the median cover), none outside it
+    assert 0.3 < summary["sprayed_fraction"] < 0.7
+    # the sprayed cells lie where the truth has more weeds than the unsprayed ones
+    lat0, lon0 = float(grd.get("A", "0")), float(grd.get("B", "0"))
+    dlat, dlon = float(grd.get("C", "0")), float(grd.get("D", "0"))
+    truth = {0: [], 1: []}  # type: dict[int, list[float]]
+    for r in range(rows):
+        for c in range(cols):
+            x, y = f.projector.point_to_local(lon0 + (c + 0.5) * dlon, lat0 + (r + 0.5) * dlat)
+            if f.boundary.contains(Point(x, y)):
+                truth[int(vals[r, c] > 0)].append(surveyed.truth.cover(x, y))
+    assert np.mean(truth[1]) > 1.5 * np.mean(truth[0])
+    pdv = root.find("TSK/TZN/PDV")
+    assert pdv is not None and pdv.get("A") == "0001"
+    assert root.find("PFD/PLN/LSG/PNT") is not None

@@ -2,16 +2,26 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.exceptions import RequestValidationError
 
 from planner.field import FieldError
 from protocol.mission import Mission
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
-from server.jobs import ConflictError, apply_command, plan_job, store_plan, summary, sync_progress
+from server.isoxml import prescription
+from server.jobs import (
+    ConflictError,
+    apply_command,
+    field_of,
+    plan_job,
+    store_plan,
+    summary,
+    sync_progress,
+)
 from server.models import JobRow
 from server.schemas import JobCommand, JobCreate, JobPublic, JobStatus
+from server.weedmap import to_geotiff
 from server.weeds import job_weed_map, photo_analyses
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -114,16 +124,7 @@ def command_job(
     return JobPublic.model_validate(summary(job))
 
 
-@router.get("/{job_id}/weedmap")
-def get_weed_map(
-    job_id: str,
-    s: SessionDep,
-    state: StateDep,
-    _: CurrentUser,
-    cell_m: Annotated[float, Query(ge=0.25, le=20.0)] = 1.0,
-) -> dict[str, Any]:
-    """The weed cover map from the job's photos so far: GeoJSON cells (WGS84) with cover %
-    per class and an uncertainty (see server/weedmap.py)."""
+def _weed_map(s: Any, state: Any, job_id: str, cell_m: float) -> tuple[Any, Any, dict[str, Any]]:
     job = _job(s, job_id)
     mission = _planned(job, job.mission)
     fld = crud.get_field(s, field_id=job.field_id)
@@ -138,4 +139,55 @@ def get_weed_map(
         raise HTTPException(
             status_code=409, detail={"msg": "no photos analysed yet", "status": job.status}
         )
-    return job_weed_map(fld, photos, cell_m=cell_m)[1]
+    m, gj = job_weed_map(fld, photos, cell_m=cell_m)
+    return fld, m, gj
+
+
+CellM = Annotated[float, Query(ge=0.25, le=20.0, description="cell size [m]")]
+
+
+@router.get("/{job_id}/weedmap")
+def get_weed_map(
+    job_id: str, s: SessionDep, state: StateDep, _: CurrentUser, cell_m: CellM = 1.0
+) -> dict[str, Any]:
+    """The weed cover map from the job's photos so far: GeoJSON cells (WGS84) with cover %
+    per class and an uncertainty (see server/weedmap.py)."""
+    return _weed_map(s, state, job_id, cell_m)[2]
+
+
+@router.get("/{job_id}/weedmap.tif", response_class=Response)
+def get_weed_map_tiff(
+    job_id: str, s: SessionDep, state: StateDep, _: CurrentUser, cell_m: CellM = 1.0
+) -> Response:
+    """The map as a GeoTIFF in the field's UTM zone: band 1 cover %, band 2 uncertainty %."""
+    fld, m, _gj = _weed_map(s, state, job_id, cell_m)
+    data = to_geotiff(m, field_of(fld).projector)
+    return Response(
+        data,
+        media_type="image/tiff",
+        headers={"Content-Disposition": f'attachment; filename="weedmap-{job_id}.tif"'},
+    )
+
+
+@router.get("/{job_id}/weedmap.isoxml.zip", response_class=Response)
+def get_weed_map_isoxml(
+    job_id: str,
+    s: SessionDep,
+    state: StateDep,
+    _: CurrentUser,
+    cell_m: CellM = 1.0,
+    rate_l_ha: Annotated[float, Query(gt=0, le=2000)] = 200.0,
+    threshold_pct: Annotated[float, Query(ge=0, le=100)] = 1.0,
+) -> Response:
+    """An ISO 11783-10 TaskData zip: a task with a type 2 grid spraying `rate_l_ha` where the
+    weed cover is at least `threshold_pct` (see server/isoxml.py)."""
+    fld, m, _gj = _weed_map(s, state, job_id, cell_m)
+    f = field_of(fld)
+    data, _summary = prescription(
+        m, f.boundary, f.projector, name=fld.name, rate_l_ha=rate_l_ha, threshold_pct=threshold_pct
+    )
+    return Response(
+        data,
+        media_type="application/zip",
+        headers={"Content-Disposition": f'attachment; filename="weedmap-{job_id}.isoxml.zip"'},
+    )

@@ -10,7 +10,7 @@ from fastapi.testclient import TestClient
 
 from .conftest import DLAT, DLON, LAT0, LON0, farmer, rectangle
 
-FIELDS = Path(__file__).resolve().parents[3].parent / "shared" / "fields"
+FIELDS = Path(__file__).resolve().parents[2] / "data" / "fields"
 
 
 def test_a_field_is_stored_and_served_as_a_feature_with_its_area(client: TestClient) -> None:

@@ -122,6 +122,11 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
         props = cells[0]["properties"]
         assert set(props) == {"cover_pct", "uncertainty_pct", "nearest_sample_m"}
         assert "weed" in props["cover_pct"]
+        tif = client.get(f"/api/v1/jobs/{job['id']}/weedmap.tif", headers=h)
+        assert tif.status_code == 200 and tif.content[:4] in (b"II*\x00", b"MM\x00*")
+        iso = client.get(f"/api/v1/jobs/{job['id']}/weedmap.isoxml.zip?rate_l_ha=120", headers=h)
+        assert iso.status_code == 200 and iso.content[:2] == b"PK"
+        assert "attachment" in iso.headers["content-disposition"]
         bad = client.get(f"/api/v1/jobs/{job['id']}/weedmap?cell_m=0", headers=h)
         assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["query", "cell_m"]
         assert client.get("/api/v1/photos/" + "0" * 64, headers=h).status_code == 404
