@@ -7,6 +7,7 @@ starts the job supervisor; on stop it closes them in reverse.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from typing import Any
@@ -22,10 +23,11 @@ from server.bridge import Bridge
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
-from server.jobs import JobSupervisor
+from server.jobs import JobSupervisor, restore
 from server.zenoh_session import open_session
 
 API = "/api/v1"
+log = logging.getLogger(__name__)
 
 
 def zenoh_endpoints(settings: Settings) -> ZenohEndpoints:
@@ -50,6 +52,9 @@ def create_app(settings: Settings) -> FastAPI:
             bridge=bridge,
             limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
         )
+        restored = restore(sessions, bridge)
+        if restored:
+            log.info("restored %d running job(s): %s", len(restored), ", ".join(restored))
         supervisor = JobSupervisor(sessions, bridge)
         supervisor.start()
         app.state.agbot = state

@@ -113,6 +113,19 @@ def apply_command(s: Session, job: JobRow, command: JobCommandName, bridge: Brid
     job.status = to
 
 
+def restore(sessions: sessionmaker[Session], bridge: Bridge) -> list[str]:
+    """Hand running and paused jobs' missions to their vehicles again after a (re)start: the
+    bridge resumes each from its persisted record. The ids of the jobs restored."""
+    out = []
+    with sessions() as s, s.begin():
+        for job in s.scalars(select(JobRow).where(JobRow.status.in_(("running", "paused")))):
+            if job.vehicle_id is not None and job.mission is not None:
+                bridge.assign(job.vehicle_id, mission_of(job))
+                sync_progress(job, bridge)
+                out.append(job.id)
+    return out
+
+
 def sync_progress(job: JobRow, bridge: Bridge) -> bool:
     """Bring a running or paused job in line with its vehicle's record; True if it changed."""
     if job.status not in ("running", "paused") or job.vehicle_id is None or job.mission is None:

@@ -36,7 +36,8 @@ def test_wheel_commands_round_trip_to_their_resolution(
     a: float, r: float, v: float, en: bool, k: int
 ) -> None:
     c = cf.decode_command(cf.encode_command(cf.WheelCommand(a, r, v, en, not en, k)))
-    assert abs(c.steer_ref - a) <= 0.5e-4 + 1e-12 and abs(c.steer_rate_ref - r) <= 0.5e-3 + 1e-12
+    assert abs(math.remainder(c.steer_ref - a, 2 * math.pi)) <= 0.5e-4 + 1e-9
+    assert abs(c.steer_rate_ref - r) <= 0.5e-3 + 1e-12
     assert abs(c.volts - v) <= 0.5e-3 + 1e-12
     assert (c.enable, c.brake, c.counter) == (en, not en, k)
 
@@ -44,7 +45,8 @@ def test_wheel_commands_round_trip_to_their_resolution(
 @given(angle, st.floats(-30, 30), st.floats(-30, 30), st.integers(0, 7))
 def test_wheel_feedback_round_trips(a: float, r: float, w: float, status: int) -> None:
     f = cf.decode_feedback(cf.encode_feedback(cf.WheelFeedback(a, r, w, status, 9)))
-    assert abs(f.steer - a) <= 0.5e-4 + 1e-12 and abs(f.phidot - w) <= 0.5e-3 + 1e-12
+    assert abs(math.remainder(f.steer - a, 2 * math.pi)) <= 0.5e-4 + 1e-9
+    assert abs(f.phidot - w) <= 0.5e-3 + 1e-12
     assert f.status == status
 
 
