@@ -10,7 +10,7 @@ from shapely.geometry import mapping
 
 from planner.field import Field, FieldError, build_field, read_field, to_geojson_geometry
 from server import crud
-from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
 from server.jobs import field_error_location, field_of
 from server.models import FieldRow, aware
 from server.schemas import FieldCreate, FieldPublic
@@ -110,10 +110,8 @@ async def import_field(
 
 @router.get("")
 def list_fields(
-    s: SessionDep, _: CurrentUser, offset: int = 0, limit: int = 100
+    s: SessionDep, _: CurrentUser, offset: Offset = 0, limit: Limit = 100
 ) -> list[FieldPublic]:
-    if offset < 0 or not 1 <= limit <= 1000:
-        raise _invalid(["query", "limit"], "offset >= 0 and 1 <= limit <= 1000")
     return [_public(r) for r in crud.list_fields(s, offset=offset, limit=limit)]
 
 

@@ -8,7 +8,7 @@ from fastapi.exceptions import RequestValidationError
 from planner.field import FieldError
 from protocol.mission import Mission
 from server import crud
-from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
 from server.isoxml import prescription
 from server.jobs import (
     ConflictError,
@@ -74,10 +74,10 @@ def list_jobs(
     state: StateDep,
     _: CurrentUser,
     status: JobStatus | None = None,
-    offset: int = 0,
-    limit: int = 100,
+    offset: Offset = 0,
+    limit: Limit = 100,
 ) -> list[JobPublic]:
-    jobs = crud.list_jobs(s, status=status, offset=max(0, offset), limit=min(max(1, limit), 1000))
+    jobs = crud.list_jobs(s, status=status, offset=offset, limit=limit)
     for j in jobs:
         sync_progress(j, state.bridge)
     return [JobPublic.model_validate(summary(j)) for j in jobs]
