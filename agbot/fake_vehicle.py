@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 import signal
 import socket
 import threading
@@ -118,8 +119,6 @@ class FakeOptions:
 
 
 def run_fake_vehicle(opts: FakeOptions, *, stop: threading.Event | None = None) -> None:
-    import math
-
     import can
 
     mission = Mission.model_validate_json(opts.mission.read_text(encoding="utf-8"))

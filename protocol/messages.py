@@ -313,6 +313,18 @@ def decode(payload: bytes | str, expect: type[Any] | tuple[type[Any], ...] | Non
     return msg
 
 
+ImageKind = Literal["jpeg", "png"]
+
+
+def image_kind(data: bytes) -> ImageKind | None:
+    """ "jpeg" or "png" from a photo's signature bytes, or None (photos must be one of them)."""
+    if data[:3] == b"\xff\xd8\xff":
+        return "jpeg"
+    if data[:8] == b"\x89PNG\r\n\x1a\n":
+        return "png"
+    return None
+
+
 def chunks_of(data: bytes, **meta: Any) -> list[PhotoChunk]:
     """The chunks of a photo; `meta` (sample_id, pose, ...) rides on the first."""
     sha = hashlib.sha256(data).hexdigest()

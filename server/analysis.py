@@ -10,16 +10,16 @@
 3. Weeds: the vegetation outside the crop bands; cover = weed pixels / pixels outside the bands.
 
 The camera looks straight down; its footprint is `width_m` across the image (the simulated
-camera's 1 m by default). Classes beyond "weed" need a classifier (`Classifier`); none is
-plugged in here (the thesis's project matched active shape models), so the cover is for weeds
-of every kind together.
+camera's 1 m by default). Classes beyond "weed" come from a classifier passed to `analyse`
+(`Classifier`: it gets the image and the weed mask); this project ships none (the thesis's
+project matched active shape models), so the server's maps have the one class "weed".
 """
 
 from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -36,6 +36,7 @@ class PhotoAnalysis:
     crop_pct: float
     exg_threshold: float
     row_phase_m: float | None  # where the rows were found across the image, from its centre
+    classes: dict[str, float] = field(default_factory=dict)  # cover % per class, if classified
 
 
 class Classifier(Protocol):
@@ -98,6 +99,7 @@ def analyse(
     row_angle: float = 0.0,
     width_m: float = 1.0,
     crop_band_m: float = 0.03,
+    classifier: Classifier | None = None,
 ) -> PhotoAnalysis:
     """The weed cover of a photo (h, w, 3). `row_angle` [rad]: the rows' direction from the
     image's up axis (the body's x axis), counter-clockwise; None `row_spacing`: no crop."""
@@ -135,4 +137,5 @@ def analyse(
         crop_pct=100.0 * float(crop.mean()),
         exg_threshold=thr,
         row_phase_m=phase,
+        classes=classifier.classify(img, weeds) if classifier is not None else {},
     )

@@ -51,6 +51,7 @@ def create_app(settings: Settings) -> FastAPI:
             sessions=sessions,
             bridge=bridge,
             limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
+            jwt_key=settings.jwt_key(),
         )
         restored = restore(sessions, bridge)
         if restored:

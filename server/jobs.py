@@ -12,6 +12,7 @@ vehicle through the bridge; pause, resume and abort go to it as operator command
 from __future__ import annotations
 
 import logging
+import re
 import threading
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -195,8 +196,6 @@ class JobSupervisor:
 def field_error_location(e: FieldError) -> list[str | int]:
     """Where in a field's body a planner error points: a hole, or the boundary."""
     msg = str(e)
-    import re
-
     m = re.search(r"holes\[(\d+)\]", msg)
     if m:
         return ["body", "holes", int(m.group(1))]

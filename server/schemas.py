@@ -138,4 +138,4 @@ class Health(BaseModel):
     status: Literal["ok"]
     version: str
     database: str
-    zenoh: str
+    zenoh: Literal["router", "client"] = Field(description="embedded router, or client of one")

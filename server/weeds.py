@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -74,6 +73,4 @@ def job_weed_map(
     gj = to_geojson(m, fld.projector)
     gj["properties"]["samples"] = len(photos)
     gj["properties"]["mean_cover_pct"] = round(float(np.mean(cover)), 3)
-    if not math.isfinite(gj["properties"]["mean_cover_pct"]):
-        raise ValueError("the analyses gave no finite cover")
     return m, gj

@@ -26,6 +26,7 @@ class AppState:
     sessions: sessionmaker[Session]
     bridge: Bridge
     limiter: LoginLimiter
+    jwt_key: str  # read once at start (it may live in a file of the data dir)
     extra: dict[str, Any] = field(default_factory=dict)
 
 
@@ -78,7 +79,7 @@ def get_principal(request: Request, state: StateDep, s: SessionDep, token: Token
     admin = state.settings.admin_token
     if admin and secrets.compare_digest(token.encode(), admin.encode()):
         return Principal("admin-token", "admin")
-    claims = decode_access_token(token, key=state.settings.jwt_key())
+    claims = decode_access_token(token, key=state.jwt_key)
     if claims is None:
         raise _unauthorized("the token is invalid or has expired")
     user = get_user_by_id(s, user_id=str(claims["sub"]))

@@ -17,11 +17,11 @@ import numpy as np
 
 from planner.field import local_polygon
 from planner.mission import plan_mission
+from protocol.messages import image_kind
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from server.bridge import Bridge
-from vehicle_agent.platforms.camera import image_kind
 from vehicle_agent.sim.analysis import wheel_lane_offsets
 
 from .conftest import FARM, client_session

@@ -44,6 +44,23 @@ def test_a_photos_weed_cover_is_the_weeds_it_shows(offset: float, theta: float) 
     assert a.crop_pct > 2.0  # the rows were found
 
 
+def test_a_classifier_plugged_in_gets_the_weed_mask() -> None:
+    class Halves:
+        def classify(self, image: np.ndarray, weeds: np.ndarray) -> dict[str, float]:
+            h = weeds.shape[0] // 2
+            return {"top": 100.0 * weeds[:h].mean(), "bottom": 100.0 * weeds[h:].mean()}
+
+    world = World(heading=0.0, row_offsets=[0.0], row_spacing=0.5, weed_density=lambda x, y: 0.4)
+    img = render(world, 3.0, 0.0, 0.0)
+    plain = analyse(img, row_spacing=0.5)
+    a = analyse(img, row_spacing=0.5, classifier=Halves())
+    assert plain.classes == {} and set(a.classes) == {"top", "bottom"}
+    # the mask it got is the weeds the cover counts: over the whole image rather than the part
+    # outside the crop bands (2 x 3 cm of every 50 cm)
+    whole = (a.classes["top"] + a.classes["bottom"]) / 2
+    assert whole == pytest.approx(a.weed_cover_pct * (1 - 2 * 0.03 / 0.5), rel=0.05)
+
+
 def test_bare_soil_has_no_weeds() -> None:
     world = World(heading=0.0, row_offsets=[0.0], row_spacing=0.5, weed_density=lambda x, y: 0.0)
     a = analyse(render(world, 1.0, 0.0, 0.0), row_spacing=0.5)

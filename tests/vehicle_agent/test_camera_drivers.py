@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from protocol.messages import image_kind
 from vehicle_agent.platforms.camera import (
     CameraError,
     CommandCamera,
     HttpSnapshotCamera,
-    image_kind,
 )
 
 

@@ -218,17 +218,13 @@ class Autopilot:
         if self.manual is not None:
             self.est = est
             if self.ctrl is None:  # a leg's controller to hand back to
-                seq.begin(est)
-                self.ctrl = self._pbc.initial_state(
-                    seq.leg.controller, seq.potential, params, est.beta
-                )
+                self._begin_first(est)
             return self._drive_manual(self.manual, est, beta_now, pair_now)
         if halt is None and (self.waiting or (self.finished and not _stops(seq.potential))):
             halt = "brake"  # no leg to drive: never drive on past a way-point without one
         halted = halt is not None
         if self.ctrl is None:
-            seq.begin(est)
-            self.ctrl = self._pbc.initial_state(seq.leg.controller, seq.potential, params, est.beta)
+            self._begin_first(est)
             self._start_align(est, t)
         elif self.waiting:
             pass  # the leg is not handed over: it cannot be reached yet
@@ -246,14 +242,14 @@ class Autopilot:
             if row_meas is not None:
                 self.rows.update(row_meas[0], est.x, est.y, est.theta, row_meas[1])
             pot = self._follow_rows(pot)
-        m = self._measured(
-            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair, est.tilt
-        )
+        m = self._measured_of(est)
         c0 = time.perf_counter()
         settings = seq.settings(est)
         if self.overrides:
             settings = self._override(settings)
-        cmd, ctrl_next = self.controller(m, pot, settings, self.ctrl, params, self.dt)
+        ctrl = self.ctrl
+        assert ctrl is not None  # begun above
+        cmd, ctrl_next = self.controller(m, pot, settings, ctrl, params, self.dt)
         self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if halt is not None:
             # the controller's state is frozen; the steering holds where it is
@@ -268,6 +264,18 @@ class Autopilot:
         if self.holding and not halted:
             cmd = hold_command(cmd, beta_now, pair_now)  # stopped at the end (thesis 8.1)
         return cmd
+
+    def _begin_first(self, est: Estimate) -> None:
+        seq = self.seq
+        seq.begin(est)
+        self.ctrl = self._pbc.initial_state(
+            seq.leg.controller, seq.potential, self.params, est.beta
+        )
+
+    def _measured_of(self, est: Estimate) -> Measured:
+        return self._measured(  # type: ignore[no-any-return]
+            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair, est.tilt
+        )
 
     def _halted(
         self,
@@ -293,8 +301,7 @@ class Autopilot:
         beta_now: Sequence[float],
         pair_now: tuple[int, int],
     ) -> Command:
-        m = Measured(est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair)
-        cmd, nxt = manual_step(m, inp, self._manual, self.params, self.dt)
+        cmd, nxt = manual_step(self._measured_of(est), inp, self._manual, self.params, self.dt)
         if self.halt is not None:
             self._manual = ManualState(pair=nxt.pair)  # from rest again after the stop
             return self._halted(cmd, self.halt, est, beta_now, pair_now)

@@ -21,22 +21,13 @@ import tempfile
 import urllib.error
 import urllib.request
 from pathlib import Path
-from typing import Literal, Protocol
+from typing import Protocol
 
-ImageKind = Literal["jpeg", "png"]
+from protocol.messages import image_kind
 
 
 class CameraError(RuntimeError):
     """The camera gave no image (the message says why)."""
-
-
-def image_kind(data: bytes) -> ImageKind | None:
-    """ "jpeg" or "png" from the bytes' signature, or None."""
-    if data[:3] == b"\xff\xd8\xff":
-        return "jpeg"
-    if data[:8] == b"\x89PNG\r\n\x1a\n":
-        return "png"
-    return None
 
 
 def _checked(data: bytes, source: str) -> bytes:

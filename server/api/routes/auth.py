@@ -41,7 +41,7 @@ def login(
         )
     state.limiter.succeeded(key)
     minutes = state.settings.access_token_minutes
-    token = create_access_token(user.id, key=state.settings.jwt_key(), minutes=minutes)
+    token = create_access_token(user.id, key=state.jwt_key, minutes=minutes)
     return Token(access_token=token, expires_in=minutes * 60)
 
 

@@ -6,9 +6,9 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
-from shapely.geometry import mapping
 
-from planner.field import Field, FieldError, build_field, read_field, to_geojson_geometry
+from planner.field import Field, FieldError, field_from_input, read_field, to_geojson_geometry
+from protocol.plan import FieldInput
 from server import crud
 from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
 from server.jobs import field_error_location, field_of
@@ -39,35 +39,22 @@ def _invalid(loc: list[str | int], msg: str) -> RequestValidationError:
 
 
 def _geometry(obj: dict[str, Any]) -> dict[str, Any]:
+    """A GeoJSON geometry, or a Feature's (validated already by the planner)."""
     geom = obj.get("geometry") if obj.get("type") == "Feature" else obj
-    if not isinstance(geom, dict):
-        return obj
-    return geom
+    return geom if isinstance(geom, dict) else obj
 
 
 @router.post("", status_code=201)
 def create_field(body: FieldCreate, s: SessionDep, _: CurrentUser) -> FieldPublic:
-    from shapely.geometry import shape
-
     try:
-        boundary = shape(_geometry(body.boundary))
-    except (KeyError, TypeError, ValueError, AttributeError) as e:
-        raise _invalid(["body", "boundary"], f"not a GeoJSON geometry: {e}") from None
-    holes = []
-    for i, h in enumerate(body.holes):
-        try:
-            holes.append((f"holes[{i}]", shape(_geometry(h))))
-        except (KeyError, TypeError, ValueError, AttributeError) as e:
-            raise _invalid(["body", "holes", i], f"not a GeoJSON geometry: {e}") from None
-    try:
-        fld = build_field(boundary, holes_wgs84=holes, name=body.name)
+        fld = field_from_input(FieldInput(geometry=body.boundary, holes=body.holes, name=body.name))
     except FieldError as e:
         raise _invalid(field_error_location(e), str(e)) from None
     row = crud.create_field(
         s,
         name=body.name,
-        boundary=dict(mapping(boundary)),
-        holes=[dict(mapping(h)) for _, h in holes],
+        boundary=_geometry(body.boundary),
+        holes=[_geometry(h) for h in body.holes],
         area_m2=float(fld.area_m2),
     )
     return _public(row, fld)
@@ -94,6 +81,7 @@ async def import_field(
             fld = read_field(path, feature=feature)
         except (FieldError, UnicodeDecodeError) as e:
             msg = str(e).replace(str(path), file.filename or "file")
+            msg = msg.replace("--feature NAME", "the form field `feature`")  # CLI wording
             raise _invalid(["body", "file"], msg) from None
     boundary = to_geojson_geometry(fld.boundary, fld.projector)
     kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"

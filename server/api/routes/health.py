@@ -23,5 +23,5 @@ def health(state: StateDep) -> Health:
         status="ok",
         version=v,
         database=state.engine.dialect.name,
-        zenoh="connected" if not state.settings.zenoh_connect else "client",
+        zenoh="client" if state.settings.zenoh_connect else "router",
     )

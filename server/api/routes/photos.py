@@ -6,6 +6,7 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Response
 
+from protocol.messages import image_kind
 from protocol.mission import Mission
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
@@ -16,12 +17,9 @@ _SHA = re.compile(r"^[0-9a-f]{64}$")
 THUMB_PX = 256
 
 
-def _kind(data: bytes) -> str:
-    if data[:3] == b"\xff\xd8\xff":
-        return "image/jpeg"
-    if data[:8] == b"\x89PNG\r\n\x1a\n":
-        return "image/png"
-    return "application/octet-stream"
+def _media_type(data: bytes) -> str:
+    kind = image_kind(data)
+    return f"image/{kind}" if kind is not None else "application/octet-stream"
 
 
 @router.get("/jobs/{job_id}/photos")
@@ -65,7 +63,7 @@ def _read(state: Any, sha256: str) -> bytes:
 def photo(sha256: str, state: StateDep, _: CurrentUser) -> Response:
     data = _read(state, sha256)
     return Response(
-        data, media_type=_kind(data), headers={"Cache-Control": "private, max-age=31536000"}
+        data, media_type=_media_type(data), headers={"Cache-Control": "private, max-age=31536000"}
     )
 
 

@@ -90,9 +90,18 @@ def test_files_import_as_wkt_and_geojson(client: TestClient) -> None:
     assert r.json()["properties"]["source"] == "wkt" and r.json()["properties"]["area_m2"] > 1000
     zones = (FIELDS / "at_isoxml_zones.geojson").read_bytes()
     r = client.post("/api/v1/fields/import", files={"file": ("zones.geojson", zones)}, headers=h)
-    assert r.status_code in (201, 422)
-    if r.status_code == 422:  # a FeatureCollection of several: pick one by name
-        assert "feature" in r.json()["detail"][0]["msg"]
+    # four features: which is the field must be said
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"]
+    msg = r.json()["detail"][0]["msg"]
+    assert "form field `feature`" in msg and "border" in msg
+    r = client.post(
+        "/api/v1/fields/import",
+        files={"file": ("zones.geojson", zones)},
+        data={"feature": "border", "name": "Austria"},
+        headers=h,
+    )
+    assert r.status_code == 201, r.text
+    assert r.json()["properties"]["name"] == "Austria" and r.json()["properties"]["area_m2"] > 100
     r = client.post(
         "/api/v1/fields/import", files={"file": ("junk.geojson", b"{not json")}, headers=h
     )

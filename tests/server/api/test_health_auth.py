@@ -20,7 +20,7 @@ def test_health_names_the_database(client: TestClient, db_url: str) -> None:
     r = client.get("/api/v1/health")
     assert r.status_code == 200
     body = r.json()
-    assert body["status"] == "ok"
+    assert body["status"] == "ok" and body["zenoh"] == "router"  # embedded by default
     assert body["database"] == ("sqlite" if db_url.startswith("sqlite") else "postgresql")
 
 
