@@ -212,7 +212,6 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
             else hardware_platform(mission, client, opts)
         )
         rt = RealtimePlatform(inner, hz=opts.hz, speed=opts.speed)
-        link.clock = lambda: rt.time if rt is not None else 0.0
         agent = MissionAgent(
             link,
             client,

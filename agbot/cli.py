@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import math
+import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -591,6 +593,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    if hasattr(signal, "SIGUSR1") and argv is None:
+        # `kill -USR1 <pid>` prints every thread's stack: how a hung process is diagnosed
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     args = build_parser().parse_args(argv)
     if getattr(args, "max_step", 1.0) <= 0:
         print("agbot: --max-step must be positive", file=sys.stderr)

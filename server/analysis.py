@@ -52,7 +52,7 @@ def decode_image(data: bytes) -> NDArray[np.uint8]:
     try:
         img = Image.open(io.BytesIO(data))
         img.load()
-    except (UnidentifiedImageError, OSError) as e:
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise ValueError(f"not an image: {e}") from None
     if img.format not in ("PNG", "JPEG"):
         raise ValueError(f"a {img.format} image: photos must be PNG or JPEG")

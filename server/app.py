@@ -24,6 +24,7 @@ from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
 from server.jobs import JobSupervisor, restore
+from server.weeds import record_photos, unrecorded_photos
 from server.zenoh_session import open_session
 
 API = "/api/v1"
@@ -53,6 +54,14 @@ def create_app(settings: Settings) -> FastAPI:
             limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
             jwt_key=settings.jwt_key(),
         )
+
+        def record(meta: dict[str, Any]) -> None:
+            record_photos(sessions, [meta])
+
+        bridge.photos.on_stored = record
+        recorded = record_photos(sessions, unrecorded_photos(sessions, bridge.photos))
+        if recorded:
+            log.info("recorded %d photo(s) stored before the last stop", recorded)
         restored = restore(sessions, bridge)
         if restored:
             log.info("restored %d running job(s): %s", len(restored), ", ".join(restored))

@@ -201,7 +201,9 @@ class Bridge:
     def _on_photo_query(self, query: Any) -> None:
         chunk = self._decode_query(query, PhotoChunk)
         if chunk is not None:
-            query.reply(str(query.key_expr), encode(self.photos.on_chunk(chunk)))
+            key = str(query.key_expr)
+            ack = self.photos.on_chunk(chunk, vehicle=self._vehicle(key))
+            query.reply(key, encode(ack))
 
     def _answer(self, query: Any, kind: type, handle: Any) -> None:
         key = str(query.key_expr)

@@ -11,7 +11,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from server.core.security import hash_password, verify_password
-from server.models import FieldRow, JobRow, User, VehicleRow
+from server.models import FieldRow, JobRow, PhotoRow, User, VehicleRow
 
 
 def create_user(s: Session, *, username: str, password: str, role: str = "farmer") -> User:
@@ -137,3 +137,41 @@ def active_job_of(s: Session, *, vehicle_id: str) -> JobRow | None:
         JobRow.vehicle_id == vehicle_id, JobRow.status.in_(("running", "paused"))
     )
     return s.scalar(q)
+
+
+def record_photo(s: Session, *, meta: dict[str, Any], source: str = "vehicle") -> PhotoRow:
+    """The photo's row from its store metadata (`PhotoStore`); an existing row is kept: the
+    same bytes sent again are the same photo."""
+    row = s.get(PhotoRow, meta["sha256"])
+    if row is not None:
+        return row
+    row = PhotoRow(
+        sha256=meta["sha256"],
+        mission_id=meta.get("mission_id"),
+        vehicle_id=meta.get("vehicle"),
+        sample_id=meta.get("sample_id"),
+        seq=meta.get("seq"),
+        x=meta.get("x"),
+        y=meta.get("y"),
+        theta=meta.get("theta"),
+        t=meta.get("t"),
+        size_bytes=int(meta["bytes"]),
+        content_type=str(meta.get("content_type") or "application/octet-stream"),
+        source=source,
+    )
+    s.add(row)
+    s.flush()
+    return row
+
+
+def get_photo(s: Session, *, sha256: str) -> PhotoRow | None:
+    return s.get(PhotoRow, sha256)
+
+
+def photos_of_mission(s: Session, *, mission_id: str) -> list[PhotoRow]:
+    q = select(PhotoRow).where(PhotoRow.mission_id == mission_id)
+    return list(s.scalars(q.order_by(PhotoRow.seq, PhotoRow.sample_id, PhotoRow.sha256)))
+
+
+def known_photos(s: Session) -> set[str]:
+    return set(s.scalars(select(PhotoRow.sha256)))

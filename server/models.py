@@ -81,3 +81,25 @@ class JobRow(Base):
     updated_at: Mapped[datetime] = mapped_column(
         DateTime(timezone=True), default=_now, onupdate=_now
     )
+
+
+class PhotoRow(Base):
+    """A photo the vehicle sent: the bytes are on disk under their sha256 (PhotoStore), the
+    rest is here; `analysis` is filled in once, the first time the photo is mapped."""
+
+    __tablename__ = "photos"
+
+    sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
+    mission_id: Mapped[str | None] = mapped_column(String(64), index=True, nullable=True)
+    vehicle_id: Mapped[str | None] = mapped_column(String(63), nullable=True)
+    sample_id: Mapped[str | None] = mapped_column(String(100), nullable=True)
+    seq: Mapped[int | None] = mapped_column(Integer, nullable=True)
+    x: Mapped[float | None] = mapped_column(Float, nullable=True)
+    y: Mapped[float | None] = mapped_column(Float, nullable=True)
+    theta: Mapped[float | None] = mapped_column(Float, nullable=True)
+    t: Mapped[float | None] = mapped_column(Float, nullable=True)
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    content_type: Mapped[str] = mapped_column(String(32))
+    source: Mapped[str] = mapped_column(String(16), default="vehicle")  # vehicle | upload
+    analysis: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    received_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=_now)

@@ -1,7 +1,10 @@
 """Photos arriving in chunks: assembled, checked against their sha256, stored by content.
 
 Chunks may arrive more than once or out of order (the agent retries until acknowledged); a
-photo is stored once, atomically, when all its chunks are in and its bytes hash to its name.
+photo is stored once, atomically, when all its chunks are in, its bytes hash to its name and
+they are a JPEG or PNG. The bytes and a metadata sidecar are written first, then `on_stored`
+is told (the server records the photo in its database): a crash between the two loses
+nothing, since the server records every sidecar it does not know yet when it starts.
 """
 
 from __future__ import annotations
@@ -9,14 +12,18 @@ from __future__ import annotations
 import base64
 import hashlib
 import json
+import logging
 import os
 import tempfile
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from protocol.messages import MAX_PHOTO_CHUNK, PhotoAck, PhotoChunk, chunks_of
+from protocol.messages import MAX_PHOTO_CHUNK, PhotoAck, PhotoChunk, chunks_of, image_kind
+
+log = logging.getLogger(__name__)
 
 __all__ = ["PhotoStore", "chunks_of"]
 
@@ -29,8 +36,12 @@ class _Partial:
 
 
 class PhotoStore:
-    def __init__(self, root: str | Path) -> None:
+    def __init__(
+        self, root: str | Path, *, on_stored: Callable[[dict[str, Any]], None] | None = None
+    ) -> None:
+        """`on_stored(meta)`: called once a photo is on disk, with its metadata (`meta`)."""
         self.root = Path(root)
+        self.on_stored = on_stored
         self._partial: dict[str, _Partial] = {}
         self._lock = threading.Lock()
 
@@ -43,7 +54,7 @@ class PhotoStore:
     def has(self, sha256: str) -> bool:
         return self.path(sha256).exists()
 
-    def on_chunk(self, c: PhotoChunk) -> PhotoAck:
+    def on_chunk(self, c: PhotoChunk, *, vehicle: str | None = None) -> PhotoAck:
         if self.has(c.sha256):  # already stored: a repeat after a lost ack
             return PhotoAck(sha256=c.sha256, index=c.index, complete=True)
         try:
@@ -80,6 +91,7 @@ class PhotoStore:
                         "content_type",
                     )
                 }
+                part.meta["vehicle"] = vehicle
             if len(part.chunks) < part.count:
                 return PhotoAck(sha256=c.sha256, index=c.index, complete=False)
             blob = b"".join(part.chunks[i] for i in range(part.count))
@@ -91,11 +103,37 @@ class PhotoStore:
                 complete=False,
                 error="sha256 mismatch: send it again",
             )
-        self._write(self.path(c.sha256), blob)
-        self._write(
-            self.meta_path(c.sha256), json.dumps({**part.meta, "bytes": len(blob)}).encode()
-        )
+        kind = image_kind(blob)
+        if kind is None:
+            # the agent's camera drivers check this too: these bytes will never be a photo
+            return PhotoAck(
+                sha256=c.sha256, index=c.index, complete=False, error="not a JPEG or PNG image"
+            )
+        meta = {**part.meta, "bytes": len(blob), "content_type": f"image/{kind}"}
+        self.store(blob, meta)
         return PhotoAck(sha256=c.sha256, index=c.index, complete=True)
+
+    def store(self, blob: bytes, meta: dict[str, Any], *, notify: bool = True) -> str:
+        """Write a whole photo and its metadata (atomically, the bytes first) and tell
+        `on_stored` (unless not `notify`); its sha256."""
+        sha = hashlib.sha256(blob).hexdigest()
+        self._write(self.path(sha), blob)
+        self._write(self.meta_path(sha), json.dumps(meta).encode())
+        if notify and self.on_stored is not None:
+            try:
+                self.on_stored({**meta, "sha256": sha})
+            except Exception:  # recorded from its sidecar when the server starts again
+                log.exception("photo %s stored, but not recorded", sha[:12])
+        return sha
+
+    def all(self) -> list[dict[str, Any]]:
+        """The metadata of every stored photo (from the sidecars)."""
+        out = []
+        for p in self.root.glob("*/*.json"):
+            m = self.meta(p.stem)
+            if m is not None and self.has(p.stem):
+                out.append(m)
+        return out
 
     def meta(self, sha256: str) -> dict[str, Any] | None:
         """A stored photo's metadata (sample, mission, leg, pose, time, size), or None."""
@@ -107,11 +145,7 @@ class PhotoStore:
 
     def of_mission(self, mission_id: str) -> list[dict[str, Any]]:
         """The metadata of every stored photo of a mission, by leg."""
-        out = []
-        for p in self.root.glob("*/*.json"):
-            m = self.meta(p.stem)
-            if m is not None and m.get("mission_id") == mission_id and self.has(p.stem):
-                out.append(m)
+        out = [m for m in self.all() if m.get("mission_id") == mission_id]
         return sorted(out, key=lambda m: (m.get("seq") or 0, m.get("sample_id") or ""))
 
     @staticmethod

@@ -1,27 +1,30 @@
-"""A job's photos analysed (cached by content) and mapped."""
+"""A job's photos: recorded in the database, analysed (once each) and mapped."""
 
 from __future__ import annotations
 
-import json
 import logging
+from collections.abc import Iterable
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 import numpy as np
+from sqlalchemy.orm import Session, sessionmaker
 
 from protocol.mission import Mission
 from protocol.potentials import LinePotential
+from server import crud
 from server.analysis import analyse, decode_image
-from server.bridge import Bridge
+from server.core.db import transaction
 from server.jobs import field_of
-from server.models import FieldRow
+from server.models import FieldRow, PhotoRow, aware
+from server.photos import PhotoStore
 from server.weedmap import WeedMap, to_geojson, weed_map
 
 log = logging.getLogger(__name__)
 
 
-def _row_heading(mission: Mission, seq: int | None) -> float | None:
+def row_heading(mission: Mission, seq: int | None) -> float | None:
+    """The crop rows' heading at leg `seq` (its lane's; else the first lane's) [rad]."""
     legs = mission.legs
     if seq is not None and 0 <= seq < len(legs):
         pot = legs[seq].potential
@@ -31,34 +34,64 @@ def _row_heading(mission: Mission, seq: int | None) -> float | None:
     return lane.heading if lane is not None else None
 
 
+def record_photos(sessions: sessionmaker[Session], metas: Iterable[dict[str, Any]]) -> int:
+    """Record stored photos (their `PhotoStore` metadata) in the database; how many."""
+    n = 0
+    with transaction(sessions) as s:
+        for meta in metas:
+            crud.record_photo(s, meta=meta)
+            n += 1
+    return n
+
+
+def unrecorded_photos(sessions: sessionmaker[Session], store: PhotoStore) -> list[dict[str, Any]]:
+    """The photos on disk the database does not know (stored just before a crash)."""
+    with sessions() as s:
+        known = crud.known_photos(s)
+    return [m for m in store.all() if m["sha256"] not in known]
+
+
 def photo_analyses(
-    bridge: Bridge, mission: Mission, *, row_spacing: float, cache: Path
+    s: Session, store: PhotoStore, mission: Mission, *, row_spacing: float
 ) -> list[dict[str, Any]]:
-    """Each stored photo of the mission with its analysis (made once per photo)."""
+    """Each recorded photo of the mission with its analysis (made once per photo, kept in
+    its row: they are stored when the caller's transaction commits)."""
     out = []
-    cache.mkdir(parents=True, exist_ok=True)
-    for meta in bridge.photos.of_mission(mission.mission_id):
-        sha = meta["sha256"]
-        path = cache / f"{sha}.json"
-        try:
-            result = json.loads(path.read_text())
-        except (OSError, ValueError):
-            heading = _row_heading(mission, meta.get("seq"))
-            theta = float(meta.get("theta") or 0.0)
+    for row in crud.photos_of_mission(s, mission_id=mission.mission_id):
+        if row.analysis is None:
+            heading = row_heading(mission, row.seq)
             try:
-                img = decode_image(bridge.photos.path(sha).read_bytes())
-            except ValueError as e:
-                log.warning("photo %s cannot be analysed: %s", sha[:12], e)
+                img = decode_image(store.path(row.sha256).read_bytes())
+            except (OSError, ValueError) as e:
+                log.warning("photo %s cannot be analysed: %s", row.sha256[:12], e)
                 continue
             a = analyse(
                 img,
                 row_spacing=row_spacing if heading is not None else None,
-                row_angle=(heading or 0.0) - theta,
+                row_angle=(heading or 0.0) - (row.theta or 0.0),
             )
-            result = asdict(a)
-            path.write_text(json.dumps(result))
-        out.append({**meta, "analysis": result})
+            row.analysis = asdict(a)
+            s.flush()
+        out.append({**photo_meta(row), "analysis": row.analysis})
     return out
+
+
+def photo_meta(row: PhotoRow) -> dict[str, Any]:
+    return {
+        "sha256": row.sha256,
+        "mission_id": row.mission_id,
+        "vehicle": row.vehicle_id,
+        "sample_id": row.sample_id,
+        "seq": row.seq,
+        "x": row.x,
+        "y": row.y,
+        "theta": row.theta,
+        "t": row.t,
+        "bytes": row.size_bytes,
+        "content_type": row.content_type,
+        "source": row.source,
+        "received_at": aware(row.received_at).isoformat(),
+    }
 
 
 def job_weed_map(

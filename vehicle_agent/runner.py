@@ -132,7 +132,7 @@ class MissionAgent:
             self._fence = Fence(self.geofence)
         self.platform.on_tick = self._tick
         self._next_tel = self._next_hb = self._t_start = self.platform.time
-        self.link.last_answer = self.platform.time
+        self.link.last_answer = self.link.clock()
 
     @property
     def seq(self) -> int | None:
@@ -186,7 +186,7 @@ class MissionAgent:
         self._next_hb = t + (self.heartbeat_s if ok is not None else self.heartbeat_retry_s)
 
     def _heartbeats(self, stop: threading.Event) -> None:
-        """The heartbeat thread: on the platform's clock, which the link's age is measured on."""
+        """The heartbeat thread: due on the platform's clock (the link's age is on the link's)."""
         while not stop.is_set():
             t = self.platform.time
             if t + 1e-9 >= self._next_hb:
@@ -205,7 +205,7 @@ class MissionAgent:
         sup = self.supervisor
         sup.update(
             t,
-            link_age_s=t - self.link.last_answer,
+            link_age_s=self.link.clock() - self.link.last_answer,
             gps_ok=bool(tel["gps_ok"]),
             position_sigma=float(tel["position_sigma"]),
             inside_fence=self._fence is None or self._fence.contains(tel["x"], tel["y"]),

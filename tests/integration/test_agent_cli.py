@@ -8,6 +8,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -28,7 +29,34 @@ def _agent(router: str, tmp: Path, mission_file: Path, *extra: str) -> subproces
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )  # fmt: skip
+
+
+def _finish(proc: subprocess.Popen[str], timeout: float, bridge: Bridge) -> str:
+    """The agent's output once it has ended. Nothing here resumes a stopped vehicle, so a
+    stop fails the test at once, and so does a hang: with every thread's stack (the agent
+    prints them on SIGUSR1) and the events the base has seen."""
+    lines: list[str] = []
+    assert proc.stdout is not None
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout or []), daemon=True)
+    reader.start()  # read all along: a full pipe would block the agent
+    deadline = time.time() + timeout
+    stopped = False
+    while proc.poll() is None and time.time() < deadline and not stopped:
+        stopped = any(e.kind == "stop" for e in list(bridge.events.get("av01", [])))
+        time.sleep(0.1)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGUSR1)
+        time.sleep(2.0)
+        proc.kill()
+    proc.wait(10)
+    reader.join(10)
+    out = "".join(lines)
+    if stopped or time.time() >= deadline:
+        events = "\n".join(map(repr, list(bridge.events.get("av01", []))))
+        raise AssertionError(f"the agent stopped or hung:\n{out}\n{events}")
+    return out
 
 
 def test_the_agent_process_runs_a_mission_on_its_real_time_loop(
@@ -42,7 +70,7 @@ def test_the_agent_process_runs_a_mission_on_its_real_time_loop(
     try:
         bridge.assign("av01", plan.mission)
         proc = _agent(router, tmp_path, mission_file)
-        out, _ = proc.communicate(timeout=240)
+        out = _finish(proc, 240, bridge)
         assert proc.returncode == 0, out
         assert "completed (done)" in out
         p = bridge.progress("av01")
@@ -83,7 +111,7 @@ def test_an_agent_process_killed_mid_mission_goes_on_at_the_next_undone_leg(
         killed_at = p.done
         assert 0 < killed_at < n - 1
         proc = _agent(router, tmp_path, mission_file)
-        out, _ = proc.communicate(timeout=240)
+        out = _finish(proc, 240, bridge)
         assert proc.returncode == 0, out
         assert p.finished and sorted(p.records) == list(range(n))
         # only the leg being driven when it was killed was served again

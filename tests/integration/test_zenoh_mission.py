@@ -142,7 +142,6 @@ def test_two_vehicles_run_two_missions_without_crosstalk(router, tmp_path):
 def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
     import hashlib
     import json as _json
-    import os
 
     from protocol.messages import chunks_of
 
@@ -150,11 +149,12 @@ def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
     bridge = Bridge(base_s, FARM, tmp_path / "base")
     agent_s = client_session(router)
     link = AgentLink(agent_s, VehicleKeys(FARM, "av01"), timeout_s=2.0)
-    photo = os.urandom(6 * 1024 * 1024)  # 6 MB: Zenoh would drop it as one message
+    photo = _noise_png(1450, 1450)  # over 6 MB: Zenoh would drop it as one message
+    assert len(photo) > 6_000_000
     chunks = chunks_of(
         photo, sample_id="s0003-00002", mission_id="m", seq=12, x=1.5, y=-2.0, theta=0.1, t=33.0
     )
-    assert len(chunks) == 24
+    assert len(chunks) == 25
     assert link.upload_photo(chunks)
     sha = hashlib.sha256(photo).hexdigest()
     assert bridge.photos.path(sha).read_bytes() == photo
@@ -170,7 +170,8 @@ def test_photo_store_refuses_bad_chunks_and_checks_the_hash(tmp_path):
     from server.photos import PhotoStore
 
     store = PhotoStore(tmp_path)
-    chunks = chunks_of(b"x" * 600_000)
+    chunks = chunks_of(_noise_png(450, 450))
+    assert len(chunks) > 2
     tampered = chunks[-1].model_copy(update={"data_b64": chunks[0].data_b64})
     for c in chunks[:-1]:
         assert not store.on_chunk(c).complete
@@ -179,3 +180,21 @@ def test_photo_store_refuses_bad_chunks_and_checks_the_hash(tmp_path):
     for c in chunks:  # sent again whole, in another order
         ack = store.on_chunk(c)
     assert ack.complete and store.has(chunks[0].sha256)
+    # whole and hashing right, but not a photo: refused, never stored
+    junk = chunks_of(b"x" * 600_000)
+    acks = [store.on_chunk(c) for c in junk]
+    assert not acks[-1].complete and acks[-1].error == "not a JPEG or PNG image"
+    assert not store.has(junk[0].sha256)
+
+
+def _noise_png(w: int, h: int) -> bytes:
+    """A PNG of random pixels: it does not compress, so its size is about 3 w h bytes."""
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    px = np.random.default_rng(0).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(px).save(buf, format="PNG", compress_level=1)
+    return buf.getvalue()

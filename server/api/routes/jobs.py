@@ -130,10 +130,10 @@ def _weed_map(s: Any, state: Any, job_id: str, cell_m: float) -> tuple[Any, Any,
     fld = crud.get_field(s, field_id=job.field_id)
     assert fld is not None  # a job's field cannot be deleted under it
     photos = photo_analyses(
-        state.bridge,
+        s,
+        state.bridge.photos,
         Mission.model_validate(mission),
         row_spacing=float(job.spec["row_spacing"]),
-        cache=state.settings.data_dir / "analysis",
     )
     if not photos:
         raise HTTPException(

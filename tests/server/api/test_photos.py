@@ -1,0 +1,150 @@
+"""Photos uploaded by hand for a sample point: checked (415, 413, 422 naming sample_id, 409 for
+a sample that has one), recorded in the database with their analysis, and a photo whose
+sidecar reached the disk but not the database recorded when the server starts again."""
+
+from __future__ import annotations
+
+import hashlib
+import io
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from fastapi.testclient import TestClient
+
+from server.app import create_app
+from server.core.config import Settings
+from server.photos import PhotoStore
+
+from .conftest import farmer, rectangle
+
+JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
+       "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
+
+
+def _image(kind: str = "JPEG", *, green: float = 0.2, seed: int = 0) -> bytes:
+    """Soil with a `green` fraction of plant-green pixels, as a JPEG or PNG."""
+    from PIL import Image
+
+    rng = np.random.default_rng(seed)
+    img = np.empty((120, 160, 3), np.uint8)
+    img[:] = (110, 80, 55)
+    img[rng.random((120, 160)) < green] = (40, 150, 40)
+    buf = io.BytesIO()
+    Image.fromarray(img).save(buf, format=kind)
+    return buf.getvalue()
+
+
+def _job(c: TestClient, h: dict[str, str]) -> tuple[str, list[str]]:
+    r = c.post("/api/v1/fields", json={"name": "f", "boundary": rectangle()}, headers=h)
+    assert r.status_code == 201, r.text
+    r = c.post("/api/v1/jobs", json={**JOB, "field_id": r.json()["id"]}, headers=h)
+    assert r.status_code == 201, r.text
+    job_id = r.json()["id"]
+    plan = c.get(f"/api/v1/jobs/{job_id}/plan", headers=h).json()
+    samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"]
+    assert len(samples) > 3
+    return job_id, samples
+
+
+def _upload(
+    c: TestClient, h: dict[str, str], job_id: str, sample: str, data: bytes, name: str = "p.jpg"
+) -> Any:
+    return c.post(
+        f"/api/v1/jobs/{job_id}/photos",
+        data={"sample_id": sample},
+        files={"file": (name, data, "application/octet-stream")},
+        headers=h,
+    )
+
+
+def test_an_uploaded_photo_is_placed_at_its_sample_and_analysed(client: TestClient) -> None:
+    h = farmer(client)
+    job_id, samples = _job(client, h)
+    jpeg = _image("JPEG", green=0.3)
+    r = _upload(client, h, job_id, samples[0], jpeg)
+    assert r.status_code == 201, r.text
+    up = r.json()
+    assert up["sha256"] == hashlib.sha256(jpeg).hexdigest()
+    assert up["source"] == "upload" and up["content_type"] == "image/jpeg"
+    plan = client.get(f"/api/v1/jobs/{job_id}/plan", headers=h).json()
+    point = next(w for w in plan["waypoints"] if w["id"] == samples[0])
+    assert (up["x"], up["y"]) == (point["x"], point["y"])
+    r = _upload(client, h, job_id, samples[1], _image("PNG", green=0.05), "p.png")
+    assert r.status_code == 201, r.text
+    photos = client.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()
+    by = {p["sample_id"]: p for p in photos}
+    assert set(by) == {samples[0], samples[1]}
+    # more green in the first: the analysis sees it (its cover, whether crop or weed)
+    veg = {k: p["analysis"]["vegetation_pct"] for k, p in by.items()}
+    assert veg[samples[0]] > veg[samples[1]] + 10
+    assert client.get(up["url"], headers=h).content == jpeg
+    assert client.get(up["thumbnail_url"], headers=h).headers["content-type"] == "image/png"
+
+
+def test_bad_uploads_are_refused_and_nothing_is_stored(
+    settings_for: Callable[..., Settings],
+) -> None:
+    with TestClient(create_app(settings_for(max_upload_mb=0.05))) as c:
+        h = farmer(c)
+        job_id, samples = _job(c, h)
+        jpeg = _image()
+        assert _upload(c, h, "nope", samples[0], jpeg).status_code == 404
+        r = _upload(c, h, job_id, "no-such-sample", jpeg)
+        assert r.status_code == 422
+        assert r.json()["detail"][0]["loc"] == ["body", "sample_id"]
+        r = c.post(
+            f"/api/v1/jobs/{job_id}/photos", files={"file": ("p.jpg", jpeg)}, headers=h
+        )  # no sample_id at all
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "sample_id"]
+        assert _upload(c, h, job_id, samples[0], b"GIF89a" + b"\0" * 100).status_code == 415
+        # a JPEG's signature on bytes that do not decode
+        assert _upload(c, h, job_id, samples[0], jpeg[:40]).status_code == 415
+        noise = np.random.default_rng(1).integers(0, 255, (400, 400, 3), dtype=np.uint8)
+        from PIL import Image
+
+        buf = io.BytesIO()
+        Image.fromarray(noise).save(buf, format="PNG")
+        assert len(buf.getvalue()) > 0.05 * 1024 * 1024
+        assert _upload(c, h, job_id, samples[0], buf.getvalue()).status_code == 413
+        assert c.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json() == []
+        assert _upload(c, h, job_id, samples[0], jpeg).status_code == 201
+        r = _upload(c, h, job_id, samples[0], _image(seed=2))
+        assert r.status_code == 409 and "has a photo already" in r.json()["detail"]["msg"]
+        photos = c.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()
+        assert [p["sha256"] for p in photos] == [hashlib.sha256(jpeg).hexdigest()]
+        # without a token: 401
+        assert _upload(c, {}, job_id, samples[1], jpeg).status_code == 401
+
+
+def test_a_photo_on_disk_but_not_in_the_database_is_recorded_at_the_next_start(
+    settings_for: Callable[..., Settings],
+) -> None:
+    settings = settings_for()
+    with TestClient(create_app(settings)) as c:
+        h = farmer(c)
+        job_id, samples = _job(c, h)
+        plan = c.get(f"/api/v1/jobs/{job_id}/plan", headers=h).json()
+        photos_root = c.app.state.agbot.bridge.photos.root  # type: ignore[attr-defined]
+    point = next(w for w in plan["waypoints"] if w["id"] == samples[2])
+    # as if the server died between writing the photo and recording it
+    png = _image("PNG", seed=3)
+    sha = PhotoStore(photos_root).store(
+        png,
+        {
+            "mission_id": plan["mission_id"], "sample_id": samples[2], "seq": point["seq"],
+            "x": point["x"], "y": point["y"], "theta": 0.0, "t": 12.5, "bytes": len(png),
+            "content_type": "image/png", "vehicle": "av01",
+        },
+    )  # fmt: skip
+    with TestClient(create_app(settings)) as c:
+        h = {"Authorization": c.post(
+            "/api/v1/auth/token",
+            data={"username": "anna", "password": "correct horse battery"},
+        ).json()["access_token"]}  # fmt: skip
+        h = {"Authorization": f"Bearer {h['Authorization']}"}
+        photos = c.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()
+        assert [(p["sha256"], p["sample_id"], p["source"], p["vehicle"]) for p in photos] == [
+            (sha, samples[2], "vehicle", "av01")
+        ]
+        assert c.get(f"/api/v1/photos/{sha}", headers=h).content == png
