@@ -40,6 +40,7 @@ typecheck: $(STAMP)
 
 unit: $(STAMP) $(ACCEL) $(CHROMIUM)
 	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest
+	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest -m slow
 
 test: lint typecheck unit
 

@@ -42,6 +42,7 @@ services:
     build: .
     command:
       - demo
+      - --offline
       - --out
       - /data/demo
       - --scenario

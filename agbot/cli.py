@@ -19,6 +19,7 @@ from protocol.vehicle import VehicleParams
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEMO_SCENARIO = REPO_ROOT / "scenarios" / "fig7_17_four_rows.json"
 DEMO_FIELD = REPO_ROOT / "tests" / "data" / "fields" / "nl_field_188.wkt"
+DEMO_PLOT = REPO_ROOT / "scenarios" / "demo_plot.geojson"
 
 
 class CliError(Exception):
@@ -204,6 +205,28 @@ def cmd_server(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    if not args.offline:
+        from agbot.live_demo import DemoError, DemoOptions, run_demo
+
+        if not (args.speed > 0 and math.isfinite(args.speed)):
+            raise CliError("--speed must be a positive number")
+        try:
+            return run_demo(
+                DemoOptions(
+                    out=Path(args.out),
+                    field=Path(args.field) if args.field else DEMO_PLOT,
+                    http_port=args.port,
+                    viz_port=args.viz_port,
+                    speed=args.speed,
+                    exit_when_done=args.exit_when_done,
+                )
+            )
+        except DemoError as e:
+            raise CliError(f"demo: {e}") from None
+    if args.field is None:
+        args.field = str(DEMO_FIELD)
+    elif args.field == "":
+        args.field = None
     out = Path(args.out)
     print("agbot demo: the thesis's four-row example (figure 7.17) on the simulated vehicle")
     summary = run_sim(str(args.scenario), out, plot=True, params=VehicleParams())
@@ -579,14 +602,28 @@ def build_parser() -> argparse.ArgumentParser:
     fv.add_argument("--trace", help="write the true trajectory here (CSV) at the end")
     fv.set_defaults(func=cmd_fake_vehicle)
 
-    d = sub.add_parser("demo", help="run the demonstration")
+    d = sub.add_parser(
+        "demo",
+        help="the whole system: base station and a simulated vehicle over Zenoh, one job",
+    )
     d.add_argument("--out", default="artifacts/demo")
-    d.add_argument("--scenario", default=str(DEMO_SCENARIO))
+    d.add_argument("--port", type=int, default=8000, help="the base station's HTTP port")
+    d.add_argument("--viz-port", type=int, default=8081, help="the vehicle's 3D view")
+    d.add_argument("--speed", type=float, default=10.0, help="simulated time per wall time")
+    d.add_argument(
+        "--exit-when-done", action="store_true", help="stop once the job is done and mapped"
+    )
+    d.add_argument(
+        "--offline",
+        action="store_true",
+        help="instead: the thesis's four-row scenario, then the mission chain in one process",
+    )
+    d.add_argument("--scenario", default=str(DEMO_SCENARIO), help="(--offline)")
     d.add_argument(
         "--field",
-        default=str(DEMO_FIELD),
-        help="field for the mission-chain part ('' to skip it)",
-        type=lambda v: v or None,
+        default=None,
+        help=f"the job's field (default {DEMO_PLOT.name}; --offline: {DEMO_FIELD.name}, "
+        "'' to skip the chain)",
     )
     d.set_defaults(func=cmd_demo)
     return p

@@ -79,6 +79,7 @@ def _small_field(tmp_path: Path) -> Path:
 SMALL = ["--row-spacing", "0.5", "--sowing-direction-deg", "0", "--sample-spacing", "10"]
 
 
+@pytest.mark.slow
 def test_five_percent_of_messages_dropped_each_way_gives_the_same_records(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -101,6 +102,7 @@ def test_five_percent_of_messages_dropped_each_way_gives_the_same_records(
     assert [r["sample_id"] for r in pa] == [r["sample_id"] for r in pb]
 
 
+@pytest.mark.slow
 def test_base_restarted_mid_mission_resumes_at_the_next_undone_leg(tmp_path: Path) -> None:
     field = _small_field(tmp_path)
     faults = tmp_path / "faults.json"
@@ -169,6 +171,7 @@ def test_cli_runs_a_small_field_end_to_end(
     assert summary["events_received_by_base"] == len(events)
 
 
+@pytest.mark.slow
 def test_nl_field_188_mission_completes_with_every_sample_photographed(tmp_path: Path) -> None:
     fld = read_field(FIELDS / "nl_field_188.wkt")
     plan = plan_mission(

@@ -22,6 +22,8 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.sim.analysis import wheel_lane_offsets
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
+pytestmark = pytest.mark.slow  # one faulted mission, 16 s, shared by the module
+
 CUT = (100.0, 110.0)  # mid-row of lane 9
 GPS_SHORT = (250.0, 253.0)  # mid-row of lane 20
 GPS_LONG = (300.0, 310.0)

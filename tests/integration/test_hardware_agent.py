@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from planner.field import local_polygon
 from planner.mission import plan_mission
@@ -29,6 +30,7 @@ from .conftest import FARM, client_session
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 
 
+@pytest.mark.slow
 def test_the_hardware_agent_drives_the_fake_vehicle_across_processes(
     router: str, tmp_path: Path
 ) -> None:

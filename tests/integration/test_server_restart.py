@@ -15,6 +15,8 @@ import urllib.request
 from pathlib import Path
 from typing import Any
 
+import pytest
+
 from agbot.field_sim import free_port
 
 from ..server.api.conftest import rectangle
@@ -57,6 +59,7 @@ def _server(data: Path, port: int, zport: int) -> subprocess.Popen[str]:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 def test_a_server_killed_mid_job_comes_back_with_everything(tmp_path: Path) -> None:
     port, zport = free_port(), free_port()
     data = tmp_path / "server"

@@ -76,6 +76,7 @@ def test_idw_reproduces_samples_and_stays_within_their_range() -> None:
     assert spread[2] > spread[0]
 
 
+@pytest.mark.slow
 def test_the_map_correlates_with_the_ground_truth() -> None:
     """A 40 x 60 m field, rows sown 5 cm off the plan, a seeded weed field of patches: the
     map from 200-odd photos correlates with the truth (the issue's bar: r >= 0.8)."""

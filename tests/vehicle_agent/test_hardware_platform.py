@@ -132,6 +132,7 @@ def _lane_leg(gravity: float = 1.0) -> MissionLeg:
     )  # fmt: skip
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("slope_deg", [0.0, 4.0])
 def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers(
     slope_deg: float,
