@@ -204,16 +204,28 @@ def read_field(
     holes: Sequence[str] = (),
     max_area_m2: float = 1e7,
 ) -> Field:
-    """A field from a GeoJSON (Polygon, MultiPolygon, Feature or FeatureCollection) or WKT file.
+    """A field from a GeoJSON (Polygon, MultiPolygon, Feature or FeatureCollection) or WKT file,
+    or ISO 11783-10 TaskData (TASKDATA.XML or a zip of it: `planner.taskdata`).
 
     In a FeatureCollection, `feature` picks the boundary by its `name` property (required when
-    there is more than one feature) and each of `holes` names a feature to subtract.
+    there is more than one feature) and each of `holes` names a feature to subtract; in
+    TaskData, `feature` picks the partfield by name or id, and its obstacles are the holes.
     """
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        data = p.read_bytes()
     except OSError as e:
         raise FieldError(f"{p}: cannot read ({e.strerror or e})") from None
+    from planner.taskdata import is_taskdata, taskdata_field
+
+    if is_taskdata(data):
+        if holes:
+            raise FieldError(f"{p}: --hole needs GeoJSON; TaskData's obstacles are its holes")
+        return taskdata_field(data, source=str(p), feature=feature, max_area_m2=max_area_m2)[0]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise FieldError(f"{p}: neither GeoJSON, WKT nor TaskData (not UTF-8 text)") from None
     stripped = text.lstrip()
     if not stripped.startswith("{"):
         if holes or feature:

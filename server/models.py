@@ -45,7 +45,7 @@ class FieldRow(Base):
     name: Mapped[str] = mapped_column(String(200))
     boundary: Mapped[dict[str, Any]] = mapped_column()  # GeoJSON geometry, WGS84
     holes: Mapped[list[Any]] = mapped_column(default=list)  # GeoJSON geometries, WGS84
-    guidance: Mapped[list[Any]] = mapped_column(default=list)  # AB lines [[lon, lat], [lon, lat]]
+    guidance: Mapped[list[Any]] = mapped_column(default=list)  # AB lines {name, lon_a, ..}
     area_m2: Mapped[float] = mapped_column(Float)
     source: Mapped[str] = mapped_column(String(32), default="geojson")
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=_now)

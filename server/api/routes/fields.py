@@ -8,6 +8,7 @@ from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
 
 from planner.field import Field, FieldError, field_from_input, read_field, to_geojson_geometry
+from planner.taskdata import is_taskdata, taskdata_field
 from protocol.plan import FieldInput
 from server import crud
 from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
@@ -28,6 +29,7 @@ def _public(row: FieldRow, fld: Field | None = None) -> FieldPublic:
             "area_m2": round(row.area_m2, 2),
             "area_ha": round(row.area_m2 / 1e4, 4),
             "holes": len(row.holes),
+            "ab_lines": row.guidance,
             "source": row.source,
             "created_at": aware(row.created_at).isoformat(),
         },
@@ -69,28 +71,40 @@ async def import_field(
     name: Annotated[str | None, Form(max_length=200)] = None,
     feature: Annotated[str | None, Form(description="the boundary's feature name")] = None,
 ) -> FieldPublic:
-    """A field from a file: GeoJSON (a geometry, Feature or FeatureCollection) or WKT."""
+    """A field from a file: GeoJSON (a geometry, Feature or FeatureCollection), WKT, or ISO
+    11783-10 TaskData (TASKDATA.XML or a zip): the partfield's boundary with its inner rings
+    and obstacles as holes, and its AB lines (in `properties.ab_lines`). `feature` picks the
+    feature or partfield where the file has several."""
     data = await file.read(state.settings.max_upload_bytes + 1)
     if len(data) > state.settings.max_upload_bytes:
         raise HTTPException(status_code=413, detail="the file is over the upload limit")
-    suffix = Path(file.filename or "field").suffix.lower() or ".geojson"
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / f"{Path(file.filename or 'field').stem}{suffix}"
-        path.write_bytes(data)
-        try:
-            fld = read_field(path, feature=feature)
-        except (FieldError, UnicodeDecodeError) as e:
-            msg = str(e).replace(str(path), file.filename or "file")
-            msg = msg.replace("--feature NAME", "the form field `feature`")  # CLI wording
-            raise _invalid(["body", "file"], msg) from None
-    boundary = to_geojson_geometry(fld.boundary, fld.projector)
-    kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"
+    label = file.filename or "file"
+    guidance: list[dict[str, Any]] = []
+    try:
+        if is_taskdata(data):
+            fld, part = taskdata_field(data, source=label, feature=feature)
+            guidance = [{"name": n, **line.model_dump()} for n, line in part.ab_lines]
+            kind = "isoxml"
+        else:
+            suffix = Path(label).suffix.lower() or ".geojson"
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / f"{Path(label).stem}{suffix}"
+                path.write_bytes(data)
+                try:
+                    fld = read_field(path, feature=feature)
+                except FieldError as e:
+                    raise FieldError(str(e).replace(str(path), label)) from None
+            kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"
+    except FieldError as e:
+        msg = str(e).replace("--feature NAME", "the form field `feature`")  # CLI wording
+        raise _invalid(["body", "file"], msg) from None
     row = crud.create_field(
         s,
         name=name or fld.name or "field",
-        boundary=boundary,
+        boundary=to_geojson_geometry(fld.boundary, fld.projector),
         holes=[],
         area_m2=float(fld.area_m2),
+        guidance=guidance,
         source=kind,
     )
     return _public(row)

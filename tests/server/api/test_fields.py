@@ -108,6 +108,53 @@ def test_files_import_as_wkt_and_geojson(client: TestClient) -> None:
     assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "file"]
 
 
+def test_taskdata_imports_with_its_inner_ring_and_ab_line(client: TestClient) -> None:
+    import io
+    import zipfile
+
+    from shapely.geometry import Polygon
+
+    from ...planner.test_taskdata import _pfd, _taskdata, _zones
+
+    h = farmer(client)
+    z = _zones()
+    ring = Polygon(z["border"].exterior.coords, [z["zone3"].exterior.coords])
+    a, b = z["border"].exterior.coords[0], z["border"].exterior.coords[1]
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("TASKDATA/TASKDATA.XML", _taskdata(_pfd("Schlag 7", ring, ab=(a, b))))
+    r = client.post(
+        "/api/v1/fields/import", files={"file": ("taskdata.zip", buf.getvalue())}, headers=h
+    )
+    assert r.status_code == 201, r.text
+    props = r.json()["properties"]
+    assert props["name"] == "Schlag 7" and props["source"] == "isoxml"
+    assert len(r.json()["geometry"]["coordinates"]) == 2  # the boundary and the inner ring
+    (line,) = props["ab_lines"]
+    assert line["name"] == "sowing AB" and line["lon_a"] == pytest.approx(a[0])
+    # the same field from GeoJSON has the same area
+    g = client.post(
+        "/api/v1/fields", json={"name": "g", "boundary": z["border"].__geo_interface__,
+                                "holes": [z["zone3"].__geo_interface__]}, headers=h,
+    ).json()  # fmt: skip
+    assert props["area_m2"] == pytest.approx(g["properties"]["area_m2"], rel=1e-5)
+    # a job planned along the imported AB line
+    job = client.post(
+        "/api/v1/jobs",
+        json={"field_id": r.json()["id"], "row_spacing": 0.5, "headland_m": 4.0,
+              "ab_line": {k: line[k] for k in ("lon_a", "lat_a", "lon_b", "lat_b")}},
+        headers=h,
+    )  # fmt: skip
+    assert job.status_code == 201, job.text
+    bad = client.post(
+        "/api/v1/fields/import",
+        files={"file": ("t.xml", b"<ISO11783_TaskData><PFD A='P'/></ISO11783_TaskData>")},
+        headers=h,
+    )
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "file"]
+    assert "no partfield (PFD) with a boundary" in bad.json()["detail"][0]["msg"]
+
+
 def test_an_upload_over_the_limit_is_413(client: TestClient) -> None:
     h = farmer(client)
     big = b" " * (21 * 1024 * 1024)

@@ -1,0 +1,213 @@
+"""Fields from ISO 11783-10 TaskData: partfield boundaries with inner rings, obstacles as holes,
+AB lines, external partfield files in a zip, our own weed-map export read back, and bad files
+refused with the reason (never an exception other than FieldError)."""
+
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+from xml.etree.ElementTree import Element, SubElement, tostring
+
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Polygon, shape
+
+from planner.field import FieldError, build_field, read_field
+from planner.taskdata import is_taskdata, read_taskdata, taskdata_field
+
+FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"
+
+
+def _lsg(parent: Element, kind: str, pts: Any) -> Element:
+    """`pts`: (n, 2) lon, lat."""
+    lsg = SubElement(parent, "LSG", A=kind)
+    for lon, lat in pts:
+        SubElement(lsg, "PNT", A="2", C=f"{lat:.9f}", D=f"{lon:.9f}")
+    return lsg
+
+
+def _pln(parent: Element, kind: str, poly: Polygon, name: str | None = None) -> None:
+    pln = SubElement(parent, "PLN", {"A": kind, **({"B": name} if name else {})})
+    _lsg(pln, "1", list(poly.exterior.coords))
+    for ring in poly.interiors:
+        _lsg(pln, "2", list(ring.coords))
+
+
+def _pfd(
+    name: str,
+    boundary: Polygon,
+    *,
+    pid: str = "PFD1",
+    obstacles: tuple[Polygon, ...] = (),
+    ab: tuple[Any, Any] | None = None,
+) -> Element:
+    pfd = Element("PFD", A=pid, C=name, D=str(int(boundary.area * 1e10)))
+    _pln(pfd, "1", boundary)
+    _pln(pfd, "2", boundary.buffer(-1e-5), "a treatment zone, not a hole")
+    for k, o in enumerate(obstacles):
+        _pln(pfd, "6", o, f"pylon {k}")
+    if ab is not None:
+        ggp = SubElement(pfd, "GGP", A="GGP1", B="rows")
+        gpn = SubElement(ggp, "GPN", A="GPN1", B="sowing AB", C="1")
+        lsg = SubElement(gpn, "LSG", A="5")
+        SubElement(lsg, "PNT", A="6", C=str(ab[0][1]), D=str(ab[0][0]))
+        SubElement(lsg, "PNT", A="7", C=str(ab[1][1]), D=str(ab[1][0]))
+    return pfd
+
+
+def _taskdata(*pfds: Element) -> bytes:
+    root = Element("ISO11783_TaskData", VersionMajor="4", VersionMinor="2", DataTransferOrigin="1")
+    root.extend(pfds)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root)
+
+
+def _zones() -> dict[str, Polygon]:
+    fc = json.loads((FIELDS / "at_isoxml_zones.geojson").read_text())
+    out = {}
+    for f in fc["features"]:
+        poly = shape(f["geometry"])
+        assert isinstance(poly, Polygon)
+        out[f["properties"]["name"]] = poly
+    return out
+
+
+def test_a_partfield_with_an_inner_ring_and_an_ab_line_is_the_field_minus_the_ring() -> None:
+    z = _zones()
+    border, zone3 = z["border"], z["zone3"]
+    with_ring = Polygon(border.exterior.coords, [zone3.exterior.coords])
+    a, b = border.exterior.coords[0], border.exterior.coords[1]
+    data = _taskdata(_pfd("Schlag 1", with_ring, ab=(a, b)))
+    assert is_taskdata(data)
+    fld, part = taskdata_field(data)
+    expected = read_field(FIELDS / "at_isoxml_zones.geojson", feature="border", holes=["zone3"])
+    assert part.name == "Schlag 1" and fld.name == "Schlag 1"
+    assert len(fld.boundary.interiors) == len(expected.boundary.interiors) == 1
+    assert fld.area_m2 == pytest.approx(expected.area_m2, rel=1e-6)
+    ((label, line),) = part.ab_lines
+    assert label == "sowing AB"
+    assert (line.lon_a, line.lat_a, line.lon_b, line.lat_b) == pytest.approx((*a, *b), abs=1e-9)
+
+
+def test_obstacles_are_holes_and_other_polygons_are_not() -> None:
+    z = _zones()
+    border = z["border"]
+    pylon = border.centroid.buffer(0.0001)  # about 10 m across
+    fld, part = taskdata_field(_taskdata(_pfd("f", border, obstacles=(pylon,))))
+    plain = build_field(border)
+    assert [n for n, _ in part.obstacles] == ["pylon 0"]
+    assert len(fld.boundary.interiors) == 1
+    hole = plain.projector.to_local(pylon).area
+    assert fld.area_m2 == pytest.approx(plain.area_m2 - hole, rel=1e-4)
+
+
+def test_a_zip_with_external_partfield_files_picks_the_one_named() -> None:
+    z = _zones()
+    root = Element("ISO11783_TaskData", VersionMajor="4", VersionMinor="2")
+    SubElement(root, "XFR", A="PFD00001", B="1")
+    xfc = Element("XFC")
+    xfc.append(_pfd("north", z["zone0"], pid="PFD1"))
+    xfc.append(_pfd("south", z["zone1"], pid="PFD2"))
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("TASKDATA/TASKDATA.XML", tostring(root))
+        zf.writestr("TASKDATA/PFD00001.XML", tostring(xfc))
+        zf.writestr("TASKDATA/GRD00001.BIN", b"\0" * 16)
+    data = buf.getvalue()
+    assert [p.name for p in read_taskdata(data)] == ["north", "south"]
+    with pytest.raises(FieldError, match=r"2 partfields; pick one by name \(north \(PFD1\)"):
+        taskdata_field(data)
+    fld, _ = taskdata_field(data, feature="PFD2")
+    assert fld.name == "south"
+    assert fld.area_m2 == pytest.approx(build_field(z["zone1"]).area_m2, rel=1e-6)
+    with pytest.raises(FieldError, match="no partfield named 'east'"):
+        taskdata_field(data, feature="east")
+
+
+def test_our_weed_map_prescription_reads_back_as_its_field() -> None:
+    """The server's TaskData export and this reader agree on the partfield."""
+    import numpy as np
+
+    from server.isoxml import prescription
+    from server.weedmap import weed_map
+
+    fld = read_field(FIELDS / "at_isoxml_zones.geojson", feature="border", holes=["zone3"])
+    c = fld.boundary.representative_point()
+    m = weed_map(fld.boundary, np.array([[c.x, c.y]]), np.array([3.0]), cell_m=5.0)
+    data, _ = prescription(m, fld.boundary, fld.projector, name="border")
+    back, _ = taskdata_field(data)
+    assert back.area_m2 == pytest.approx(fld.area_m2, rel=1e-4)
+    local = fld.projector.to_local(back.projector.to_wgs84(back.boundary))
+    assert local.symmetric_difference(fld.boundary).area < 1e-4 * fld.area_m2
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    w=st.floats(20, 400),
+    h=st.floats(20, 400),
+    lon=st.floats(-170, 170),
+    lat=st.floats(-70, 70),
+    hole=st.floats(0.1, 0.6),
+)
+def test_any_rectangle_with_a_hole_reads_back_with_its_area(
+    w: float, h: float, lon: float, lat: float, hole: float
+) -> None:
+    import math
+
+    dlon = 1 / (111_320 * math.cos(math.radians(lat)))
+    dlat = 1 / 111_320  # close enough for 1 %: the area check against build_field is exact
+    outer = shapely.box(lon, lat, lon + w * dlon, lat + h * dlat)
+    inner = shapely.affinity.scale(outer, hole, hole)
+    with_hole = Polygon(outer.exterior, [inner.exterior])
+    fld, _ = taskdata_field(_taskdata(_pfd("r", with_hole)))
+    # the same field as from GeoJSON, and its hole takes the share it should
+    # (to the 9 decimals of a degree, 0.1 mm, that ISOXML writes)
+    assert fld.area_m2 == pytest.approx(build_field(with_hole).area_m2, rel=1e-5)
+    assert fld.area_m2 / build_field(outer).area_m2 == pytest.approx(1 - hole**2, rel=1e-3)
+    assert build_field(outer).area_m2 == pytest.approx(w * h, rel=0.01)
+
+
+BOMB = b"""<?xml version="1.0"?>
+<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>
+<ISO11783_TaskData><PFD A="PFD1" C="&lol2;"/></ISO11783_TaskData>"""
+
+
+@pytest.mark.parametrize(
+    ("data", "message"),
+    [
+        (b"<ISO11783_TaskData><PFD A='1'", "not well-formed XML"),
+        (BOMB, "refused (EntitiesForbidden)"),
+        (b"<ISO11783_TaskData/>", "no partfield (PFD) with a boundary"),
+        (b"<ISO11783_TaskData><PFD A='P' C='x'><PLN A='1'><LSG A='1'><PNT C='48.1' D='east'/>"
+         b"</LSG></PLN></PFD></ISO11783_TaskData>", "no numeric C (north) and D (east)"),
+        (b"<ISO11783_TaskData><PFD A='P' C='x'><PLN A='1'><LSG A='1'><PNT C='48.1' D='16'/>"
+         b"<PNT C='48.2' D='16'/></LSG></PLN></PFD></ISO11783_TaskData>", "needs 3 points"),
+        (b"<ISO11783_TaskData><XFR A='PFD00009' B='1'/></ISO11783_TaskData>",
+         "refers to PFD00009.XML, which is not there"),
+        (b"PK\x03\x04not a zip at all", "not a readable zip"),
+    ],
+)  # fmt: skip
+def test_bad_taskdata_is_refused_with_the_reason(data: bytes, message: str) -> None:
+    with pytest.raises(FieldError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        taskdata_field(data, source="upload.xml")
+
+
+def test_a_zip_without_taskdata_is_refused() -> None:
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("readme.txt", "nothing here")
+    with pytest.raises(FieldError, match=r"holds no TASKDATA\.XML"):
+        taskdata_field(buf.getvalue())
+
+
+def test_agbot_plan_reads_taskdata_files(tmp_path: Path) -> None:
+    z = _zones()
+    path = tmp_path / "TASKDATA.XML"
+    path.write_bytes(_taskdata(_pfd("f", z["border"])))
+    assert read_field(path).area_m2 == pytest.approx(build_field(z["border"]).area_m2)
+    with pytest.raises(FieldError, match="--hole needs GeoJSON"):
+        read_field(path, holes=["zone3"])
