@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -68,19 +68,52 @@ class AgentOptions:
     params: VehicleParams = field(default_factory=VehicleParams)
 
 
-def wait_for_mission(link: AgentLink, *, timeout_s: float, report: Callable[[str], None]) -> str:
-    """Heartbeat the base until it names the mission assigned to this vehicle."""
+def wait_for_mission(
+    link: AgentLink,
+    *,
+    timeout_s: float,
+    report: Callable[[str], None],
+    done: Collection[str] = (),
+) -> str:
+    """Heartbeat the base until it names the mission assigned to this vehicle (one not in
+    `done`: a base still naming a finished mission has no new job yet)."""
     t0 = time.monotonic()
     said = False
     while time.monotonic() - t0 < timeout_s:
         reply = link.heartbeat(Heartbeat(t=0.0, mode="idle", uptime_s=time.monotonic() - t0))
-        if reply is not None and reply.mission_id:
+        if reply is not None and reply.mission_id and reply.mission_id not in done:
             return reply.mission_id
         if not said:
             report("  waiting for the base station to assign a mission ...")
             said = True
         time.sleep(0.5)
     raise AgentError(f"no mission assigned within {timeout_s:g} s (is the base station up?)")
+
+
+def fetch_mission(
+    link: AgentLink, mission_id: str, data_dir: Path, *, report: Callable[[str], None]
+) -> Mission:
+    """The assigned mission's plan: kept from an earlier run, or asked from the base (a
+    restarted agent needs no base to know its field)."""
+    path = data_dir / "plan.json"
+    try:
+        kept = Mission.model_validate_json(path.read_text(encoding="utf-8"))
+        if kept.mission_id == mission_id:
+            return kept
+    except (OSError, ValueError):
+        pass
+    for _ in range(5):
+        reply = link.fetch_mission(mission_id)
+        if reply is not None and reply.mission is not None:
+            data_dir.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(reply.mission.model_dump_json(), encoding="utf-8")
+            tmp.replace(path)
+            report(f"  the plan of mission {mission_id[:12]} came from the base")
+            return reply.mission
+        if reply is not None:
+            raise AgentError(f"the base refused the plan: {reply.error}")
+    raise AgentError("the base did not send the mission's plan (5 tries)")
 
 
 def resume_point(mission: Mission, client: MissionClient) -> tuple[int, Pose2D]:
@@ -187,19 +220,24 @@ def hardware_camera(opts: AgentOptions) -> Camera | None:
 
 def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> dict[str, Any]:
     """Run until the mission is done, aborted or failed; the outcome and the loop's figures."""
-    if opts.sim_mission is None:
-        raise AgentError("--mission is needed: the plan (its frame, geofence and field)")
-    try:
-        mission = Mission.model_validate_json(opts.sim_mission.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:
-        raise AgentError(f"--mission {opts.sim_mission}: {e}") from None
+    given: Mission | None = None
+    if opts.sim_mission is not None:
+        try:
+            given = Mission.model_validate_json(opts.sim_mission.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as e:
+            raise AgentError(f"--mission {opts.sim_mission}: {e}") from None
     if opts.platform == "hardware" and opts.speed != 1.0:
         raise AgentError("--speed: the hardware runs in real time only")
     session = open_session(opts.endpoints)
     link = AgentLink(session, VehicleKeys(opts.farm, opts.vehicle))
     rt: RealtimePlatform | None = None
     try:
-        mission_id = wait_for_mission(link, timeout_s=opts.wait_for_mission_s, report=report)
+        finished = opts.data_dir / "finished.txt"  # the missions this vehicle has completed
+        done_ids = finished.read_text().split() if finished.exists() else []
+        mission_id = wait_for_mission(
+            link, timeout_s=opts.wait_for_mission_s, report=report, done=done_ids
+        )
+        mission = given or fetch_mission(link, mission_id, opts.data_dir, report=report)
         if mission_id != mission.mission_id:
             raise AgentError(
                 f"the base assigned mission {mission_id[:12]}, but --sim-mission is "
@@ -247,6 +285,9 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
             "loop": stats,
         }
         (opts.data_dir / "loop.json").write_text(json.dumps(out, indent=2) + "\n")
+        if done:
+            with finished.open("a") as f:
+                f.write(mission_id + "\n")
         if view is not None:
             view.close()
         return out

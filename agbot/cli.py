@@ -172,6 +172,7 @@ def server_settings(args: argparse.Namespace) -> Any:
         "farm": args.farm,
         "zenoh_listen": [args.zenoh_listen] if args.zenoh_listen else None,
         "zenoh_connect": [args.zenoh_connect] if args.zenoh_connect else None,
+        "viser_port": args.viser_port,
     }
     if args.zenoh_listen and args.zenoh_connect:
         raise CliError("--zenoh-listen and --zenoh-connect: embed a router or use one, not both")
@@ -197,7 +198,8 @@ def cmd_server(args: argparse.Namespace) -> int:
     print(
         f"agbot server: http://{s.host}:{s.port}/ (API /api/v1, docs /docs); "
         f"database {s.database_url.split('://')[0]}; Zenoh "
-        f"{'client of ' if s.zenoh_connect else 'router on '}{', '.join(zenoh)}",
+        f"{'client of ' if s.zenoh_connect else 'router on '}{', '.join(zenoh)}"
+        + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
         flush=True,
     )
     uvicorn.run(create_app(s), host=s.host, port=s.port, log_level="warning")
@@ -217,6 +219,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
                     field=Path(args.field) if args.field else DEMO_PLOT,
                     http_port=args.port,
                     viz_port=args.viz_port,
+                    base_viz_port=args.base_viz_port,
                     speed=args.speed,
                     exit_when_done=args.exit_when_done,
                 )
@@ -432,8 +435,9 @@ def cmd_fake_vehicle(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_agent(args: argparse.Namespace) -> int:
-    from agbot.agent import AgentError, AgentOptions, run_agent
+def agent_options(args: argparse.Namespace) -> Any:
+    """The agent's options from `agbot agent`'s arguments (CliError naming what is wrong)."""
+    from agbot.agent import AgentOptions
     from protocol.keys import check_id
     from protocol.transport import ZenohEndpoints
     from vehicle_agent.safety import SafetyConfig
@@ -473,6 +477,15 @@ def cmd_agent(args: argparse.Namespace) -> int:
         safety=SafetyConfig(link_timeout_s=args.link_timeout, auto_resume_on_link=args.auto_resume),
         params=_params(args.params),
     )
+    if args.wait_for_mission <= 0:
+        raise CliError("--wait-for-mission must be a positive number of seconds")
+    return opts
+
+
+def cmd_agent(args: argparse.Namespace) -> int:
+    from agbot.agent import AgentError, run_agent
+
+    opts = agent_options(args)
     Path(args.data_dir).mkdir(parents=True, exist_ok=True)
     try:
         out = run_agent(opts, report=lambda m: print(m, flush=True))
@@ -550,7 +563,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--mission",
         "--sim-mission",
         dest="sim_mission",
-        help="the plan's mission.json (frame, geofence; the sim's field); legs come from the base",
+        help="the plan's mission.json (frame, geofence; the sim's field); without it the "
+        "plan comes from the base; the legs always do",
     )
     ag.add_argument("--can-interface", default="socketcan", help="hardware: python-can interface")
     ag.add_argument("--can-channel", default="can0", help="hardware: CAN channel")
@@ -584,6 +598,9 @@ def build_parser() -> argparse.ArgumentParser:
     sv.add_argument("--farm", help="the farm id in the Zenoh keys")
     sv.add_argument("--zenoh-listen", help="embed a router listening here (tcp/0.0.0.0:7447)")
     sv.add_argument("--zenoh-connect", help="use an external router (zenohd) here instead")
+    sv.add_argument(
+        "--viser-port", type=int, help="the 3D view of the running jobs (AGBOT_VISER_PORT)"
+    )
     sv.set_defaults(func=cmd_server)
 
     fv = sub.add_parser(
@@ -609,6 +626,7 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--out", default="artifacts/demo")
     d.add_argument("--port", type=int, default=8000, help="the base station's HTTP port")
     d.add_argument("--viz-port", type=int, default=8081, help="the vehicle's 3D view")
+    d.add_argument("--base-viz-port", type=int, default=8082, help="the base station's")
     d.add_argument("--speed", type=float, default=10.0, help="simulated time per wall time")
     d.add_argument(
         "--exit-when-done", action="store_true", help="stop once the job is done and mapped"

@@ -41,7 +41,8 @@ class DemoOptions:
     out: Path
     field: Path = DEMO_PLOT
     http_port: int = 8000
-    viz_port: int = 8081
+    viz_port: int = 8081  # the vehicle's own view
+    base_viz_port: int = 8082  # the base station's
     speed: float = 10.0  # simulated seconds per wall second
     exit_when_done: bool = False
     timeout_s: float = 1800.0
@@ -92,6 +93,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
     out = opts.out
     out.mkdir(parents=True, exist_ok=True)
     http_port, viz_port = _free(opts.http_port), _free(opts.viz_port)
+    base_viz = _free(opts.base_viz_port)
     zenoh_ep = f"tcp/127.0.0.1:{free_port()}"
     admin = secrets.token_urlsafe(24)
     env = {**os.environ, "AGBOT_ADMIN_TOKEN": admin, "PYTHONUNBUFFERED": "1"}
@@ -101,7 +103,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
     try:
         server = subprocess.Popen(
             [AGBOT, "server", "--data-dir", str(out / "base"), "--port", str(http_port),
-             "--zenoh-listen", zenoh_ep],
+             "--zenoh-listen", zenoh_ep, "--viser-port", str(base_viz)],
             env=env, stdout=server_log, stderr=subprocess.STDOUT,
         )  # fmt: skip
         procs.append(server)
@@ -111,6 +113,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             job, password = _set_up(api, admin, opts, out)
             h = {"Authorization": f"Bearer {_login(api, password)}"}
             report(f"agbot demo: base station {base}/ (API docs {base}/docs), Zenoh {zenoh_ep}")
+            report(f"  the base station's 3D view of its running jobs: http://127.0.0.1:{base_viz}")
             report(f"  log in as {DEMO_USER!r} with password {password!r}")
             report(
                 f"  job {job['id']}: {job['legs_total']} legs, {job['stats']['samples']} samples "
@@ -130,7 +133,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             )  # fmt: skip
             procs.append(agent)
             report(f"  simulated vehicle {DEMO_VEHICLE} at {opts.speed:g}x real time; "
-                   f"3D view http://127.0.0.1:{viz_port}")  # fmt: skip
+                   f"its own 3D view http://127.0.0.1:{viz_port}")  # fmt: skip
             status = _follow(api, h, job["id"], procs, opts.timeout_s, report)
             if status != "done":
                 report(f"agbot demo: the job ended {status}; logs in {out}")

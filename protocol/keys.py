@@ -19,6 +19,7 @@ class Topic(StrEnum):
 
     LEG_QUERY = "mission/leg"  # queryable on the base: the agent asks for its next leg
     LEG_DONE = "mission/done"  # queryable on the base: the agent reports a leg completed
+    MISSION = "mission/plan"  # queryable on the base: the whole plan, for an agent without it
     TELEMETRY = "telemetry"  # agent -> base, 10 Hz
     HEARTBEAT = "heartbeat"  # agent -> base, 1 Hz
     ALIVE = "alive"  # the agent's liveliness token

@@ -20,7 +20,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, ValidationError, field_validator
 
 from protocol.control import ControllerSettings
-from protocol.mission import MissionLeg
+from protocol.mission import Mission, MissionLeg
 
 PROTOCOL_VERSION: Literal[1] = 1
 MAX_PHOTO_CHUNK = 256 * 1024  # [bytes] per chunk: large messages are dropped under congestion
@@ -223,6 +223,23 @@ class BaseHeartbeat(_Msg):
     mission_id: str | None = Field(default=None, description="the mission assigned, if any")
 
 
+class MissionRequest(_Msg):
+    """Agent -> base: the whole plan of `mission_id` (frame, geofence, legs), for a vehicle
+    not given it as a file. The legs are still served one by one (`LegRequest`)."""
+
+    type: Literal["mission_request"] = "mission_request"
+    mission_id: str = Field(min_length=1)
+
+
+class MissionReply(_Msg):
+    """Base -> agent: the plan, or `error` (not the mission assigned to this vehicle)."""
+
+    type: Literal["mission_reply"] = "mission_reply"
+    mission_id: str
+    mission: Mission | None = None
+    error: str | None = None
+
+
 class Event(_Msg):
     """Agent -> base: something an operator should see (mode change, fault, stop)."""
 
@@ -279,6 +296,8 @@ Message = Annotated[
     | Telemetry
     | Heartbeat
     | BaseHeartbeat
+    | MissionRequest
+    | MissionReply
     | Event
     | PhotoChunk
     | PhotoAck,

@@ -10,22 +10,30 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
+from sqlalchemy import select
+from sqlalchemy.orm import Session, sessionmaker
 
+from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
+from protocol.vehicle import VehicleParams
 from server.api.deps import AppState
 from server.api.routes import auth, events, fields, health, jobs, photos, vehicles
 from server.bridge import Bridge
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
-from server.jobs import JobSupervisor, restore
+from server.jobs import JobSupervisor, mission_of, restore
+from server.models import JobRow
 from server.weeds import record_photos, unrecorded_photos
 from server.zenoh_session import open_session
+
+if TYPE_CHECKING:
+    from server.viewer import BaseView
 
 API = "/api/v1"
 log = logging.getLogger(__name__)
@@ -35,6 +43,44 @@ def zenoh_endpoints(settings: Settings) -> ZenohEndpoints:
     if settings.zenoh_connect:
         return ZenohEndpoints(mode="client", connect=settings.zenoh_connect)
     return ZenohEndpoints(mode="router", listen=settings.zenoh_listen)
+
+
+def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridge) -> BaseView:
+    """The 3D view on `settings.viser_port`, of the running jobs, fed by the bridge."""
+    import viser
+
+    from server.viewer import BaseView, ViewedJob
+
+    missions: dict[str, Mission] = {}  # parsed once per job
+
+    def running() -> list[ViewedJob]:
+        with sessions() as s:
+            rows = s.scalars(
+                select(JobRow)
+                .where(JobRow.status.in_(("running", "paused")), JobRow.vehicle_id.is_not(None))
+                .order_by(JobRow.updated_at.desc())
+            ).all()
+            out = []
+            for job in rows:
+                if job.id not in missions:
+                    missions[job.id] = mission_of(job)
+                out.append(
+                    ViewedJob(
+                        job_id=job.id,
+                        vehicle=str(job.vehicle_id),
+                        mission=missions[job.id],
+                        row_spacing=float(job.spec["row_spacing"]),
+                        label=f"{job.id[:8]} on {job.vehicle_id}",
+                    )
+                )
+            return out
+
+    server = viser.ViserServer(host=settings.host, port=settings.viser_port or 0, verbose=False)
+    view = BaseView(
+        server, wheel_positions=[w.position for w in VehicleParams().wheels], jobs=running
+    )
+    bridge.listeners.append(view.feed)
+    return view
 
 
 def create_app(settings: Settings) -> FastAPI:
@@ -67,10 +113,15 @@ def create_app(settings: Settings) -> FastAPI:
             log.info("restored %d running job(s): %s", len(restored), ", ".join(restored))
         supervisor = JobSupervisor(sessions, bridge)
         supervisor.start()
+        view = base_view(settings, sessions, bridge) if settings.viser_port is not None else None
+        state.view = view
         app.state.agbot = state
         try:
             yield
         finally:
+            if view is not None:
+                view.close()
+                view.server.stop()
             supervisor.close()
             bridge.close()
             session.close()

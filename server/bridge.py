@@ -14,6 +14,7 @@ import logging
 import threading
 import time
 from collections import defaultdict, deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +30,8 @@ from protocol.messages import (
     Heartbeat,
     LegDone,
     LegRequest,
+    MissionReply,
+    MissionRequest,
     ParamUpdate,
     PhotoChunk,
     ProtocolError,
@@ -90,12 +93,15 @@ class Bridge:
         self.command_acks: dict[str, list[CommandAck]] = defaultdict(list)
         self.last_seen: dict[str, float] = {}  # vehicle -> wall time of its last heartbeat
         self.rejected = 0
+        # called with (vehicle, message) for each telemetry message and event (the 3D view)
+        self.listeners: list[Callable[[str, Telemetry | Event], None]] = []
         self._update_id = 0
         self._outboxes: dict[str, CommandOutbox] = {}
         any_ = VehicleKeys.any_vehicle
         self._decls = [
             session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
             session.declare_queryable(any_(farm, Topic.LEG_DONE), self._on_done_query),
+            session.declare_queryable(any_(farm, Topic.MISSION), self._on_mission_query),
             session.declare_queryable(any_(farm, Topic.PHOTO), self._on_photo_query),
             session.declare_queryable(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
             session.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
@@ -222,6 +228,17 @@ class Bridge:
     def _on_leg_query(self, query: Any) -> None:
         self._answer(query, LegRequest, lambda p, m: p.on_request(m))
 
+    def _on_mission_query(self, query: Any) -> None:
+        def plan(p: MissionProgress, m: MissionRequest) -> MissionReply:
+            if m.mission_id != p.mission.mission_id:
+                return MissionReply(
+                    mission_id=m.mission_id,
+                    error=f"the vehicle's mission is {p.mission.mission_id[:12]}, not this one",
+                )
+            return MissionReply(mission_id=m.mission_id, mission=p.mission)
+
+        self._answer(query, MissionRequest, plan)
+
     def _on_done_query(self, query: Any) -> None:
         self._answer(query, LegDone, lambda p, m: p.on_done(m))
 
@@ -236,8 +253,19 @@ class Bridge:
             self.rejected += 1
             log.warning("dropped a message on %s: %s", key, e)
 
+    def _tell(self, vehicle: str, msg: Telemetry | Event) -> None:
+        for listen in list(self.listeners):
+            try:
+                listen(vehicle, msg)
+            except Exception:  # a listener's fault must not stop the protocol
+                log.exception("a bridge listener failed")
+
     def _on_telemetry(self, sample: Any) -> None:
-        self._on_sample(sample, Telemetry, self.telemetry.__setitem__)
+        def store(v: str, t: Telemetry) -> None:
+            self.telemetry[v] = t
+            self._tell(v, t)
+
+        self._on_sample(sample, Telemetry, store)
 
     def _on_heartbeat(self, query: Any) -> None:
         hb = self._decode_query(query, Heartbeat)
@@ -263,4 +291,8 @@ class Bridge:
         self._on_sample(sample, CommandAck, lambda v, a: self.command_acks[v].append(a))
 
     def _on_event(self, sample: Any) -> None:
-        self._on_sample(sample, Event, lambda v, e: self.events[v].append(e))
+        def store(v: str, e: Event) -> None:
+            self.events[v].append(e)
+            self._tell(v, e)
+
+        self._on_sample(sample, Event, store)

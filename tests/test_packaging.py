@@ -1,6 +1,7 @@
 """docker-compose.yml and the Dockerfile, checked against the repository (no engine runs here)."""
 
 from pathlib import Path
+from typing import Any
 
 import yaml
 
@@ -52,9 +53,44 @@ def test_the_compose_server_settings_are_valid_and_reach_its_database():
     host = s.database_url.split("@", 1)[1].split(":", 1)[0]
     assert host in compose["services"] and host in svc["depends_on"]
     assert compose["services"][host]["environment"]["POSTGRES_DB"] == s.database_url.rsplit("/")[-1]
-    assert f"{s.port}:{s.port}" in svc["ports"]
-    zport = s.zenoh_listen[0].rsplit(":", 1)[1]
-    assert f"{zport}:{zport}" in svc["ports"] and s.host == "0.0.0.0"
+    assert f"{s.port}:{s.port}" in svc["ports"] and s.host == "0.0.0.0"
+    assert f"{s.viser_port}:{s.viser_port}" in svc["ports"]
+    # a client of the compose router, not a router of its own
+    from server.app import zenoh_endpoints
+
+    ep = zenoh_endpoints(s)
+    assert ep.mode == "client" and ep.connect == [_router_endpoint(compose)]
+    assert "zenohd" in svc["depends_on"]
+
+
+def _router_endpoint(compose: dict[str, Any]) -> str:
+    """tcp/zenohd:PORT: where the zenohd service listens (and publishes)."""
+    router = compose["services"]["zenohd"]
+    assert router["image"].startswith("eclipse/zenoh:")
+    listen = router["command"][router["command"].index("--listen") + 1]
+    port = listen.rsplit(":", 1)[1]
+    assert f"{port}:{port}" in router["ports"]
+    return f"tcp/zenohd:{port}"
+
+
+def test_the_compose_vehicles_connect_to_the_router_each_as_itself() -> None:
+    from agbot.cli import agent_options
+
+    compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
+    agents = {
+        n: build_parser().parse_args(svc["command"])
+        for n, svc in compose["services"].items()
+        if svc.get("command", [None])[0] == "agent"
+    }
+    assert len(agents) >= 2
+    for name, args in agents.items():
+        opts = agent_options(args)
+        assert opts.vehicle == name and opts.platform == "sim" and opts.sim_mission is None
+        assert opts.endpoints.connect == [_router_endpoint(compose)]
+        assert opts.wait_for_mission_s >= 3600  # it waits for a job, not a minute
+        assert opts.data_dir.parts[:2] == ("/", "data") and opts.data_dir.name == name
+        assert compose["services"][name]["restart"] == "unless-stopped"
+    assert len({a.data_dir for a in agents.values()}) == len(agents)
 
 
 def test_dockerfile_copies_what_exists():

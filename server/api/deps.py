@@ -27,6 +27,7 @@ class AppState:
     bridge: Bridge
     limiter: LoginLimiter
     jwt_key: str  # read once at start (it may live in a file of the data dir)
+    view: Any = None  # the 3D view (server.viewer.BaseView), when it runs
     extra: dict[str, Any] = field(default_factory=dict)
 
 

@@ -85,6 +85,14 @@ def test_the_agent_process_runs_a_mission_on_its_real_time_loop(
         while not bridge.events["av01"][-1].detail.endswith("-> done") and time.time() < deadline:
             time.sleep(0.05)
         assert bridge.events["av01"][-1].detail == "running -> done"
+        # started again while the base still names the finished mission: it waits for a new
+        # job instead of driving this one again
+        again = subprocess.run(
+            [AGBOT, "agent", "--connect", router, "--farm", FARM, "--vehicle", "av01",
+             "--data-dir", str(tmp_path / "agent"), "--wait-for-mission", "2"],
+            capture_output=True, text=True, timeout=60, check=False,
+        )  # fmt: skip
+        assert again.returncode == 2 and "no mission assigned within 2 s" in again.stderr
     finally:
         bridge.close()
         s.close()

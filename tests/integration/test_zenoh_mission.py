@@ -198,3 +198,33 @@ def _noise_png(w: int, h: int) -> bytes:
     buf = io.BytesIO()
     Image.fromarray(px).save(buf, format="PNG", compress_level=1)
     return buf.getvalue()
+
+
+def test_the_whole_plan_of_a_large_field_comes_over_zenoh(router, tmp_path):
+    """A vehicle without the plan's file asks the base for it: nl_field_188's 350 legs,
+    about 200 kB of JSON in one reply; only the vehicle's own mission is given."""
+    from pathlib import Path
+
+    from planner.field import read_field
+    from planner.mission import plan_mission
+    from protocol.plan import CropSpec
+
+    fields = Path(__file__).resolve().parents[1] / "data" / "fields"
+    big = plan_mission(
+        read_field(fields / "nl_field_188.wkt"),
+        CropSpec(row_spacing=0.5, sowing_direction_deg=0.0),
+    ).mission
+    assert len(big.model_dump_json()) > 150_000
+    base_s = client_session(router)
+    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge.assign("av01", big)
+    agent_s = client_session(router)
+    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"))
+    reply = link.fetch_mission(big.mission_id)
+    assert reply is not None and reply.mission == big
+    other = link.fetch_mission("0" * 64)
+    assert other is not None and other.mission is None and "not this one" in (other.error or "")
+    stranger = AgentLink(agent_s, VehicleKeys(FARM, "av02"), timeout_s=0.5)
+    assert stranger.fetch_mission(big.mission_id, timeout_s=1.0) is None  # no mission: an error
+    for s in (agent_s, base_s):
+        s.close()

@@ -17,6 +17,8 @@ from protocol.messages import (
     LegDoneAck,
     LegReply,
     LegRequest,
+    MissionReply,
+    MissionRequest,
     ParamUpdate,
     PhotoAck,
     PhotoChunk,
@@ -28,6 +30,14 @@ from protocol.messages import (
 )
 
 finite = st.floats(-1e6, 1e6, allow_nan=False)
+
+
+def _a_mission():
+    from ..integration.conftest import mission
+
+    return mission(12)
+
+
 four = st.tuples(finite, finite, finite, finite)
 data = b"\x89PNG fake image bytes"
 sha = hashlib.sha256(data).hexdigest()
@@ -108,6 +118,13 @@ MESSAGES = st.one_of(
         sample_id=st.none() | st.text(max_size=8),
     ),
     st.builds(PhotoAck, sha256=st.just(sha), index=st.integers(0, 10), complete=st.booleans()),
+    st.builds(MissionRequest, mission_id=st.text(min_size=1, max_size=64)),
+    st.builds(
+        MissionReply,
+        mission_id=st.text(max_size=64),
+        mission=st.none() | st.just(_a_mission()),
+        error=st.none() | st.text(max_size=30),
+    ),
 )
 
 

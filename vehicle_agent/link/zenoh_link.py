@@ -29,6 +29,8 @@ from protocol.messages import (
     LegDoneAck,
     LegReply,
     LegRequest,
+    MissionReply,
+    MissionRequest,
     ParamUpdate,
     PhotoAck,
     PhotoChunk,
@@ -97,7 +99,9 @@ class AgentLink:
         )
         self._alive = session.liveliness().declare_token(keys.key(Topic.ALIVE))
 
-    def _query(self, topic: Topic, msg: Any, expect: type) -> Any | None:
+    def _query(
+        self, topic: Topic, msg: Any, expect: type, *, timeout_s: float | None = None
+    ) -> Any | None:
         """One query; the decoded reply, or None on timeout, error reply or garbage."""
         if self.loss is not None and self.loss.drop():
             return None  # lost on the way out: the base never sees it
@@ -105,7 +109,7 @@ class AgentLink:
             replies = self.session.get(
                 self.keys.key(topic),
                 payload=encode(msg),
-                timeout=self.timeout_s,
+                timeout=self.timeout_s if timeout_s is None else timeout_s,
                 priority=zenoh.Priority.DATA_HIGH,
                 congestion_control=zenoh.CongestionControl.BLOCK,
             )
@@ -131,6 +135,13 @@ class AgentLink:
 
     def request_leg(self, req: LegRequest) -> LegReply | None:
         reply: LegReply | None = self._query(Topic.LEG_QUERY, req, LegReply)
+        return reply
+
+    def fetch_mission(self, mission_id: str, *, timeout_s: float = 10.0) -> MissionReply | None:
+        """The whole plan from the base (a large reply: a longer timeout)."""
+        reply: MissionReply | None = self._query(
+            Topic.MISSION, MissionRequest(mission_id=mission_id), MissionReply, timeout_s=timeout_s
+        )
         return reply
 
     def report_done(self, rep: LegDone) -> LegDoneAck | None:
