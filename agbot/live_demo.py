@@ -127,7 +127,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             agent = subprocess.Popen(
                 [AGBOT, "agent", "--connect", zenoh_ep, "--farm", "farm",
                  "--vehicle", DEMO_VEHICLE, "--data-dir", str(out / "vehicle"),
-                 "--sim-mission", str(mission), "--speed", f"{opts.speed:g}",
+                 "--speed", f"{opts.speed:g}",
                  "--viz", "--viz-port", str(viz_port)],
                 env=env, stdout=agent_log, stderr=subprocess.STDOUT,
             )  # fmt: skip

@@ -1,7 +1,8 @@
 """A mission: the ordered potential-function legs the base station serves to the vehicle.
 
 `mission_id` is the sha256 of the mission's canonical JSON without the id itself, so the same
-plan always has the same id and any change gives a new one.
+plan always has the same id and any change gives a new one; the base station names the job in
+`run`, so two runs of one plan are two missions.
 """
 
 from __future__ import annotations
@@ -115,9 +116,16 @@ class Mission(_Data):
     stats: MissionStats
     geofence: Geofence | None = None
     set_off: Pose2D | None = Field(default=None, description="where the vehicle sets off")
+    run: str | None = Field(
+        default=None,
+        description="the job this is a run of: the same plan run again (next week's mapping of "
+        "the field) is another mission, with its own id and progress",
+    )
 
     def content_hash(self) -> str:
-        body = self.model_dump(mode="json", exclude={"mission_id"})
+        # without a run the id is the plan's alone (as before runs were named)
+        skip = {"mission_id"} if self.run is not None else {"mission_id", "run"}
+        body = self.model_dump(mode="json", exclude=skip)
         canonical = json.dumps(body, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()
 

@@ -11,6 +11,7 @@ vehicle through the bridge; pause, resume and abort go to it as operator command
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import re
 import threading
@@ -74,9 +75,13 @@ def plan_job(row: FieldRow, spec: JobCreate) -> Plan:
 
 
 def store_plan(job: JobRow, plan: Plan) -> None:
-    job.mission = plan.mission.model_dump(mode="json")
-    job.stats = plan.mission.stats.model_dump(mode="json")
-    job.plan_geojson = plan_geojson(plan)
+    """The plan as this job's mission: named by the job, so the same plan run by another
+    job is another mission (its own id, progress and photos)."""
+    assert job.id, "the job row must be flushed first"
+    mission = plan.mission.model_copy(update={"run": job.id}).with_id()
+    job.mission = mission.model_dump(mode="json")
+    job.stats = mission.stats.model_dump(mode="json")
+    job.plan_geojson = plan_geojson(dataclasses.replace(plan, mission=mission))
     job.status = "scheduled" if job.start_at is not None and job.vehicle_id else "planned"
 
 

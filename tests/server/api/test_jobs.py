@@ -49,6 +49,23 @@ def test_a_job_is_planned_at_once_with_its_statistics(client: TestClient) -> Non
     assert listed == []
 
 
+def test_the_same_plan_run_by_two_jobs_is_two_missions(client: TestClient) -> None:
+    """Next week's mapping of the field is a mission of its own: its own id, so its own
+    progress on the vehicle and at the base (a shared id would find it done at once)."""
+    h = farmer(client)
+    fid = _field(client, h)
+    ids = []
+    for _ in range(2):
+        job = client.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h).json()
+        plan = client.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json()
+        gj = client.get(f"/api/v1/jobs/{job['id']}/plan.geojson", headers=h).json()
+        assert plan["run"] == job["id"]
+        assert gj["properties"]["mission_id"] == plan["mission_id"]
+        ids.append(plan["mission_id"])
+        legs = plan["legs"]
+    assert ids[0] != ids[1] and len(legs) == job["legs_total"]
+
+
 def test_bad_jobs_name_the_field_at_fault(client: TestClient) -> None:
     h = farmer(client)
     fid = _field(client, h)
