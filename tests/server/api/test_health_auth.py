@@ -88,3 +88,29 @@ def test_users_and_the_signing_key_survive_a_restart(
         h = farmer(c)
     with TestClient(create_app(s)) as c:
         assert c.get("/api/v1/users/me", headers=h).status_code == 200
+
+
+def test_cors_answers_only_the_allowed_origins(settings_for: Callable[..., Settings]) -> None:
+    import pytest
+
+    mp = pytest.MonkeyPatch()
+    mp.setenv("AGBOT_CORS_ORIGINS", "https://farm.example, http://tablet.local:8000")
+    try:
+        origins = Settings().cors_origins  # the environment's comma-separated list
+    finally:
+        mp.undo()
+    assert origins == ["https://farm.example", "http://tablet.local:8000"]
+    with TestClient(create_app(settings_for(cors_origins=origins))) as c:
+        pre = {"Access-Control-Request-Method": "POST",
+               "Access-Control-Request-Headers": "authorization"}  # fmt: skip
+        ok = c.options("/api/v1/jobs", headers={"Origin": "https://farm.example", **pre})
+        assert ok.status_code == 200
+        assert ok.headers["access-control-allow-origin"] == "https://farm.example"
+        bad = c.options("/api/v1/jobs", headers={"Origin": "https://evil.example", **pre})
+        assert bad.status_code == 400 and "access-control-allow-origin" not in bad.headers
+        r = c.get("/api/v1/health", headers={"Origin": "https://evil.example"})
+        assert r.status_code == 200 and "access-control-allow-origin" not in r.headers
+    # no list: no CORS headers at all (the UI is served from the same origin)
+    with TestClient(create_app(settings_for())) as c:
+        r = c.get("/api/v1/health", headers={"Origin": "https://farm.example"})
+        assert "access-control-allow-origin" not in r.headers
