@@ -10,6 +10,7 @@ serving (Ctrl-C stops them) unless told to exit.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import secrets
@@ -46,6 +47,10 @@ class DemoOptions:
     speed: float = 10.0  # simulated seconds per wall second
     exit_when_done: bool = False
     timeout_s: float = 1800.0
+    # a photo every 5 m of every lane: a map worth looking at on a small plot
+    sampling: dict[str, float] = dataclasses.field(
+        default_factory=lambda: {"spacing_m": 5.0, "every_lanes": 1}
+    )
 
 
 def _free(port: int) -> int:
@@ -199,7 +204,7 @@ def _set_up(
             "/api/v1/jobs",
             json={
                 "field_id": fld["id"], "row_spacing": 0.5, "sowing_direction_deg": 0.0,
-                "headland_m": 4.0, "sampling": {"spacing_m": 5.0, "every_lanes": 1},
+                "headland_m": 4.0, "sampling": opts.sampling,
                 "speed": 1.0, "vehicle_id": DEMO_VEHICLE,
             },
             headers=h,

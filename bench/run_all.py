@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from bench import (
+    base_station,
     field_chain,
     loop_jitter,
     planning,
@@ -32,6 +33,7 @@ def main() -> None:
         ("telemetry_latency", telemetry_latency),
         ("loop_jitter", loop_jitter),
         ("weedmap", weedmap),
+        ("base_station", base_station),
     ):
         t0 = time.perf_counter()
         res = mod.run()

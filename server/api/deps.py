@@ -60,7 +60,9 @@ def get_session(state: StateDep) -> Iterator[Session]:
         yield s
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+# closed (committed) when the endpoint returns, not when the response is sent: a streamed
+# response (SSE) must not hold a pooled connection for its whole life
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
 TokenDep = Annotated[str | None, Depends(oauth2)]
 
 

@@ -8,25 +8,59 @@ the agent reports them). The stream ends after the job's final status.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import json
 from collections.abc import AsyncIterator
+from dataclasses import dataclass
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
 
+from protocol.messages import Event, Telemetry
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
-from server.jobs import FINAL, legs_total, sync_progress
+from server.jobs import FINAL, legs_total
 from server.models import JobRow
 
 router = APIRouter(tags=["jobs"])
 ALERTS = frozenset({"stop", "clear", "fault", "wheel_slip", "grip", "camera_error", "leg_timeout"})
 PERIOD_S = 0.1
+STATUS_PERIOD_S = 0.5
+QUEUE = 1000  # messages a slow client may fall behind by
 
 
 def _sse(kind: str, data: Any) -> str:
     return f"event: {kind}\ndata: {json.dumps(data, default=str)}\n\n"
+
+
+@dataclass(frozen=True)
+class _Seen:
+    status: str
+    legs_done: int
+    legs_total: int
+    vehicle: str | None
+    mission_id: str | None
+
+
+def _read(state: Any, job_id: str) -> _Seen | None:
+    """The job as stored (read only: the supervisor keeps the row in step)."""
+    with state.sessions() as db:
+        job = db.get(JobRow, job_id)
+        if job is None:
+            return None
+        mid = job.mission.get("mission_id") if job.mission else None
+        return _Seen(job.status, job.legs_done, legs_total(job), job.vehicle_id, mid)
+
+
+def _live(seen: _Seen, bridge: Any) -> tuple[str, int]:
+    """Status and legs done, ahead of the row by what the vehicle's record says already."""
+    if seen.status not in ("running", "paused") or seen.vehicle is None:
+        return seen.status, seen.legs_done
+    p = bridge.progress(seen.vehicle)
+    if p is None or p.mission.mission_id != seen.mission_id:
+        return seen.status, seen.legs_done
+    return ("done" if p.finished else seen.status), p.done + 1
 
 
 @router.get("/jobs/{job_id}/events", response_class=StreamingResponse)
@@ -37,37 +71,58 @@ async def job_events(
         raise HTTPException(status_code=404, detail=f"no job {job_id}")
 
     async def stream() -> AsyncIterator[str]:
-        last: tuple[str, int] | None = None
-        tel_t: float | None = None
-        seen: set[tuple[float, str, str]] = set()
-        while not await request.is_disconnected():
-            with state.sessions() as db, db.begin():
-                job = db.get(JobRow, job_id)
-                if job is None:
+        # telemetry and alerts are pushed by the bridge as they arrive (a queue per stream);
+        # progress comes from the bridge's memory; the row from the database only every
+        # STATUS_PERIOD_S, off the event loop
+        loop = asyncio.get_running_loop()
+        pushed: asyncio.Queue[Telemetry | Event] = asyncio.Queue(maxsize=QUEUE)
+        row = await asyncio.to_thread(_read, state, job_id)
+        if row is None:
+            return
+        vehicle = row.vehicle
+
+        def offer(msg: Telemetry | Event) -> None:
+            # a client this far behind loses telemetry, not the server its memory
+            with contextlib.suppress(asyncio.QueueFull):
+                pushed.put_nowait(msg)
+
+        def listen(v: str, msg: Telemetry | Event) -> None:
+            if v == vehicle:
+                loop.call_soon_threadsafe(offer, msg)
+
+        state.bridge.listeners.append(listen)
+        try:
+            last: tuple[str, int] | None = None
+            row_at = loop.time() + STATUS_PERIOD_S
+            # the alerts so far, then each as it comes
+            backlog = [e for e in state.bridge.events.get(vehicle or "", ()) if e.kind in ALERTS]
+            for ev in backlog if row.status in ("running", "paused") else []:
+                yield _sse("alert", ev.model_dump(mode="json"))
+            while not await request.is_disconnected():
+                if loop.time() >= row_at:
+                    fresh = await asyncio.to_thread(_read, state, job_id)
+                    if fresh is None:
+                        return
+                    row, row_at = fresh, loop.time() + STATUS_PERIOD_S
+                status, done = _live(row, state.bridge)
+                if (status, done) != last:
+                    last = (status, done)
+                    progress = {"status": status, "legs_done": done, "legs_total": row.legs_total}
+                    yield _sse("progress", progress)
+                if status in FINAL:
                     return
-                sync_progress(job, state.bridge)
-                status, done, total, vehicle = (
-                    job.status,
-                    job.legs_done,
-                    legs_total(job),
-                    job.vehicle_id,
-                )
-            if (status, done) != last:
-                last = (status, done)
-                yield _sse("progress", {"status": status, "legs_done": done, "legs_total": total})
-            if vehicle is not None and status in ("running", "paused"):
-                tel = state.bridge.telemetry.get(vehicle)
-                if tel is not None and tel.t != tel_t:
-                    tel_t = tel.t
-                    yield _sse("telemetry", tel.model_dump(mode="json"))
-                for ev in list(state.bridge.events.get(vehicle, ())):
-                    key = (ev.t, ev.kind, ev.detail)
-                    if ev.kind in ALERTS and key not in seen:
-                        seen.add(key)
-                        yield _sse("alert", ev.model_dump(mode="json"))
-            if status in FINAL:
-                return
-            await asyncio.sleep(PERIOD_S)
+                try:
+                    msg = await asyncio.wait_for(pushed.get(), timeout=PERIOD_S)
+                except TimeoutError:
+                    continue
+                if status not in ("running", "paused"):
+                    continue
+                if isinstance(msg, Telemetry):
+                    yield _sse("telemetry", msg.model_dump(mode="json"))
+                elif msg.kind in ALERTS:
+                    yield _sse("alert", msg.model_dump(mode="json"))
+        finally:
+            state.bridge.listeners.remove(listen)
 
     return StreamingResponse(
         stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}
