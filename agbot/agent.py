@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
+import zenoh
+
 from planner.field import Projector
 from planner.potentials import path_end
 from protocol.geometry import Pose2D
@@ -228,7 +230,14 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
             raise AgentError(f"--mission {opts.sim_mission}: {e}") from None
     if opts.platform == "hardware" and opts.speed != 1.0:
         raise AgentError("--speed: the hardware runs in real time only")
-    session = open_session(opts.endpoints)
+    try:
+        session = open_session(opts.endpoints)
+    except zenoh.ZError as e:
+        who = f" as {opts.endpoints.user!r}" if opts.endpoints.user else " without credentials"
+        raise AgentError(
+            f"cannot join the Zenoh router at {', '.join(opts.endpoints.connect)}{who} "
+            f"(is it up, and are the credentials right?): {str(e).split(' at ')[0]}"
+        ) from None
     link = AgentLink(session, VehicleKeys(opts.farm, opts.vehicle))
     rt: RealtimePlatform | None = None
     try:

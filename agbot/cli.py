@@ -6,6 +6,7 @@ import argparse
 import faulthandler
 import json
 import math
+import os
 import signal
 import sys
 from collections.abc import Sequence
@@ -452,7 +453,12 @@ def agent_options(args: argparse.Namespace) -> Any:
     if not args.connect:
         raise CliError("--connect ENDPOINT is needed (the base station's Zenoh router)")
     try:
-        endpoints = ZenohEndpoints(mode="client", connect=args.connect)
+        password = os.environ.get("AGBOT_ZENOH_PASSWORD") if args.zenoh_user else None
+        if args.zenoh_user and not password:
+            raise CliError("--zenoh-user needs its password in AGBOT_ZENOH_PASSWORD")
+        endpoints = ZenohEndpoints(
+            mode="client", connect=args.connect, user=args.zenoh_user, password=password
+        )
     except ValueError as e:
         raise CliError(f"--connect: {e}") from None
     opts = AgentOptions(
@@ -555,6 +561,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     ag = sub.add_parser("agent", help="the vehicle's agent: a real-time loop against a base")
     ag.add_argument("--connect", action="append", metavar="ENDPOINT", help="Zenoh router")
+    ag.add_argument(
+        "--zenoh-user",
+        help="the vehicle's Zenoh user (POST /vehicles gives it); the password from the "
+        "environment, AGBOT_ZENOH_PASSWORD, so that it is not in the process list",
+    )
     ag.add_argument("--farm", required=True)
     ag.add_argument("--vehicle", required=True)
     ag.add_argument("--data-dir", required=True, help="where the agent persists its progress")

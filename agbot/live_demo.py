@@ -115,7 +115,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
         base = f"http://127.0.0.1:{http_port}"
         with httpx2.Client(base_url=base, timeout=30.0) as api:
             _wait_healthy(api, server, 60.0)
-            job, password = _set_up(api, admin, opts, out)
+            job, password, vehicle = _set_up(api, admin, opts, out)
             h = {"Authorization": f"Bearer {_login(api, password)}"}
             report(f"agbot demo: base station {base}/ (API docs {base}/docs), Zenoh {zenoh_ep}")
             report(f"  the base station's 3D view of its running jobs: http://127.0.0.1:{base_viz}")
@@ -132,9 +132,11 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             agent = subprocess.Popen(
                 [AGBOT, "agent", "--connect", zenoh_ep, "--farm", "farm",
                  "--vehicle", DEMO_VEHICLE, "--data-dir", str(out / "vehicle"),
+                 "--zenoh-user", vehicle["zenoh_user"],
                  "--speed", f"{opts.speed:g}",
                  "--viz", "--viz-port", str(viz_port)],
-                env=env, stdout=agent_log, stderr=subprocess.STDOUT,
+                env={**env, "AGBOT_ZENOH_PASSWORD": vehicle["zenoh_password"]},
+                stdout=agent_log, stderr=subprocess.STDOUT,
             )  # fmt: skip
             procs.append(agent)
             report(f"  simulated vehicle {DEMO_VEHICLE} at {opts.speed:g}x real time; "
@@ -173,19 +175,19 @@ def _login(api: httpx2.Client, password: str) -> str:
 
 def _set_up(
     api: httpx2.Client, admin: str, opts: DemoOptions, out: Path
-) -> tuple[dict[str, Any], str]:
-    """The demo user, vehicle, field and a planned job with the vehicle (the user and the
-    vehicle stay across runs: 409 is fine)."""
+) -> tuple[dict[str, Any], str, dict[str, Any]]:
+    """The demo user, vehicle (with its Zenoh credentials), field and a planned job with the
+    vehicle (the user and the vehicle stay across runs)."""
     ah = {"Authorization": f"Bearer {admin}"}
     password = _password(out)
     _ok(
         api.post("/api/v1/users", json={"username": DEMO_USER, "password": password}, headers=ah),
         409,
     )
-    _ok(
-        api.post("/api/v1/vehicles", json={"id": DEMO_VEHICLE, "name": "Simulated"}, headers=ah),
-        409,
-    )
+    r = api.post("/api/v1/vehicles", json={"id": DEMO_VEHICLE, "name": "Simulated"}, headers=ah)
+    if r.status_code == 409:  # registered by an earlier run: its password is not kept
+        r = api.post(f"/api/v1/vehicles/{DEMO_VEHICLE}/credentials", headers=ah)
+    vehicle = _ok(r)
     h = {"Authorization": f"Bearer {_login(api, password)}"}
     try:
         data = opts.field.read_bytes()
@@ -210,7 +212,7 @@ def _set_up(
             headers=h,
         )
     )  # fmt: skip
-    return job, password
+    return job, password, vehicle
 
 
 def _follow(

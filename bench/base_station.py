@@ -71,8 +71,9 @@ def _pg_database() -> Iterator[str | None]:
 
 
 @contextmanager
-def _server(db_url: str | None, tmp: Path) -> Iterator[tuple[httpx2.Client, str, str]]:
-    """The server process; (an API client with a farmer's token, its Zenoh endpoint, farm)."""
+def _server(db_url: str | None, tmp: Path) -> Iterator[tuple[httpx2.Client, ZenohEndpoints, str]]:
+    """The server process; (an API client with a farmer's token, how vehicle v1 joins its
+    router, the farm)."""
     port, zenoh = free_port(), f"tcp/127.0.0.1:{free_port()}"
     admin = secrets.token_urlsafe(16)
     cmd = [AGBOT, "server", "--data-dir", str(tmp), "--port", str(port), "--zenoh-listen", zenoh]
@@ -90,15 +91,20 @@ def _server(db_url: str | None, tmp: Path) -> Iterator[tuple[httpx2.Client, str,
                 time.sleep(0.1)
         ah = {"Authorization": f"Bearer {admin}"}
         user = {"username": "bench", "password": "bench password 1"}
-        for r in (
-            api.post("/api/v1/users", json=user, headers=ah),
-            api.post("/api/v1/vehicles", json={"id": "v1"}, headers=ah),
-        ):
-            assert r.status_code == 201, r.text
+        r = api.post("/api/v1/users", json=user, headers=ah)
+        assert r.status_code == 201, r.text
+        v = api.post("/api/v1/vehicles", json={"id": "v1"}, headers=ah)
+        assert v.status_code == 201, v.text
         tok = api.post("/api/v1/auth/token", data=user)
         assert tok.status_code == 200, tok.text
         api.headers["Authorization"] = f"Bearer {tok.json()['access_token']}"
-        yield api, zenoh, "farm"
+        vehicle = ZenohEndpoints(
+            mode="client",
+            connect=[zenoh],
+            user=v.json()["zenoh_user"],
+            password=v.json()["zenoh_password"],
+        )
+        yield api, vehicle, "farm"
         api.close()
     finally:
         proc.terminate()
@@ -132,7 +138,7 @@ def get_job_latency(api: httpx2.Client) -> dict[str, Any]:
     return {"requests": len(lat), **_pcts(lat)}
 
 
-def sse_fanout(api: httpx2.Client, zenoh: str, farm: str) -> dict[str, Any]:
+def sse_fanout(api: httpx2.Client, vehicle: ZenohEndpoints, farm: str) -> dict[str, Any]:
     job = _job(api, vehicle="v1")
     assert api.post(f"/api/v1/jobs/{job}/commands", json={"command": "start"}).status_code == 200
     lat: list[float] = []
@@ -166,7 +172,7 @@ def sse_fanout(api: httpx2.Client, zenoh: str, farm: str) -> dict[str, Any]:
     for th in threads:
         th.start()
     ready.wait(30)
-    session = open_session(ZenohEndpoints(mode="client", connect=[zenoh]))
+    session = open_session(vehicle)
     link = AgentLink(session, VehicleKeys(farm, "v1"))
     n = int(STREAM_S * RATE_HZ)
     t0 = time.perf_counter()
@@ -229,10 +235,10 @@ def run(*, job: bool = True) -> dict[str, Any]:
             if name == "postgresql" and pg is None:
                 out[name] = {"skipped": "no PostgreSQL at 127.0.0.1:5432"}
                 continue
-            with _server(url, Path(tmp) / name) as (api, zenoh, farm):
+            with _server(url, Path(tmp) / name) as (api, vehicle, farm):
                 out[name] = {
                     "get_job": get_job_latency(api),
-                    "sse": sse_fanout(api, zenoh, farm),
+                    "sse": sse_fanout(api, vehicle, farm),
                 }
     if job:
         out["job"] = whole_job()

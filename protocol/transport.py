@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import json
-from typing import Literal
+from typing import Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 
 class ZenohEndpoints(BaseModel):
@@ -18,6 +18,21 @@ class ZenohEndpoints(BaseModel):
     mode: Literal["router", "peer", "client"] = "client"
     listen: list[str] = Field(default_factory=list)
     connect: list[str] = Field(default_factory=list)
+    # Zenoh's usrpwd authentication: this node's own credentials, and on a router the file of
+    # `user:password` lines it accepts
+    user: str | None = None
+    password: str | None = Field(default=None, repr=False)
+    credentials_file: str | None = None
+    # a router's access control (Zenoh's `access_control` configuration)
+    access_control: dict[str, Any] | None = Field(default=None, repr=False)
+
+    @model_validator(mode="after")
+    def _auth(self) -> Self:
+        if (self.user is None) != (self.password is None):
+            raise ValueError("give both the Zenoh user and its password, or neither")
+        if self.credentials_file is not None and self.user is None:
+            raise ValueError("a router checking credentials needs its own user and password")
+        return self
 
     @field_validator("listen", "connect")
     @classmethod
@@ -41,4 +56,11 @@ class ZenohEndpoints(BaseModel):
             items.append(("listen/endpoints", json.dumps(self.listen)))
         if self.connect:
             items.append(("connect/endpoints", json.dumps(self.connect)))
+        if self.user is not None:
+            auth: dict[str, str] = {"user": self.user, "password": self.password or ""}
+            if self.credentials_file is not None:
+                auth["dictionary_file"] = self.credentials_file
+            items.append(("transport/auth/usrpwd", json.dumps(auth)))
+        if self.access_control is not None:
+            items.append(("access_control", json.dumps(self.access_control)))
         return items

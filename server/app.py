@@ -23,13 +23,14 @@ from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
 from server.api.deps import AppState
 from server.api.routes import auth, events, fields, health, jobs, photos, vehicles
-from server.bridge import Bridge
+from server.bridge import Bridge, ping_key
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
 from server.jobs import JobSupervisor, mission_of, restore
 from server.models import JobRow
 from server.weeds import record_photos, unrecorded_photos
+from server.zenoh_access import RouterHost
 from server.zenoh_session import open_session
 
 if TYPE_CHECKING:
@@ -40,9 +41,24 @@ log = logging.getLogger(__name__)
 
 
 def zenoh_endpoints(settings: Settings) -> ZenohEndpoints:
+    """The bridge's session: a client of an external router, or (without auth) the embedded
+    router itself; with auth the bridge is a client of `RouterHost` instead."""
     if settings.zenoh_connect:
-        return ZenohEndpoints(mode="client", connect=settings.zenoh_connect)
+        return ZenohEndpoints(
+            mode="client",
+            connect=settings.zenoh_connect,
+            user=settings.zenoh_user,
+            password=settings.zenoh_password,
+        )
     return ZenohEndpoints(mode="router", listen=settings.zenoh_listen)
+
+
+def running_jobs(sessions: sessionmaker[Session]) -> bool:
+    with sessions() as s:
+        return (
+            s.scalars(select(JobRow.id).where(JobRow.status.in_(("running", "paused")))).first()
+            is not None
+        )
 
 
 def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridge) -> BaseView:
@@ -89,9 +105,21 @@ def create_app(settings: Settings) -> FastAPI:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         engine = make_engine(settings.database_url)
         migrate(engine)
-        session = open_session(zenoh_endpoints(settings))
-        bridge = Bridge(session, settings.farm, settings.data_dir / "bridge")
         sessions = session_factory(engine)
+        router: RouterHost | None = None
+        if not settings.zenoh_connect and settings.zenoh_auth:
+            router = RouterHost(
+                data_dir=settings.data_dir,
+                farm=settings.farm,
+                listen=settings.zenoh_listen,
+                busy=lambda: running_jobs(sessions),
+                ping=ping_key(settings.farm),
+            )
+            router.start()
+            session = open_session(router.client_endpoints())
+        else:
+            session = open_session(zenoh_endpoints(settings))
+        bridge = Bridge(session, settings.farm, settings.data_dir / "bridge")
         state = AppState(
             settings=settings,
             engine=engine,
@@ -99,6 +127,7 @@ def create_app(settings: Settings) -> FastAPI:
             bridge=bridge,
             limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
             jwt_key=settings.jwt_key(),
+            router=router,
         )
 
         def record(meta: dict[str, Any]) -> None:
@@ -125,6 +154,8 @@ def create_app(settings: Settings) -> FastAPI:
             supervisor.close()
             bridge.close()
             session.close()
+            if router is not None:
+                router.close()
             engine.dispose()
 
     app = FastAPI(

@@ -79,6 +79,10 @@ class CommandOutbox:
         )
 
 
+def ping_key(farm: str) -> str:
+    return f"agbot/{farm}/_base/ping"
+
+
 class Bridge:
     def __init__(self, session: Any, farm: str, data_dir: str | Path) -> None:
         self.session = session
@@ -107,6 +111,8 @@ class Bridge:
             session.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
             session.declare_subscriber(any_(farm, Topic.EVENT), self._on_event),
             session.declare_subscriber(any_(farm, Topic.COMMAND_ACK), self._on_command_ack),
+            # proves the bridge is reachable through the router (vehicles may not ask it)
+            session.declare_queryable(ping_key(farm), lambda q: q.reply(ping_key(farm), b"")),
         ]
 
     def assign(self, vehicle: str, mission: Mission) -> MissionProgress:

@@ -95,6 +95,13 @@ def create_vehicle(s: Session, *, vehicle_id: str, name: str) -> tuple[VehicleRo
     return row, password
 
 
+def new_vehicle_password(s: Session, *, row: VehicleRow) -> str:
+    password = secrets.token_urlsafe(24)
+    row.zenoh_password_hash = hash_password(password)
+    s.flush()
+    return password
+
+
 def list_vehicles(s: Session) -> list[VehicleRow]:
     return list(s.scalars(select(VehicleRow).order_by(VehicleRow.id)))
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from protocol.plan import AbLine
 
@@ -61,6 +61,13 @@ class VehicleCreate(_In):
     id: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,62}$", description="its Zenoh key id")
     name: str = Field(default="", max_length=200)
 
+    @field_validator("id")
+    @classmethod
+    def _not_reserved(cls, v: str) -> str:
+        if v in ("base", "router"):
+            raise ValueError(f"{v!r} is the base station's own Zenoh user")
+        return v
+
 
 class VehicleCreated(BaseModel):
     """Returned once: the password is not stored, only its hash."""
@@ -69,6 +76,9 @@ class VehicleCreated(BaseModel):
     name: str
     zenoh_user: str
     zenoh_password: str
+    zenoh_active: bool = Field(
+        default=True, description="the router takes them already (else once no job runs)"
+    )
 
 
 class VehiclePublic(BaseModel):

@@ -28,6 +28,7 @@ class AppState:
     limiter: LoginLimiter
     jwt_key: str  # read once at start (it may live in a file of the data dir)
     view: Any = None  # the 3D view (server.viewer.BaseView), when it runs
+    router: Any = None  # the embedded router with credentials (server.zenoh_access.RouterHost)
     extra: dict[str, Any] = field(default_factory=dict)
 
 

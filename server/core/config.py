@@ -32,6 +32,13 @@ class Settings(BaseSettings):
     zenoh_connect: list[str] = Field(
         default_factory=list, description="an external router (zenohd): then nothing is embedded"
     )
+    zenoh_auth: bool = Field(
+        default=True,
+        description="the embedded router asks for credentials and keeps each vehicle to its "
+        "own keys (server/zenoh_access.py)",
+    )
+    zenoh_user: str | None = Field(default=None, description="with zenoh_connect: our user")
+    zenoh_password: str | None = Field(default=None, repr=False)
     viser_port: int | None = Field(default=None, ge=0, le=65535)
     secret_key: str | None = Field(
         default=None, description="signs the JWTs; default a random one kept in the data dir"

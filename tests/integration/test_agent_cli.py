@@ -143,7 +143,9 @@ def test_bad_agent_options_name_the_problem(tmp_path: Path, capsys: object) -> N
         (["agent", "--farm", "Bad/Farm", "--vehicle", "v", "--data-dir", "x"], "--farm"),
         ([*base, "--connect", "tcp/127.0.0.1:1", "--hz", "0"], "--hz must be"),
         ([*base, "--connect", "nonsense"], "--connect"),
-    ]
+        ([*base, "--connect", "tcp/127.0.0.1:1", "--zenoh-user", "av01"],
+         "--zenoh-user needs its password in AGBOT_ZENOH_PASSWORD"),
+    ]  # fmt: skip
     for argv, message in cases:
         assert main(argv) == 2
         err = capsys.readouterr().err  # type: ignore[attr-defined]

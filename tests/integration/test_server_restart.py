@@ -69,7 +69,7 @@ def test_a_server_killed_mid_job_comes_back_with_everything(tmp_path: Path) -> N
     try:
         assert api.up(), server.stderr.read() if server.stderr else ""
         fid = api.call("POST", "/fields", {"name": "f", "boundary": rectangle(0.4, 0.4)})["id"]
-        api.call("POST", "/vehicles", {"id": "av01"})
+        creds = api.call("POST", "/vehicles", {"id": "av01"})
         job = api.call("POST", "/jobs", {
             "field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 3.0,
             "sampling": {"spacing_m": 6.0, "every_lanes": 2}, "vehicle_id": "av01"})  # fmt: skip
@@ -81,8 +81,10 @@ def test_a_server_killed_mid_job_comes_back_with_everything(tmp_path: Path) -> N
         agent = subprocess.Popen(
             [AGBOT, "agent", "--connect", f"tcp/127.0.0.1:{zport}", "--farm", "farm",
              "--vehicle", "av01", "--data-dir", str(tmp_path / "agent"),
+             "--zenoh-user", creds["zenoh_user"],
              "--mission", str(tmp_path / "mission.json"), "--speed", "10", "--auto-resume"],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env={**os.environ, "AGBOT_ZENOH_PASSWORD": creds["zenoh_password"]},
         )  # fmt: skip
         deadline = time.time() + 120
         before: dict[str, Any] = {}

@@ -33,7 +33,8 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
     fid = client.post(
         "/api/v1/fields", json={"name": "small", "boundary": rectangle(0.4, 0.4)}, headers=h
     ).json()["id"]
-    client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers())
+    creds = client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers()).json()
+    assert creds["zenoh_user"] == "av01" and creds["zenoh_active"]
     job = client.post(
         "/api/v1/jobs",
         json={"field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0,
@@ -47,7 +48,14 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
     r = client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
     assert r.status_code == 200 and r.json()["status"] == "running"
 
-    session = open_session(ZenohEndpoints(mode="client", connect=settings.zenoh_listen))
+    session = open_session(
+        ZenohEndpoints(
+            mode="client",
+            connect=settings.zenoh_listen,
+            user=creds["zenoh_user"],
+            password=creds["zenoh_password"],
+        )
+    )
     mc = MissionClient.open(mission.mission_id, tmp_path / "agent.json")
     nxt, start = resume_point(mission, mc)
     platform = SimPlatform(
@@ -93,7 +101,7 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
             if vehicles[0]["mode"] == "done":
                 break
             time.sleep(0.1)
-        assert vehicles[0]["id"] == "av01" and vehicles[0]["mode"] == "done"
+        assert vehicles[0]["id"] == "av01" and vehicles[0]["mode"] == "done", vehicles
         # the event stream: telemetry as it came, progress leg by leg, ended on done
         watcher.join(15)
         assert not watcher.is_alive()
