@@ -26,6 +26,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from planner.export import plan_geojson
 from planner.field import Field, FieldError, build_field
 from planner.mission import Plan, plan_mission
+from planner.sampling import Prior
 from protocol.mission import Mission
 from protocol.plan import CropSpec, PlanOptions, SamplingSpec
 from server.bridge import Bridge
@@ -58,19 +59,27 @@ def field_of(row: FieldRow) -> Field:
     return build_field(shape(row.boundary), holes_wgs84=holes, name=row.name)
 
 
-def plan_job(row: FieldRow, spec: JobCreate) -> Plan:
-    """The plan of `spec` on the field; FieldError if it cannot be made."""
+def plan_job(row: FieldRow, spec: JobCreate, *, prior: Prior | None = None) -> Plan:
+    """The plan of `spec` on the field (samples placed by `prior` when the spec asks for
+    adaptive sampling); FieldError if it cannot be made."""
     crop = CropSpec(
         row_spacing=spec.row_spacing,
         sowing_direction_deg=spec.sowing_direction_deg,
         ab_line=spec.ab_line,
         headland_m=spec.headland_m,
     )
+    adaptive = spec.sampling.adaptive
     sampling = SamplingSpec(
-        spacing_m=spec.sampling.spacing_m, every_lanes=spec.sampling.every_lanes
+        spacing_m=spec.sampling.spacing_m,
+        every_lanes=spec.sampling.every_lanes,
+        budget=adaptive.budget if adaptive is not None and prior is not None else None,
     )
     return plan_mission(
-        field_of(row), crop, sampling=sampling, options=PlanOptions(speed=spec.speed)
+        field_of(row),
+        crop,
+        sampling=sampling,
+        options=PlanOptions(speed=spec.speed),
+        prior=prior if adaptive is not None else None,
     )
 
 

@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
+from planner.sampling import Prior
 from protocol.mission import Mission
 from protocol.potentials import LinePotential
 from server import crud
@@ -107,3 +108,18 @@ def job_weed_map(
     gj["properties"]["samples"] = len(photos)
     gj["properties"]["mean_cover_pct"] = round(float(np.mean(cover)), 3)
     return m, gj
+
+
+def prior_of(m: WeedMap) -> Prior:
+    """A weed map as the planner's prior for adaptive sampling: each cell's centre (the
+    field's local frame, as a later job's plan on the same field), its cover and the spread
+    of the samples behind it, both over the map's highest cover (weed cover is a few percent:
+    as fractions of 100 % the map's contrast would vanish under the planner's distance term,
+    which is in [0, 1])."""
+    cover = np.asarray(m.cover_pct, dtype=float)
+    top = float(cover.max()) if cover.size and cover.max() > 0 else 1.0
+    return Prior(
+        xy=np.asarray(m.centres, dtype=float),
+        density=np.clip(cover / top, 0.0, 1.0),
+        uncertainty=np.clip(np.asarray(m.spread_pct, dtype=float) / top, 0.0, 1.0),
+    )

@@ -6,6 +6,7 @@ from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.exceptions import RequestValidationError
 
 from planner.field import FieldError
+from planner.sampling import Prior
 from protocol.mission import Mission
 from server import crud
 from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
@@ -22,7 +23,7 @@ from server.jobs import (
 from server.models import JobRow
 from server.schemas import JobCommand, JobCreate, JobPublic, JobStatus
 from server.weedmap import to_geotiff
-from server.weeds import job_weed_map, photo_analyses
+from server.weeds import job_weed_map, photo_analyses, prior_of
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -39,20 +40,18 @@ def _job(s: Any, job_id: str) -> JobRow:
 
 
 @router.post("", status_code=201)
-def create_job(body: JobCreate, s: SessionDep, _: CurrentUser) -> JobPublic:
+def create_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPublic:
     """Plan a job at once; the answer carries the plan's statistics."""
     fld = crud.get_field(s, field_id=body.field_id)
     if fld is None:
         raise _invalid(("body", "field_id"), f"no field {body.field_id}")
     if body.vehicle_id is not None and crud.get_vehicle(s, vehicle_id=body.vehicle_id) is None:
         raise _invalid(("body", "vehicle_id"), f"no vehicle {body.vehicle_id}")
+    prior = None
     if body.sampling.adaptive is not None:
-        raise _invalid(
-            ("body", "sampling", "adaptive"),
-            "adaptive sampling needs a prior weed map: not available yet",
-        )
+        prior = _prior(s, state, body.sampling.adaptive.prior_job_id, fld.id)
     try:
-        plan = plan_job(fld, body)
+        plan = plan_job(fld, body, prior=prior)
     except FieldError as e:
         loc = ("body", "row_spacing") if "row spacing" in str(e) else ("body", "field_id")
         raise _invalid(loc, str(e)) from None
@@ -122,6 +121,22 @@ def command_job(
         raise HTTPException(status_code=409, detail={"msg": str(e), "status": e.status}) from None
     s.flush()
     return JobPublic.model_validate(summary(job))
+
+
+def _prior(s: Any, state: Any, prior_job_id: str, field_id: str) -> Prior:
+    """An earlier job's weed map on the same field, as the planner's prior (422 on
+    `prior_job_id` otherwise)."""
+    loc = ("body", "sampling", "adaptive", "prior_job_id")
+    prior_job = crud.get_job(s, job_id=prior_job_id)
+    if prior_job is None:
+        raise _invalid(loc, f"no job {prior_job_id}")
+    if prior_job.field_id != field_id:
+        raise _invalid(loc, f"job {prior_job_id} mapped another field ({prior_job.field_id})")
+    try:
+        _, m, _ = _weed_map(s, state, prior_job_id, 1.0)
+    except HTTPException:
+        raise _invalid(loc, f"job {prior_job_id} has no weed map yet (no photos)") from None
+    return prior_of(m)
 
 
 def _weed_map(s: Any, state: Any, job_id: str, cell_m: float) -> tuple[Any, Any, dict[str, Any]]:

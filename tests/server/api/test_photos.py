@@ -148,3 +148,58 @@ def test_a_photo_on_disk_but_not_in_the_database_is_recorded_at_the_next_start(
             (sha, samples[2], "vehicle", "av01")
         ]
         assert c.get(f"/api/v1/photos/{sha}", headers=h).content == png
+
+
+def test_an_earlier_jobs_weed_map_places_the_samples_of_a_later_one(client: TestClient) -> None:
+    """Adaptive sampling from a prior: the first job's photos (weedy in the field's north,
+    clean in its south) make its weed map; the second job's budget of samples goes where that
+    map's density or uncertainty is highest."""
+    h = farmer(client)
+    job_id, samples = _job(client, h)
+    plan = client.get(f"/api/v1/jobs/{job_id}/plan", headers=h).json()
+    points = {w["id"]: w for w in plan["waypoints"] if w["kind"] == "sample"}
+    ys = sorted(p["y"] for p in points.values())
+    mid = ys[len(ys) // 2]
+    for k, sid in enumerate(samples):
+        weedy = points[sid]["y"] > mid
+        r = _upload(client, h, job_id, sid, _image(green=0.35 if weedy else 0.0, seed=k))
+        assert r.status_code == 201, r.text
+    covers = {p["sample_id"]: p["analysis"]["weed_cover_pct"]
+              for p in client.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()}  # fmt: skip
+    assert min(c for s, c in covers.items() if points[s]["y"] > mid) > 5.0
+    field_id = client.get(f"/api/v1/jobs/{job_id}", headers=h).json()["field_id"]
+    body = {
+        **JOB,
+        "field_id": field_id,
+        "sampling": {"spacing_m": 10.0, "adaptive": {"prior_job_id": job_id, "budget": 4}},
+    }
+    r = client.post("/api/v1/jobs", json=body, headers=h)  # fmt: skip
+    assert r.status_code == 201, r.text
+    assert r.json()["stats"]["samples"] == 4
+    later = client.get(f"/api/v1/jobs/{r.json()['id']}/plan", headers=h).json()
+    # where the prior (density plus uncertainty) is high: higher than where the first job's
+    # regular grid sampled, and towards the weedy north more than that grid
+    from server.api.routes.jobs import _prior
+
+    st = client.app.state.agbot  # type: ignore[attr-defined]
+    with st.sessions() as db:
+        prior = _prior(db, st, job_id, field_id)
+    chosen = np.array([[w["x"], w["y"]] for w in later["waypoints"] if w["kind"] == "sample"])
+    grid = np.array([[p["x"], p["y"]] for p in points.values()])
+    assert prior.score(chosen, 10.0).mean() > prior.score(grid, 10.0).mean()
+    assert prior.score(chosen, 10.0).min() >= np.quantile(prior.score(grid, 10.0), 0.75)
+    # the prior must exist, map this field and have photos
+    other = client.post("/api/v1/fields", json={"name": "g", "boundary": rectangle(0.5, 0.5)},
+                        headers=h).json()["id"]  # fmt: skip
+    bare = client.post("/api/v1/jobs", json={**JOB, "field_id": field_id}, headers=h).json()["id"]
+    for prior_id, fid, msg in (
+        ("nope", field_id, "no job nope"),
+        (job_id, other, "mapped another field"),
+        (bare, field_id, "has no weed map yet"),
+    ):
+        b = {**body, "field_id": fid,
+             "sampling": {"adaptive": {"prior_job_id": prior_id, "budget": 4}}}  # fmt: skip
+        r = client.post("/api/v1/jobs", json=b, headers=h)
+        assert r.status_code == 422, r.text
+        d = r.json()["detail"][0]
+        assert d["loc"] == ["body", "sampling", "adaptive", "prior_job_id"] and msg in d["msg"]
