@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import uuid
 from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -107,3 +108,66 @@ def rectangle(w: float = 1.0, h: float = 1.0) -> dict[str, Any]:
         [LON0, LAT0],
     ]
     return {"type": "Polygon", "coordinates": [ring]}
+
+
+@dataclass
+class SimVehicle:
+    """A simulated vehicle on the app's embedded router, as its registered self."""
+
+    agent: Any
+    platform: Any
+    link: Any
+    session: Any
+
+    def close(self) -> None:
+        self.link.close()
+        self.session.close()
+
+
+def sim_vehicle(
+    settings: Settings, creds: dict[str, Any], mission: Any, state_file: Path
+) -> SimVehicle:
+    """The stepped simulator (as fast as it computes) driving `mission` for the vehicle whose
+    credentials `creds` POST /vehicles gave."""
+    from agbot.agent import resume_point
+    from protocol.keys import VehicleKeys
+    from protocol.transport import ZenohEndpoints
+    from server.zenoh_session import open_session
+    from vehicle_agent.link.mission_client import MissionClient
+    from vehicle_agent.link.zenoh_link import AgentLink
+    from vehicle_agent.platforms.sim import SimPlatform, world_for
+    from vehicle_agent.runner import MissionAgent
+
+    session = open_session(
+        ZenohEndpoints(
+            mode="client",
+            connect=settings.zenoh_listen,
+            user=creds["zenoh_user"],
+            password=creds["zenoh_password"],
+        )
+    )
+    mc = MissionClient.open(mission.mission_id, state_file)
+    nxt, start = resume_point(mission, mc)
+    platform = SimPlatform(
+        mission.legs[nxt], start=start, world=world_for(mission.legs, row_spacing=0.5, track=1.0)
+    )
+    link = AgentLink(
+        session, VehicleKeys(settings.farm, creds["zenoh_user"]), clock=lambda: platform.time
+    )
+    agent = MissionAgent(link, mc, platform, geofence=mission.geofence)
+    return SimVehicle(agent, platform, link, session)
+
+
+def wait_done(c: TestClient, h: dict[str, str], job_id: str, timeout_s: float = 10.0) -> Any:
+    """The job once the supervisor has recorded it done (it syncs about every second)."""
+    import time
+
+    deadline = time.time() + timeout_s
+    got: dict[str, Any] = {}
+    while time.time() < deadline:
+        got = c.get(f"/api/v1/jobs/{job_id}", headers=h).json()
+        if got["status"] == "done":
+            break
+        time.sleep(0.2)
+    assert got["status"] == "done" and got["legs_done"] == got["legs_total"], got
+    return got

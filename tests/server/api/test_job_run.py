@@ -14,17 +14,9 @@ from typing import Any
 from fastapi.testclient import TestClient
 from PIL import Image
 
-from agbot.agent import resume_point
-from protocol.keys import VehicleKeys
 from protocol.mission import Mission
-from protocol.transport import ZenohEndpoints
-from server.zenoh_session import open_session
-from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink
-from vehicle_agent.platforms.sim import SimPlatform, world_for
-from vehicle_agent.runner import MissionAgent
 
-from .conftest import admin_headers, farmer, rectangle
+from .conftest import admin_headers, farmer, rectangle, sim_vehicle, wait_done
 
 
 def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path: Any) -> None:
@@ -48,23 +40,8 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
     r = client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
     assert r.status_code == 200 and r.json()["status"] == "running"
 
-    session = open_session(
-        ZenohEndpoints(
-            mode="client",
-            connect=settings.zenoh_listen,
-            user=creds["zenoh_user"],
-            password=creds["zenoh_password"],
-        )
-    )
-    mc = MissionClient.open(mission.mission_id, tmp_path / "agent.json")
-    nxt, start = resume_point(mission, mc)
-    platform = SimPlatform(
-        mission.legs[nxt],
-        start=start,
-        world=world_for(mission.legs, row_spacing=0.5, track=1.0),
-    )
-    link = AgentLink(session, VehicleKeys(settings.farm, "av01"), clock=lambda: platform.time)
-    agent = MissionAgent(link, mc, platform, geofence=mission.geofence)
+    vehicle = sim_vehicle(settings, creds, mission, tmp_path / "agent.json")
+    agent = vehicle.agent
     result: dict[str, bool] = {}
     sse: list[tuple[str, dict[str, Any]]] = []
 
@@ -86,14 +63,7 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
     try:
         th.join(120)
         assert result.get("done") is True
-        deadline = time.time() + 10  # the supervisor syncs the job within a second or so
-        got: dict[str, Any] = {}
-        while time.time() < deadline:
-            got = client.get(f"/api/v1/jobs/{job['id']}", headers=h).json()
-            if got["status"] == "done":
-                break
-            time.sleep(0.2)
-        assert got["status"] == "done" and got["legs_done"] == got["legs_total"]
+        got = wait_done(client, h, job["id"])
         assert len(agent.photos) == mission.stats.samples > 0
         deadline = time.time() + 5
         while time.time() < deadline:
@@ -140,5 +110,4 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
         assert client.get("/api/v1/photos/" + "0" * 64, headers=h).status_code == 404
         assert client.get("/api/v1/photos/../../etc/passwd", headers=h).status_code == 404
     finally:
-        link.close()
-        session.close()
+        vehicle.close()
