@@ -8,7 +8,8 @@ COPY planner ./planner
 COPY vehicle_agent ./vehicle_agent
 COPY server ./server
 COPY scenarios ./scenarios
+COPY web ./web
 COPY tests/data/fields ./fields
 RUN pip install --no-cache-dir .
-ENV MPLBACKEND=Agg
+ENV MPLBACKEND=Agg AGBOT_WEB_DIR=/app/web
 ENTRYPOINT ["agbot"]

@@ -10,11 +10,13 @@ from __future__ import annotations
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -37,6 +39,7 @@ if TYPE_CHECKING:
     from server.viewer import BaseView
 
 API = "/api/v1"
+WEB = Path(__file__).resolve().parents[1] / "web"
 log = logging.getLogger(__name__)
 
 
@@ -188,4 +191,10 @@ def create_app(settings: Settings) -> FastAPI:
     for r in (m.router for m in routers):
         api.include_router(r)
     app.include_router(api)
+    # the farmer's UI (web/, its libraries vendored): after the API, which it must not shadow
+    web = settings.web_dir or WEB
+    if web.is_dir():
+        app.mount("/", StaticFiles(directory=web, html=True), name="web")
+    else:
+        log.warning("no UI: %s is not a directory (set AGBOT_WEB_DIR)", web)
     return app

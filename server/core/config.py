@@ -40,6 +40,7 @@ class Settings(BaseSettings):
     zenoh_user: str | None = Field(default=None, description="with zenoh_connect: our user")
     zenoh_password: str | None = Field(default=None, repr=False)
     viser_port: int | None = Field(default=None, ge=0, le=65535)
+    web_dir: Path | None = Field(default=None, description="the UI's files; default web/")
     secret_key: str | None = Field(
         default=None, description="signs the JWTs; default a random one kept in the data dir"
     )
