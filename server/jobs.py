@@ -141,21 +141,27 @@ def restore(sessions: sessionmaker[Session], bridge: Bridge) -> list[str]:
     return out
 
 
+def vehicle_progress(
+    status: str, vehicle: str | None, mission_id: str | None, bridge: Bridge
+) -> tuple[str, int] | None:
+    """A running or paused job's status and legs done as its vehicle's record has them; None
+    where the record does not speak for the job (another mission, or none)."""
+    if status not in ("running", "paused") or vehicle is None or mission_id is None:
+        return None
+    p = bridge.progress(vehicle)
+    if p is None or p.mission.mission_id != mission_id:
+        return None
+    return ("done" if p.finished else status), p.done + 1
+
+
 def sync_progress(job: JobRow, bridge: Bridge) -> bool:
     """Bring a running or paused job in line with its vehicle's record; True if it changed."""
-    if job.status not in ("running", "paused") or job.vehicle_id is None or job.mission is None:
+    mission_id = job.mission.get("mission_id") if job.mission else None
+    live = vehicle_progress(job.status, job.vehicle_id, mission_id, bridge)
+    if live is None or live == (job.status, job.legs_done):
         return False
-    p = bridge.progress(job.vehicle_id)
-    if p is None or p.mission.mission_id != job.mission.get("mission_id"):
-        return False
-    changed = False
-    if p.done + 1 != job.legs_done:
-        job.legs_done = p.done + 1
-        changed = True
-    if p.finished:
-        job.status = "done"
-        changed = True
-    return changed
+    job.status, job.legs_done = live
+    return True
 
 
 @dataclass

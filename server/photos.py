@@ -143,11 +143,6 @@ class PhotoStore:
             return None
         return {**meta, "sha256": sha256}
 
-    def of_mission(self, mission_id: str) -> list[dict[str, Any]]:
-        """The metadata of every stored photo of a mission, by leg."""
-        out = [m for m in self.all() if m.get("mission_id") == mission_id]
-        return sorted(out, key=lambda m: (m.get("seq") or 0, m.get("sample_id") or ""))
-
     @staticmethod
     def _write(path: Path, data: bytes) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)

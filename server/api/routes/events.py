@@ -20,7 +20,7 @@ from fastapi.responses import StreamingResponse
 from protocol.messages import Event, Telemetry
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
-from server.jobs import FINAL, legs_total
+from server.jobs import FINAL, legs_total, vehicle_progress
 from server.models import JobRow
 
 router = APIRouter(tags=["jobs"])
@@ -55,12 +55,8 @@ def _read(state: Any, job_id: str) -> _Seen | None:
 
 def _live(seen: _Seen, bridge: Any) -> tuple[str, int]:
     """Status and legs done, ahead of the row by what the vehicle's record says already."""
-    if seen.status not in ("running", "paused") or seen.vehicle is None:
-        return seen.status, seen.legs_done
-    p = bridge.progress(seen.vehicle)
-    if p is None or p.mission.mission_id != seen.mission_id:
-        return seen.status, seen.legs_done
-    return ("done" if p.finished else seen.status), p.done + 1
+    live = vehicle_progress(seen.status, seen.vehicle, seen.mission_id, bridge)
+    return live if live is not None else (seen.status, seen.legs_done)
 
 
 @router.get("/jobs/{job_id}/events", response_class=StreamingResponse)
