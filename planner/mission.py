@@ -24,12 +24,12 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import shapely
 from shapely import STRtree
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import Point, Polygon
 from shapely.geometry.base import BaseGeometry
 from shapely.ops import nearest_points
-from shapely.prepared import prep
 
 from planner.field import Field, FieldError
 from planner.lanes import Frame2, Lane, Layout, cropped_area, layout
@@ -201,7 +201,7 @@ def _extend(
         return free.clear(end, at(d))
 
     def off(d: float) -> bool:
-        return not too_close.contains(Point(at(d)))
+        return not shapely.contains_xy(too_close, *at(d))
 
     # how far the centre can go (the field's edge), then the nearest point off the crop
     lo, hi = 0.0, longest
@@ -333,9 +333,19 @@ def plan_mission(
         pos = (float(q.x), float(q.y))
     set_off = pos
     todo = list(range(len(lay.cells)))
-    too_close = prep(cropped.buffer(off_crop + 0.01))
+    too_close = shapely.buffer(cropped, off_crop + 0.01)
+    shapely.prepare(too_close)
+
+    memo: dict[tuple[int, bool], tuple[tuple[float, float], tuple[float, float]]] = {}
 
     def ends(lane: Lane, forward: bool) -> tuple[tuple[float, float], tuple[float, float]]:
+        # asked again for every candidate cell on every step of the greedy order
+        key = (id(lane), forward)
+        if key not in memo:
+            memo[key] = _ends(lane, forward)
+        return memo[key]
+
+    def _ends(lane: Lane, forward: bool) -> tuple[tuple[float, float], tuple[float, float]]:
         a, z = (lane.a0, lane.a1) if forward else (lane.a1, lane.a0)
         sgn = 1.0 if forward else -1.0
         start = _extend(
@@ -445,18 +455,25 @@ def wheel_crossings(pieces: Sequence[PathPiece], lay: Layout, params: VehiclePar
     """How many times a wheel crosses a crop row inside the cropped area, over all legs."""
     if not lay.rows:
         return 0
-    tree = STRtree(lay.rows)
     c, s = math.cos(lay.frame.heading), math.sin(lay.frame.heading)
-    count = 0
-    for piece in pieces:
-        (x0, y0), (x1, y1) = piece.path[0], piece.path[-1]
-        for w in params.wheels:
-            px, py = w.position
-            dx, dy = c * px - s * py, s * px + c * py  # the body heading is the sowing direction
-            track = LineString([(x0 + dx, y0 + dy), (x1 + dx, y1 + dy)])
-            if track.length < 1e-9:
-                continue
-            for i in tree.query(track, predicate="intersects"):
-                hit = track.intersection(lay.rows[int(i)])
-                count += len(hit.geoms) if hasattr(hit, "geoms") else 1
-    return count
+    offsets = [
+        (c * w.position[0] - s * w.position[1], s * w.position[0] + c * w.position[1])
+        for w in params.wheels
+    ]  # the body heading is the sowing direction
+    ends = np.array([(*p.path[0], *p.path[-1]) for p in pieces], dtype=float).reshape(-1, 4)
+    ends = ends[np.hypot(ends[:, 2] - ends[:, 0], ends[:, 3] - ends[:, 1]) >= 1e-9]
+    if not len(ends) or not offsets:
+        return 0
+    off = np.array(offsets)
+    a = (ends[:, None, 0:2] + off[None]).reshape(-1, 2)
+    b = (ends[:, None, 2:4] + off[None]).reshape(-1, 2)
+    tracks = shapely.linestrings(np.stack([a, b], axis=1))
+    # in the row frame (along, across) the rows' bounding boxes are thin, so the tree's
+    # candidates are few; one bulk query and one vectorised intersection
+    u, n = lay.frame.u, lay.frame.n
+    rot = np.array([[u[0], n[0]], [u[1], n[1]]])
+    rows = shapely.transform(np.asarray(lay.rows, dtype=object), lambda xy: xy @ rot)
+    moves = shapely.transform(np.asarray(tracks, dtype=object), lambda xy: xy @ rot)
+    ti, ri = STRtree(rows).query(moves, predicate="intersects")
+    hits = shapely.intersection(moves[ti], rows[ri])
+    return int(np.maximum(shapely.get_num_geometries(hits), 1).sum())

@@ -38,6 +38,8 @@ class FreeSpace:
             raise FieldError("the field is too narrow for the vehicle anywhere")
         self.geom: BaseGeometry = free
         self._prep = prep(free.buffer(1e-6))
+        self._grown = shapely.buffer(free, 1e-6)
+        shapely.prepare(self._grown)  # for contains_xy: no Point object per query
         # graph nodes: the corners of the (slightly shrunk, simplified) free space
         inner = free.buffer(-1e-3).simplify(simplify)
         self._nodes: list[tuple[float, float]] = []
@@ -60,7 +62,7 @@ class FreeSpace:
         return None
 
     def contains(self, x: float, y: float) -> bool:
-        return bool(self._prep.contains(Point(x, y)))
+        return bool(shapely.contains_xy(self._grown, x, y))
 
     def clear(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
         """Can the centre move straight from a to b?"""

@@ -72,6 +72,25 @@ def get_field(s: Session, *, field_id: str) -> FieldRow | None:
     return s.get(FieldRow, field_id)
 
 
+def update_field(
+    s: Session,
+    *,
+    row: FieldRow,
+    name: str | None = None,
+    boundary: dict[str, Any] | None = None,
+    holes: Sequence[dict[str, Any]] | None = None,
+    area_m2: float | None = None,
+) -> FieldRow:
+    """Change what is given; the boundary, holes and area go together."""
+    if name is not None:
+        row.name = name
+    if boundary is not None:
+        assert holes is not None and area_m2 is not None
+        row.boundary, row.holes, row.area_m2 = boundary, list(holes), area_m2
+    s.flush()
+    return row
+
+
 def delete_field(s: Session, *, row: FieldRow) -> None:
     s.delete(row)
     s.flush()

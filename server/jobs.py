@@ -41,6 +41,9 @@ TRANSITIONS: dict[JobCommandName, tuple[frozenset[str], str]] = {
     "pause": (frozenset({"running"}), "paused"),
     "resume": (frozenset({"paused"}), "running"),
     "abort": (frozenset({"planned", "scheduled", "running", "paused"}), "aborted"),
+    # propulsion off at once; the job waits, paused, for the stop to be cleared and a resume
+    "emergency_stop": (frozenset({"running", "paused"}), "paused"),
+    "clear_emergency_stop": (frozenset({"paused"}), "paused"),
 }
 FINAL = frozenset({"done", "aborted", "failed"})
 

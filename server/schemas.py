@@ -13,7 +13,9 @@ from protocol.plan import AbLine
 JobStatus = Literal[
     "draft", "planned", "scheduled", "running", "paused", "done", "aborted", "failed"
 ]
-JobCommandName = Literal["start", "pause", "resume", "abort"]
+JobCommandName = Literal[
+    "start", "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop"
+]
 
 
 class _In(BaseModel):
@@ -46,6 +48,16 @@ class FieldCreate(_In):
     name: str = Field(min_length=1, max_length=200)
     boundary: dict[str, Any]
     holes: list[dict[str, Any]] = Field(default_factory=list, max_length=200)
+
+
+class FieldUpdate(_In):
+    """A new name, boundary or holes (each optional; holes replace the old ones). The
+    geometry of a field that jobs were planned on cannot change (409): their plans and weed
+    maps are on the old one."""
+
+    name: str | None = Field(default=None, min_length=1, max_length=200)
+    boundary: dict[str, Any] | None = None
+    holes: list[dict[str, Any]] | None = Field(default=None, max_length=200)
 
 
 class FieldPublic(BaseModel):
@@ -140,6 +152,13 @@ class JobPublic(BaseModel):
     updated_at: datetime
 
 
+class JobPreview(BaseModel):
+    """A plan that is not stored: its statistics and the planner's GeoJSON (WGS84)."""
+
+    stats: dict[str, Any]
+    plan: dict[str, Any]
+
+
 class JobCommand(_In):
     command: JobCommandName
 
@@ -149,3 +168,6 @@ class Health(BaseModel):
     version: str
     database: str
     zenoh: Literal["router", "client"] = Field(description="embedded router, or client of one")
+    viewer_port: int | None = Field(
+        default=None, description="the base station's viser 3D view, on this host"
+    )

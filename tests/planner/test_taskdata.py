@@ -164,9 +164,12 @@ def test_any_rectangle_with_a_hole_reads_back_with_its_area(
     inner = shapely.affinity.scale(outer, hole, hole)
     with_hole = Polygon(outer.exterior, [inner.exterior])
     fld, _ = taskdata_field(_taskdata(_pfd("r", with_hole)))
-    # the same field as from GeoJSON, and its hole takes the share it should
-    # (to the 9 decimals of a degree, 0.1 mm, that ISOXML writes)
-    assert fld.area_m2 == pytest.approx(build_field(with_hole).area_m2, rel=1e-5)
+    # the same field as from GeoJSON, and its hole takes the share it should, to what the
+    # 9 decimals of a degree that ISOXML writes allow: each vertex within 0.5e-9 degrees
+    # (0.06 mm), so the area within both rings' perimeters times that (twice, for margin)
+    ref = build_field(with_hole)
+    rings_m = ref.boundary.exterior.length + sum(r.length for r in ref.boundary.interiors)
+    assert fld.area_m2 == pytest.approx(ref.area_m2, abs=rings_m * 2 * 0.5e-9 * 111_320)
     assert fld.area_m2 / build_field(outer).area_m2 == pytest.approx(1 - hole**2, rel=1e-3)
     assert build_field(outer).area_m2 == pytest.approx(w * h, rel=0.01)
 

@@ -1,118 +1,162 @@
-"""The farmer's UI in Debian's chromium (Playwright), against a real server on a free port with
-a temporary data directory: log in, import a field, plan a job (an error shown next to the
-input at fault first), see the plan on the map, log out; no console errors; screenshots at a
-1366 x 768 laptop's and a tablet's size under artifacts/test-ui/."""
+"""The farmer's UI in Debian's chromium (Playwright), against a real server (see conftest):
+log in, draw a field with a hole, import one, set the sowing direction four ways, see the plan
+re-made as the form changes, an API error next to its input, plan a job, log out; no console
+errors; screenshots at a 1366 x 768 laptop's and a tablet's size under artifacts/test-ui/."""
 
 from __future__ import annotations
 
-import threading
-import time
-import urllib.request
-from collections.abc import Iterator
-from pathlib import Path
+import math
 from typing import Any
 
 import pytest
-import uvicorn
 
-from agbot.field_sim import free_port
-from server.app import create_app
-from server.core.config import Settings
+from .conftest import REPO, SHOTS, Base, Console, draw_polygon, log_in, offset, px
 
-REPO = Path(__file__).resolve().parents[2]
-SHOTS = REPO / "artifacts" / "test-ui"
-ADMIN = "ui-test-admin-token-0123456789"
+LAT0, LON0 = 52.0, 5.6  # the drawn field's south-west corner
+W, H = 40.0, 24.0  # its size, east and north [m]
+SIZES = [("laptop", (1366, 768)), ("tablet", (820, 1180))]
 
 
-@pytest.fixture
-def base_url(tmp_path: Path) -> Iterator[str]:
-    port = free_port()
-    settings = Settings(
-        data_dir=tmp_path,
-        port=port,
-        zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
-        admin_token=ADMIN,
-        secret_key="k" * 48,
+def _stats(page: Any) -> str:
+    return str(page.locator("#preview-stats").inner_text())
+
+
+def _replanned(page: Any, before: str) -> str:
+    """The preview's statistics once they differ from `before` (the form re-planned)."""
+    page.wait_for_function(
+        "(b) => { const t = document.getElementById('preview-stats').textContent;"
+        " return t.startsWith('Preview:') && t !== b; }",
+        arg=before,
+        timeout=10_000,
     )
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    th = threading.Thread(target=server.run, daemon=True)
-    th.start()
-    url = f"http://127.0.0.1:{port}"
-    for _ in range(200):
-        try:
-            urllib.request.urlopen(url + "/api/v1/health", timeout=1)
-            break
-        except OSError:
-            time.sleep(0.05)
-    _call(url, "/api/v1/users", {"username": "anna", "password": "correct horse battery"})
-    yield url
-    server.should_exit = True
-    th.join(10)
+    return _stats(page)
 
 
-def _call(url: str, path: str, body: dict[str, Any]) -> None:
-    import json
-
-    req = urllib.request.Request(
-        url + path,
-        data=json.dumps(body).encode(),
-        headers={"Authorization": f"Bearer {ADMIN}", "Content-Type": "application/json"},
-    )
-    urllib.request.urlopen(req, timeout=10)
+def _direction(page: Any) -> float:
+    return float(page.get_by_label("Sowing direction [deg, clockwise from north]").input_value())
 
 
-@pytest.mark.parametrize(("name", "size"), [("laptop", (1366, 768)), ("tablet", (820, 1180))])
-def test_log_in_import_a_field_and_plan_a_job(
-    browser: Any, base_url: str, name: str, size: tuple[int, int]
+@pytest.mark.parametrize(("name", "size"), SIZES)
+def test_draw_a_field_set_its_direction_and_plan_a_job(
+    browser: Any, base: Base, name: str, size: tuple[int, int]
 ) -> None:
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
-    errors: list[str] = []
-    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
-    page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(base_url + "/")
+    console = Console(page)
+    page.goto(base.url + "/")
     # a wrong password is said so, by the form
     page.get_by_label("User name").fill("anna")
     page.get_by_label("Password").fill("wrong password")
     page.get_by_role("button", name="Log in").click()
     page.get_by_role("alert").filter(has_text="wrong username or password").wait_for()
-    page.get_by_label("Password").fill("correct horse battery")
-    page.get_by_role("button", name="Log in").click()
-    page.get_by_text("anna").wait_for()
+    log_in(page, base.url)
 
-    page.get_by_label("Import GeoJSON, WKT or ISOXML").set_input_files(
-        str(REPO / "tests" / "data" / "fields" / "ee_field_103.wkt")
+    # no tiles: the farmer goes to the field's coordinates, then draws it
+    page.get_by_label("Go to (latitude, longitude)").fill("what")
+    page.get_by_role("button", name="Go", exact=True).click()
+    page.get_by_role("alert").filter(has_text="give a latitude and a longitude").wait_for()
+    page.get_by_label("Go to (latitude, longitude)").fill(f"{LAT0 + 0.0001}, {LON0 + 0.0003}")
+    page.get_by_role("button", name="Go", exact=True).click()
+    page.wait_for_timeout(300)
+    page.get_by_role("button", name="Draw a field").click()
+    corners = [offset(LAT0, LON0, e, n) for e, n in [(0, 0), (W, 0), (W, H), (0, H)]]
+    draw_polygon(page, corners)
+    page.get_by_label("Field name").wait_for()
+    # a 4 m square hole in the middle, cut out of the drawing
+    page.get_by_role("button", name="Cut a hole").click()
+    square = [(-2, -2), (2, -2), (2, 2), (-2, 2)]
+    hole = [offset(LAT0, LON0, W / 2 + e, H / 2 + n) for e, n in square]
+    draw_polygon(page, hole)
+    page.locator("#draft-area").filter(has_text="1 hole(s)").wait_for()
+    page.get_by_label("Field name").fill("drawn plot")
+    page.get_by_role("button", name="Save the field").click()
+    entry = page.locator("#fields button").filter(has_text="drawn plot")
+    entry.wait_for()
+    # the area the server computed: 40 x 24 m less the 4 x 4 m hole, to the clicks' pixels
+    # (half a pixel, 0.1 m at this zoom, along both rings' 144 m)
+    field = base.call("/api/v1/fields")[0]
+    assert field["properties"]["area_m2"] == pytest.approx(W * H - 16, abs=15)
+    assert field["properties"]["holes"] == 1
+    assert f"{field['properties']['area_ha']:.3f} ha" in entry.inner_text()
+
+    # the form re-plans by itself: a preview for the new field, then for each change
+    page.locator("#preview-stats").filter(has_text="Preview:").wait_for()
+    first = _stats(page)
+    assert "samples" in first and "ms)" in first
+    page.get_by_label("Headland [m]").fill("3")
+    second = _replanned(page, first)
+
+    # the direction from a field edge: the southern one (90 deg; an edge's bearing is taken
+    # in [0, 180), whichever way its ring runs)
+    page.get_by_role("button", name="take a field edge").click()
+    x, y = px(page, *offset(LAT0, LON0, W * 0.3, 0.0))
+    page.mouse.click(x, y + 2)
+    page.wait_for_function(
+        "() => Math.abs(Number(document.getElementById('job-sowing_direction_deg').value) - 90) < 1"
     )
-    page.get_by_role("button", name="Import", exact=True).click()
-    page.get_by_role("button", name="ee_field_103").wait_for()
-    assert " ha" in page.get_by_role("button", name="ee_field_103").inner_text()
-    assert page.locator("#map path.leaflet-interactive").count() >= 1  # the outline
+    third = _replanned(page, second)
+    # dragging the arrow's head turns it: north of the centre is 0 deg
+    head = page.locator(".arrow-head")
+    box = head.bounding_box()
+    assert box is not None
+    cx, cy = px(page, *offset(LAT0, LON0, W / 2, H / 2))
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(cx + 5, cy - 60, steps=8)
+    page.mouse.up()
+    want = math.degrees(math.atan2(5, 60))
+    assert _direction(page) == pytest.approx(want, abs=2.0)
+    fourth = _replanned(page, third)
+    # an AB line drawn: two clicks, A then B, to the north-east
+    page.get_by_role("button", name="draw an AB line").click()
+    for e, n in [(5, 5), (25, 25)]:
+        x, y = px(page, *offset(LAT0, LON0, e, n))
+        page.mouse.click(x, y)
+    page.locator("#ab-line").filter(has_text="AB line set").wait_for()
+    assert _direction(page) == pytest.approx(45.0, abs=1.5)
+    _replanned(page, fourth)
+    # typing a direction drops the AB line
+    page.get_by_label("Sowing direction [deg, clockwise from north]").fill("0")
+    assert page.locator("#ab-line").inner_text() == ""
 
-    # an impossible headland: the API's error appears next to that input
+    # an impossible headland: the API's error appears next to that input, as you type
     page.get_by_label("Headland [m]").fill("500")
-    page.get_by_role("button", name="Plan the job").click()
     err = page.locator('#job .error[data-for="headland_m"]')
     err.wait_for()
     assert "less than or equal to 100" in err.inner_text()
     page.get_by_label("Headland [m]").fill("4")
+    err.wait_for(state="hidden")
+
+    # an imported field joins the list and the form
+    page.get_by_label("Import GeoJSON, WKT or ISOXML").set_input_files(
+        str(REPO / "tests" / "data" / "fields" / "ee_field_103.wkt")
+    )
+    page.get_by_role("button", name="Import", exact=True).click()
+    page.locator("#fields button").filter(has_text="ee_field_103").wait_for()
+    assert page.locator("#job-field_id option").count() == 2
+    page.get_by_label("Field", exact=True).select_option(label="drawn plot")
     page.get_by_role("button", name="Plan the job").click()
     page.locator("#job-stats").filter(has_text="samples").wait_for()
     assert page.locator("#jobs li").count() == 1
-    assert page.locator("#map path.leaflet-interactive").count() > 20  # lanes and samples
+    assert page.locator("#map path.leaflet-interactive").count() >= 1
+    assert page.locator("#map .leaflet-overlay-pane path").count() > 20  # lanes and samples
     assert "planned: 0 of" in page.locator("#job-progress").inner_text()
     assert page.locator(".leaflet-control-scale").count() == 1
     assert page.locator(".north").count() == 1
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"plan-{name}.png"))
+
     # keyboard: the job list's entry is reachable and shows the plan again
     page.locator("#jobs li button").focus()
     page.keyboard.press("Enter")
     page.locator('#jobs li button[aria-current="true"]').wait_for()
+    # every input has a label, every button a name
+    unlabelled = page.evaluate(
+        "() => [...document.querySelectorAll('input, select')].filter(e => !e.labels ||"
+        " !e.labels.length).map(e => e.id)"
+    )
+    assert unlabelled == []
     page.get_by_role("button", name="Log out").click()
     page.get_by_role("button", name="Log in").wait_for()
-    # the browser logs the two refusals the test asked for; nothing else
-    expected = ("status of 401 (Unauthorized)", "status of 422 (Unprocessable Entity)")
-    assert [e for e in errors if not e.endswith(expected)] == [], errors
-    assert len(errors) <= 2, errors
+    # the browser logs the refusals the test asked for; nothing else
+    assert console.unexpected("401 (Unauthorized)", "422 (Unprocessable Entity)") == []
     page.close()

@@ -1,8 +1,9 @@
 """`GET /jobs/{id}/events`: Server-Sent Events of a job as it runs.
 
-`progress` (status, legs done of all) when it changes, `telemetry` (the vehicle's, at up to
-10 Hz, as it comes), `alert` (stops and their clearing, faults, wheel slip, camera errors, as
-the agent reports them). The stream ends after the job's final status.
+`progress` (status, legs done of all) when it changes; `telemetry` (the vehicle's, at up to
+10 Hz, as it comes, with `lon`, `lat` and `heading_deg` for a map); `alert` (stops and their
+clearing, faults, wheel slip, camera errors, as the agent reports them). The stream ends
+after the job's final status.
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
@@ -17,7 +19,9 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
 
+from planner.field import Projector
 from protocol.messages import Event, Telemetry
+from protocol.mission import LocalFrame
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
 from server.jobs import FINAL, legs_total, vehicle_progress
@@ -41,6 +45,7 @@ class _Seen:
     legs_total: int
     vehicle: str | None
     mission_id: str | None
+    frame: dict[str, Any] | None
 
 
 def _read(state: Any, job_id: str) -> _Seen | None:
@@ -50,7 +55,22 @@ def _read(state: Any, job_id: str) -> _Seen | None:
         if job is None:
             return None
         mid = job.mission.get("mission_id") if job.mission else None
-        return _Seen(job.status, job.legs_done, legs_total(job), job.vehicle_id, mid)
+        frame = job.mission.get("frame") if job.mission else None
+        return _Seen(job.status, job.legs_done, legs_total(job), job.vehicle_id, mid, frame)
+
+
+def _on_map(msg: Telemetry, projector: Projector | None) -> dict[str, Any]:
+    """The telemetry, with where the vehicle is for a map: `lon`, `lat` (WGS84) and
+    `heading_deg` (clockwise from true north, from the local frame's axes at that point)."""
+    d = msg.model_dump(mode="json")
+    if projector is not None:
+        lon, lat = projector.point_to_wgs84(msg.x, msg.y)
+        lon2, lat2 = projector.point_to_wgs84(
+            msg.x + math.cos(msg.theta), msg.y + math.sin(msg.theta)
+        )
+        east, north = (lon2 - lon) * math.cos(math.radians(lat)), lat2 - lat
+        d.update(lon=lon, lat=lat, heading_deg=math.degrees(math.atan2(east, north)) % 360.0)
+    return d
 
 
 def _live(seen: _Seen, bridge: Any) -> tuple[str, int]:
@@ -76,6 +96,9 @@ async def job_events(
         if row is None:
             return
         vehicle = row.vehicle
+        projector = (
+            Projector.from_frame(LocalFrame.model_validate(row.frame)) if row.frame else None
+        )
 
         def offer(msg: Telemetry | Event) -> None:
             # a client this far behind loses telemetry, not the server its memory
@@ -114,7 +137,7 @@ async def job_events(
                 if status not in ("running", "paused"):
                     continue
                 if isinstance(msg, Telemetry):
-                    yield _sse("telemetry", msg.model_dump(mode="json"))
+                    yield _sse("telemetry", _on_map(msg, projector))
                 elif msg.kind in ALERTS:
                     yield _sse("alert", msg.model_dump(mode="json"))
         finally:

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import asyncio
 import tempfile
 from pathlib import Path
 from typing import Annotated, Any
@@ -10,17 +11,18 @@ from fastapi.exceptions import RequestValidationError
 from planner.field import Field, FieldError, field_from_input, read_field, to_geojson_geometry
 from planner.taskdata import is_taskdata, taskdata_field
 from protocol.plan import FieldInput
-from server import crud
+from server import crud, orthophoto
 from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
 from server.jobs import field_error_location, field_of
 from server.models import FieldRow, aware
-from server.schemas import FieldCreate, FieldPublic
+from server.schemas import FieldCreate, FieldPublic, FieldUpdate
 
 router = APIRouter(prefix="/fields", tags=["fields"])
 
 
-def _public(row: FieldRow, fld: Field | None = None) -> FieldPublic:
+def _public(row: FieldRow, state: Any, fld: Field | None = None) -> FieldPublic:
     fld = fld or field_of(row)
+    ortho = orthophoto.find(state.settings.data_dir, field_id=row.id)
     return FieldPublic(
         id=row.id,
         geometry=to_geojson_geometry(fld.boundary, fld.projector),
@@ -32,6 +34,7 @@ def _public(row: FieldRow, fld: Field | None = None) -> FieldPublic:
             "ab_lines": row.guidance,
             "source": row.source,
             "created_at": aware(row.created_at).isoformat(),
+            "orthophoto": ortho.public() if ortho is not None else None,
         },
     )
 
@@ -47,7 +50,7 @@ def _geometry(obj: dict[str, Any]) -> dict[str, Any]:
 
 
 @router.post("", status_code=201)
-def create_field(body: FieldCreate, s: SessionDep, _: CurrentUser) -> FieldPublic:
+def create_field(body: FieldCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> FieldPublic:
     try:
         fld = field_from_input(FieldInput(geometry=body.boundary, holes=body.holes, name=body.name))
     except FieldError as e:
@@ -59,7 +62,7 @@ def create_field(body: FieldCreate, s: SessionDep, _: CurrentUser) -> FieldPubli
         holes=[_geometry(h) for h in body.holes],
         area_m2=float(fld.area_m2),
     )
-    return _public(row, fld)
+    return _public(row, state, fld)
 
 
 @router.post("/import", status_code=201)
@@ -107,26 +110,92 @@ async def import_field(
         guidance=guidance,
         source=kind,
     )
-    return _public(row)
+    return _public(row, state)
 
 
 @router.get("")
 def list_fields(
-    s: SessionDep, _: CurrentUser, offset: Offset = 0, limit: Limit = 100
+    s: SessionDep, state: StateDep, _: CurrentUser, offset: Offset = 0, limit: Limit = 100
 ) -> list[FieldPublic]:
-    return [_public(r) for r in crud.list_fields(s, offset=offset, limit=limit)]
+    return [_public(r, state) for r in crud.list_fields(s, offset=offset, limit=limit)]
 
 
 @router.get("/{field_id}")
-def get_field(field_id: str, s: SessionDep, _: CurrentUser) -> FieldPublic:
+def get_field(field_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> FieldPublic:
     row = crud.get_field(s, field_id=field_id)
     if row is None:
         raise HTTPException(status_code=404, detail=f"no field {field_id}")
-    return _public(row)
+    return _public(row, state)
+
+
+@router.patch("/{field_id}")
+def update_field(
+    field_id: str, body: FieldUpdate, s: SessionDep, state: StateDep, _: CurrentUser
+) -> FieldPublic:
+    """Rename a field, or redraw its boundary or holes while no job has been planned on it."""
+    row = crud.get_field(s, field_id=field_id)
+    if row is None:
+        raise HTTPException(status_code=404, detail=f"no field {field_id}")
+    geometry = body.boundary is not None or body.holes is not None
+    if geometry and crud.jobs_of_field(s, field_id=field_id):
+        raise HTTPException(
+            status_code=409,
+            detail="jobs were planned on this field's boundary: import or draw a new field",
+        )
+    fld = None
+    if geometry:
+        boundary = body.boundary if body.boundary is not None else row.boundary
+        holes = body.holes if body.holes is not None else row.holes
+        try:
+            fld = field_from_input(
+                FieldInput(geometry=boundary, holes=holes, name=body.name or row.name)
+            )
+        except FieldError as e:
+            raise _invalid(field_error_location(e), str(e)) from None
+        crud.update_field(
+            s,
+            row=row,
+            boundary=_geometry(boundary),
+            holes=[_geometry(h) for h in holes],
+            area_m2=float(fld.area_m2),
+        )
+    if body.name is not None:
+        crud.update_field(s, row=row, name=body.name)
+    return _public(row, state, fld)
+
+
+@router.post("/{field_id}/orthophoto", status_code=201)
+async def upload_orthophoto(
+    field_id: str, file: UploadFile, s: SessionDep, state: StateDep, _: CurrentUser
+) -> dict[str, Any]:
+    """An aerial image to lay under the field on the map: a GeoTIFF with its CRS (1 band grey,
+    3 RGB or 4 RGBA). It replaces the field's earlier one; the answer gives its WGS84 bounds."""
+    if crud.get_field(s, field_id=field_id) is None:
+        raise HTTPException(status_code=404, detail=f"no field {field_id}")
+    data = await file.read(state.settings.max_upload_bytes + 1)
+    if len(data) > state.settings.max_upload_bytes:
+        raise HTTPException(status_code=413, detail="the file is over the upload limit")
+    try:
+        got = await asyncio.to_thread(
+            orthophoto.store, state.settings.data_dir, field_id=field_id, data=data
+        )
+    except orthophoto.OrthophotoError as e:
+        raise _invalid(["body", "file"], str(e)) from None
+    return got.public()
+
+
+@router.get("/{field_id}/orthophoto", response_class=Response)
+def get_orthophoto(field_id: str, state: StateDep, _: CurrentUser) -> Response:
+    """The field's orthophoto as a PNG in Web Mercator (its bounds are in the field's
+    `properties.orthophoto`)."""
+    got = orthophoto.find(state.settings.data_dir, field_id=field_id)
+    if got is None:
+        raise HTTPException(status_code=404, detail=f"field {field_id} has no orthophoto")
+    return Response(got.png.read_bytes(), media_type="image/png")
 
 
 @router.delete("/{field_id}", status_code=204)
-def delete_field(field_id: str, s: SessionDep, _: CurrentUser) -> Response:
+def delete_field(field_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> Response:
     row = crud.get_field(s, field_id=field_id)
     if row is None:
         raise HTTPException(status_code=404, detail=f"no field {field_id}")
@@ -136,4 +205,5 @@ def delete_field(field_id: str, s: SessionDep, _: CurrentUser) -> Response:
             status_code=409, detail=f"the field has {len(jobs)} job(s): delete them first"
         )
     crud.delete_field(s, row=row)
+    orthophoto.remove(state.settings.data_dir, field_id=field_id)
     return Response(status_code=204)

@@ -24,4 +24,5 @@ def health(state: StateDep) -> Health:
         version=v,
         database=state.engine.dialect.name,
         zenoh="client" if state.settings.zenoh_connect else "router",
+        viewer_port=state.settings.viser_port,
     )

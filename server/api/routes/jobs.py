@@ -5,6 +5,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.exceptions import RequestValidationError
 
+from planner.export import plan_geojson
 from planner.field import FieldError
 from planner.sampling import Prior
 from protocol.mission import Mission
@@ -21,7 +22,7 @@ from server.jobs import (
     sync_progress,
 )
 from server.models import JobRow
-from server.schemas import JobCommand, JobCreate, JobPublic, JobStatus
+from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus
 from server.weedmap import to_geotiff
 from server.weeds import job_weed_map, photo_analyses, prior_of
 
@@ -39,9 +40,8 @@ def _job(s: Any, job_id: str) -> JobRow:
     return job
 
 
-@router.post("", status_code=201)
-def create_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPublic:
-    """Plan a job at once; the answer carries the plan's statistics."""
+def _plan(s: Any, state: Any, body: JobCreate) -> tuple[Any, Any]:
+    """The field and the plan of `body`, or a 422 naming the input at fault."""
     fld = crud.get_field(s, field_id=body.field_id)
     if fld is None:
         raise _invalid(("body", "field_id"), f"no field {body.field_id}")
@@ -51,10 +51,23 @@ def create_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) 
     if body.sampling.adaptive is not None:
         prior = _prior(s, state, body.sampling.adaptive.prior_job_id, fld.id)
     try:
-        plan = plan_job(fld, body, prior=prior)
+        return fld, plan_job(fld, body, prior=prior)
     except FieldError as e:
         loc = ("body", "row_spacing") if "row spacing" in str(e) else ("body", "field_id")
         raise _invalid(loc, str(e)) from None
+
+
+@router.post("/preview")
+def preview_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPreview:
+    """The plan `POST /jobs` would make, not stored: for a form that re-plans as it changes."""
+    _, plan = _plan(s, state, body)
+    return JobPreview(stats=plan.mission.stats.model_dump(mode="json"), plan=plan_geojson(plan))
+
+
+@router.post("", status_code=201)
+def create_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPublic:
+    """Plan a job at once; the answer carries the plan's statistics."""
+    fld, plan = _plan(s, state, body)
     job = crud.create_job(
         s,
         field_id=fld.id,

@@ -168,3 +168,88 @@ def test_delete_and_unknown_ids(client: TestClient) -> None:
     assert client.delete(f"/api/v1/fields/{f['id']}", headers=h).status_code == 204
     assert client.get(f"/api/v1/fields/{f['id']}", headers=h).status_code == 404
     assert client.delete(f"/api/v1/fields/{f['id']}", headers=h).status_code == 404
+
+
+def test_a_field_is_renamed_and_redrawn_until_a_job_is_planned_on_it(client: TestClient) -> None:
+    h = farmer(client)
+    f = client.post("/api/v1/fields", json={"name": "a", "boundary": rectangle()}, headers=h).json()
+    url = f"/api/v1/fields/{f['id']}"
+    r = client.patch(url, json={"name": "b", "boundary": rectangle(0.5, 1.0)}, headers=h)
+    assert r.status_code == 200, r.text
+    assert r.json()["properties"]["name"] == "b"
+    assert r.json()["properties"]["area_m2"] == pytest.approx(1200.0, rel=0.01)
+    # a bad boundary is refused by name and changes nothing
+    line = {"type": "LineString", "coordinates": [[LON0, LAT0], [LON0 + DLON, LAT0]]}
+    bad = client.patch(url, json={"boundary": line}, headers=h)
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"][:2] == ["body", "boundary"]
+    assert client.get(url, headers=h).json() == r.json()
+    job = {"field_id": f["id"], "row_spacing": 0.5, "sowing_direction_deg": 0.0}
+    assert client.post("/api/v1/jobs", json=job, headers=h).status_code == 201
+    # the job's plan is on this boundary: it cannot move now, the name can
+    moved = client.patch(url, json={"boundary": rectangle()}, headers=h)
+    assert moved.status_code == 409
+    assert client.patch(url, json={"name": "c"}, headers=h).json()["properties"]["name"] == "c"
+    assert client.get(url, headers=h).json()["properties"]["area_m2"] == pytest.approx(
+        1200, rel=0.01
+    )
+    assert client.patch("/api/v1/fields/nope", json={"name": "x"}, headers=h).status_code == 404
+
+
+def _geotiff(crs: str | None, bands: int = 3) -> bytes:
+    """A 200 x 120 px image over the test rectangle (40 x 60 m) in UTM 31N, 0.5 m pixels."""
+    import numpy as np
+    import rasterio
+    from pyproj import Transformer
+    from rasterio.io import MemoryFile
+    from rasterio.transform import from_origin
+
+    e, n = Transformer.from_crs("EPSG:4326", "EPSG:32631", always_xy=True).transform(
+        LON0, LAT0 + DLAT
+    )
+    img = np.zeros((bands, 120, 200), dtype=np.uint8)
+    img[0] = np.linspace(0, 255, 200, dtype=np.uint8)[None, :]  # red grows eastwards
+    with MemoryFile() as mem:
+        with mem.open(
+            driver="GTiff", width=200, height=120, count=bands, dtype="uint8",
+            crs=rasterio.crs.CRS.from_string(crs) if crs else None,
+            transform=from_origin(e - 30, n + 10, 0.5, 0.5),
+        ) as ds:  # fmt: skip
+            ds.write(img)
+        return bytes(mem.read())
+
+
+def test_an_orthophoto_is_laid_under_its_field_in_the_map_crs(client: TestClient) -> None:
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    h = farmer(client)
+    f = client.post("/api/v1/fields", json={"name": "a", "boundary": rectangle()}, headers=h).json()
+    url = f"/api/v1/fields/{f['id']}/orthophoto"
+    assert client.get(url, headers=h).status_code == 404
+    r = client.post(url, files={"file": ("o.tif", _geotiff("EPSG:32631"))}, headers=h)
+    assert r.status_code == 201, r.text
+    w, s, e, n = r.json()["bounds"]
+    # 100 x 60 m around the field's north-west corner, in degrees
+    assert w < LON0 < e and s < LAT0 + DLAT < n
+    assert (e - w) * 111_320 * np.cos(np.radians(LAT0)) == pytest.approx(100, rel=0.03)
+    got = client.get(f"/api/v1/fields/{f['id']}", headers=h).json()
+    assert got["properties"]["orthophoto"] == {"bounds": [w, s, e, n]}
+    png = client.get(url, headers=h)
+    assert png.headers["content-type"] == "image/png"
+    im = np.asarray(Image.open(io.BytesIO(png.content)))
+    assert im.shape[2] == 4 and im[..., 3].max() == 255
+    row = im[im.shape[0] // 2, :, 0].astype(int)
+    inside = row[im[im.shape[0] // 2, :, 3] > 0]
+    assert inside[-5:].mean() > inside[:5].mean() + 150  # still red to the east
+    # not an image, no CRS, an unknown field: refused by name, the stored one kept
+    for data, why in [(b"not a tiff", "GeoTIFF"), (_geotiff(None), "coordinate reference")]:
+        bad = client.post(url, files={"file": ("x.tif", data)}, headers=h)
+        assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "file"]
+        assert why in bad.json()["detail"][0]["msg"]
+    assert client.get(url, headers=h).content == png.content
+    nope = client.post("/api/v1/fields/nope/orthophoto", files={"file": ("o.tif", b"x")}, headers=h)
+    assert nope.status_code == 404
+    assert client.delete(f"/api/v1/fields/{f['id']}", headers=h).status_code == 204
+    assert client.get(url, headers=h).status_code == 404

@@ -114,6 +114,11 @@ def test_the_status_machine_answers_409_with_the_current_status(client: TestClie
     assert r.status_code == 409 and r.json()["detail"]["status"] == "running"
     assert cmd("pause").json()["status"] == "paused"
     assert cmd("resume").json()["status"] == "running"
+    # an emergency stop leaves the job paused until cleared and resumed
+    assert cmd("emergency_stop").json()["status"] == "paused"
+    assert cmd("clear_emergency_stop").json()["status"] == "paused"
+    assert cmd("resume").json()["status"] == "running"
+    assert cmd("clear_emergency_stop").status_code == 409  # running: nothing to clear
     # the vehicle is busy: another job cannot start on it
     other = client.post(
         "/api/v1/jobs", json={**JOB, "field_id": fid, "vehicle_id": "av01"}, headers=h
@@ -152,3 +157,23 @@ def test_jobs_and_fields_survive_a_restart(settings_for: Callable[..., Settings]
         again = c.get(f"/api/v1/jobs/{job['id']}", headers=h).json()
         assert again == job
         assert c.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json() == plan
+
+
+def test_a_preview_is_the_plan_a_job_gets_and_nothing_is_stored(client: TestClient) -> None:
+    h = farmer(client)
+    fid = _field(client, h)
+    r = client.post("/api/v1/jobs/preview", json={**JOB, "field_id": fid}, headers=h)
+    assert r.status_code == 200, r.text
+    p = r.json()
+    assert client.get("/api/v1/jobs", headers=h).json() == []
+    job = client.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h).json()
+    stored = client.get(f"/api/v1/jobs/{job['id']}/plan.geojson", headers=h).json()
+    # the same plan: only the mission's id differs (a job's names its run)
+    assert p["stats"] == job["stats"]
+    kinds = [f["properties"]["kind"] for f in p["plan"]["features"]]
+    assert kinds == [f["properties"]["kind"] for f in stored["features"]]
+    assert "sample" in kinds and "lane" in kinds
+    bad = client.post(
+        "/api/v1/jobs/preview", json={**JOB, "field_id": fid, "headland_m": 500}, headers=h
+    )
+    assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "headland_m"]
