@@ -655,6 +655,9 @@ function drawWeedMap() {
   if (legend) { legend.remove(); legend = null; }
   if (!weedMap) return;
   weedLayer.addData(weedMap);
+  // the samples (to click) and the trail stay above the cells
+  planLayer.eachLayer((l) => { if (l.feature && l.feature.properties.kind === "sample") l.bringToFront(); });
+  if (trail) trail.line.bringToFront();
   const unc = $("show-uncertainty").checked;
   legend = L.control({ position: "bottomright" });
   legend.onAdd = () => {

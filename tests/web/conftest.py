@@ -43,7 +43,8 @@ class Base:
 
 
 @pytest.fixture
-def base(tmp_path: Path) -> Iterator[Base]:
+def base(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Base]:
+    """The base station; `{"viser": True}` as the fixture's parameter adds its 3D view."""
     port = free_port()
     settings = Settings(
         data_dir=tmp_path / "base",
@@ -51,6 +52,7 @@ def base(tmp_path: Path) -> Iterator[Base]:
         zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
         admin_token=ADMIN,
         secret_key="k" * 48,
+        viser_port=free_port() if getattr(request, "param", {}).get("viser") else None,
     )
     server = uvicorn.Server(
         uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
