@@ -16,6 +16,7 @@ from bench import (
     speed,
     telemetry_latency,
     tracking,
+    ui_replan,
     weedmap,
 )
 
@@ -34,6 +35,7 @@ def main() -> None:
         ("loop_jitter", loop_jitter),
         ("weedmap", weedmap),
         ("base_station", base_station),
+        ("ui_replan", ui_replan),
     ):
         t0 = time.perf_counter()
         res = mod.run()

@@ -9,26 +9,21 @@ from __future__ import annotations
 
 from typing import Any
 
-from shapely.geometry import LineString, Point
+from shapely.geometry import LineString, Point, mapping
 from shapely.geometry.base import BaseGeometry
 
-from planner.field import to_geojson_geometry
 from planner.mission import Plan
 
 
 def plan_geojson(plan: Plan, *, rows: bool = True) -> dict[str, Any]:
     proj = plan.field.projector
-    feats: list[dict[str, Any]] = []
+    geoms: list[BaseGeometry] = []
+    props: list[dict[str, Any]] = []
 
-    def add(geom: BaseGeometry, kind: str, **props: Any) -> None:
+    def add(geom: BaseGeometry, kind: str, **more: Any) -> None:
         if not geom.is_empty:
-            feats.append(
-                {
-                    "type": "Feature",
-                    "geometry": to_geojson_geometry(geom, proj),
-                    "properties": {"kind": kind, **props},
-                }
-            )
+            geoms.append(geom)
+            props.append({"kind": kind, **more})
 
     add(plan.field.boundary, "boundary", name=plan.field.name, area_m2=plan.field.area_m2)
     if plan.headland is not None:
@@ -48,6 +43,12 @@ def plan_geojson(plan: Plan, *, rows: bool = True) -> dict[str, Any]:
             add(Point(wp.x, wp.y), "sample", sample_id=wp.id, seq=wp.seq)
         else:
             add(Point(wp.x, wp.y), "waypoint", id=wp.id, seq=wp.seq)
+    # one projection of every coordinate at once: per feature, pyproj's call dominated
+    wgs84 = proj.to_wgs84_all(geoms)
+    feats = [
+        {"type": "Feature", "geometry": dict(mapping(g)), "properties": p}
+        for g, p in zip(wgs84, props, strict=True)
+    ]
     return {
         "type": "FeatureCollection",
         "features": feats,

@@ -89,6 +89,13 @@ class Projector:
 
         return shapely.transform(geom, fn)
 
+    def to_wgs84_all(self, geoms: Sequence[BaseGeometry]) -> list[BaseGeometry]:
+        """`to_wgs84` of each, with one transformation of all their coordinates."""
+        if not geoms:
+            return []
+        out: Any = self.to_wgs84(np.asarray(geoms, dtype=object))  # type: ignore[arg-type]
+        return list(out)
+
     def point_to_local(self, lon: float, lat: float) -> tuple[float, float]:
         e, n = self._fwd.transform(lon, lat)
         return float(e) - self.frame.origin_easting, float(n) - self.frame.origin_northing

@@ -22,7 +22,6 @@ import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import shapely
@@ -182,42 +181,46 @@ class _Builder:
             self.time_s += d / POINT_SPEED + (POINT_SETTLE_S if last else 0.0)
 
 
-def _extend(
-    end: tuple[float, float],
-    direction: tuple[float, float],
+def _extend_all(
+    ends: np.ndarray,
+    dirs: np.ndarray,
     *,
-    too_close: Any,
+    too_close: BaseGeometry,
+    too_close_edge: BaseGeometry,
     longest: float,
     free: FreeSpace,
-) -> tuple[float, float]:
-    """From a lane end, along the lane into the headland, the nearest point outside
-    `too_close` (the crop grown by the footprint's half-diagonal, prepared), so that the whole
-    footprint is off the rows for the turn; the lane end itself if there is no room."""
+) -> np.ndarray:
+    """From each lane end (n, 2), along its lane's direction `dirs` (n, 2, unit) into the
+    headland, the nearest point outside `too_close` (the crop grown by the footprint's
+    half-diagonal, prepared), so that the whole footprint is off the rows for the turn; the
+    lane end itself if there is no room. (n, 2). All at once: a plan has hundreds."""
 
-    def at(d: float) -> tuple[float, float]:
-        return (end[0] + direction[0] * d, end[1] + direction[1] * d)
+    def first_cut(a: np.ndarray, b: np.ndarray, edge: BaseGeometry) -> np.ndarray:
+        # the distance from a along dirs to the first point past a where [a, b] meets `edge`
+        cut = shapely.intersection(shapely.linestrings(np.stack([a, b], axis=1)), edge)
+        pts, idx = shapely.get_coordinates(cut, return_index=True)
+        d = np.einsum("ij,ij->i", pts - a[idx], dirs[idx])
+        out = np.full(len(a), np.inf)
+        keep = d > 1e-9
+        np.minimum.at(out, idx[keep], d[keep])
+        return out
 
-    def reach(d: float) -> bool:
-        return free.clear(end, at(d))
+    def off(p: np.ndarray) -> np.ndarray:
+        return ~shapely.contains_xy(too_close, p[:, 0], p[:, 1])
 
-    def off(d: float) -> bool:
-        return not shapely.contains_xy(too_close, *at(d))
-
-    # how far the centre can go (the field's edge), then the nearest point off the crop
-    lo, hi = 0.0, longest
-    if not reach(hi):
-        for _ in range(9):
-            mid = 0.5 * (lo + hi)
-            lo, hi = (mid, hi) if reach(mid) else (lo, mid)
-        hi = lo
-    far = hi
-    if far <= 0.0 or not off(far):
-        return end  # no room to get off the crop here: do not drive into it either
-    lo, hi = 0.0, far
-    for _ in range(10):  # to about half a centimetre
-        mid = 0.5 * (lo + hi)
-        lo, hi = (lo, mid) if off(mid) else (mid, hi)
-    return at(hi)
+    # how far the centre can go (to 1 mm short of the free space's edge)
+    inside = free.contains_all(ends)
+    to_edge = first_cut(ends, ends + dirs * longest, free.edge)
+    far = np.where(
+        inside, np.minimum(np.where(np.isinf(to_edge), longest, to_edge - 1e-3), longest), 0.0
+    )
+    far = np.maximum(far, 0.0)
+    # no room to get off the crop (do not drive into it either), or already off it: the end
+    stay = (far <= 0.0) | ~off(ends + dirs * far[:, None]) | off(ends)
+    # where the way out first leaves `too_close`, 1 mm beyond
+    leave = first_cut(ends, ends + dirs * far[:, None], too_close_edge)
+    d = np.where(np.isinf(leave), far, np.minimum(leave + 1e-3, far))
+    return np.where(stay[:, None], ends, ends + dirs * d[:, None])
 
 
 def plan_mission(
@@ -335,34 +338,27 @@ def plan_mission(
     todo = list(range(len(lay.cells)))
     too_close = shapely.buffer(cropped, off_crop + 0.01)
     shapely.prepare(too_close)
+    too_close_edge = shapely.boundary(too_close)
 
-    memo: dict[tuple[int, bool], tuple[tuple[float, float], tuple[float, float]]] = {}
+    # every lane's way on and off, both ways round, at once (the greedy order below asks for
+    # them again and again)
+    n_l = len(lay.lanes)
+    a0s = np.array([fr.point(lane.a0, lane.across) for lane in lay.lanes]).reshape(-1, 2)
+    a1s = np.array([fr.point(lane.a1, lane.across) for lane in lay.lanes]).reshape(-1, 2)
+    u = np.array([ux, uy])
+    # forward: on at a0 going -u, off at a1 going +u; backward: on at a1 (+u), off at a0 (-u)
+    pts = np.concatenate([a0s, a1s, a1s, a0s])
+    dirs = np.concatenate([np.tile(-u, (n_l, 1)), np.tile(u, (n_l, 1)),
+                           np.tile(u, (n_l, 1)), np.tile(-u, (n_l, 1))])  # fmt: skip
+    got = _extend_all(
+        pts, dirs, too_close=too_close, too_close_edge=too_close_edge, longest=longest, free=free
+    )
+    index = {id(lane): i for i, lane in enumerate(lay.lanes)}
 
     def ends(lane: Lane, forward: bool) -> tuple[tuple[float, float], tuple[float, float]]:
-        # asked again for every candidate cell on every step of the greedy order
-        key = (id(lane), forward)
-        if key not in memo:
-            memo[key] = _ends(lane, forward)
-        return memo[key]
-
-    def _ends(lane: Lane, forward: bool) -> tuple[tuple[float, float], tuple[float, float]]:
-        a, z = (lane.a0, lane.a1) if forward else (lane.a1, lane.a0)
-        sgn = 1.0 if forward else -1.0
-        start = _extend(
-            fr.point(a, lane.across),
-            (-sgn * ux, -sgn * uy),
-            too_close=too_close,
-            longest=longest,
-            free=free,
-        )
-        end = _extend(
-            fr.point(z, lane.across),
-            (sgn * ux, sgn * uy),
-            too_close=too_close,
-            longest=longest,
-            free=free,
-        )
-        return start, end
+        i = index[id(lane)]
+        on, off = (got[i], got[n_l + i]) if forward else (got[2 * n_l + i], got[3 * n_l + i])
+        return (float(on[0]), float(on[1])), (float(off[0]), float(off[1]))
 
     while todo:
         best = None

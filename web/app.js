@@ -103,8 +103,11 @@ function setUpMap() {
   new North({ position: "topright" }).addTo(map);
   map.createPane("ortho").style.zIndex = 250; // under the outlines and the plan
   fieldLayer = L.geoJSON(null, { style: { color: "#1d3b1d", weight: 2, fillOpacity: 0.05 }, pmIgnore: true }).addTo(map);
+  // thousands of lanes, rows and cells: drawn on a canvas, not as SVG elements
+  const canvas = L.canvas({ padding: 0.2 });
   planLayer = L.geoJSON(null, {
     pmIgnore: true,
+    renderer: canvas,
     style: (f) => ({
       color: PLAN_COLOURS[f.properties.kind] || "#8a5a00",
       weight: f.properties.kind === "crop_row" ? 0.5 : 1.5,
@@ -112,14 +115,14 @@ function setUpMap() {
       interactive: false,
     }),
     pointToLayer: (f, ll) => L.circleMarker(ll, {
-      radius: f.properties.kind === "sample" ? 5 : 2, fillOpacity: 0.9,
+      renderer: canvas, radius: f.properties.kind === "sample" ? 5 : 2, fillOpacity: 0.9,
       interactive: f.properties.kind === "sample", pmIgnore: true,
     }),
     onEachFeature: (f, layer) => {
       if (f.properties.kind === "sample") layer.on("click", () => safe(showSample)(f.properties.sample_id, layer));
     },
   }).addTo(map);
-  weedLayer = L.geoJSON(null, { style: weedStyle, pmIgnore: true, interactive: false }).addTo(map);
+  weedLayer = L.geoJSON(null, { style: weedStyle, pmIgnore: true, interactive: false, renderer: canvas }).addTo(map);
   vehicleLayer = L.layerGroup().addTo(map);
   directionLayer = L.layerGroup().addTo(map);
   map.pm.setGlobalOptions({ allowSelfIntersection: false, snappable: true, finishOnEnter: true });
@@ -450,7 +453,7 @@ function statsText(s) {
 
 function schedulePreview() {
   clearTimeout(previewTimer);
-  previewTimer = setTimeout(() => safe(preview, "job-error")(), 150);
+  previewTimer = setTimeout(() => safe(preview, "job-error")(), 100);
 }
 
 // re-plan as the form changes; an answer overtaken by a newer request is dropped

@@ -137,8 +137,9 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.get_by_role("button", name="Plan the job").click()
     page.locator("#job-stats").filter(has_text="samples").wait_for()
     assert page.locator("#jobs li").count() == 1
-    assert page.locator("#map path.leaflet-interactive").count() >= 1
-    assert page.locator("#map .leaflet-overlay-pane path").count() > 20  # lanes and samples
+    assert page.locator("#map path.leaflet-interactive").count() >= 1  # the outlines
+    kinds = page.evaluate("() => planLayer.getLayers().map(l => l.feature.properties.kind)")
+    assert {"lane", "crop_row", "sample", "turn", "boundary"} <= set(kinds)
     assert "planned: 0 of" in page.locator("#job-progress").inner_text()
     assert page.locator(".leaflet-control-scale").count() == 1
     assert page.locator(".north").count() == 1
