@@ -6,6 +6,7 @@ errors; screenshots at a 1366 x 768 laptop's and a tablet's size under artifacts
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -15,6 +16,49 @@ from .conftest import REPO, SHOTS, Base, Console, draw_polygon, log_in, offset, 
 LAT0, LON0 = 52.0, 5.6  # the drawn field's south-west corner
 W, H = 40.0, 24.0  # its size, east and north [m]
 SIZES = [("laptop", (1366, 768)), ("tablet", (820, 1180))]
+
+
+# the contrast ratio of each visible element's own text against the first opaque background
+# behind it; disabled controls are exempt (WCAG 1.4.3)
+CONTRAST_JS = """() => {
+  const rgb = (c) => (c.match(/[\\d.]+/g) || []).map(Number);
+  const lum = ([r, g, b]) => [r, g, b].map((v) => { v /= 255;
+    return v <= 0.03928 ? v / 12.92 : ((v + 0.055) / 1.055) ** 2.4; })
+    .reduce((s, v, i) => s + v * [0.2126, 0.7152, 0.0722][i], 0);
+  const bg = (el) => { for (; el; el = el.parentElement) { const c = rgb(getComputedStyle(el)
+    .backgroundColor); if (c.length === 3 || c[3] > 0.5) return c.slice(0, 3); }
+    return [255, 255, 255]; };
+  const out = [];
+  for (const el of document.querySelectorAll("#side *, header *, .legend, .north")) {
+    if (!el.offsetParent || el.disabled || el.closest(":disabled")) continue;
+    const own = [...el.childNodes].some((n) => n.nodeType === 3 && n.textContent.trim());
+    if (!own) continue;
+    const a = lum(rgb(getComputedStyle(el).color)), b = lum(bg(el));
+    const ratio = (Math.max(a, b) + 0.05) / (Math.min(a, b) + 0.05);
+    if (ratio < 4.5) out.push(`${el.tagName}#${el.id} "${el.textContent.trim().slice(0, 30)}"`
+      + ` ${ratio.toFixed(2)}`);
+  }
+  return out;
+}"""
+
+
+def _orthophoto(lat0: float, lon0: float) -> bytes:
+    """A 60 x 40 m RGB GeoTIFF in UTM 31N (0.25 m pixels) over the drawn field's corner."""
+    import numpy as np
+    from pyproj import Transformer
+    from rasterio.io import MemoryFile
+    from rasterio.transform import from_origin
+
+    e, n = Transformer.from_crs("EPSG:4326", "EPSG:32631", always_xy=True).transform(lon0, lat0)
+    img = np.zeros((3, 160, 240), dtype=np.uint8)
+    img[1] = 120 + (np.indices((160, 240))[1] % 16 < 8) * 60  # green stripes
+    with MemoryFile() as mem:
+        with mem.open(
+            driver="GTiff", width=240, height=160, count=3, dtype="uint8", crs="EPSG:32631",
+            transform=from_origin(e - 10, n + 30, 0.25, 0.25),
+        ) as ds:  # fmt: skip
+            ds.write(img)
+        return bytes(mem.read())
 
 
 def _stats(page: Any) -> str:
@@ -38,7 +82,7 @@ def _direction(page: Any) -> float:
 
 @pytest.mark.parametrize(("name", "size"), SIZES)
 def test_draw_a_field_set_its_direction_and_plan_a_job(
-    browser: Any, base: Base, name: str, size: tuple[int, int]
+    browser: Any, base: Base, name: str, size: tuple[int, int], tmp_path: Path
 ) -> None:
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     console = Console(page)
@@ -77,6 +121,19 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     assert field["properties"]["area_m2"] == pytest.approx(W * H - 16, abs=15)
     assert field["properties"]["holes"] == 1
     assert f"{field['properties']['area_ha']:.3f} ha" in entry.inner_text()
+
+    # an orthophoto under it: a GeoTIFF in UTM, warped by the server, laid on the map
+    tif = tmp_path / "ortho.tif"
+    tif.write_bytes(_orthophoto(LAT0, LON0))
+    page.get_by_label("Orthophoto under the selected field (GeoTIFF)").set_input_files(str(tif))
+    page.get_by_role("button", name="Upload").click()
+    ortho = page.locator(".leaflet-ortho-pane img")
+    ortho.wait_for()
+    page.wait_for_function("() => document.querySelector('.leaflet-ortho-pane img').naturalWidth")
+    page.get_by_label("show", exact=True).uncheck()
+    ortho.wait_for(state="detached")
+    page.get_by_label("show", exact=True).check()
+    ortho.wait_for()
 
     # the form re-plans by itself: a preview for the new field, then for each change
     page.locator("#preview-stats").filter(has_text="Preview:").wait_for()
@@ -150,6 +207,9 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.locator("#jobs li button").focus()
     page.keyboard.press("Enter")
     page.locator('#jobs li button[aria-current="true"]').wait_for()
+    # text contrast: WCAG AA (4.5:1) for every visible enabled control and text
+    low = page.evaluate(CONTRAST_JS)
+    assert low == [], low
     # every input has a label, every button a name
     unlabelled = page.evaluate(
         "() => [...document.querySelectorAll('input, select')].filter(e => !e.labels ||"
