@@ -10,7 +10,8 @@ let map, fieldLayer, orthoLayer, planLayer, weedLayer, vehicleLayer, directionLa
 let fields = [];
 let jobs = [];
 let currentJob = null;
-let events = null;
+const live = new Map(); // each running or paused job's stream and vehicle: { events, marker, line, vehicle }
+let trail = null; // the selected job's entry of `live` (or an empty one)
 let health = null;
 let draft = null; // the field being drawn or edited: { layer, fieldId }
 let abLine = null; // the AB line that fixes the sowing direction, when one is set
@@ -85,8 +86,9 @@ $("login").addEventListener("submit", async (ev) => {
 function logout() {
   token = null;
   sessionStorage.removeItem("agbot-token");
-  if (events) events.close();
-  clearInterval(photoTimer);
+  for (const w of live.values()) w.events.close();
+  live.clear(); if (vehicleLayer) vehicleLayer.clearLayers();
+  clearInterval(photoTimer); clearInterval(refreshTimer);
   $("app-view").hidden = true; $("login-view").hidden = false; $("logout").hidden = true;
   $("who").textContent = "";
 }
@@ -213,6 +215,27 @@ $("edit-field").addEventListener("click", () => {
   $("field-name").value = f.properties.name;
 });
 
+// the boundary typed (no pointer needed): corners as "lat, lon" lines, then editable as drawn
+$("corners-form").addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  const pts = [];
+  const lines = $("corners").value.split("\n").map((l) => l.trim()).filter(Boolean);
+  for (const [i, line] of lines.entries()) {
+    const m = line.split(/[ ,;\t]+/).filter(Boolean).map(Number);
+    if (m.length !== 2 || !m.every(Number.isFinite) || Math.abs(m[0]) > 90 || Math.abs(m[1]) > 180) {
+      $("corners-error").textContent = `line ${i + 1}: give a latitude and a longitude in degrees`;
+      return;
+    }
+    pts.push(m);
+  }
+  if (pts.length < 3) { $("corners-error").textContent = "give at least 3 corners"; return; }
+  $("corners-error").textContent = "";
+  discardDraft();
+  const layer = L.polygon(pts).addTo(map);
+  map.fitBounds(layer.getBounds(), { maxZoom: 20 });
+  newDraft(layer, null);
+});
+
 function newDraft(layer, fieldId) {
   draft = { layer, fieldId };
   layer.setStyle({ color: "#c05000", weight: 3 });
@@ -307,12 +330,14 @@ async function showOrtho(f) {
 }
 
 async function loadVehicles() {
-  const sel = $("job-vehicle_id"); sel.innerHTML = '<option value="">(none yet)</option>';
+  const sel = $("job-vehicle_id"); const was = sel.value;
+  sel.innerHTML = '<option value="">(none yet)</option>';
   for (const v of await api("/vehicles")) {
     const o = document.createElement("option"); o.value = v.id;
     o.textContent = `${v.name} (${v.connected ? "connected" : "not connected"})`; sel.appendChild(o);
   }
-  if (sel.options.length > 1) sel.selectedIndex = 1;
+  if ([...sel.options].some((o) => o.value === was && was)) sel.value = was;
+  else if (sel.options.length > 1) sel.selectedIndex = 1;
 }
 
 // --- the sowing direction: typed, an arrow dragged, a field edge, or an AB line ------------
@@ -507,7 +532,9 @@ $("job").addEventListener("submit", async (ev) => {
 // --- jobs: live and results -------------------------------------------------------------
 async function loadJobs() {
   jobs = await api("/jobs");
-  const ul = $("jobs"); ul.innerHTML = "";
+  const ul = $("jobs");
+  const focused = document.activeElement && document.activeElement.closest("#jobs") ? document.activeElement.dataset.job : null;
+  ul.innerHTML = "";
   for (const j of jobs) {
     const li = document.createElement("li");
     const b = document.createElement("button"); b.type = "button"; b.dataset.job = j.id;
@@ -516,15 +543,16 @@ async function loadJobs() {
     if (currentJob && currentJob.id === j.id) b.setAttribute("aria-current", "true");
     b.addEventListener("click", safe(() => selectJob(j.id)));
     li.appendChild(b); ul.appendChild(li);
+    if (j.id === focused) b.focus(); // a refresh must not take the keyboard's place away
+    if (["running", "paused"].includes(j.status)) watch(j);
   }
 }
 
 function deselectJob() {
   currentJob = null;
-  if (events) { events.close(); events = null; }
   clearInterval(photoTimer);
   $("job-detail").hidden = true;
-  weedLayer.clearLayers(); vehicleLayer.clearLayers();
+  weedLayer.clearLayers();
   if (legend) { legend.remove(); legend = null; }
   for (const b of document.querySelectorAll("#jobs button")) b.removeAttribute("aria-current");
 }
@@ -533,21 +561,18 @@ async function selectJob(id) {
   deselectJob();
   currentJob = await api(`/jobs/${id}`);
   $("job-detail").hidden = false; $("detail-error").textContent = ""; $("sample").innerHTML = "";
-  $("alerts").innerHTML = "";
   $("job-stats").textContent = statsText(currentJob.stats || {});
   photos = new Map(); weedMap = null;
   showProgress(currentJob.status, currentJob.legs_done, currentJob.legs_total);
   planLayer.clearLayers();
   planLayer.addData(await api(`/jobs/${id}/plan.geojson`));
-  trail = { line: L.polyline([], { color: "#d04000", weight: 2, pmIgnore: true }).addTo(vehicleLayer), marker: null };
+  trail = live.get(id) || { line: L.polyline([]), marker: null };
   await loadPhotos();
   if (currentJob.status === "done") await showWeedMap(id);
-  if (["running", "paused"].includes(currentJob.status)) follow(id);
+  if (["running", "paused"].includes(currentJob.status)) follow(currentJob);
   showViewer();
   await loadJobs();
 }
-
-let trail = null;
 
 function showProgress(status, done, total) {
   if (currentJob) currentJob.status = status;
@@ -565,46 +590,65 @@ function showProgress(status, done, total) {
   for (const b of document.querySelectorAll("[data-export]")) b.disabled = photos.size === 0;
 }
 
-function follow(id) {
-  if (events) events.close();
-  events = new EventSource(`${API}/jobs/${id}/events?access_token=${encodeURIComponent(token)}`);
-  events.addEventListener("progress", (e) => {
-    const p = JSON.parse(e.data); showProgress(p.status, p.legs_done, p.legs_total);
-    if (["done", "aborted", "failed"].includes(p.status)) {
-      events.close(); events = null; clearInterval(photoTimer);
-      safe(async () => { await loadPhotos(); if (p.status === "done") await showWeedMap(id); await loadJobs(); })();
-    }
-  });
-  events.addEventListener("telemetry", (e) => moveVehicle(JSON.parse(e.data)));
-  events.addEventListener("alert", (e) => addAlert(JSON.parse(e.data)));
+// the selected job, live: its vehicle's stream (opened if need be) and its photos
+function follow(job) {
+  trail = watch(job);
   clearInterval(photoTimer);
   photoTimer = setInterval(safe(loadPhotos), 3000);
 }
 
-// the vehicle at its telemetry's rate: an arrow on its heading, its trail behind it
-function moveVehicle(t) {
-  if (t.lat === undefined || !trail) return;
-  const at = L.latLng(t.lat, t.lon);
-  if (!trail.marker) {
-    trail.marker = L.marker(at, {
-      pmIgnore: true, keyboard: false, title: "vehicle", alt: "vehicle",
-      icon: L.divIcon({ className: "vehicle", html: "<span>&#10148;</span>", iconSize: [26, 26] }),
-    }).addTo(vehicleLayer);
-  }
-  trail.marker.setLatLng(at);
-  // the glyph points east: turn it to the heading
-  trail.marker.getElement().firstChild.style.transform = `rotate(${t.heading_deg - 90}deg)`;
-  trail.marker.getElement().dataset.mode = t.mode;
-  const pts = trail.line.getLatLngs();
-  if (pts.length >= TRAIL_MAX) pts.shift();
-  trail.line.addLatLng(at);
-  $("job-progress").dataset.mode = t.mode;
+// a running job's event stream: its vehicle on the map for as long as it runs, whichever job
+// is selected; the progress shown when it is the selected one
+function watch(job) {
+  if (live.has(job.id)) return live.get(job.id);
+  const w = {
+    vehicle: job.vehicle_id, marker: null,
+    line: L.polyline([], { color: "#d04000", weight: 2, pmIgnore: true }).addTo(vehicleLayer),
+    events: new EventSource(`${API}/jobs/${job.id}/events?access_token=${encodeURIComponent(token)}`),
+  };
+  live.set(job.id, w);
+  const mine = () => currentJob && currentJob.id === job.id;
+  w.events.addEventListener("progress", (e) => {
+    const p = JSON.parse(e.data);
+    if (mine()) showProgress(p.status, p.legs_done, p.legs_total);
+    if (["done", "aborted", "failed"].includes(p.status)) {
+      w.events.close(); live.delete(job.id);
+      if (mine()) clearInterval(photoTimer);
+      safe(async () => {
+        if (mine()) { await loadPhotos(); if (p.status === "done") await showWeedMap(job.id); }
+        await loadJobs();
+      })();
+    }
+  });
+  w.events.addEventListener("telemetry", (e) => moveVehicle(w, JSON.parse(e.data)));
+  w.events.addEventListener("alert", (e) => addAlert(w, JSON.parse(e.data)));
+  return w;
 }
 
-function addAlert(ev) {
+// a vehicle at its telemetry's rate: an arrow on its heading, its trail behind it
+function moveVehicle(w, t) {
+  if (t.lat === undefined) return;
+  const at = L.latLng(t.lat, t.lon);
+  if (!w.marker) {
+    w.marker = L.marker(at, {
+      pmIgnore: true, keyboard: false, title: `vehicle ${w.vehicle}`, alt: `vehicle ${w.vehicle}`,
+      icon: L.divIcon({ className: "vehicle", html: "<span>&#10148;</span>", iconSize: [26, 26] }),
+    }).addTo(vehicleLayer);
+    w.marker.bindTooltip(w.vehicle || "vehicle", { permanent: true, direction: "right", offset: [12, 0] });
+  }
+  w.marker.setLatLng(at);
+  // the glyph points east: turn it to the heading
+  w.marker.getElement().firstChild.style.transform = `rotate(${t.heading_deg - 90}deg)`;
+  w.marker.getElement().dataset.mode = t.mode;
+  const pts = w.line.getLatLngs();
+  if (pts.length >= TRAIL_MAX) pts.shift();
+  w.line.addLatLng(at);
+}
+
+function addAlert(w, ev) {
   const li = document.createElement("li");
   li.className = ev.kind === "clear" ? "cleared" : "raised";
-  li.textContent = `${new Date().toLocaleTimeString()} ${ev.kind.replace("_", " ")}: ${ev.detail || ""}`;
+  li.textContent = `${new Date().toLocaleTimeString()} ${w.vehicle || ""} ${ev.kind.replace("_", " ")}: ${ev.detail || ""}`;
   const ul = $("alerts"); ul.prepend(li);
   while (ul.children.length > 20) ul.lastChild.remove();
 }
@@ -699,7 +743,7 @@ for (const b of document.querySelectorAll("[data-command]")) {
       const j = await api(`/jobs/${currentJob.id}/commands`, { method: "POST", body: { command: b.dataset.command } });
       currentJob.status = j.status;
       showProgress(j.status, j.legs_done, j.legs_total);
-      if (["running", "paused"].includes(j.status) && !events) follow(currentJob.id);
+      if (["running", "paused"].includes(j.status)) follow(j);
       await loadJobs();
     } catch (e) { $("detail-error").textContent = e.message; }
   });
@@ -732,6 +776,10 @@ async function start() {
   await Promise.all([loadVehicles(), (async () => { jobs = await api("/jobs"); })()]);
   await loadFields();
   await loadJobs();
+  // vehicles connect and jobs change from elsewhere (a schedule, another farmer's browser)
+  clearInterval(refreshTimer);
+  refreshTimer = setInterval(safe(async () => { if (token) { await loadVehicles(); await loadJobs(); } }), 5000);
 }
+let refreshTimer = null;
 
 if (token) safe(start)();

@@ -189,7 +189,20 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     )
     page.get_by_role("button", name="Import", exact=True).click()
     page.locator("#fields button").filter(has_text="ee_field_103").wait_for()
-    assert page.locator("#job-field_id option").count() == 2
+    # and one typed, by keyboard alone: its corners, then its name
+    page.get_by_text("or type its corners").click()
+    corners_box = page.get_by_label("Corners, one per line: latitude, longitude")
+    corners_box.fill("52.0003, 5.6\n52.0003, 5.6004\n52.0006, 5.6004\n52.0006, 5.6")
+    corners_box.focus()
+    page.keyboard.press("Tab")
+    page.keyboard.press("Enter")
+    page.get_by_label("Field name").fill("typed")
+    page.keyboard.press("Enter")
+    page.locator("#fields button").filter(has_text="typed").wait_for()
+    typed = next(f for f in base.call("/api/v1/fields") if f["properties"]["name"] == "typed")
+    side_m = (0.0003 * 111_320, 0.0004 * 111_320 * math.cos(math.radians(52.00045)))
+    assert typed["properties"]["area_m2"] == pytest.approx(side_m[0] * side_m[1], rel=0.01)
+    assert page.locator("#job-field_id option").count() == 3
     page.get_by_label("Field", exact=True).select_option(label="drawn plot")
     page.get_by_role("button", name="Plan the job").click()
     page.locator("#job-stats").filter(has_text="samples").wait_for()

@@ -136,8 +136,8 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
 
     # a sample clicked: its photo (decoded by the browser) and its analysis
     page.evaluate(
-        "() => planLayer.getLayers().find(l => l.feature.properties.kind === 'sample')"
-        ".fire('click')"
+        "() => { planLayer.getLayers().find(l => l.feature.properties.kind === 'sample')"
+        ".fire('click'); }"
     )
     img = page.locator("#sample img")
     img.wait_for()
