@@ -179,6 +179,9 @@ async function selectField(id, fit) {
     const o = document.createElement("option"); o.value = String(i); o.textContent = l.name || `AB line ${i + 1}`; ab.appendChild(o);
   });
   setAbLine(null);
+  const gn = f.properties.grid_north_deg || 0;
+  $("grid-hint").textContent = `from the field's grid north (its UTM zone's, ${Math.abs(gn).toFixed(2)} deg ` +
+    `${gn >= 0 ? "east" : "west"} of true north here); or drag the arrow's head on the map,`;
   showOrtho(f);
   fillPriorJobs();
   drawDirection();
@@ -346,6 +349,15 @@ function fieldCentre() {
   return f ? L.geoJSON(f).getBounds().getCenter() : null;
 }
 
+// sowing directions are bearings from the field's grid north (its UTM zone's, as the planner
+// takes them); the map is drawn to true north: this is the difference there
+function gridNorth() {
+  const f = fieldById($("job-field_id").value);
+  return (f && f.properties.grid_north_deg) || 0;
+}
+
+const norm = (deg, m = 360) => ((deg % m) + m) % m;
+
 function fieldSize() {
   const f = fieldById($("job-field_id").value);
   const b = L.geoJSON(f).getBounds();
@@ -361,9 +373,8 @@ function drawDirection() {
     L.polyline([a, b], { color: "#7a1fa0", weight: 3, dashArray: "6 4", pmIgnore: true }).addTo(directionLayer);
     L.marker(a, { icon: label("A"), keyboard: false, pmIgnore: true }).addTo(directionLayer);
     L.marker(b, { icon: label("B"), keyboard: false, pmIgnore: true }).addTo(directionLayer);
-    return;
   }
-  const deg = Number($("job-sowing_direction_deg").value) || 0;
+  const deg = norm((Number($("job-sowing_direction_deg").value) || 0) + gridNorth()); // true
   const tip = ahead(c, deg, fieldSize() / 4);
   const shaft = L.polyline([c, tip], { color: "#7a1fa0", weight: 3, pmIgnore: true }).addTo(directionLayer);
   const head = L.marker(tip, {
@@ -374,22 +385,27 @@ function drawDirection() {
     const d = bearing(c, e.target.getLatLng());
     shaft.setLatLngs([c, e.target.getLatLng()]);
     e.target.getElement().firstChild.style.transform = `rotate(${d}deg)`;
-    $("job-sowing_direction_deg").value = d.toFixed(1);
+    $("job-sowing_direction_deg").value = norm(d - gridNorth()).toFixed(1);
   });
-  head.on("dragend", () => { drawDirection(); schedulePreview(); });
+  head.on("dragend", () => {
+    // a direction dragged replaces an AB line
+    if (abLine) { abLine = null; $("job-ab_lines").value = ""; $("ab-line").textContent = ""; }
+    drawDirection(); schedulePreview();
+  });
 }
 
 function label(text) {
   return L.divIcon({ className: "ab-label", html: text, iconSize: [18, 18] });
 }
 
-function setAbLine(line) {
+function setAbLine(line, what = "AB line") {
   abLine = line;
   const input = $("job-sowing_direction_deg");
-  $("ab-line").textContent = line
-    ? `AB line set: ${bearing(L.latLng(line.lat_a, line.lon_a), L.latLng(line.lat_b, line.lon_b)).toFixed(1)} deg; type a direction to drop it`
-    : "";
-  if (line) input.value = bearing(L.latLng(line.lat_a, line.lon_a), L.latLng(line.lat_b, line.lon_b)).toFixed(1);
+  if (line) {
+    const deg = norm(bearing(L.latLng(line.lat_a, line.lon_a), L.latLng(line.lat_b, line.lon_b)) - gridNorth());
+    input.value = deg.toFixed(1);
+    $("ab-line").textContent = `${what} set: ${deg.toFixed(1)} deg; type a direction to drop it`;
+  } else $("ab-line").textContent = "";
   drawDirection();
 }
 
@@ -426,10 +442,12 @@ async function onMapClick(e) {
       }
     }
     setPick(null);
-    setAbLine(null);
-    // rows along an edge have no way round: the bearing in [0, 180), whichever way the ring runs
-    $("job-sowing_direction_deg").value = (bearing(best.a, best.b) % 180).toFixed(1);
-    drawDirection(); schedulePreview();
+    // the edge as the AB line: rows exactly parallel to it (the planner projects A and B),
+    // A to B the way that makes the bearing fall in [0, 180) whichever way the ring runs
+    const [a, b] = norm(bearing(best.a, best.b) - gridNorth()) < 180 ? [best.a, best.b] : [best.b, best.a];
+    $("job-ab_lines").value = "";
+    setAbLine({ lon_a: a.lng, lat_a: a.lat, lon_b: b.lng, lat_b: b.lat }, "field edge");
+    schedulePreview();
   } else if (pick === "ab") {
     abPoints.push(e.latlng);
     if (abPoints.length === 1) { directionLayer.clearLayers(); L.marker(e.latlng, { icon: label("A"), pmIgnore: true }).addTo(directionLayer); return; }
@@ -492,6 +510,7 @@ async function preview() {
     showFormErrors(null);
     if (currentJob) deselectJob();
     planLayer.clearLayers(); planLayer.addData(p.plan);
+    drawDirection();
     $("preview-stats").textContent = `Preview: ${statsText(p.stats)} (planned in ${Math.round(performance.now() - t0)} ms)`;
   } catch (e) {
     if (seq !== previewSeq) return;
@@ -559,6 +578,7 @@ function deselectJob() {
 
 async function selectJob(id) {
   deselectJob();
+  directionLayer.clearLayers(); // the form's arrow: back with the form's next change
   currentJob = await api(`/jobs/${id}`);
   $("job-detail").hidden = false; $("detail-error").textContent = ""; $("sample").innerHTML = "";
   $("job-stats").textContent = statsText(currentJob.stats || {});

@@ -145,6 +145,7 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     assert "weed cover" in page.locator("#sample dl").inner_text()
     assert "%" in page.locator("#sample dl").inner_text()
     SHOTS.mkdir(parents=True, exist_ok=True)
+    page.wait_for_timeout(400)  # the popup's fade
     page.screenshot(path=str(SHOTS / "done-laptop.png"))
     page.set_viewport_size({"width": 820, "height": 1180})
     page.wait_for_timeout(300)

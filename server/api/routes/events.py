@@ -18,6 +18,7 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
+from pyproj import Geod
 
 from planner.field import Projector
 from protocol.messages import Event, Telemetry
@@ -28,6 +29,7 @@ from server.jobs import FINAL, legs_total, vehicle_progress
 from server.models import JobRow
 
 router = APIRouter(tags=["jobs"])
+_WGS84 = Geod(ellps="WGS84")
 ALERTS = frozenset({"stop", "clear", "fault", "wheel_slip", "grip", "camera_error", "leg_timeout"})
 PERIOD_S = 0.1
 STATUS_PERIOD_S = 0.5
@@ -68,8 +70,9 @@ def _on_map(msg: Telemetry, projector: Projector | None) -> dict[str, Any]:
         lon2, lat2 = projector.point_to_wgs84(
             msg.x + math.cos(msg.theta), msg.y + math.sin(msg.theta)
         )
-        east, north = (lon2 - lon) * math.cos(math.radians(lat)), lat2 - lat
-        d.update(lon=lon, lat=lat, heading_deg=math.degrees(math.atan2(east, north)) % 360.0)
+        # on the ellipsoid: a flat lon/lat step is off by up to 0.2 deg at high latitudes
+        azimuth = _WGS84.inv(lon, lat, lon2, lat2)[0]
+        d.update(lon=lon, lat=lat, heading_deg=float(azimuth) % 360.0)
     return d
 
 

@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
+from pyproj import Geod
 
 from planner.field import Field, FieldError, field_from_input, read_field, to_geojson_geometry
 from planner.taskdata import is_taskdata, taskdata_field
@@ -18,6 +19,7 @@ from server.models import FieldRow, aware
 from server.schemas import FieldCreate, FieldPublic, FieldUpdate
 
 router = APIRouter(prefix="/fields", tags=["fields"])
+_WGS84 = Geod(ellps="WGS84")
 
 
 def _public(row: FieldRow, state: Any, fld: Field | None = None) -> FieldPublic:
@@ -35,8 +37,19 @@ def _public(row: FieldRow, state: Any, fld: Field | None = None) -> FieldPublic:
             "source": row.source,
             "created_at": aware(row.created_at).isoformat(),
             "orthophoto": ortho.public() if ortho is not None else None,
+            "grid_north_deg": round(grid_north_deg(fld), 4),
         },
     )
+
+
+def grid_north_deg(fld: Field) -> float:
+    """The true bearing [deg] of the field's grid north (its UTM zone's, in which
+    `sowing_direction_deg` is measured) at its centroid: what a map drawn to true north must
+    add to a sowing direction to show it."""
+    c = fld.boundary.centroid
+    lon, lat = fld.projector.point_to_wgs84(c.x, c.y)
+    lon2, lat2 = fld.projector.point_to_wgs84(c.x, c.y + 1.0)
+    return float(_WGS84.inv(lon, lat, lon2, lat2)[0])
 
 
 def _invalid(loc: list[str | int], msg: str) -> RequestValidationError:
