@@ -565,7 +565,19 @@ async function loadJobs() {
     if (j.id === focused) b.focus(); // a refresh must not take the keyboard's place away
     if (["running", "paused"].includes(j.status)) watch(j);
   }
+  $("stop-all").hidden = !jobs.some((j) => ["running", "paused"].includes(j.status));
 }
+
+// in the header whenever a vehicle is out, whichever job is selected
+$("stop-all").addEventListener("click", safe(async () => {
+  const out = jobs.filter((j) => ["running", "paused"].includes(j.status));
+  const got = await Promise.allSettled(out.map((j) =>
+    api(`/jobs/${j.id}/commands`, { method: "POST", body: { command: "emergency_stop" } })));
+  const failed = got.filter((r) => r.status === "rejected").map((r) => r.reason.message);
+  if (failed.length) $("detail-error").textContent = `not stopped: ${failed.join("; ")}`;
+  await loadJobs();
+  if (currentJob) { const j = jobs.find((x) => x.id === currentJob.id); if (j) showProgress(j.status, j.legs_done, j.legs_total); }
+}));
 
 function deselectJob() {
   currentJob = null;
@@ -707,6 +719,13 @@ async function showSample(sampleId, layer) {
     dl.append(dt, dd);
   }
   box.appendChild(dl);
+  const full = document.createElement("button");
+  full.type = "button"; full.textContent = "Open the full photo";
+  full.addEventListener("click", safe(async () => {
+    const blob = await api(p.url.replace(API, ""));
+    window.open(URL.createObjectURL(blob), "_blank", "noopener");
+  }));
+  box.appendChild(full);
   if (layer) layer.bindPopup(`sample ${sampleId}: weed cover ${pct(a.weed_cover_pct)}`).openPopup();
 }
 

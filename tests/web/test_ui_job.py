@@ -102,8 +102,9 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     )
     page.screenshot(path=str(SHOTS / "live-laptop.png"))
 
-    # the emergency stop: the vehicle stops where it is, the alert says so
-    page.get_by_role("button", name="Emergency stop", exact=True).click()
+    # the emergency stop (the header's, for every vehicle out): the vehicle stops where it
+    # is, the alert says so
+    page.get_by_role("button", name="Emergency stop all vehicles").click()
     page.locator("#job-progress").filter(has_text="paused").wait_for()
     page.locator("#alerts li").filter(has_text="emergency stop").first.wait_for(timeout=20_000)
     page.wait_for_timeout(1000)  # it was already stopping
@@ -144,6 +145,11 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     page.wait_for_function("() => document.querySelector('#sample img').naturalWidth > 0")
     assert "weed cover" in page.locator("#sample dl").inner_text()
     assert "%" in page.locator("#sample dl").inner_text()
+    with page.context.expect_page() as full:
+        page.get_by_role("button", name="Open the full photo").click()
+    full.value.wait_for_load_state()
+    assert full.value.evaluate("() => document.images[0].naturalWidth") > 256  # not the thumb
+    full.value.close()
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.wait_for_timeout(400)  # the popup's fade
     page.screenshot(path=str(SHOTS / "done-laptop.png"))
