@@ -13,7 +13,7 @@ import os
 import subprocess
 import sys
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -30,26 +30,40 @@ pytestmark = pytest.mark.slow
 
 
 @pytest.fixture
-def agent(base: Base, tmp_path: Path) -> Iterator[subprocess.Popen[bytes]]:
-    """The simulated vehicle `ui01`, registered by the admin, waiting for a job."""
-    creds = base.call("/api/v1/vehicles", {"id": "ui01", "name": "Simulated"})
-    log = (tmp_path / "agent.log").open("wb")
-    proc = subprocess.Popen(
-        [AGBOT, "agent", "--connect", base.settings.zenoh_listen[0], "--farm",
-         base.settings.farm, "--vehicle", "ui01", "--data-dir", str(tmp_path / "agent"),
-         "--zenoh-user", creds["zenoh_user"], "--speed", str(SPEED)],
-        env={**os.environ, "PYTHONUNBUFFERED": "1",
-             "AGBOT_ZENOH_PASSWORD": creds["zenoh_password"]},
-        stdout=log, stderr=subprocess.STDOUT,
-    )  # fmt: skip
-    yield proc
-    proc.terminate()
-    try:
-        proc.wait(10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-    log.close()
-    print((tmp_path / "agent.log").read_text(errors="replace")[-3000:])
+def agents(base: Base, tmp_path: Path) -> Iterator[Callable[..., subprocess.Popen[bytes]]]:
+    """Start simulated vehicles by id (at `speed` times real time), each registered by the
+    admin and waiting for a job."""
+    procs: list[tuple[subprocess.Popen[bytes], Path]] = []
+
+    def start(vid: str, speed: float = SPEED) -> subprocess.Popen[bytes]:
+        creds = base.call("/api/v1/vehicles", {"id": vid, "name": f"Simulated {vid}"})
+        path = tmp_path / f"{vid}.log"
+        with path.open("wb") as log:
+            proc = subprocess.Popen(
+                [AGBOT, "agent", "--connect", base.settings.zenoh_listen[0], "--farm",
+                 base.settings.farm, "--vehicle", vid, "--data-dir", str(tmp_path / vid),
+                 "--zenoh-user", creds["zenoh_user"], "--speed", str(speed)],
+                env={**os.environ, "PYTHONUNBUFFERED": "1",
+                     "AGBOT_ZENOH_PASSWORD": creds["zenoh_password"]},
+                stdout=log, stderr=subprocess.STDOUT,
+            )  # fmt: skip
+        procs.append((proc, path))
+        return proc
+
+    yield start
+    for proc, path in procs:
+        proc.terminate()
+        try:
+            proc.wait(10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        print(path.name, path.read_text(errors="replace")[-2000:])
+
+
+@pytest.fixture
+def agent(agents: Callable[..., subprocess.Popen[bytes]]) -> subprocess.Popen[bytes]:
+    """The simulated vehicle `ui01`."""
+    return agents("ui01")
 
 
 def _vehicle_at(page: Any) -> tuple[float, float]:
@@ -170,4 +184,56 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     page.get_by_role("button", name="Show the 3D view here").click()
     frame = page.frame_locator("#viewer-frame iframe")
     frame.locator("canvas").first.wait_for(timeout=60_000)
+    page.close()
+
+
+def _plan_field(page: Any, name: str, lat0: float, lon0: float, vehicle: str) -> None:
+    page.get_by_label("Go to (latitude, longitude)").fill(f"{lat0 + 0.00009}, {lon0 + 0.0002}")
+    page.get_by_role("button", name="Go", exact=True).click()
+    page.wait_for_timeout(300)
+    page.get_by_role("button", name="Draw a field").click()
+    draw_polygon(page, [offset(lat0, lon0, e, n) for e, n in [(0, 0), (W, 0), (W, H), (0, H)]])
+    page.get_by_label("Field name").fill(name)
+    page.get_by_role("button", name="Save the field").click()
+    page.locator("#fields button").filter(has_text=name).wait_for()
+    page.get_by_label("Vehicle", exact=True).select_option(vehicle)
+    page.locator("#preview-stats").filter(has_text="Preview:").wait_for()
+    page.get_by_role("button", name="Plan the job").click()
+    page.locator("#job-progress").filter(has_text="planned").wait_for()
+    page.get_by_role("button", name="Start", exact=True).click()
+    page.locator("#job-progress").filter(has_text="running").wait_for()
+
+
+def test_two_vehicles_on_the_map_at_once_and_one_stop_for_both(
+    browser: Any, base: Base, agents: Callable[..., subprocess.Popen[bytes]]
+) -> None:
+    # slower: two real-time loops and the browser share the machine's cores
+    agents("ui01", speed=5)
+    agents("ui02", speed=5)
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    console = Console(page)
+    log_in(page, base.url)
+    _plan_field(page, "west", LAT0, LON0, "ui01")
+    _plan_field(page, "east", LAT0, LON0 + 0.0006, "ui02")  # 41 m further east
+    page.get_by_role("button", name="Go", exact=True).click()  # both in view
+    # both vehicles, by name, each moving, whichever job is selected (the second)
+    for vid in ("ui01", "ui02"):
+        page.locator(".leaflet-tooltip").filter(has_text=vid).wait_for(timeout=60_000)
+    page.wait_for_function(
+        "() => [...live.values()].every(w => w.line.getLatLngs().length > 20)", timeout=60_000
+    )
+    where = page.evaluate(
+        "() => Object.fromEntries([...live.values()].map(w => [w.vehicle,"
+        " [w.marker.getLatLng().lat, w.marker.getLatLng().lng]]))"
+    )
+    assert where["ui01"][1] < LON0 + 0.0005 < where["ui02"][1]  # each on its own field
+    page.screenshot(path=str(SHOTS / "two-vehicles-laptop.png"))
+    # one button stops both; each job waits, paused
+    page.get_by_role("button", name="Emergency stop all vehicles").click()
+    for vid in ("ui01", "ui02"):
+        page.locator("#alerts li").filter(has_text=f"{vid} stop").first.wait_for(timeout=20_000)
+    assert {j["status"] for j in base.call("/api/v1/jobs")} == {"paused"}
+    for j in base.call("/api/v1/jobs"):
+        base.call(f"/api/v1/jobs/{j['id']}/commands", {"command": "abort"})
+    assert console.unexpected() == [], console.errors
     page.close()
