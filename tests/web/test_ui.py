@@ -231,6 +231,22 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     side_m = (0.0003 * 111_320, 0.0004 * 111_320 * math.cos(math.radians(52.00045)))
     assert typed["properties"]["area_m2"] == pytest.approx(side_m[0] * side_m[1], rel=0.01)
     assert page.locator("#job-field_id option").count() == 3
+    # edited: its north-east corner dragged 10 m north adds a 27 x 10 m triangle
+    page.locator("#fields button").filter(has_text="typed").click()
+    page.get_by_role("button", name="Edit the selected field").click()
+    page.wait_for_timeout(300)
+    x, y = px(page, 52.0006, 5.6004)
+    x2, y2 = px(page, 52.0006 + 10 / 111_320, 5.6004)
+    page.mouse.move(x, y)
+    page.mouse.down()
+    page.mouse.move(x2, y2, steps=6)
+    page.mouse.up()
+    page.get_by_role("button", name="Save the field").click()
+    page.locator("#save-field").wait_for(state="hidden")
+    edited = next(f for f in base.call("/api/v1/fields") if f["properties"]["name"] == "typed")
+    assert edited["id"] == typed["id"]
+    grown = edited["properties"]["area_m2"] - typed["properties"]["area_m2"]
+    assert grown == pytest.approx(0.5 * side_m[1] * 10, abs=8)
     page.get_by_label("Field", exact=True).select_option(label="drawn plot")
     page.get_by_role("button", name="Plan the job").click()
     page.locator("#job-stats").filter(has_text="samples").wait_for()
@@ -243,6 +259,15 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     assert page.locator(".north").count() == 1
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"plan-{name}.png"))
+    # a field with a job planned on it keeps its boundary: the refusal is said, nothing moves
+    page.locator("#fields button").filter(has_text="drawn plot").click()
+    page.get_by_role("button", name="Edit the selected field").click()
+    page.get_by_role("button", name="Save the field").click()
+    page.locator("#save-field-error").filter(has_text="jobs were planned").wait_for()
+    page.get_by_role("button", name="Discard").click()
+    kept = base.call(f"/api/v1/fields/{field['id']}")
+    assert kept["geometry"] == field["geometry"]
+    assert kept["properties"]["area_m2"] == field["properties"]["area_m2"]
 
     # keyboard: the job list's entry is reachable and shows the plan again
     page.locator("#jobs li button").focus()
@@ -260,5 +285,6 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.get_by_role("button", name="Log out").click()
     page.get_by_role("button", name="Log in").wait_for()
     # the browser logs the refusals the test asked for; nothing else
-    assert console.unexpected("401 (Unauthorized)", "422 (Unprocessable Entity)") == []
+    allowed = ("401 (Unauthorized)", "409 (Conflict)", "422 (Unprocessable Entity)")
+    assert console.unexpected(*allowed) == []
     page.close()
