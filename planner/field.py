@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 import shapely
-from pyproj import Transformer
+from pyproj import Geod, Transformer
 from shapely import wkt as shapely_wkt
 from shapely.geometry import MultiPolygon, Polygon, mapping, shape
 from shapely.geometry.base import BaseGeometry
@@ -28,6 +28,9 @@ from protocol.plan import FieldInput
 
 class FieldError(ValueError):
     """A problem with a field, worded for the person who supplied it."""
+
+
+_WGS84 = Geod(ellps="WGS84")
 
 
 @dataclass(frozen=True)
@@ -88,6 +91,14 @@ class Projector:
             return np.column_stack([lon, lat])
 
         return shapely.transform(geom, fn)
+
+    def true_bearing(self, x: float, y: float, theta: float) -> float:
+        """The bearing [deg, clockwise from true north, in [0, 360)] of the local-frame
+        direction `theta` (counter-clockwise from grid east) at (x, y): the geodesic azimuth
+        of a metre along it, so grid convergence and the ellipsoid are both in it."""
+        lon, lat = self.point_to_wgs84(x, y)
+        lon2, lat2 = self.point_to_wgs84(x + math.cos(theta), y + math.sin(theta))
+        return float(_WGS84.inv(lon, lat, lon2, lat2)[0]) % 360.0
 
     def to_wgs84_all(self, geoms: Sequence[BaseGeometry]) -> list[BaseGeometry]:
         """`to_wgs84` of each, with one transformation of all their coordinates."""

@@ -211,10 +211,7 @@ def _extend_all(
     # how far the centre can go (to 1 mm short of the free space's edge)
     inside = free.contains_all(ends)
     to_edge = first_cut(ends, ends + dirs * longest, free.edge)
-    far = np.where(
-        inside, np.minimum(np.where(np.isinf(to_edge), longest, to_edge - 1e-3), longest), 0.0
-    )
-    far = np.maximum(far, 0.0)
+    far = np.where(inside, np.clip(to_edge - 1e-3, 0.0, longest), 0.0)
     # no room to get off the crop (do not drive into it either), or already off it: the end
     stay = (far <= 0.0) | ~off(ends + dirs * far[:, None]) | off(ends)
     # where the way out first leaves `too_close`, 1 mm beyond

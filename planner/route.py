@@ -37,9 +37,8 @@ class FreeSpace:
         if free.is_empty:
             raise FieldError("the field is too narrow for the vehicle anywhere")
         self.geom: BaseGeometry = free
-        self._prep = prep(free.buffer(1e-6))
         self._grown = shapely.buffer(free, 1e-6)
-        shapely.prepare(self._grown)  # for contains_xy: no Point object per query
+        shapely.prepare(self._grown)  # one index for every containment query
         self._edge = shapely.boundary(self._grown)
         # graph nodes: the corners of the (slightly shrunk, simplified) free space
         inner = free.buffer(-1e-3).simplify(simplify)
@@ -74,27 +73,11 @@ class FreeSpace:
         """`contains` of each point of (n, 2) xy: (n,) bool."""
         return shapely.contains_xy(self._grown, xy[:, 0], xy[:, 1])
 
-    def reach(self, a: tuple[float, float], u: tuple[float, float], longest: float) -> float:
-        """How far the centre can move straight from a along the unit vector u, up to
-        `longest` (0 if a is outside): to 1 mm short of where it would leave the free space."""
-        if not self.contains(*a):
-            return 0.0
-        b = (a[0] + u[0] * longest, a[1] + u[1] * longest)
-        if self.clear(a, b):
-            return longest
-        cut = shapely.intersection(LineString([a, b]), self._edge)
-        pts = shapely.get_coordinates(cut)
-        if not len(pts):
-            return 0.0
-        d = (pts[:, 0] - a[0]) * u[0] + (pts[:, 1] - a[1]) * u[1]
-        d = d[d > 1e-9]
-        return max(0.0, float(d.min()) - 1e-3) if len(d) else 0.0
-
     def clear(self, a: tuple[float, float], b: tuple[float, float]) -> bool:
         """Can the centre move straight from a to b?"""
         if a == b:
             return self.contains(*a)
-        return bool(self._prep.contains(LineString([a, b])))
+        return bool(shapely.contains(self._grown, LineString([a, b])))
 
     def _graph(self) -> dict[int, list[tuple[int, float]]]:
         if self._adj is None:

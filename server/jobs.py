@@ -48,6 +48,11 @@ TRANSITIONS: dict[JobCommandName, tuple[frozenset[str], str]] = {
 FINAL = frozenset({"done", "aborted", "failed"})
 
 
+def commands_for(status: str) -> list[JobCommandName]:
+    """The commands a job in `status` takes (what a UI enables)."""
+    return [c for c, (allowed, _) in TRANSITIONS.items() if status in allowed]
+
+
 class ConflictError(Exception):
     """A command the job's status does not allow (HTTP 409)."""
 
@@ -235,6 +240,7 @@ def summary(job: JobRow) -> dict[str, Any]:
         "start_at": aware(job.start_at) if job.start_at is not None else None,
         "legs_done": job.legs_done,
         "legs_total": legs_total(job),
+        "commands": commands_for(job.status),
         "error": job.error,
         "created_at": aware(job.created_at),
         "updated_at": aware(job.updated_at),

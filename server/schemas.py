@@ -147,6 +147,7 @@ class JobPublic(BaseModel):
     start_at: datetime | None
     legs_done: int
     legs_total: int
+    commands: list[JobCommandName] = Field(description="the commands its status takes")
     error: str | None
     created_at: datetime
     updated_at: datetime

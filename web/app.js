@@ -12,6 +12,7 @@ let jobs = [];
 let currentJob = null;
 const live = new Map(); // each running or paused job's stream and vehicle: { events, marker, line, vehicle }
 let trail = null; // the selected job's entry of `live` (or an empty one)
+let progress = null; // the selected job's last progress (see showProgress)
 let health = null;
 let draft = null; // the field being drawn or edited: { layer, fieldId }
 let abLine = null; // the AB line that fixes the sowing direction, when one is set
@@ -576,7 +577,7 @@ $("stop-all").addEventListener("click", safe(async () => {
   const failed = got.filter((r) => r.status === "rejected").map((r) => r.reason.message);
   if (failed.length) $("detail-error").textContent = `not stopped: ${failed.join("; ")}`;
   await loadJobs();
-  if (currentJob) { const j = jobs.find((x) => x.id === currentJob.id); if (j) showProgress(j.status, j.legs_done, j.legs_total); }
+  if (currentJob) { const j = jobs.find((x) => x.id === currentJob.id); if (j) showProgress(j); }
 }));
 
 function deselectJob() {
@@ -595,7 +596,7 @@ async function selectJob(id) {
   $("job-detail").hidden = false; $("detail-error").textContent = ""; $("sample").innerHTML = "";
   $("job-stats").textContent = statsText(currentJob.stats || {});
   photos = new Map(); weedMap = null;
-  showProgress(currentJob.status, currentJob.legs_done, currentJob.legs_total);
+  showProgress(currentJob);
   planLayer.clearLayers();
   planLayer.addData(await api(`/jobs/${id}/plan.geojson`));
   trail = live.get(id) || { line: L.polyline([]), marker: null };
@@ -606,19 +607,16 @@ async function selectJob(id) {
   await loadJobs();
 }
 
-function showProgress(status, done, total) {
-  if (currentJob) currentJob.status = status;
-  $("job-progress").textContent = `${status}: ${done} of ${total} legs, ${photos.size} of ${(currentJob && currentJob.stats && currentJob.stats.samples) || 0} samples photographed`;
-  const live = ["running", "paused"].includes(status);
-  for (const b of document.querySelectorAll("[data-command]")) {
-    const c = b.dataset.command;
-    b.disabled = !({
-      start: ["planned", "scheduled"], pause: ["running"], resume: ["paused"],
-      abort: ["planned", "scheduled", "running", "paused"], emergency_stop: ["running", "paused"],
-      clear_emergency_stop: ["paused"],
-    }[c] || []).includes(status);
-  }
-  document.querySelector(".estop").classList.toggle("live", live);
+// the selected job's progress: { status, legs_done, legs_total, commands } as the API gives it
+// (a job or a `progress` event); `commands` are the server's, for its status
+function showProgress(p) {
+  if (p) progress = p;
+  if (!progress || !currentJob) return;
+  currentJob.status = progress.status;
+  $("job-progress").textContent = `${progress.status}: ${progress.legs_done} of ${progress.legs_total} legs, ` +
+    `${photos.size} of ${(currentJob.stats && currentJob.stats.samples) || 0} samples photographed`;
+  for (const b of document.querySelectorAll("[data-command]")) b.disabled = !progress.commands.includes(b.dataset.command);
+  document.querySelector(".estop").classList.toggle("live", ["running", "paused"].includes(progress.status));
   for (const b of document.querySelectorAll("[data-export]")) b.disabled = photos.size === 0;
 }
 
@@ -642,7 +640,7 @@ function watch(job) {
   const mine = () => currentJob && currentJob.id === job.id;
   w.events.addEventListener("progress", (e) => {
     const p = JSON.parse(e.data);
-    if (mine()) showProgress(p.status, p.legs_done, p.legs_total);
+    if (mine()) showProgress(p);
     if (["done", "aborted", "failed"].includes(p.status)) {
       w.events.close(); live.delete(job.id);
       if (mine()) clearInterval(photoTimer);
@@ -694,8 +692,7 @@ async function loadPhotos() {
       l.setStyle({ fillColor: "#ffd000", color: "#c00000" });
     }
   });
-  const p = $("job-progress").textContent.match(/^(\w+): (\d+) of (\d+)/);
-  if (p) showProgress(p[1], Number(p[2]), Number(p[3]));
+  showProgress(); // the samples photographed
 }
 
 // a sample point clicked: its photo and what the analysis found
@@ -781,7 +778,7 @@ for (const b of document.querySelectorAll("[data-command]")) {
     try {
       const j = await api(`/jobs/${currentJob.id}/commands`, { method: "POST", body: { command: b.dataset.command } });
       currentJob.status = j.status;
-      showProgress(j.status, j.legs_done, j.legs_total);
+      showProgress(j);
       if (["running", "paused"].includes(j.status)) follow(j);
       await loadJobs();
     } catch (e) { $("detail-error").textContent = e.message; }

@@ -11,25 +11,22 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-import math
 from collections.abc import AsyncIterator
 from dataclasses import dataclass
 from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
-from pyproj import Geod
 
 from planner.field import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
-from server.jobs import FINAL, legs_total, vehicle_progress
+from server.jobs import FINAL, commands_for, legs_total, vehicle_progress
 from server.models import JobRow
 
 router = APIRouter(tags=["jobs"])
-_WGS84 = Geod(ellps="WGS84")
 ALERTS = frozenset({"stop", "clear", "fault", "wheel_slip", "grip", "camera_error", "leg_timeout"})
 PERIOD_S = 0.1
 STATUS_PERIOD_S = 0.5
@@ -67,12 +64,7 @@ def _on_map(msg: Telemetry, projector: Projector | None) -> dict[str, Any]:
     d = msg.model_dump(mode="json")
     if projector is not None:
         lon, lat = projector.point_to_wgs84(msg.x, msg.y)
-        lon2, lat2 = projector.point_to_wgs84(
-            msg.x + math.cos(msg.theta), msg.y + math.sin(msg.theta)
-        )
-        # on the ellipsoid: a flat lon/lat step is off by up to 0.2 deg at high latitudes
-        azimuth = _WGS84.inv(lon, lat, lon2, lat2)[0]
-        d.update(lon=lon, lat=lat, heading_deg=float(azimuth) % 360.0)
+        d.update(lon=lon, lat=lat, heading_deg=projector.true_bearing(msg.x, msg.y, msg.theta))
     return d
 
 
@@ -129,7 +121,12 @@ async def job_events(
                 status, done = _live(row, state.bridge)
                 if (status, done) != last:
                     last = (status, done)
-                    progress = {"status": status, "legs_done": done, "legs_total": row.legs_total}
+                    progress = {
+                        "status": status,
+                        "legs_done": done,
+                        "legs_total": row.legs_total,
+                        "commands": commands_for(status),
+                    }
                     yield _sse("progress", progress)
                 if status in FINAL:
                     return

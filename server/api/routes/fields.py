@@ -1,13 +1,13 @@
 from __future__ import annotations
 
 import asyncio
+import math
 import tempfile
 from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
-from pyproj import Geod
 
 from planner.field import Field, FieldError, field_from_input, read_field, to_geojson_geometry
 from planner.taskdata import is_taskdata, taskdata_field
@@ -19,7 +19,6 @@ from server.models import FieldRow, aware
 from server.schemas import FieldCreate, FieldPublic, FieldUpdate
 
 router = APIRouter(prefix="/fields", tags=["fields"])
-_WGS84 = Geod(ellps="WGS84")
 
 
 def _public(row: FieldRow, state: Any, fld: Field | None = None) -> FieldPublic:
@@ -47,9 +46,8 @@ def grid_north_deg(fld: Field) -> float:
     `sowing_direction_deg` is measured) at its centroid: what a map drawn to true north must
     add to a sowing direction to show it."""
     c = fld.boundary.centroid
-    lon, lat = fld.projector.point_to_wgs84(c.x, c.y)
-    lon2, lat2 = fld.projector.point_to_wgs84(c.x, c.y + 1.0)
-    return float(_WGS84.inv(lon, lat, lon2, lat2)[0])
+    north = fld.projector.true_bearing(c.x, c.y, math.pi / 2)
+    return north - 360.0 if north > 180.0 else north  # west of true north: negative
 
 
 def _invalid(loc: list[str | int], msg: str) -> RequestValidationError:
@@ -155,25 +153,25 @@ def update_field(
             status_code=409,
             detail="jobs were planned on this field's boundary: import or draw a new field",
         )
-    fld = None
-    if geometry:
-        boundary = body.boundary if body.boundary is not None else row.boundary
-        holes = body.holes if body.holes is not None else row.holes
-        try:
-            fld = field_from_input(
-                FieldInput(geometry=boundary, holes=holes, name=body.name or row.name)
-            )
-        except FieldError as e:
-            raise _invalid(field_error_location(e), str(e)) from None
-        crud.update_field(
-            s,
-            row=row,
-            boundary=_geometry(boundary),
-            holes=[_geometry(h) for h in holes],
-            area_m2=float(fld.area_m2),
-        )
-    if body.name is not None:
+    if not geometry:
         crud.update_field(s, row=row, name=body.name)
+        return _public(row, state)
+    boundary = body.boundary if body.boundary is not None else row.boundary
+    holes = body.holes if body.holes is not None else row.holes
+    try:
+        fld = field_from_input(
+            FieldInput(geometry=boundary, holes=holes, name=body.name or row.name)
+        )
+    except FieldError as e:
+        raise _invalid(field_error_location(e), str(e)) from None
+    crud.update_field(
+        s,
+        row=row,
+        name=body.name,
+        boundary=_geometry(boundary),
+        holes=[_geometry(h) for h in holes],
+        area_m2=float(fld.area_m2),
+    )
     return _public(row, state, fld)
 
 

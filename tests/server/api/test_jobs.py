@@ -110,6 +110,8 @@ def test_the_status_machine_answers_409_with_the_current_status(client: TestClie
     assert cmd("pause").status_code == 409
     r = cmd("start")
     assert r.status_code == 200 and r.json()["status"] == "running"
+    # what a UI may enable now, from the same table that checks the commands
+    assert r.json()["commands"] == ["pause", "abort", "emergency_stop"]
     r = cmd("start")
     assert r.status_code == 409 and r.json()["detail"]["status"] == "running"
     assert cmd("pause").json()["status"] == "paused"
