@@ -19,15 +19,14 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import zenoh
 
-from planner.field import Projector
-from planner.potentials import path_end
+from geo import Projector
 from protocol.geometry import Pose2D
 from protocol.keys import VehicleKeys
 from protocol.messages import Heartbeat
 from protocol.mission import Mission
-from protocol.potentials import PointPotential, Potential
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.potentials import leg_end
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.loop import RealtimePlatform
@@ -39,7 +38,7 @@ from vehicle_agent.runner import MissionAgent
 from vehicle_agent.safety import SafetyConfig
 
 if TYPE_CHECKING:
-    from vehicle_agent.viz import LiveView
+    from viz import LiveView
 
 
 class AgentError(RuntimeError):
@@ -124,7 +123,7 @@ def resume_point(mission: Mission, client: MissionClient) -> tuple[int, Pose2D]:
     done = client.pending if client.pending is not None else client.acked
     start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
     if done >= 0:
-        end = _leg_end(mission.legs[done].potential)
+        end = leg_end(mission.legs[done].potential)
         if end is not None:
             start = Pose2D(x=end[0], y=end[1], theta=end[2])
     return min(max(done + 1, 0), len(mission.legs) - 1), start
@@ -148,7 +147,7 @@ def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> Live
     """The viser view of this vehicle, its buttons and slider wired to the agent."""
     import viser
 
-    from vehicle_agent.viz import LiveView
+    from viz import LiveView
 
     server = viser.ViserServer(port=opts.viz_port or 8081, verbose=False)
     view = LiveView(
@@ -167,12 +166,6 @@ def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> Live
 
 def _tune_speed(agent: MissionAgent, v: float) -> None:
     agent.tune({"v_ref": v}, source="gui")  # a refusal is logged as an event
-
-
-def _leg_end(pot: Potential) -> tuple[float, float, float] | None:
-    if isinstance(pot, PointPotential):
-        return (pot.target.x, pot.target.y, pot.target.theta)
-    return path_end(pot)
 
 
 def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> CanPlatform:

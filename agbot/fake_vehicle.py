@@ -24,7 +24,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 from typing import Any
 
-from planner.field import Projector
+from geo import Projector
 from protocol.geometry import Pose2D
 from protocol.mission import Mission
 from vehicle_agent.platforms.fake_wheels import FakeVehicle

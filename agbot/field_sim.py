@@ -193,7 +193,7 @@ def run_field_sim(
         if viz_port is not None:
             import viser
 
-            from vehicle_agent.viz import LiveView
+            from viz import LiveView
 
             view = LiveView(
                 viser.ViserServer(port=viz_port, verbose=False),

@@ -258,7 +258,7 @@ def _save_maps(
         if r.status_code != 200:
             raise DemoError(f"GET {r.request.url.path}: {r.status_code} {r.text}")
         (out / name).write_bytes(r.content)
-    from planner.field import Projector
+    from geo import Projector
     from protocol.mission import Mission
 
     frame = Mission.model_validate_json((out / "mission.json").read_text()).frame

@@ -19,7 +19,8 @@ import numpy as np
 from shapely.geometry import Point, shape
 from shapely.prepared import prep
 
-from planner.field import FieldError, Projector
+from geo import Projector
+from planner.field import FieldError
 from planner.lanes import Layout
 from protocol.plan import SamplingSpec
 

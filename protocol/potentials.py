@@ -1,9 +1,10 @@
 """Artificial potential functions as data: the JSON form a mission leg carries.
 
-Each spec names one of the thesis's shaping functions (chapters 7 and 8); `planner.potentials`
-gives it a value and an analytic gradient. Units: metres, radians, newtons. The pull `ka` of the
-path potentials is a force along the path [N]: the thesis's line (8.2) uses it directly
-(-Ka s), its circle (7.19/8.1/8.2) writes Ka psi with Ka = ka * r0.
+Each spec names one of the thesis's shaping functions (chapters 7 and 8);
+`vehicle_agent.control.potentials` gives it a value and an analytic gradient. Units: metres,
+radians, newtons. The pull `ka` of the path potentials is a force along the path [N]: the
+thesis's line (8.2) uses it directly (-Ka s), its circle (7.19/8.1/8.2) writes Ka psi with
+Ka = ka * r0.
 """
 
 from __future__ import annotations

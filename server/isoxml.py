@@ -22,7 +22,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from planner.field import Projector
+from geo import Projector
 from server.weedmap import WeedMap, idw
 
 DDI_VOLUME_PER_AREA = "0001"

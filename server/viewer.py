@@ -1,6 +1,6 @@
 """The base station's 3D view: a viser server showing a running job's field, plan and vehicle
 live, fed from the bridge's telemetry and events (the scene code is the agent's `--viz`,
-`vehicle_agent.viz`, which builds on protocol messages only).
+`viz`, which builds on protocol messages only).
 
 One job is shown at a time; a dropdown picks it when several run. The view only watches: the
 operator's commands go through the API (`POST /jobs/{id}/commands`), where the job's status
@@ -18,7 +18,7 @@ import viser
 
 from protocol.messages import Event, Telemetry
 from protocol.mission import Mission
-from vehicle_agent.viz import LiveView
+from viz import LiveView
 
 log = logging.getLogger(__name__)
 NONE = "(no job running)"

@@ -18,7 +18,8 @@ import shapely
 from numpy.typing import NDArray
 from shapely.geometry import Polygon, box
 
-from planner.field import Projector, to_geojson_geometry
+from geo import Projector
+from planner.field import to_geojson_geometry
 
 
 @dataclass(frozen=True)

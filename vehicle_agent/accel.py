@@ -30,7 +30,7 @@ MODULES = {
     "kinematics": "vehicle_agent.model.kinematics",
     "dynamics": "vehicle_agent.model.dynamics",
     "plant": "vehicle_agent.sim.plant",
-    "potentials": "planner.potentials",
+    "potentials": "vehicle_agent.control.potentials",
     "pbc": "vehicle_agent.control.pbc",
 }
 # ... and its source, relative to the repository root

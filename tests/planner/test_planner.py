@@ -14,10 +14,10 @@ from agbot.cli import main
 from planner.field import FieldError, build_field, local_polygon, read_field
 from planner.lanes import rows_per_lane
 from planner.mission import Footprint, plan_mission, wheel_crossings
-from planner.potentials import evaluate, layout_of
 from protocol import VehicleParams
 from protocol.mission import Mission
 from protocol.plan import AbLine, CropSpec, SamplingSpec
+from vehicle_agent.control.potentials import evaluate, layout_of
 
 # copies of ../shared/fields (their README gives sources and licences)
 FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"

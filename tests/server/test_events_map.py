@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pyproj import Geod
 
-from planner.field import Projector
+from geo import Projector
 from protocol.messages import Telemetry
 from server.api.routes.events import _on_map
 

@@ -18,7 +18,7 @@ from protocol.vehicle import VehicleParams
 from server.viewer import NONE, BaseView, ViewedJob
 
 from ..integration.conftest import small_plan
-from ..vehicle_agent.test_viz import _tel
+from ..viz.test_viz import _tel
 
 WHEELS = [w.position for w in VehicleParams().wheels]
 

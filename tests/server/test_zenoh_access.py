@@ -22,7 +22,7 @@ from server.zenoh_access import Credentials, access_control, loopback
 from server.zenoh_session import open_session
 from vehicle_agent.link.zenoh_link import AgentLink
 
-from ..vehicle_agent.test_viz import _tel
+from ..viz.test_viz import _tel
 from .api.conftest import ADMIN_TOKEN, farmer, rectangle
 
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}

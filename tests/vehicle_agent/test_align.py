@@ -5,9 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from protocol import defaults as d
+from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.sim.analysis import wheel_lane_offsets
-from vehicle_agent.sim.scenario import LinePotential, Scenario
+from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.simulator import Simulation
 
 # a crab turn 1 m sideways (wheels at 90 degrees), then a lane straight ahead (wheels at 0)

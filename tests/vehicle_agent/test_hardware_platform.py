@@ -14,7 +14,7 @@ import serial
 from hypothesis import given
 from hypothesis import strategies as st
 
-from planner.field import Projector
+from geo import Projector
 from protocol import defaults as d
 from protocol.control import ControllerSettings
 from protocol.geometry import Point2D, Pose2D

@@ -12,10 +12,11 @@ from hypothesis import strategies as st
 from protocol.geometry import Point2D, Pose2D
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.legs import DriveLeg
 from vehicle_agent.estimation.rows import RowFollower, RowPattern, shifted
 from vehicle_agent.sim.analysis import wheel_lane_offsets, wheel_positions
 from vehicle_agent.sim.camera import SowingDrift, World
-from vehicle_agent.sim.scenario import Scenario, ScenarioLeg
+from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.simulator import Simulation
 
 finite = st.floats(-50, 50)
@@ -61,7 +62,7 @@ def _drive(camera: bool, drift: SowingDrift) -> tuple[np.ndarray, LinePotential]
     line = LinePotential(origin=Point2D(x=0.0, y=0.0), heading=0.0, length=50.0, stop_at_end=True)
     pattern = RowPattern.of_lane(line, spacing=0.5, rows_straddled=2)
     world = World(heading=0.0, row_offsets=[pattern.phase], row_spacing=0.5, drift=drift)
-    leg = ScenarioLeg.model_validate(
+    leg = DriveLeg.model_validate(
         {"type": "line", "origin": {"x": 0.0, "y": 0.0}, "heading": 0.0, "length": 50.0,
          "stop_at_end": True, "follow_rows": True}
     )  # fmt: skip

@@ -21,16 +21,16 @@ from dataclasses import dataclass
 from types import ModuleType
 from typing import Any, Literal
 
-from planner.potentials import path_end, path_length, progress
 from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.legs import DriveLeg
 from vehicle_agent.control.manual import ManualInput, ManualState, manual_step
 from vehicle_agent.control.pbc import Command, ControllerState, Measured
+from vehicle_agent.control.potentials import leg_end, path_end, path_length, progress
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
-from vehicle_agent.sim.scenario import ScenarioLeg
 
 _AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; faster, it drives on
 # Controlled stop: V_i = -BRAKE_GAIN * phidot_i adds D1 * BRAKE_GAIN to the motors' own D2
@@ -55,7 +55,7 @@ class LegRecord:
 class LegSequencer:
     """Which leg is active; resolves arcs that start where the vehicle is."""
 
-    def __init__(self, legs: list[ScenarioLeg]) -> None:
+    def __init__(self, legs: list[DriveLeg]) -> None:
         self.legs = legs
         self.index = 0
         self.potential: Potential = legs[0].potential
@@ -66,7 +66,7 @@ class LegSequencer:
         self._stop_end: tuple[float, float, float] | None = None
 
     @property
-    def leg(self) -> ScenarioLeg:
+    def leg(self) -> DriveLeg:
         return self.legs[self.index]
 
     def begin(self, est: Estimate) -> None:
@@ -131,18 +131,14 @@ class LegSequencer:
         """True once a holding vehicle is more than twice its tolerance away from the end."""
         pot = self.potential
         tol = self.leg.tolerance
-        target: tuple[float, float, float] | None = None
-        if isinstance(pot, PointPotential):
-            target = (pot.target.x, pot.target.y, pot.target.theta)
-        elif isinstance(pot, LinePotential | ArcPotential):
-            target = path_end(pot)
+        target = leg_end(pot)
         if target is None:
             return False
         d = math.hypot(est.x - target[0], est.y - target[1])
         e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
         return d > 2.0 * tol.position or e > 2.0 * tol.heading
 
-    def append(self, leg: ScenarioLeg) -> None:
+    def append(self, leg: DriveLeg) -> None:
         self.legs.append(leg)
         self._fading.append(leg.controller.model_copy(update={"v_ref": None}))
 
@@ -158,7 +154,7 @@ class Autopilot:
 
     def __init__(
         self,
-        legs: list[ScenarioLeg],
+        legs: list[DriveLeg],
         params: VehicleParams,
         pbc: ModuleType,
         *,
@@ -413,7 +409,7 @@ class Autopilot:
             if self.ctrl is not None:
                 self._start_align(self.est, t)
 
-    def restart_with(self, leg: ScenarioLeg, t: float) -> None:
+    def restart_with(self, leg: DriveLeg, t: float) -> None:
         """Make `leg` the first one after all (the base served another than expected): only
         while no leg has been completed; the controller starts afresh on it next tick."""
         if len(self.records) > 1 or self.records[0].end_s is not None:
@@ -424,7 +420,7 @@ class Autopilot:
         self.ctrl = None
         self.finished = self.holding = False
 
-    def append_leg(self, leg: ScenarioLeg, t: float) -> None:
+    def append_leg(self, leg: DriveLeg, t: float) -> None:
         """Add a leg after the last; a vehicle holding at the end of the last one starts it
         at once (time `t`, the next tick's)."""
         self.seq.append(leg)

@@ -31,11 +31,11 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
-from planner.potentials import gradient as potential_gradient
-from planner.potentials import layout_of
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.potentials import gradient as potential_gradient
+from vehicle_agent.control.potentials import layout_of
 from vehicle_agent.model.dynamics import GRAVITY
 from vehicle_agent.model.kinematics import (
     PAIR_12,

@@ -26,8 +26,8 @@ from pydantic import BaseModel, ConfigDict, Field
 from protocol.geometry import wrap_angle
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
+from vehicle_agent.estimation.readings import Readings
 from vehicle_agent.model.kinematics import PAIR_12, Kin
-from vehicle_agent.sim.sensors import Readings
 
 
 class EstimatorConfig(BaseModel):

@@ -23,7 +23,7 @@ from typing import Any
 
 import can
 
-from planner.field import Projector
+from geo import Projector
 from protocol.geometry import Pose2D
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel

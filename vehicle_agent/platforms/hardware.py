@@ -27,14 +27,14 @@ from protocol.mission import MissionLeg
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, Halt
+from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
+from vehicle_agent.estimation.readings import GpsFix, Readings
 from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.base import Photo, telemetry_fields
 from vehicle_agent.platforms.camera import Camera, CameraError
 from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
-from vehicle_agent.platforms.sim import LegFeed, scenario_leg
-from vehicle_agent.sim.sensors import GpsFix, Readings
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +62,7 @@ class CanPlatform:
         self._t0 = clock()
         self.dt = 1.0 / hz
         self.autopilot = Autopilot(
-            [scenario_leg(first)],
+            [drive_leg(first)],
             params,
             accel.load("pbc"),
             dt=self.dt,

@@ -19,7 +19,7 @@ from typing import Any, Protocol
 
 import pynmea2  # type: ignore[import-untyped]
 
-from planner.field import Projector
+from geo import Projector
 
 log = logging.getLogger(__name__)
 RTK_QUALITIES = (4, 5)

@@ -12,67 +12,20 @@ from collections.abc import Callable
 from typing import Any, Literal
 
 from protocol.geometry import Pose2D
-from protocol.mission import AtRest, MissionLeg, Travelled
+from protocol.mission import MissionLeg
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.autopilot import Autopilot, Halt
+from vehicle_agent.control.autopilot import Halt
+from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.platforms.base import Photo, telemetry_fields
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
-from vehicle_agent.sim.scenario import Disturbances, Scenario, ScenarioLeg, Tolerance
+from vehicle_agent.sim.scenario import Disturbances, Scenario
 from vehicle_agent.sim.simulator import Simulation
 from vehicle_agent.sim.weeds import WeedField
 
 _MAX_S = 24 * 3600.0
-
-
-def scenario_leg(leg: MissionLeg) -> ScenarioLeg:
-    """The simulator's form of a mission leg."""
-    done = leg.done_when
-    if isinstance(done, AtRest):
-        tol = Tolerance(position=done.position, heading=done.heading, speed=done.speed)
-    else:
-        assert isinstance(done, Travelled)
-        tol = Tolerance(position=done.position)
-    return ScenarioLeg(
-        potential=leg.potential,
-        controller=leg.controller,
-        tolerance=tol,
-        name=f"{leg.seq}",
-        follow_rows=leg.kind == "lane",
-    )
-
-
-class LegFeed:
-    """Legs handed to an autopilot one at a time, as the base serves them."""
-
-    def __init__(self, autopilot: Autopilot, first: int, clock: Callable[[], float]) -> None:
-        self.autopilot = autopilot
-        self.first = first
-        self.clock = clock
-        self.seq: int | None = None
-        autopilot.waiting = True  # hold until the base serves a leg
-
-    def begin(self, leg: MissionLeg) -> None:
-        """Make `leg` the one being driven (the same one again: go on with it)."""
-        ap = self.autopilot
-        if self.seq is None:
-            if leg.seq != self.first:
-                # the base's record decides where a mission resumes (an ack lost in a
-                # restart): start on the leg it serves
-                ap.restart_with(scenario_leg(leg), self.clock())
-                self.first = leg.seq
-            ap.hand_over(self.clock())
-        elif leg.seq != self.seq:
-            if ap.records[-1].end_s is None:
-                raise ValueError(f"leg {leg.seq} asked for while leg {self.seq} is unfinished")
-            ap.append_leg(scenario_leg(leg), self.clock())
-        self.seq = leg.seq
-
-    def end(self) -> float | None:
-        """When the leg being driven was completed, or None while it is not."""
-        return self.autopilot.records[-1].end_s
 
 
 class SimPlatform:
@@ -102,7 +55,7 @@ class SimPlatform:
             sensors=sensors,
             start=start,
             disturbances=disturbances or Disturbances(),
-            legs=[scenario_leg(first)],
+            legs=[drive_leg(first)],
             align_steering_rad=align_steering_rad,
         )
         rows = None

@@ -12,8 +12,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 
-from planner.potentials import evaluate, layout_of
 from protocol.potentials import ArcPotential, LinePotential, PointPotential
+from vehicle_agent.control.potentials import evaluate, layout_of
 from vehicle_agent.sim.analysis import arc_errors, lane_offsets, leg_mask, wheel_positions
 from vehicle_agent.sim.simulator import SimResult
 

@@ -18,12 +18,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Literal, NamedTuple
+from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from protocol.vehicle import VehicleParams
+from vehicle_agent.estimation.readings import GpsFix, Readings
 from vehicle_agent.sim.plant import PlantState
 
 DEG = math.pi / 180.0
@@ -57,30 +58,6 @@ class SensorConfig(BaseModel):
     @property
     def ideal(self) -> bool:
         return self.mode == "ideal"
-
-
-class GpsFix(NamedTuple):
-    """A position/velocity fix valid at time `t_valid` (earlier than delivery by the latency)."""
-
-    t_valid: float
-    x: float
-    y: float
-    vx: float
-    vy: float
-
-
-class Readings(NamedTuple):
-    """Sensor outputs at one control tick; None where a sensor gave no new sample."""
-
-    t: float
-    gps: GpsFix | None
-    gps_available: bool
-    compass: float | None
-    gyro: float | None
-    beta: tuple[float, float, float, float]
-    phidot: tuple[float, float, float, float]
-    radar: float | None
-    tilt: tuple[float, float] | None  # (pitch, roll) [rad]: nose up, left side up positive
 
 
 class _Noise:

@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, ControllerFn, LegRecord
+from vehicle_agent.control.legs import DriveLeg, final_leg_stops
 from vehicle_agent.control.pbc import (
     Command,
 )
@@ -35,7 +36,7 @@ from vehicle_agent.sim.plant import (
     PlantState,
     motor_masters,
 )
-from vehicle_agent.sim.scenario import Scenario, ScenarioLeg, final_leg_stops
+from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
 
 TELEMETRY_COLUMNS = (
@@ -70,7 +71,7 @@ class SimResult:
 
     scenario: Scenario
     params: VehicleParams
-    legs: list[ScenarioLeg]
+    legs: list[DriveLeg]
     telemetry: Array
     diagnostics: Array
     leg_records: list[LegRecord]

@@ -18,7 +18,7 @@ from typing import Any
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
 
-from planner.field import Projector
+from geo import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud

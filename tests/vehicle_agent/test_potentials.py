@@ -7,7 +7,6 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from planner.potentials import evaluate, layout_of, path_end, progress
 from protocol import (
     ArcPotential,
     LinePotential,
@@ -18,6 +17,7 @@ from protocol import (
     VehicleParams,
 )
 from protocol.vehicle import WheelMount
+from vehicle_agent.control.potentials import evaluate, layout_of, path_end, progress
 
 SQUARE = layout_of(VehicleParams())
 coord = st.floats(-30, 30)

@@ -121,6 +121,17 @@ def path_end(spec: Potential) -> tuple[float, float, float] | None:
     return None
 
 
+def leg_end(spec: Potential) -> tuple[float, float, float] | None:
+    """Where a leg driven on `spec` ends (x, y, heading): a point's target pose, a line's or a
+    resolved arc's end with its travel heading, a sum's first term's; None for an arc whose
+    start is resolved only when the leg begins."""
+    if isinstance(spec, PointPotential):
+        return (spec.target.x, spec.target.y, spec.target.theta)
+    if isinstance(spec, SumPotential):
+        return leg_end(spec.terms[0])
+    return path_end(spec)
+
+
 def _pull(s: float, ka: float, length: float, stop: bool, fade: float) -> tuple[float, float]:
     """Potential A(s) along a path and its derivative dA/ds.
 

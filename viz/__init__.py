@@ -1,8 +1,8 @@
 """The live 3D view (viser). Imports only `protocol` and viser, so the base station can show
 the same scene from the telemetry it receives."""
 
-from vehicle_agent.viz._live import LiveView
-from vehicle_agent.viz._scene import (
+from viz._live import LiveView
+from viz._scene import (
     ControlsHandle,
     FieldView,
     MissionHandle,

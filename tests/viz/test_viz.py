@@ -17,18 +17,18 @@ import viser
 from agbot.field_sim import free_port
 from protocol.messages import Event, Mode, Telemetry, Teleop
 from protocol.vehicle import VehicleParams
-from vehicle_agent.viz import LiveView, lane_error
+from viz import LiveView, lane_error
 
 from ..integration.conftest import small_plan
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser
 
-VIZ = Path(__file__).resolve().parents[2] / "vehicle_agent" / "viz"
+VIZ = Path(__file__).resolve().parents[2] / "viz"
 
 
 def test_the_view_imports_only_protocol_and_viser() -> None:
-    allowed = {"protocol", "viser", "numpy", "vehicle_agent.viz", "__future__"}
+    allowed = {"protocol", "viser", "numpy", "viz", "__future__"}
     for path in VIZ.glob("*.py"):
         for node in ast.walk(ast.parse(path.read_text())):
             names = []

@@ -15,7 +15,7 @@ import viser
 
 from protocol.messages import CommandName, Event, Telemetry, Teleop
 from protocol.mission import Mission
-from vehicle_agent.viz._scene import FieldView, lane_error
+from viz._scene import FieldView, lane_error
 
 
 class LiveView:
