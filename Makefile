@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 ACCEL := vehicle_agent/_accel/sources.json
 # Debian's chromium for the browser tests (Playwright drives it; no browser download)
 CHROMIUM := /usr/bin/chromium
-ACCEL_SRC := $(filter-out vehicle_agent/_accel/%,$(wildcard planner/*.py vehicle_agent/*.py vehicle_agent/*/*.py))
+ACCEL_SRC := $(filter-out vehicle_agent/_accel/%,$(wildcard vehicle_agent/*.py vehicle_agent/*/*.py))
 
 .PHONY: demo test lint typecheck unit bench scenarios clean
 
@@ -34,6 +34,7 @@ demo: $(STAMP) $(ACCEL)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/lint-imports  # the layer contracts in pyproject.toml
 
 typecheck: $(STAMP)
 	$(BIN)/mypy

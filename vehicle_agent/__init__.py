@@ -1,1 +1,2 @@
-"""The vehicle: model, controller, simulator, estimation and (later) runtime and links."""
+"""The vehicle: model, control, estimation, the platforms it runs on (the simulator or the
+machine), the link to the base station and the mission runner."""

@@ -1,6 +1,2 @@
-"""The vehicle behind one interface: the simulator (`sim`) or the machine (`hardware`)."""
-
-from vehicle_agent.platforms.base import Photo, Platform
-from vehicle_agent.platforms.sim import SimPlatform
-
-__all__ = ["Photo", "Platform", "SimPlatform"]
+"""The vehicle behind one interface (`base.Platform`): the simulator (`sim`) or the machine
+(`hardware`). Import the one you need: the machine's never loads the simulator."""
