@@ -22,8 +22,13 @@ def test_freshness_follows_the_sources(tmp_path):
     dest = tmp_path / "accel"
     copies = accel.generate(root, dest)
     assert accel.is_fresh(dest, root)
-    text = copies[0].read_text()
-    assert "vehicle_agent.model.kinematics" not in text or copies[0].name == "kinematics.py"
+    # every copy imports the other copies, never the pure modules they were made from
+    for copy in copies:
+        imports = [
+            line for line in copy.read_text().splitlines() if line.startswith(("from ", "import "))
+        ]
+        for pure in accel.MODULES.values():
+            assert not any(pure in line.split() for line in imports), (copy.name, pure)
     assert "vehicle_agent._accel.kinematics" in (dest / "plant.py").read_text()
     (root / accel.SOURCES["kinematics"]).write_text("# edited\n")  # a later edit of a source
     assert not accel.is_fresh(dest, root)

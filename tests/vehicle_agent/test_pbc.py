@@ -166,16 +166,27 @@ def test_voltages_saturate():
 
 
 def test_controller_is_pure():
+    """The same inputs give the same command and next state whatever was computed in between
+    (no hidden state), and the inputs are left as they were."""
     beta = (0.1, 0.1, 0.1, 0.1)
     pot = PointPotential(target=Pose2D(x=3.0, y=1.0, theta=0.2))
+    settings = ControllerSettings(ki=0.1)
     st0 = ControllerState(kd=8.0)
-    a = pbc_step(
-        measured(0, 0, 0, beta, [1, 1, 1, 1], 0.2), pot, ControllerSettings(ki=0.1), st0, P, 0.02
-    )
-    b = pbc_step(
-        measured(0, 0, 0, beta, [1, 1, 1, 1], 0.2), pot, ControllerSettings(ki=0.1), st0, P, 0.02
-    )
+    m = measured(0, 0, 0, beta, [1, 1, 1, 1], 0.2)
+    kept = (m, pot.model_dump(), settings.model_dump(), st0, P.model_dump())
+    a = pbc_step(m, pot, settings, st0, P, 0.02)
+    # a run of other steps, each fed the state the last one returned
+    other = PointPotential(target=Pose2D(x=-5.0, y=4.0, theta=-1.0))
+    st = st0
+    for k in range(50):
+        _, st = pbc_step(
+            measured(0.1 * k, 0, 0.3, beta, (2,) * 4, 0.5), other, settings, st, P, 0.02
+        )
+    assert st != st0  # the other steps did move the controller's state
+    b = pbc_step(m, pot, settings, st0, P, 0.02)
     assert a == b
+    assert pbc_step(measured(1, 0, 0, beta, [1, 1, 1, 1], 0.2), pot, settings, st0, P, 0.02) != a
+    assert (m, pot.model_dump(), settings.model_dump(), st0, P.model_dump()) == kept
 
 
 @given(ang, ang, ang, st.floats(0.0, 0.35), ang, st.floats(-3, 3))
