@@ -1,0 +1,91 @@
+// The selected job's results: its photos (a sample clicked shows its own and its analysis),
+// its weed map (cover or uncertainty) and the exports.
+import { api, request } from "./api.js";
+import { $, el, safe } from "./dom.js";
+import { pct } from "./format.js";
+import { followedTrail } from "./live.js";
+import { drawWeedMap, markPhotographed } from "./map.js";
+import { set, state, subscribe } from "./state.js";
+
+export function setUpResults() {
+  $("show-uncertainty").addEventListener("change", (ev) => set({ showUncertainty: ev.target.checked }));
+  const draw = () => {
+    const trail = followedTrail();
+    drawWeedMap(state.weedMap, state.showUncertainty, trail && trail.line);
+  };
+  subscribe("weedMap", draw);
+  subscribe("showUncertainty", draw);
+  for (const b of document.querySelectorAll("[data-export]")) {
+    b.addEventListener("click", () => download(b.dataset.export));
+  }
+}
+
+export async function loadPhotos() {
+  if (!state.currentJob) return;
+  const got = await api(`/jobs/${state.currentJob.id}/photos`);
+  set({ photos: new Map(got.filter((p) => p.sample_id).map((p) => [p.sample_id, p])) });
+  markPhotographed(state.photos);
+}
+
+export async function showWeedMap(id) {
+  try {
+    set({ weedMap: await api(`/jobs/${id}/weedmap`) });
+  } catch (e) {
+    $("detail-error").textContent = e.message;
+  }
+}
+
+// a sample point clicked (its marker): its photo and what the analysis found
+export async function showSample(sampleId, marker) {
+  if (!state.currentJob) return;
+  const box = $("sample");
+  const title = el("h3", { textContent: `Sample ${sampleId}` });
+  const p = state.photos.get(sampleId);
+  if (!p) {
+    box.replaceChildren(title, el("p", { textContent: "no photo yet" }));
+    return;
+  }
+  const img = await request(p.thumbnail_url);
+  const a = p.analysis || {};
+  const im = el("img", { src: URL.createObjectURL(img), alt: `photo of sample ${sampleId}`, width: 256 });
+  const dl = el("dl");
+  for (const [k, v] of [
+    ["weed cover", pct(a.weed_cover_pct)],
+    ["vegetation", pct(a.vegetation_pct)],
+    ["crop", pct(a.crop_pct)],
+    ["ExG threshold", a.exg_threshold === undefined ? "–" : Number(a.exg_threshold).toFixed(3)],
+    ["taken", new Date(p.received_at).toLocaleString()],
+  ]) {
+    dl.append(el("dt", { textContent: k }), el("dd", { textContent: v }));
+  }
+  const full = el("button", { type: "button", textContent: "Open the full photo" });
+  full.addEventListener(
+    "click",
+    safe(async () => {
+      const blob = await request(p.url);
+      window.open(URL.createObjectURL(blob), "_blank", "noopener");
+    }),
+  );
+  box.replaceChildren(title, im, dl, full);
+  if (marker) marker.bindPopup(`sample ${sampleId}: weed cover ${pct(a.weed_cover_pct)}`).openPopup();
+}
+
+// an export of the selected job (its name in the API), as the browser saves a file
+async function download(name) {
+  const job = state.currentJob;
+  if (!job) return;
+  try {
+    const data = await api(`/jobs/${job.id}/${name}`);
+    const blob = data instanceof Blob ? data : new Blob([JSON.stringify(data)], { type: "application/geo+json" });
+    const a = el("a", {
+      href: URL.createObjectURL(blob),
+      download: `${job.id.slice(0, 8)}-${name}${name === "weedmap" ? ".geojson" : ""}`,
+    });
+    document.body.appendChild(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 1000);
+  } catch (e) {
+    $("detail-error").textContent = e.message;
+  }
+}
