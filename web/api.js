@@ -42,7 +42,8 @@ export const api = (path, options) => request(API + path, options);
 
 // a token for the user's name and password (a refusal is an Error with the API's words)
 export async function logIn(username, password) {
-  const r = await fetch(`${API}/auth/token`, { method: "POST", body: new URLSearchParams({ username, password }) });
+  const body = new URLSearchParams({ username, password });
+  const r = await fetch(`${API}/auth/token`, { method: "POST", body });
   const data = await r.json();
   if (!r.ok) throw new Error(message(data));
   return data.access_token;

@@ -28,6 +28,7 @@ export function setUpFields() {
     if (state.fieldId) upload(`/fields/${state.fieldId}/orthophoto`, "ortho-file", "ortho-error");
     else $("ortho-error").textContent = "select a field first";
   });
+  $("ortho-show").checked = state.showOrtho;
   $("ortho-show").addEventListener("change", (ev) => {
     set({ showOrtho: ev.target.checked });
     showOrtho(selectedField());
@@ -58,7 +59,8 @@ export async function loadFields() {
   ul.replaceChildren();
   buttons.clear();
   for (const f of state.fields) {
-    const b = el("button", { type: "button", textContent: `${f.properties.name} — ${hectares(f.properties.area_ha)} ha` });
+    const name = `${f.properties.name} — ${hectares(f.properties.area_ha)} ha`;
+    const b = el("button", { type: "button", textContent: name });
     b.addEventListener("click", () => selectField(f.id, true));
     ul.append(el("li", {}, b));
     buttons.set(f.id, b);

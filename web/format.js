@@ -24,7 +24,8 @@ export function gridHint(gridNorthDeg) {
 }
 
 export function jobLabel(job, field) {
-  return `${job.id.slice(0, 8)} ${field ? field.properties.name : ""} — ${job.status}, ${job.legs_done}/${job.legs_total} legs`;
+  const name = field ? field.properties.name : "";
+  return `${job.id.slice(0, 8)} ${name} — ${job.status}, ${job.legs_done}/${job.legs_total} legs`;
 }
 
 export function progressText(p, photographed, samples) {

@@ -9,7 +9,9 @@ import { drawPlan } from "./map.js";
 import { set, state, subscribe } from "./state.js";
 
 // the inputs kept in `state.form`, each as `job-<name>` (the field and the direction apart)
-const INPUTS = ["row_spacing", "headland_m", "sampling", "spacing_m", "every_lanes", "budget", "speed", "start_at", "vehicle_id"];
+const INPUTS = [
+  "row_spacing", "headland_m", "sampling", "spacing_m", "every_lanes", "budget", "speed", "start_at", "vehicle_id",
+];
 
 let previewTimer = null;
 let previewSeq = 0; // the latest preview asked for: an answer to an older one is dropped
@@ -100,7 +102,8 @@ async function preview() {
     if (state.currentJob) deselectJob();
     drawPlan(p.plan);
     drawDirection();
-    $("preview-stats").textContent = `Preview: ${statsText(p.stats)} (planned in ${Math.round(performance.now() - t0)} ms)`;
+    const ms = Math.round(performance.now() - t0);
+    $("preview-stats").textContent = `Preview: ${statsText(p.stats)} (planned in ${ms} ms)`;
   } catch (e) {
     if (seq !== previewSeq) return;
     $("preview-stats").textContent = "";

@@ -13,7 +13,7 @@ import { showViewer } from "./viewer.js";
 const OUT = ["running", "paused"]; // a job's statuses with its vehicle out
 
 const buttons = new Map(); // job id -> its entry in the list
-let commands = []; // [command, its button] of the selected job's
+let commands = []; // the selected job's command buttons: [command, button]
 let photoTimer = null;
 
 export function setUpJobs() {
@@ -63,7 +63,7 @@ export async function selectJob(id) {
   drawPlan(await api(`/jobs/${id}/plan.geojson`));
   selectWatch(id);
   await loadPhotos();
-  // its status as its progress has it since
+  // its status as its progress has it by now (its stream may have moved it on)
   if (state.currentJob.status === "done") await showWeedMap(id);
   if (OUT.includes(state.currentJob.status)) followJob(state.currentJob);
   showViewer();
@@ -71,7 +71,8 @@ export async function selectJob(id) {
 }
 
 // a progress for the selected job, as the API gives it (a job or a `progress` event):
-// { status, legs_done, legs_total, commands }, the commands the server allows in its status
+// { status, legs_done, legs_total, commands }, the commands the server allows in its status;
+// the job's status follows it
 function progressed(p) {
   const job = state.currentJob;
   set(job ? { currentJob: { ...job, status: p.status }, progress: p } : { progress: p });

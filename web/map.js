@@ -35,7 +35,8 @@ export function setUpMap(on) {
   });
   new North({ position: "topright" }).addTo(map);
   map.createPane("ortho").style.zIndex = 250; // under the outlines and the plan
-  fieldLayer = L.geoJSON(null, { style: { color: "#1d3b1d", weight: 2, fillOpacity: 0.05 }, pmIgnore: true }).addTo(map);
+  const outline = { color: "#1d3b1d", weight: 2, fillOpacity: 0.05 };
+  fieldLayer = L.geoJSON(null, { style: outline, pmIgnore: true }).addTo(map);
   // thousands of lanes, rows and cells: drawn on a canvas, not as SVG elements
   const canvas = L.canvas({ padding: 0.2 });
   planLayer = L.geoJSON(null, {
@@ -103,7 +104,9 @@ const samples = () => planLayer.getLayers().filter((l) => l.feature && l.feature
 
 // the plan's samples with a photo (`photos` keyed by sample id) turn yellow
 export function markPhotographed(photos) {
-  for (const l of samples()) if (photos.has(l.feature.properties.sample_id)) l.setStyle({ fillColor: "#ffd000", color: "#c00000" });
+  for (const l of samples()) {
+    if (photos.has(l.feature.properties.sample_id)) l.setStyle({ fillColor: "#ffd000", color: "#c00000" });
+  }
 }
 
 // cover [%] 0 green .. 5+ red; the uncertainty on a grey-to-violet ramp
@@ -118,7 +121,8 @@ function weedStyle(f, uncertainty) {
   }
   const c = Object.values(f.properties.cover_pct || {}).reduce((a, b) => a + b, 0);
   const t = Math.min(1, c / 5);
-  return { stroke: false, fillColor: `rgb(${Math.round(255 * t)},${Math.round(200 * (1 - t))},40)`, fillOpacity: 0.7 };
+  const fillColor = `rgb(${Math.round(255 * t)},${Math.round(200 * (1 - t))},40)`;
+  return { stroke: false, fillColor, fillOpacity: 0.7 };
 }
 
 // a weed map's cells (or none) with their legend, coloured by cover or by `uncertainty`; the
@@ -130,18 +134,19 @@ export function drawWeedMap(weedMap, uncertainty, trail) {
     legend = null;
   }
   if (!weedMap) return;
-  weedLayer.options.style = (f) => weedStyle(f, uncertainty);
+  weedLayer.options.style = (f) => weedStyle(f, uncertainty); // Leaflet styles each cell as added
   weedLayer.addData(weedMap);
   for (const l of samples()) l.bringToFront();
   if (trail) trail.bringToFront();
   legend = L.control({ position: "bottomright" });
   legend.onAdd = () => {
     const d = L.DomUtil.create("div", "legend");
-    const swatch = (c) => weedStyle({ properties: uncertainty ? { uncertainty_pct: c } : { cover_pct: { w: c } } }, uncertainty);
+    const colour = (c) =>
+      weedStyle({ properties: uncertainty ? { uncertainty_pct: c } : { cover_pct: { w: c } } }, uncertainty).fillColor;
     d.innerHTML =
       (uncertainty ? "uncertainty" : "weed cover") +
       "<br>" +
-      [0, 1, 2.5, 5].map((c) => `<i style="background:${swatch(c).fillColor}"></i>${c}${c === 5 ? "+" : ""} %`).join("<br>");
+      [0, 1, 2.5, 5].map((c) => `<i style="background:${colour(c)}"></i>${c}${c === 5 ? "+" : ""} %`).join("<br>");
     return d;
   };
   legend.addTo(map);

@@ -8,6 +8,7 @@ import { drawWeedMap, markPhotographed } from "./map.js";
 import { set, state, subscribe } from "./state.js";
 
 export function setUpResults() {
+  $("show-uncertainty").checked = state.showUncertainty;
   $("show-uncertainty").addEventListener("change", (ev) => set({ showUncertainty: ev.target.checked }));
   const draw = () => {
     const trail = followedTrail();

@@ -1,6 +1,7 @@
 // The UI's state: one object, the only place a value lives. Inputs are copied in when the
-// farmer changes or submits them; nothing is read back from the page. Modules keep only what
-// they draw or wait with (Leaflet layers, event streams, timers), never a value.
+// farmer changes or submits them; nothing is read back from the page. Modules keep only their
+// machinery: Leaflet layers, the elements they made, event streams, timers, the preview's
+// request counter.
 
 export const TOKEN_KEY = "agbot-token";
 

@@ -17,7 +17,8 @@ export function showViewer() {
   const b = el("button", { type: "button", textContent: "Show the 3D view here" });
   b.addEventListener("click", () => {
     set({ viewerShown: !state.viewerShown });
-    frame.replaceChildren(...(state.viewerShown ? [el("iframe", { src: url, title: "3D view of the running job" })] : []));
+    const view = el("iframe", { src: url, title: "3D view of the running job" });
+    frame.replaceChildren(...(state.viewerShown ? [view] : []));
     b.textContent = state.viewerShown ? "Hide the 3D view" : "Show the 3D view here";
   });
   p.replaceChildren(a, " ", b);
