@@ -11,11 +11,14 @@ import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from pydantic import ValidationError
 
 from protocol.vehicle import VehicleParams
+
+if TYPE_CHECKING:
+    from planner import FieldError, Loc
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DEMO_SCENARIO = REPO_ROOT / "scenarios" / "fig7_17_four_rows.json"
@@ -265,8 +268,7 @@ def _lonlat(text: str, what: str) -> tuple[float, ...]:
 
 def _plan(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     """The plan the planner options of `args` ask for (raises CliError on bad input)."""
-    from planner.field import FieldError, read_field
-    from planner.mission import plan_mission
+    from planner import FieldError, plan_mission, read_field
     from planner.sampling import read_prior
     from protocol.plan import AbLine, CropSpec, PlanOptions, SamplingSpec
 
@@ -308,8 +310,29 @@ def _plan(args: argparse.Namespace):  # type: ignore[no-untyped-def]
     except ValidationError as e:
         raise CliError(_describe(e)) from None
     except FieldError as e:
-        raise CliError(str(e)) from None
+        raise CliError(_field_error(e, args)) from None
     return plan
+
+
+# the flag of each planner input a FieldError can name (its `loc`)
+_PLAN_FLAGS: dict[Loc, str] = {
+    ("feature",): "--feature",
+    ("holes",): "--hole",
+    ("row_spacing",): "--row-spacing",
+    ("headland_m",): "--headland",
+    ("speed",): "--speed",
+    ("sampling", "budget"): "--budget",
+}
+
+
+def _field_error(e: FieldError, args: argparse.Namespace) -> str:
+    """A planner error worded with the flag it is about (`--hole zone3: ...`)."""
+    match e.loc:
+        case ("holes", int(k)):
+            return f"--hole {args.hole[k]}: {e}"
+        case loc if loc in _PLAN_FLAGS:
+            return f"{_PLAN_FLAGS[loc]}: {e}"
+    return str(e)
 
 
 def cmd_plan(args: argparse.Namespace) -> int:

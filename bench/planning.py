@@ -12,8 +12,7 @@ from typing import Any
 
 from shapely.geometry import LineString
 
-from planner.field import Field, local_polygon
-from planner.mission import Footprint, plan_mission
+from planner import Field, Footprint, local_polygon, plan_mission
 from planner.sampling import grid_samples
 from protocol import VehicleParams
 from protocol.plan import CropSpec, SamplingSpec

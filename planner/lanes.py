@@ -18,12 +18,17 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import shapely
 from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.geometry.base import BaseGeometry
 
+from geo import Projector
 from planner.field import FieldError
+from protocol.plan import CropSpec, sowing_heading
+
+Point = tuple[float, float]
 
 _MIN_LANE_M = 1.0
 _JOIN_GAP_M = 0.1
@@ -69,7 +74,8 @@ def rows_per_lane(track: float, row_spacing: float) -> int:
         choices = ", ".join(f"{track / i:.4g}" for i in range(1, 5))
         raise FieldError(
             f"row spacing {row_spacing:g} m is not the vehicle's track ({track:g} m) divided by a "
-            f"whole number (for example {choices} m)"
+            f"whole number (for example {choices} m)",
+            loc=("row_spacing",),
         )
     return k
 
@@ -104,6 +110,27 @@ class Layout:
     cells: list[Cell]
     row_offsets: list[float]
 
+    def position(self, lane: Lane) -> int:
+        """Where `lane` is in `lanes` (by identity: two lane pieces can be equal)."""
+        return self._positions[id(lane)]
+
+    @cached_property
+    def _positions(self) -> dict[int, int]:
+        return {id(lane): i for i, lane in enumerate(self.lanes)}
+
+
+def row_direction(crop: CropSpec, projector: Projector) -> tuple[float, float | None]:
+    """The rows' local heading, and the across offset of a row through the AB line (None
+    without one: the layout then places the first row)."""
+    if crop.ab_line is not None:
+        ab = crop.ab_line
+        ax, ay = projector.point_to_local(ab.lon_a, ab.lat_a)
+        bx, by = projector.point_to_local(ab.lon_b, ab.lat_b)
+        heading = math.atan2(by - ay, bx - ax)
+        return heading, -math.sin(heading) * ax + math.cos(heading) * ay
+    assert crop.sowing_direction_deg is not None
+    return sowing_heading(crop.sowing_direction_deg), None
+
 
 def _segments(geom: BaseGeometry) -> list[LineString]:
     if geom.is_empty:
@@ -122,14 +149,14 @@ def layout(
     row_spacing: float,
     track: float,
     first_row_across: float | None = None,
-    can_join: Callable[[float, float, float], bool] | None = None,
+    can_join: Callable[[Point, Point], bool] | None = None,
 ) -> Layout:
     """Rows, lanes and cells of the cropped area.
 
     `first_row_across`: a row's offset from an AB line; None puts the first row half a row
-    spacing inside the cropped area's first edge. `can_join(across, a0, a1)`: whether the
-    vehicle can drive straight through a gap of the crop from a0 to a1 along a lane (then the
-    two pieces are one lane).
+    spacing inside the cropped area's first edge. `can_join(a, b)`: whether the vehicle can
+    drive straight through a gap of the crop from a to b along a lane (then the two pieces are
+    one lane).
     """
     fr = Frame2(heading)
     n = rows_per_lane(track, row_spacing)
@@ -163,7 +190,7 @@ def layout(
         for a0, a1 in spans:  # a line grazing a vertex comes back in touching pieces
             if merged and (
                 a0 - merged[-1][1] < _JOIN_GAP_M
-                or (can_join is not None and can_join(c, merged[-1][1], a0))
+                or (can_join is not None and can_join(fr.point(merged[-1][1], c), fr.point(a0, c)))
             ):
                 merged[-1][1] = max(merged[-1][1], a1)
             else:
@@ -217,5 +244,7 @@ def cropped_area(boundary: Polygon, *, headland: float, hole_padding: float) -> 
     if blocked:
         outer = outer.difference(shapely.union_all(blocked))
     if outer.is_empty or outer.area < 1.0:
-        raise FieldError(f"nothing is left to crop inside a {headland:g} m headland")
+        raise FieldError(
+            f"nothing is left to crop inside a {headland:g} m headland", loc=("headland_m",)
+        )
     return outer

@@ -85,6 +85,16 @@ def read_prior(path: str | Path, projector: Projector) -> Prior:
     return Prior(np.array(xy), np.clip(d / scale, 0, 1), np.clip(u / scale, 0, 1))
 
 
+def place_samples(
+    lay: Layout, spec: SamplingSpec | None, prior: Prior | None = None
+) -> list[Sample]:
+    """The samples `spec` asks for (none without one): placed by `prior` when there is one,
+    else on the grid."""
+    if spec is None:
+        return []
+    return adaptive_samples(lay, spec, prior) if prior is not None else grid_samples(lay, spec)
+
+
 def grid_samples(lay: Layout, spec: SamplingSpec) -> list[Sample]:
     fr = lay.frame
     if not lay.lanes:
@@ -111,7 +121,7 @@ def grid_samples(lay: Layout, spec: SamplingSpec) -> list[Sample]:
 
 def adaptive_samples(lay: Layout, spec: SamplingSpec, prior: Prior) -> list[Sample]:
     if spec.budget is None:
-        raise FieldError("adaptive sampling needs a sample budget")
+        raise FieldError("adaptive sampling needs a sample budget", loc=("sampling", "budget"))
     fr = lay.frame
     step = spec.spacing_m / 4
     cand: list[tuple[int, float]] = []

@@ -30,7 +30,7 @@ import defusedxml.ElementTree as SafeET
 from defusedxml import DefusedXmlException
 from shapely.geometry import Polygon
 
-from planner.field import Field, FieldError, build_field
+from planner.field import Field, FieldError, Hole, build_field
 from protocol.plan import AbLine
 
 _HOLE_TYPES = {"3": "water", "4": "building", "6": "obstacle"}
@@ -88,17 +88,21 @@ def taskdata_field(
     if feature is None:
         if len(parts) > 1:
             names = ", ".join(f"{p.name} ({p.id})" for p in parts)
-            raise FieldError(f"{source}: {len(parts)} partfields; pick one by name ({names})")
+            raise FieldError(
+                f"{source}: {len(parts)} partfields; pick one by name ({names})", loc=("feature",)
+            )
         chosen = parts[0]
     else:
         found = [p for p in parts if feature in (p.name, p.id)]
         if not found:
             names = ", ".join(f"{p.name} ({p.id})" for p in parts)
-            raise FieldError(f"{source}: no partfield named {feature!r} (there are: {names})")
+            raise FieldError(
+                f"{source}: no partfield named {feature!r} (there are: {names})", loc=("feature",)
+            )
         chosen = found[0]
     fld = build_field(
         chosen.boundary,
-        holes_wgs84=chosen.obstacles,
+        holes=[Hole(label, poly, ()) for label, poly in chosen.obstacles],  # in the data
         name=chosen.name,
         max_area_m2=max_area_m2,
     )

@@ -13,22 +13,18 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import re
 import threading
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from typing import Any
 
-from shapely.geometry import shape
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from planner.export import plan_geojson
-from planner.field import Field, FieldError, build_field
-from planner.mission import Plan, plan_mission
+from planner import Field, FieldError, Plan, field_from_input, plan_geojson, plan_mission
 from planner.sampling import Prior
 from protocol.mission import Mission
-from protocol.plan import CropSpec, PlanOptions, SamplingSpec
+from protocol.plan import CropSpec, FieldInput, PlanOptions, SamplingSpec
 from server.bridge import Bridge
 from server.models import FieldRow, JobRow, aware
 from server.schemas import JobCommandName, JobCreate
@@ -63,8 +59,7 @@ class ConflictError(Exception):
 
 def field_of(row: FieldRow) -> Field:
     """The planner's field of a stored one (stored already validated)."""
-    holes = [(f"holes[{i}]", shape(h)) for i, h in enumerate(row.holes)]
-    return build_field(shape(row.boundary), holes_wgs84=holes, name=row.name)
+    return field_from_input(FieldInput(geometry=row.boundary, holes=row.holes, name=row.name))
 
 
 def plan_job(row: FieldRow, spec: JobCreate, *, prior: Prior | None = None) -> Plan:
@@ -222,12 +217,9 @@ class JobSupervisor:
 
 
 def field_error_location(e: FieldError) -> list[str | int]:
-    """Where in a field's body a planner error points: a hole, or the boundary."""
-    msg = str(e)
-    m = re.search(r"holes\[(\d+)\]", msg)
-    if m:
-        return ["body", "holes", int(m.group(1))]
-    return ["body", "boundary"]
+    """Where in a field's body a planner error points: the input it names (a hole), else the
+    boundary (the planner's input `geometry`)."""
+    return ["body", *e.loc] if e.loc else ["body", "boundary"]
 
 
 def summary(job: JobRow) -> dict[str, Any]:

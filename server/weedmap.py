@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from shapely.geometry import Polygon, box
 
 from geo import Projector
-from planner.field import to_geojson_geometry
+from planner import to_geojson_geometry
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,7 @@ from PIL import Image
 
 from agbot.cli import main
 from agbot.field_sim import run_field_sim
-from planner.field import read_field
-from planner.mission import plan_mission
+from planner import plan_mission, read_field
 from protocol.plan import CropSpec, SamplingSpec
 
 FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"

@@ -14,8 +14,7 @@ import pytest
 from numpy.typing import NDArray
 
 from agbot.field_sim import Faults, run_field_sim
-from planner.field import read_field
-from planner.mission import plan_mission
+from planner import plan_mission, read_field
 from protocol.mission import Mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.vehicle import VehicleParams

@@ -205,8 +205,7 @@ def test_the_whole_plan_of_a_large_field_comes_over_zenoh(router, tmp_path):
     about 200 kB of JSON in one reply; only the vehicle's own mission is given."""
     from pathlib import Path
 
-    from planner.field import read_field
-    from planner.mission import plan_mission
+    from planner import plan_mission, read_field
     from protocol.plan import CropSpec
 
     fields = Path(__file__).resolve().parents[1] / "data" / "fields"

@@ -11,9 +11,16 @@ from hypothesis import strategies as st
 from shapely.geometry import LineString, Point, Polygon
 
 from agbot.cli import main
-from planner.field import FieldError, build_field, local_polygon, read_field
+from planner import (
+    FieldError,
+    Footprint,
+    build_field,
+    local_polygon,
+    plan_mission,
+    read_field,
+    wheel_crossings,
+)
 from planner.lanes import rows_per_lane
-from planner.mission import Footprint, plan_mission, wheel_crossings
 from protocol import VehicleParams
 from protocol.mission import Mission
 from protocol.plan import AbLine, CropSpec, SamplingSpec
@@ -368,7 +375,7 @@ def test_cli_writes_the_mission_and_the_geojson_contract(tmp_path):
 
 
 def test_field_input_models_wgs84_and_local():
-    from planner.field import field_from_input
+    from planner import field_from_input
     from protocol.plan import FieldInput
 
     sq = {"type": "Polygon", "coordinates": [[[0, 0], [100, 0], [100, 80], [0, 80], [0, 0]]]}

@@ -17,7 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from shapely.geometry import Polygon, shape
 
-from planner.field import FieldError, build_field, read_field
+from agbot.cli import main
+from planner import FieldError, build_field, read_field
 from planner.taskdata import is_taskdata, read_taskdata, taskdata_field
 
 FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"
@@ -207,10 +208,20 @@ def test_a_zip_without_taskdata_is_refused() -> None:
         taskdata_field(buf.getvalue())
 
 
-def test_agbot_plan_reads_taskdata_files(tmp_path: Path) -> None:
+def test_agbot_plan_reads_taskdata_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     z = _zones()
     path = tmp_path / "TASKDATA.XML"
     path.write_bytes(_taskdata(_pfd("f", z["border"])))
     assert read_field(path).area_m2 == pytest.approx(build_field(z["border"]).area_m2)
-    with pytest.raises(FieldError, match="--hole needs GeoJSON"):
+    # the planner says what is wrong in plain words and where; the command line names its flag
+    with pytest.raises(FieldError, match="holes by name need GeoJSON") as e:
         read_field(path, holes=["zone3"])
+    assert e.value.loc == ("holes",) and "--hole" not in str(e.value)
+    out = str(tmp_path / "m.json")
+    args = ["plan", str(path), "--hole", "zone3", "--row-spacing", "0.5",
+            "--sowing-direction-deg", "0", "--out", out]  # fmt: skip
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "--hole" in err and "need GeoJSON" in err

@@ -2,14 +2,12 @@ from __future__ import annotations
 
 import asyncio
 import math
-import tempfile
-from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
 
-from planner.field import Field, FieldError, field_from_input, read_field, to_geojson_geometry
+from planner import Field, FieldError, field_from_input, parse_field, to_geojson_geometry
 from planner.taskdata import is_taskdata, taskdata_field
 from protocol.plan import FieldInput
 from server import crud, orthophoto
@@ -100,17 +98,10 @@ async def import_field(
             guidance = [{"name": n, **line.model_dump()} for n, line in part.ab_lines]
             kind = "isoxml"
         else:
-            suffix = Path(label).suffix.lower() or ".geojson"
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / f"{Path(label).stem}{suffix}"
-                path.write_bytes(data)
-                try:
-                    fld = read_field(path, feature=feature)
-                except FieldError as e:
-                    raise FieldError(str(e).replace(str(path), label)) from None
+            fld = parse_field(data, source=label, feature=feature)  # named by its stem
             kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"
     except FieldError as e:
-        msg = str(e).replace("--feature NAME", "the form field `feature`")  # CLI wording
+        msg = f"the form field `feature`: {e}" if e.loc == ("feature",) else str(e)
         raise _invalid(["body", "file"], msg) from None
     row = crud.create_field(
         s,

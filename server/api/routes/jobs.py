@@ -5,8 +5,7 @@ from typing import Annotated, Any
 from fastapi import APIRouter, HTTPException, Query, Response
 from fastapi.exceptions import RequestValidationError
 
-from planner.export import plan_geojson
-from planner.field import FieldError
+from planner import FieldError, plan_geojson
 from planner.sampling import Prior
 from protocol.mission import Mission
 from server import crud
@@ -53,7 +52,8 @@ def _plan(s: Any, state: Any, body: JobCreate) -> tuple[Any, Any]:
     try:
         return fld, plan_job(fld, body, prior=prior)
     except FieldError as e:
-        loc = ("body", "row_spacing") if "row spacing" in str(e) else ("body", "field_id")
+        # the row spacing is the one job input the planner judges; the rest is the field's
+        loc = ("body", "row_spacing") if e.loc == ("row_spacing",) else ("body", "field_id")
         raise _invalid(loc, str(e)) from None
 
 
