@@ -1,90 +1,30 @@
-"""Fields, lanes, routes and missions (issue 3), on real fields and random ones."""
+"""Whole plans, end to end: real fields and random ones, the command line's contract and its errors
+(each stage has its own tests: test_field, test_io, test_lanes, test_headland, test_order,
+test_legs, test_stats)."""
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import Point, Polygon
 
 from agbot.cli import main
-from planner import (
-    FieldError,
-    Footprint,
-    build_field,
-    local_polygon,
-    plan_mission,
-    read_field,
-    wheel_crossings,
-)
-from planner.lanes import rows_per_lane
-from protocol import VehicleParams
+from planner import FieldError, local_polygon, plan_mission, read_field
 from protocol.mission import Mission
-from protocol.plan import AbLine, CropSpec, SamplingSpec
+from protocol.plan import SamplingSpec
+from tests.helpers.golden import FIELDS  # copies of ../shared/fields (see their README)
+from tests.helpers.plans import P, check_plan, crop
 from vehicle_agent.control.potentials import evaluate, layout_of
 
-# copies of ../shared/fields (their README gives sources and licences)
-FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"
 REAL = [
     ("nl_field_188.wkt", {}, 0.81),
     ("ee_field_103.wkt", {}, 0.69),
     ("ee_field_130.wkt", {}, 1.96),
     ("at_isoxml_zones.geojson", {"feature": "border", "holes": ["zone3"]}, 1.71),
 ]
-P = VehicleParams()
-
-
-def crop(direction=30.0, spacing=0.5, headland=4.0):
-    return CropSpec(row_spacing=spacing, sowing_direction_deg=direction, headland_m=headland)
-
-
-def check_plan(plan):
-    """The properties every plan must have."""
-    m = plan.mission
-    fp = Footprint.of(P)
-    boundary = plan.field.boundary
-    seqs = [leg.seq for leg in m.legs]
-    assert seqs == list(range(len(m.legs)))  # ordered from 0, none skipped or repeated
-    # consecutive legs join: each piece starts where the previous one ended
-    for a, b in zip(plan.pieces, plan.pieces[1:], strict=False):
-        assert math.dist(a.path[-1], b.path[0]) < 1e-6
-    # and the first starts where the vehicle sets off
-    assert math.dist(plan.start, plan.pieces[0].path[0]) < 1e-6
-    # the whole footprint stays inside the field and off the holes on every leg
-    inside = boundary.buffer(1e-6)
-    for piece in plan.pieces:
-        path = LineString(piece.path) if len(piece.path) > 1 else Point(piece.path[0])
-        assert inside.contains(path.buffer(fp.radius)), piece
-    # lanes are parallel to the rows and a whole number of tracks apart
-    offs = sorted({round(lane.across, 6) for lane in plan.layout.lanes})
-    steps = np.diff(offs) / P.track
-    assert np.allclose(steps, np.round(steps), atol=1e-6)
-    for leg in m.legs:
-        if leg.kind == "lane":
-            assert math.remainder(
-                leg.potential.heading - plan.layout.frame.heading, math.pi
-            ) == pytest.approx(0, abs=1e-9)
-    # samples lie on lanes inside the cropped area
-    crop_area = plan.layout.cropped.buffer(1e-6)
-    for s in plan.samples:
-        assert crop_area.contains(Point(s.x, s.y))
-    # a stopping leg ends at each sample, with its photo
-    photos = {a.sample_id: leg for leg in m.legs for a in leg.actions}
-    assert set(photos) == {s.id for s in plan.samples}
-    for s in plan.samples:
-        leg = photos[s.id]
-        end = (
-            leg.potential.origin.x + leg.potential.length * math.cos(leg.potential.heading),
-            leg.potential.origin.y + leg.potential.length * math.sin(leg.potential.heading),
-        )
-        assert math.dist(end, (s.x, s.y)) < 1e-6 and leg.potential.stop_at_end
-    assert m.mission_id == m.content_hash()
-    # no wheel crosses a crop row on a lane
-    assert wheel_crossings([p for p in plan.pieces if p.kind == "lane"], plan.layout, P) == 0
-    return m.stats
 
 
 @pytest.mark.parametrize("direction", [30.0, 100.0])
@@ -178,40 +118,6 @@ def test_generated_potentials_have_finite_difference_gradients(direction, dx, dy
             for k in range(3)
         ]
         np.testing.assert_allclose(g, fd, atol=2e-4 * (1 + np.abs(fd).max()))
-
-
-def test_rows_and_lanes_follow_the_track_rule():
-    assert (
-        rows_per_lane(1.0, 1.0) == 1
-        and rows_per_lane(1.0, 0.5) == 2
-        and rows_per_lane(1.0, 1 / 3) == 3
-    )
-    with pytest.raises(FieldError, match="not the vehicle's track"):
-        rows_per_lane(1.0, 0.4)
-    # n odd: the lane's centre over a row; n even: between two rows
-    fld = local_polygon([(0, 0), (50, 0), (50, 30), (0, 30)])
-    for spacing, n in ((1.0, 1), (0.5, 2), (1 / 3, 3)):
-        lay = plan_mission(fld, crop(direction=90.0, spacing=spacing)).layout
-        rows = np.array(lay.row_offsets)
-        for lane in lay.lanes[:5]:
-            d = np.min(np.abs(rows - lane.across))
-            assert d == pytest.approx(0.0 if n % 2 else spacing / 2, abs=1e-9)
-            # its wheels (at +-track/2) are midway between rows
-            for w in (lane.across - 0.5, lane.across + 0.5):
-                assert np.min(np.abs(rows - w)) == pytest.approx(spacing / 2, abs=1e-9)
-
-
-def test_ab_line_fixes_direction_and_rows():
-    boundary = Polygon([(10.0, 50.0), (10.002, 50.0), (10.002, 50.001), (10.0, 50.001)])
-    fld = build_field(boundary)
-    ab = AbLine(lon_a=10.0005, lat_a=50.0002, lon_b=10.0015, lat_b=50.0008)
-    plan = plan_mission(fld, CropSpec(row_spacing=0.5, ab_line=ab, headland_m=4))
-    ax, ay = fld.projector.point_to_local(ab.lon_a, ab.lat_a)
-    bx, by = fld.projector.point_to_local(ab.lon_b, ab.lat_b)
-    assert plan.layout.frame.heading == pytest.approx(math.atan2(by - ay, bx - ax))
-    across_a = plan.layout.frame.across(ax, ay)
-    k = (np.array(plan.layout.row_offsets) - across_a) / 0.5
-    assert np.allclose(k, np.round(k), atol=1e-6)  # a row passes through A
 
 
 def test_adaptive_sampling_goes_where_the_prior_says(tmp_path):
@@ -324,6 +230,30 @@ def test_bad_options_name_the_problem(tmp_path, capsys, args, message):
     assert message in capsys.readouterr().err
 
 
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--row-spacing", "0.5"], "--feature: "),
+        (["--feature", "field", "--row-spacing", "0.5"], "--feature: "),
+        (["--feature", "border", "--hole", "zone3", "--hole", "pond", "--row-spacing", "0.5"],
+         "--hole pond: "),
+        (["--feature", "border", "--row-spacing", "0.4"], "--row-spacing: row spacing 0.4 m"),
+        (["--feature", "border", "--row-spacing", "0.5", "--headland", "60"],
+         "--headland: nothing is left to crop"),
+        (["--feature", "border", "--row-spacing", "0.5", "--speed", "2.5"],
+         "--speed: speed 2.5 m/s is over"),
+    ],
+)  # fmt: skip
+def test_cli_names_the_flag_a_planner_error_is_about(tmp_path, capsys, args, message):
+    """The planner says where (FieldError.loc) in plain words; the command line its flag."""
+    code = main(["plan", str(FIELDS / "at_isoxml_zones.geojson"), *args,
+                 "--sowing-direction-deg", "30", "--out", str(tmp_path / "m.json")])  # fmt: skip
+    assert code == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"agbot: {message}")
+    assert err.count("--") == 1  # the flag, once: none in the planner's words
+
+
 def test_cli_writes_the_mission_and_the_geojson_contract(tmp_path):
     code = main(
         [
@@ -372,24 +302,6 @@ def test_cli_writes_the_mission_and_the_geojson_contract(tmp_path):
             else [15.15, 48.15]
         )
         assert 15.1 < lon < 15.2 and 48.1 < lat < 48.2  # WGS84, Austria
-
-
-def test_field_input_models_wgs84_and_local():
-    from planner import field_from_input
-    from protocol.plan import FieldInput
-
-    sq = {"type": "Polygon", "coordinates": [[[0, 0], [100, 0], [100, 80], [0, 80], [0, 0]]]}
-    hole = {"type": "Polygon", "coordinates": [[[40, 30], [60, 30], [60, 50], [40, 50], [40, 30]]]}
-    fld = field_from_input(FieldInput(geometry=sq, crs="local", exclusions=[hole]))
-    assert fld.area_m2 == pytest.approx(8000 - 400)
-    check_plan(plan_mission(fld, crop(direction=90.0)))
-    w = field_from_input(FieldInput(wkt=(FIELDS / "nl_field_188.wkt").read_text()))
-    assert w.area_m2 / 1e4 == pytest.approx(0.81, abs=0.01)
-    with pytest.raises(ValueError, match="exactly one of geometry and wkt"):
-        FieldInput()
-    far = {"type": "Polygon", "coordinates": [[[500, 500], [510, 500], [510, 510], [500, 500]]]}
-    with pytest.raises(FieldError, match="outside the boundary"):
-        field_from_input(FieldInput(geometry=sq, crs="local", holes=[far]))
 
 
 def test_speed_over_the_top_speed_is_refused():

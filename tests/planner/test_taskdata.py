@@ -5,84 +5,29 @@ refused with the reason (never an exception other than FieldError)."""
 from __future__ import annotations
 
 import io
-import json
 import zipfile
 from pathlib import Path
-from typing import Any
 from xml.etree.ElementTree import Element, SubElement, tostring
 
 import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from shapely.geometry import Polygon, shape
+from shapely.geometry import Polygon
 
 from agbot.cli import main
 from planner import FieldError, build_field, read_field
 from planner.taskdata import is_taskdata, read_taskdata, taskdata_field
-
-FIELDS = Path(__file__).resolve().parents[1] / "data" / "fields"
-
-
-def _lsg(parent: Element, kind: str, pts: Any) -> Element:
-    """`pts`: (n, 2) lon, lat."""
-    lsg = SubElement(parent, "LSG", A=kind)
-    for lon, lat in pts:
-        SubElement(lsg, "PNT", A="2", C=f"{lat:.9f}", D=f"{lon:.9f}")
-    return lsg
-
-
-def _pln(parent: Element, kind: str, poly: Polygon, name: str | None = None) -> None:
-    pln = SubElement(parent, "PLN", {"A": kind, **({"B": name} if name else {})})
-    _lsg(pln, "1", list(poly.exterior.coords))
-    for ring in poly.interiors:
-        _lsg(pln, "2", list(ring.coords))
-
-
-def _pfd(
-    name: str,
-    boundary: Polygon,
-    *,
-    pid: str = "PFD1",
-    obstacles: tuple[Polygon, ...] = (),
-    ab: tuple[Any, Any] | None = None,
-) -> Element:
-    pfd = Element("PFD", A=pid, C=name, D=str(int(boundary.area * 1e10)))
-    _pln(pfd, "1", boundary)
-    _pln(pfd, "2", boundary.buffer(-1e-5), "a treatment zone, not a hole")
-    for k, o in enumerate(obstacles):
-        _pln(pfd, "6", o, f"pylon {k}")
-    if ab is not None:
-        ggp = SubElement(pfd, "GGP", A="GGP1", B="rows")
-        gpn = SubElement(ggp, "GPN", A="GPN1", B="sowing AB", C="1")
-        lsg = SubElement(gpn, "LSG", A="5")
-        SubElement(lsg, "PNT", A="6", C=str(ab[0][1]), D=str(ab[0][0]))
-        SubElement(lsg, "PNT", A="7", C=str(ab[1][1]), D=str(ab[1][0]))
-    return pfd
-
-
-def _taskdata(*pfds: Element) -> bytes:
-    root = Element("ISO11783_TaskData", VersionMajor="4", VersionMinor="2", DataTransferOrigin="1")
-    root.extend(pfds)
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root)
-
-
-def _zones() -> dict[str, Polygon]:
-    fc = json.loads((FIELDS / "at_isoxml_zones.geojson").read_text())
-    out = {}
-    for f in fc["features"]:
-        poly = shape(f["geometry"])
-        assert isinstance(poly, Polygon)
-        out[f["properties"]["name"]] = poly
-    return out
+from tests.helpers.golden import FIELDS
+from tests.helpers.taskdata import pfd, taskdata, zones
 
 
 def test_a_partfield_with_an_inner_ring_and_an_ab_line_is_the_field_minus_the_ring() -> None:
-    z = _zones()
+    z = zones()
     border, zone3 = z["border"], z["zone3"]
     with_ring = Polygon(border.exterior.coords, [zone3.exterior.coords])
     a, b = border.exterior.coords[0], border.exterior.coords[1]
-    data = _taskdata(_pfd("Schlag 1", with_ring, ab=(a, b)))
+    data = taskdata(pfd("Schlag 1", with_ring, ab=(a, b)))
     assert is_taskdata(data)
     fld, part = taskdata_field(data)
     expected = read_field(FIELDS / "at_isoxml_zones.geojson", feature="border", holes=["zone3"])
@@ -95,10 +40,10 @@ def test_a_partfield_with_an_inner_ring_and_an_ab_line_is_the_field_minus_the_ri
 
 
 def test_obstacles_are_holes_and_other_polygons_are_not() -> None:
-    z = _zones()
+    z = zones()
     border = z["border"]
     pylon = border.centroid.buffer(0.0001)  # about 10 m across
-    fld, part = taskdata_field(_taskdata(_pfd("f", border, obstacles=(pylon,))))
+    fld, part = taskdata_field(taskdata(pfd("f", border, obstacles=(pylon,))))
     plain = build_field(border)
     assert [n for n, _ in part.obstacles] == ["pylon 0"]
     assert len(fld.boundary.interiors) == 1
@@ -107,12 +52,12 @@ def test_obstacles_are_holes_and_other_polygons_are_not() -> None:
 
 
 def test_a_zip_with_external_partfield_files_picks_the_one_named() -> None:
-    z = _zones()
+    z = zones()
     root = Element("ISO11783_TaskData", VersionMajor="4", VersionMinor="2")
     SubElement(root, "XFR", A="PFD00001", B="1")
     xfc = Element("XFC")
-    xfc.append(_pfd("north", z["zone0"], pid="PFD1"))
-    xfc.append(_pfd("south", z["zone1"], pid="PFD2"))
+    xfc.append(pfd("north", z["zone0"], pid="PFD1"))
+    xfc.append(pfd("south", z["zone1"], pid="PFD2"))
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
         zf.writestr("TASKDATA/TASKDATA.XML", tostring(root))
@@ -164,7 +109,7 @@ def test_any_rectangle_with_a_hole_reads_back_with_its_area(
     outer = shapely.box(lon, lat, lon + w * dlon, lat + h * dlat)
     inner = shapely.affinity.scale(outer, hole, hole)
     with_hole = Polygon(outer.exterior, [inner.exterior])
-    fld, _ = taskdata_field(_taskdata(_pfd("r", with_hole)))
+    fld, _ = taskdata_field(taskdata(pfd("r", with_hole)))
     # the same field as from GeoJSON, and its hole takes the share it should, to what the
     # 9 decimals of a degree that ISOXML writes allow: each vertex within 0.5e-9 degrees
     # (0.06 mm), so the area within both rings' perimeters times that (twice, for margin)
@@ -211,9 +156,9 @@ def test_a_zip_without_taskdata_is_refused() -> None:
 def test_agbot_plan_reads_taskdata_files(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    z = _zones()
+    z = zones()
     path = tmp_path / "TASKDATA.XML"
-    path.write_bytes(_taskdata(_pfd("f", z["border"])))
+    path.write_bytes(taskdata(pfd("f", z["border"])))
     assert read_field(path).area_m2 == pytest.approx(build_field(z["border"]).area_m2)
     # the planner says what is wrong in plain words and where; the command line names its flag
     with pytest.raises(FieldError, match="holes by name need GeoJSON") as e:

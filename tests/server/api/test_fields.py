@@ -120,15 +120,15 @@ def test_taskdata_imports_with_its_inner_ring_and_ab_line(client: TestClient) ->
 
     from shapely.geometry import Polygon
 
-    from ...planner.test_taskdata import _pfd, _taskdata, _zones
+    from tests.helpers.taskdata import pfd, taskdata, zones
 
     h = farmer(client)
-    z = _zones()
+    z = zones()
     ring = Polygon(z["border"].exterior.coords, [z["zone3"].exterior.coords])
     a, b = z["border"].exterior.coords[0], z["border"].exterior.coords[1]
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as zf:
-        zf.writestr("TASKDATA/TASKDATA.XML", _taskdata(_pfd("Schlag 7", ring, ab=(a, b))))
+        zf.writestr("TASKDATA/TASKDATA.XML", taskdata(pfd("Schlag 7", ring, ab=(a, b))))
     r = client.post(
         "/api/v1/fields/import", files={"file": ("taskdata.zip", buf.getvalue())}, headers=h
     )

@@ -1,0 +1,83 @@
+"""A mission's statistics: wheel crossings of crop rows counted by hand, the path length and the
+time estimate leg by leg, coverage, turns and transitions from the route."""
+
+from __future__ import annotations
+
+import pytest
+import shapely
+
+from planner import PathPiece, Route, Visit, wheel_crossings
+from planner.lanes import Layout, layout
+from planner.stats import (
+    PHOTO_STOP_S,
+    POINT_SETTLE_S,
+    POINT_SPEED,
+    covered_area_m2,
+    estimated_time_s,
+    mission_stats,
+    path_length_m,
+)
+from tests.helpers.plans import P
+
+# a 20 x 10 m crop, rows along x every 0.5 m at y = 0.25, 0.75, ..., 9.75; the vehicle's wheels
+# sit at (+-0.5, +-0.5) from its centre, its body along the rows
+CROP = shapely.box(0, 0, 20, 10)
+
+
+def _layout() -> Layout:
+    return layout(CROP, heading=0.0, row_spacing=0.5, track=1.0)
+
+
+def test_wheel_crossings_are_counted_as_by_hand() -> None:
+    lay = _layout()
+    assert len(lay.rows) == 20
+    along = PathPiece(0, "lane", [(2.0, 2.0), (18.0, 2.0)], stops=False)
+    # sideways 2 m: the left wheels go from y 2.5 to 4.5 over the rows at 2.75, 3.25, 3.75 and
+    # 4.25, the right ones from 1.5 to 3.5 over 1.75, 2.25, 2.75 and 3.25: 4 wheels x 4 rows
+    crab = PathPiece(1, "turn", [(10.0, 2.0), (10.0, 4.0)], stops=True)
+    # the same move with the vehicle beyond the crop's end (x 25): no row there
+    outside = PathPiece(2, "transition", [(25.0, 2.0), (25.0, 4.0)], stops=True)
+    # diagonally across one row gap only: from y 2.1 to 2.4, each wheel crosses one row
+    # (the left ones 2.75, the right ones 1.75)
+    step = PathPiece(3, "turn", [(5.0, 2.1), (6.0, 2.4)], stops=True)
+    standing = PathPiece(4, "turn", [(5.0, 5.0), (5.0, 5.0)], stops=True)
+    assert wheel_crossings([along], lay, P) == 0
+    assert wheel_crossings([crab], lay, P) == 16
+    assert wheel_crossings([outside], lay, P) == 0
+    assert wheel_crossings([step], lay, P) == 4
+    assert wheel_crossings([standing], lay, P) == 0
+    assert wheel_crossings([along, crab, outside, step, standing], lay, P) == 20
+
+
+def test_path_length_and_time_add_up_leg_by_leg() -> None:
+    pieces = [
+        PathPiece(0, "transition", [(0.0, 0.0), (3.0, 4.0)], stops=False),  # 5 m, passed
+        PathPiece(1, "transition", [(3.0, 4.0), (3.0, 7.0)], stops=True),  # 3 m, settles
+        PathPiece(2, "lane", [(3.0, 7.0), (13.0, 7.0)], stops=True),  # 10 m, a photo
+        PathPiece(3, "lane", [(13.0, 7.0), (21.0, 7.0)], stops=False),  # 8 m
+    ]
+    assert path_length_m(pieces) == pytest.approx(26.0)
+    speed = 0.8
+    want = 5 / POINT_SPEED + (3 / POINT_SPEED + POINT_SETTLE_S)
+    want += (10 / speed + PHOTO_STOP_S) + 8 / speed
+    assert estimated_time_s(pieces, speed=speed) == pytest.approx(want)
+    assert estimated_time_s([], speed=speed) == path_length_m([]) == 0.0
+
+
+def test_lanes_a_track_apart_cover_the_crop() -> None:
+    lay = _layout()
+    assert len(lay.lanes) == 10  # centres at y 0.5, 1.5, ..., 9.5
+    assert covered_area_m2(lay, 1.0) == pytest.approx(CROP.area, rel=1e-4)
+    assert covered_area_m2(lay, 0.5) == pytest.approx(CROP.area / 2, rel=1e-3)
+
+
+def test_turns_and_transitions_come_from_the_route() -> None:
+    lay = _layout()
+    (cell,) = lay.cells
+    route = Route([Visit(cell.index)])
+    stats = mission_stats(lay, route, [], params=P, speed=1.0, samples=3)
+    assert (stats.turns, stats.transitions) == (len(cell.lanes) - 1, 1)
+    assert (stats.lanes, stats.cells, stats.samples) == (10, 1, 3)
+    assert stats.coverage == pytest.approx(1.0, rel=1e-4)
+    assert stats.cropped_area_m2 == pytest.approx(200.0)
+    assert stats.wheel_crossings_in_crop == 0 and stats.path_length_m == 0.0
