@@ -71,6 +71,7 @@ class Headland:
     crop (`turns`; None when the field leaves no such room)."""
 
     def __init__(self, boundary: Polygon, cropped: BaseGeometry, clearance: Clearance) -> None:
+        self.boundary = boundary
         self.cropped = cropped
         self.clearance = clearance
         self.free = FreeSpace(boundary, clearance.boundary)
@@ -83,9 +84,12 @@ class Headland:
             self.turns = None
         self._zones: dict[Point, int | None] = {}
 
-    def set_off(self, entry: Point) -> Point:
-        """Where the vehicle sets off from the field access point `entry`: the point itself,
-        or the free-space point nearest it."""
+    def set_off(self, entry: Point | None) -> Point:
+        """Where the vehicle sets off from the field access point `entry` (None: the
+        boundary's first vertex): the point itself, or the free-space point nearest it."""
+        if entry is None:
+            v0 = self.boundary.exterior.coords[0]
+            entry = (float(v0[0]), float(v0[1]))
         if self.free.contains(*entry):
             return entry
         q = nearest_points(self.free.geom, ShapelyPoint(entry))[0]

@@ -237,6 +237,30 @@ def _cells(lanes: list[Lane]) -> list[Cell]:
     return cells
 
 
+def crop_layout(
+    cropped: BaseGeometry,
+    crop: CropSpec,
+    *,
+    projector: Projector,
+    track: float,
+    can_join: Callable[[Point, Point], bool] | None = None,
+) -> Layout:
+    """The layout of `crop`'s rows (in its direction, or through its AB line) on the cropped
+    area; FieldError when no lane fits."""
+    heading, first_row = row_direction(crop, projector)
+    lay = layout(
+        cropped,
+        heading=heading,
+        row_spacing=crop.row_spacing,
+        track=track,
+        first_row_across=first_row,
+        can_join=can_join,
+    )
+    if not lay.lanes:
+        raise FieldError("no lane fits in the cropped area")
+    return lay
+
+
 def cropped_area(boundary: Polygon, *, headland: float, hole_padding: float) -> BaseGeometry:
     """The field minus its headland, minus its holes padded by `hole_padding`."""
     outer: BaseGeometry = Polygon(boundary.exterior).buffer(-headland, join_style="mitre")

@@ -16,7 +16,7 @@ from shapely.geometry.base import BaseGeometry
 
 from planner.field import Field, FieldError
 from planner.headland import Clearance, Footprint, Headland, headland_strip, lane_ends
-from planner.lanes import Layout, Point, cropped_area, layout, row_direction
+from planner.lanes import Layout, Point, crop_layout, cropped_area
 from planner.legs import Legs, PathPiece, build_legs
 from planner.order import GreedyOrder, Order
 from planner.sampling import Prior, Sample, place_samples
@@ -61,20 +61,11 @@ def plan_mission(
         fld.boundary, headland=crop.headland_m, hole_padding=clearance.hole_padding
     )
     headland = Headland(fld.boundary, cropped, clearance)
-    heading, first_row = row_direction(crop, fld.projector)
-    lay = layout(
-        cropped,
-        heading=heading,
-        row_spacing=crop.row_spacing,
-        track=params.track,
-        first_row_across=first_row,
-        can_join=headland.free.clear,
+    lay = crop_layout(
+        cropped, crop, projector=fld.projector, track=params.track, can_join=headland.free.clear
     )
-    if not lay.lanes:
-        raise FieldError("no lane fits in the cropped area")
     samples = place_samples(lay, sampling, prior)
-    v0 = fld.boundary.exterior.coords[0]
-    start = headland.set_off(entry if entry is not None else (float(v0[0]), float(v0[1])))
+    start = headland.set_off(entry)
     # along an edge nearly parallel to the rows the crop is left slowly: search far (the free
     # space bounds it)
     ends = lane_ends(lay, headland, reach=8.0 * (crop.headland_m + fp.length))

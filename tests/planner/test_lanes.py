@@ -122,8 +122,9 @@ def test_lanes_lie_in_the_crop_with_their_wheels_between_rows(
     for lane in lay.lanes:
         assert lane.length >= 1.0
         assert inside.contains(lay.frame.line(lane.across, lane.a0, lane.a1))
-        for wheel in (lane.across - 0.5, lane.across + 0.5):
-            assert np.min(np.abs(rows - wheel)) == pytest.approx(spacing / 2, abs=1e-9)
+        for wheel in (lane.across - 0.5, lane.across + 0.5):  # midway between rows' lines
+            off_row = abs(math.remainder(wheel - rows[0], spacing))
+            assert off_row == pytest.approx(spacing / 2, abs=1e-9)
     # every lane piece is in exactly one cell, the one it says
     cells = sorted(id(lane) for cell in lay.cells for lane in cell.lanes)
     assert cells == sorted(id(lane) for lane in lay.lanes)

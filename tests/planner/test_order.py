@@ -47,18 +47,19 @@ def test_the_greedy_order_visits_every_cell_once_nearest_first(direction: float)
     ((lay, ends, start, route),) = seen
     assert sorted(v.cell for v in route.visits) == list(range(len(lay.cells)))
     assert len(lay.cells) >= 3
-    # the first cell is entered where the way on is nearest the start (all are reachable
-    # through this field's headland)
-    firsts = [
+    # the first cell is entered at the way on nearest the start of those reachable through
+    # the headland (the ends by the hole open onto its own ring of headland)
+    ways_on = [
         ends.of(lanes[k], forward=fwd)[0]
         for lanes in (c.lanes for c in lay.cells)
         for k in (0, -1)
         for fwd in (True, False)
     ]
-    v = route.visits[0]
-    lane, fwd = v.lanes(lay)[0]
+    reachable = [p for p in ways_on if ends.joined(start, p)]
+    assert 0 < len(reachable) < len(ways_on)
+    lane, fwd = route.visits[0].lanes(lay)[0]
     d = math.dist(start, ends.of(lane, forward=fwd)[0])
-    assert d == pytest.approx(min(math.dist(start, p) for p in firsts))
+    assert d == pytest.approx(min(math.dist(start, p) for p in reachable))
     assert plan.mission.stats.transitions == len(lay.cells)
 
 
