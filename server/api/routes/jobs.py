@@ -52,7 +52,7 @@ def _plan(s: Any, state: Any, body: JobCreate) -> tuple[Any, Any]:
     try:
         return fld, plan_job(fld, body, prior=prior)
     except FieldError as e:
-        # the row spacing is the one job input the planner judges; the rest is the field's
+        # a row spacing points at its input, any other planner error at the field (as before)
         loc = ("body", "row_spacing") if e.loc == ("row_spacing",) else ("body", "field_id")
         raise _invalid(loc, str(e)) from None
 
