@@ -71,6 +71,21 @@ def parse_field(
     if obj.get("type") != "FeatureCollection":
         _only_in_a_collection(source, feature, holes)
         return build_field(geometry_of(obj, source), name=stem, max_area_m2=max_area_m2)
+    return _collection_field(
+        obj, source=source, feature=feature, holes=holes, name=stem, max_area_m2=max_area_m2
+    )
+
+
+def _collection_field(
+    obj: dict[str, Any],
+    *,
+    source: str,
+    feature: str | None,
+    holes: Sequence[str],
+    name: str,
+    max_area_m2: float,
+) -> Field:
+    """The field of a FeatureCollection: the boundary `feature`, the `holes` cut out."""
     feats = obj.get("features") or []
     by_name = {str((f.get("properties") or {}).get("name")): f for f in feats}
     names = ", ".join(sorted(by_name))
@@ -96,7 +111,7 @@ def parse_field(
     return build_field(
         geometry_of(chosen, f"{source}: feature {feature!r}"),
         holes=cut,
-        name=feature or stem,
+        name=feature or name,
         max_area_m2=max_area_m2,
     )
 
