@@ -8,8 +8,8 @@ starts the job supervisor; on stop it closes them in reverse.
 from __future__ import annotations
 
 import logging
-from collections.abc import AsyncIterator
-from contextlib import asynccontextmanager
+from collections.abc import AsyncIterator, Iterator
+from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -17,20 +17,22 @@ from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
+from server import crud
 from server.api.deps import AppState
+from server.api.errors import add_error_handlers
 from server.api.routes import auth, events, fields, health, jobs, photos, vehicles
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
-from server.jobs import JobSupervisor, mission_of, restore
-from server.models import JobRow
+from server.jobs import restore
+from server.stored import mission_of, row_spacing_of
+from server.supervisor import JobSupervisor
 from server.weeds import record_photos, unrecorded_photos
 from server.zenoh_access import RouterHost
 from server.zenoh_session import open_session
@@ -56,12 +58,38 @@ def zenoh_endpoints(settings: Settings) -> ZenohEndpoints:
     return ZenohEndpoints(mode="router", listen=settings.zenoh_listen)
 
 
-def running_jobs(sessions: sessionmaker[Session]) -> bool:
+def _any_running(sessions: sessionmaker[Session]) -> bool:
     with sessions() as s:
-        return (
-            s.scalars(select(JobRow.id).where(JobRow.status.in_(("running", "paused")))).first()
-            is not None
+        return crud.any_running_job(s)
+
+
+@contextmanager
+def open_bridge(
+    settings: Settings, sessions: sessionmaker[Session]
+) -> Iterator[tuple[Bridge, RouterHost | None]]:
+    """The protocol bridge on its Zenoh session, and the embedded router that checks
+    credentials where there is one (it takes new ones only while no job runs)."""
+    router: RouterHost | None = None
+    if not settings.zenoh_connect and settings.zenoh_auth:
+        router = RouterHost(
+            data_dir=settings.data_dir,
+            farm=settings.farm,
+            listen=settings.zenoh_listen,
+            busy=lambda: _any_running(sessions),
+            ping=ping_key(settings.farm),
         )
+        router.start()
+        session = open_session(router.client_endpoints())
+    else:
+        session = open_session(zenoh_endpoints(settings))
+    bridge = Bridge(session, settings.farm, settings.data_dir / "bridge")
+    try:
+        yield bridge, router
+    finally:
+        bridge.close()
+        session.close()
+        if router is not None:
+            router.close()
 
 
 def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridge) -> BaseView:
@@ -74,25 +102,21 @@ def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridg
 
     def running() -> list[ViewedJob]:
         with sessions() as s:
-            rows = s.scalars(
-                select(JobRow)
-                .where(JobRow.status.in_(("running", "paused")), JobRow.vehicle_id.is_not(None))
-                .order_by(JobRow.updated_at.desc())
-            ).all()
-            out = []
-            for job in rows:
-                if job.id not in missions:
-                    missions[job.id] = mission_of(job)
-                out.append(
-                    ViewedJob(
-                        job_id=job.id,
-                        vehicle=str(job.vehicle_id),
-                        mission=missions[job.id],
-                        row_spacing=float(job.spec["row_spacing"]),
-                        label=f"{job.id[:8]} on {job.vehicle_id}",
-                    )
+            jobs = [job for job in crud.running_jobs(s) if job.vehicle_id is not None]
+        out = []
+        for job in jobs:
+            if job.id not in missions:
+                missions[job.id] = mission_of(job)
+            out.append(
+                ViewedJob(
+                    job_id=job.id,
+                    vehicle=str(job.vehicle_id),
+                    mission=missions[job.id],
+                    row_spacing=row_spacing_of(job),
+                    label=f"{job.id[:8]} on {job.vehicle_id}",
                 )
-            return out
+            )
+        return out
 
     server = viser.ViserServer(host=settings.host, port=settings.viser_port or 0, verbose=False)
     view = BaseView(
@@ -102,64 +126,52 @@ def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridg
     return view
 
 
+def _record_photos(sessions: sessionmaker[Session], bridge: Bridge) -> None:
+    """Record each photo the bridge stores from now on, and those stored before the last stop
+    that were not recorded."""
+
+    def record(meta: dict[str, Any]) -> None:
+        record_photos(sessions, [meta])
+
+    bridge.photos.on_stored = record
+    recorded = record_photos(sessions, unrecorded_photos(sessions, bridge.photos))
+    if recorded:
+        log.info("recorded %d photo(s) stored before the last stop", recorded)
+
+
 def create_app(settings: Settings) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
-        engine = make_engine(settings.database_url)
-        migrate(engine)
-        sessions = session_factory(engine)
-        router: RouterHost | None = None
-        if not settings.zenoh_connect and settings.zenoh_auth:
-            router = RouterHost(
-                data_dir=settings.data_dir,
-                farm=settings.farm,
-                listen=settings.zenoh_listen,
-                busy=lambda: running_jobs(sessions),
-                ping=ping_key(settings.farm),
+        # closed in reverse: the view, the supervisor, the bridge, the database
+        with ExitStack() as opened:
+            engine = make_engine(settings.database_url)
+            opened.callback(engine.dispose)
+            migrate(engine)
+            sessions = session_factory(engine)
+            bridge, router = opened.enter_context(open_bridge(settings, sessions))
+            state = AppState(
+                settings=settings,
+                engine=engine,
+                sessions=sessions,
+                bridge=bridge,
+                limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
+                jwt_key=settings.jwt_key(),
+                router=router,
             )
-            router.start()
-            session = open_session(router.client_endpoints())
-        else:
-            session = open_session(zenoh_endpoints(settings))
-        bridge = Bridge(session, settings.farm, settings.data_dir / "bridge")
-        state = AppState(
-            settings=settings,
-            engine=engine,
-            sessions=sessions,
-            bridge=bridge,
-            limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
-            jwt_key=settings.jwt_key(),
-            router=router,
-        )
-
-        def record(meta: dict[str, Any]) -> None:
-            record_photos(sessions, [meta])
-
-        bridge.photos.on_stored = record
-        recorded = record_photos(sessions, unrecorded_photos(sessions, bridge.photos))
-        if recorded:
-            log.info("recorded %d photo(s) stored before the last stop", recorded)
-        restored = restore(sessions, bridge)
-        if restored:
-            log.info("restored %d running job(s): %s", len(restored), ", ".join(restored))
-        supervisor = JobSupervisor(sessions, bridge)
-        supervisor.start()
-        view = base_view(settings, sessions, bridge) if settings.viser_port is not None else None
-        state.view = view
-        app.state.agbot = state
-        try:
+            _record_photos(sessions, bridge)
+            restored = restore(sessions, bridge)
+            if restored:
+                log.info("restored %d running job(s): %s", len(restored), ", ".join(restored))
+            supervisor = JobSupervisor(sessions, bridge)
+            supervisor.start()
+            opened.callback(supervisor.close)
+            if settings.viser_port is not None:
+                view = state.view = base_view(settings, sessions, bridge)
+                opened.callback(view.server.stop)
+                opened.callback(view.close)
+            app.state.agbot = state
             yield
-        finally:
-            if view is not None:
-                view.close()
-                view.server.stop()
-            supervisor.close()
-            bridge.close()
-            session.close()
-            if router is not None:
-                router.close()
-            engine.dispose()
 
     app = FastAPI(
         title="agbot base station",
@@ -186,6 +198,7 @@ def create_app(settings: Settings) -> FastAPI:
             )
         return await call_next(request)
 
+    add_error_handlers(app)
     api = APIRouter(prefix=API)
     routers = (health, auth, fields, vehicles, jobs, events, photos)
     for r in (m.router for m in routers):

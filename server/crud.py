@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import secrets
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from datetime import datetime
 from typing import Any
 
@@ -158,10 +158,30 @@ def get_job(s: Session, *, job_id: str) -> JobRow | None:
     return s.get(JobRow, job_id)
 
 
-def active_job_of(s: Session, *, vehicle_id: str) -> JobRow | None:
-    q = select(JobRow).where(
-        JobRow.vehicle_id == vehicle_id, JobRow.status.in_(("running", "paused"))
-    )
+ACTIVE = ("running", "paused")  # a job its vehicle is on
+
+
+def running_jobs(s: Session) -> list[JobRow]:
+    """The running and paused jobs, the last changed first."""
+    q = select(JobRow).where(JobRow.status.in_(ACTIVE))
+    return list(s.scalars(q.order_by(JobRow.updated_at.desc(), JobRow.id)))
+
+
+def any_running_job(s: Session) -> bool:
+    q = select(JobRow.id).where(JobRow.status.in_(ACTIVE)).limit(1)
+    return s.scalar(q) is not None
+
+
+def scheduled_jobs(s: Session) -> list[JobRow]:
+    q = select(JobRow).where(JobRow.status == "scheduled")
+    return list(s.scalars(q.order_by(JobRow.start_at, JobRow.id)))
+
+
+def active_job_of(s: Session, *, vehicle_id: str, other_than: str | None = None) -> JobRow | None:
+    """The job `vehicle_id` is on (running or paused), besides job `other_than`."""
+    q = select(JobRow).where(JobRow.vehicle_id == vehicle_id, JobRow.status.in_(ACTIVE))
+    if other_than is not None:
+        q = q.where(JobRow.id != other_than)
     return s.scalar(q)
 
 
@@ -199,5 +219,31 @@ def photos_of_mission(s: Session, *, mission_id: str) -> list[PhotoRow]:
     return list(s.scalars(q.order_by(PhotoRow.seq, PhotoRow.sample_id, PhotoRow.sha256)))
 
 
+def photo_of_sample(s: Session, *, mission_id: str, sample_id: str) -> PhotoRow | None:
+    q = select(PhotoRow).where(PhotoRow.mission_id == mission_id, PhotoRow.sample_id == sample_id)
+    return s.scalars(q.limit(1)).first()
+
+
 def known_photos(s: Session) -> set[str]:
     return set(s.scalars(select(PhotoRow.sha256)))
+
+
+def unanalysed_photos(
+    s: Session, *, skip: Collection[str] = (), limit: int = 100
+) -> list[tuple[PhotoRow, JobRow]]:
+    """Photos of a job's mission with no analysis yet (but those in `skip`), each with its
+    job, the oldest first."""
+    of_job = JobRow.mission["mission_id"].as_string() == PhotoRow.mission_id
+    q = select(PhotoRow, JobRow).join(JobRow, of_job).where(PhotoRow.analysis.is_(None))
+    if skip:
+        q = q.where(PhotoRow.sha256.not_in(skip))
+    q = q.order_by(PhotoRow.received_at, PhotoRow.sha256).limit(limit)
+    return [(photo, job) for photo, job in s.execute(q)]
+
+
+def set_photo_analysis(s: Session, *, sha256: str, analysis: dict[str, Any]) -> None:
+    """Keep a photo's analysis (made once: its bytes never change)."""
+    row = s.get(PhotoRow, sha256)
+    if row is not None and row.analysis is None:
+        row.analysis = analysis
+        s.flush()

@@ -1,33 +1,35 @@
-"""Jobs: planning a stored field, the status machine, and keeping jobs in step with the
-vehicles (the bridge's progress) and their schedules.
+"""Jobs: planning a stored field, the status machine, and a job's progress as its vehicle's
+record has it.
 
     draft -> planned -> scheduled -> running <-> paused -> done | aborted | failed
 
-A job is planned when it is created (a plan that cannot be made is a 422 naming the field
-at fault). With `start_at` and a vehicle it is scheduled; `JobSupervisor` starts it when its
-time has come and its vehicle is connected and idle. Starting hands the mission to the
-vehicle through the bridge; pause, resume and abort go to it as operator commands.
+A job is planned when it is created (a plan that cannot be made is a 422 naming the input at
+fault). With `start_at` and a vehicle it is scheduled; `server.supervisor.JobSupervisor` starts
+it when its time has come and its vehicle is connected and idle, and keeps the rows of running
+jobs in step with their vehicles. Starting hands the mission to the vehicle through the bridge;
+pause, resume and abort go to it as operator commands. Reads write nothing: a job read between
+two rounds of the supervisor shows the vehicle's progress without storing it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import logging
-import threading
-from dataclasses import dataclass
-from datetime import UTC, datetime
 from typing import Any
 
-from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
-from planner import Field, FieldError, Plan, field_from_input, plan_geojson, plan_mission
+from planner import FieldError, Plan, plan_geojson, plan_mission
 from planner.sampling import Prior
-from protocol.mission import Mission
-from protocol.plan import CropSpec, FieldInput, PlanOptions, SamplingSpec
+from protocol.plan import CropSpec, PlanOptions, SamplingSpec
+from server import crud
 from server.bridge import Bridge
+from server.errors import ConflictError, InvalidInputError, found
 from server.models import FieldRow, JobRow, aware
-from server.schemas import JobCommandName, JobCreate
+from server.photos import PhotoStore
+from server.schemas import JobCommandName, JobCreate, JobPreview, JobPublic, JobStatus
+from server.stored import field_of, mission_of, planned
+from server.weeds import prior_of_job
 
 log = logging.getLogger(__name__)
 
@@ -47,19 +49,6 @@ FINAL = frozenset({"done", "aborted", "failed"})
 def commands_for(status: str) -> list[JobCommandName]:
     """The commands a job in `status` takes (what a UI enables)."""
     return [c for c, (allowed, _) in TRANSITIONS.items() if status in allowed]
-
-
-class ConflictError(Exception):
-    """A command the job's status does not allow (HTTP 409)."""
-
-    def __init__(self, message: str, status: str) -> None:
-        super().__init__(message)
-        self.status = status
-
-
-def field_of(row: FieldRow) -> Field:
-    """The planner's field of a stored one (stored already validated)."""
-    return field_from_input(FieldInput(geometry=row.boundary, holes=row.holes, name=row.name))
 
 
 def plan_job(row: FieldRow, spec: JobCreate, *, prior: Prior | None = None) -> Plan:
@@ -86,6 +75,47 @@ def plan_job(row: FieldRow, spec: JobCreate, *, prior: Prior | None = None) -> P
     )
 
 
+def plan(s: Session, body: JobCreate, *, photos: PhotoStore) -> tuple[FieldRow, Plan]:
+    """The field and the plan of `body`, or an InvalidInputError naming the input at fault."""
+    fld = crud.get_field(s, field_id=body.field_id)
+    if fld is None:
+        raise InvalidInputError(("body", "field_id"), f"no field {body.field_id}")
+    if body.vehicle_id is not None and crud.get_vehicle(s, vehicle_id=body.vehicle_id) is None:
+        raise InvalidInputError(("body", "vehicle_id"), f"no vehicle {body.vehicle_id}")
+    prior = None
+    if body.sampling.adaptive is not None:
+        prior = prior_of_job(
+            s, photos, prior_job_id=body.sampling.adaptive.prior_job_id, field_id=fld.id
+        )
+    try:
+        return fld, plan_job(fld, body, prior=prior)
+    except FieldError as e:
+        # a row spacing points at its input, any other planner error at the field (as before)
+        loc = ("body", "row_spacing") if e.loc == ("row_spacing",) else ("body", "field_id")
+        raise InvalidInputError(loc, str(e)) from None
+
+
+def preview_job(s: Session, body: JobCreate, *, photos: PhotoStore) -> JobPreview:
+    """The plan `create_job` would make, not stored."""
+    _, made = plan(s, body, photos=photos)
+    return JobPreview(stats=made.mission.stats.model_dump(mode="json"), plan=plan_geojson(made))
+
+
+def create_job(s: Session, body: JobCreate, *, photos: PhotoStore) -> JobPublic:
+    """A job planned at once (its answer carries the plan's statistics)."""
+    fld, made = plan(s, body, photos=photos)
+    job = crud.create_job(
+        s,
+        field_id=fld.id,
+        vehicle_id=body.vehicle_id,
+        spec=body.model_dump(mode="json"),
+        start_at=body.start_at,
+    )
+    store_plan(job, made)
+    s.flush()
+    return public(job)
+
+
 def store_plan(job: JobRow, plan: Plan) -> None:
     """The plan as this job's mission: named by the job, so the same plan run by another
     job is another mission (its own id, progress and photos)."""
@@ -97,13 +127,42 @@ def store_plan(job: JobRow, plan: Plan) -> None:
     job.status = "scheduled" if job.start_at is not None and job.vehicle_id else "planned"
 
 
-def mission_of(job: JobRow) -> Mission:
-    assert job.mission is not None
-    return Mission.model_validate(job.mission)
-
-
 def legs_total(job: JobRow) -> int:
     return len(job.mission["legs"]) if job.mission else 0
+
+
+def read_jobs(
+    s: Session, *, bridge: Bridge, status: JobStatus | None, offset: int, limit: int
+) -> list[JobPublic]:
+    jobs = crud.list_jobs(s, status=status, offset=offset, limit=limit)
+    return [public(j, progress=live_progress(j, bridge)) for j in jobs]
+
+
+def read_job(s: Session, *, job_id: str, bridge: Bridge) -> JobPublic:
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    return public(job, progress=live_progress(job, bridge))
+
+
+def job_mission(s: Session, *, job_id: str) -> dict[str, Any]:
+    """The mission (protocol.mission.Mission) the vehicle is served, as stored."""
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    return planned(job, job.mission)
+
+
+def job_plan_geojson(s: Session, *, job_id: str) -> dict[str, Any]:
+    """The plan as the planner's GeoJSON FeatureCollection (WGS84)."""
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    return planned(job, job.plan_geojson)
+
+
+def command_job(s: Session, *, job_id: str, command: JobCommandName, bridge: Bridge) -> JobPublic:
+    """An operator's command carried out on the job brought up to date first, or
+    ConflictError."""
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    sync_progress(job, bridge)
+    apply_command(s, job, command, bridge)
+    s.flush()
+    return public(job)
 
 
 def apply_command(s: Session, job: JobRow, command: JobCommandName, bridge: Bridge) -> None:
@@ -115,13 +174,7 @@ def apply_command(s: Session, job: JobRow, command: JobCommandName, bridge: Brid
     if command == "start":
         if vehicle is None:
             raise ConflictError("the job has no vehicle: set vehicle_id first", job.status)
-        busy = s.scalar(
-            select(JobRow).where(
-                JobRow.vehicle_id == vehicle,
-                JobRow.status.in_(("running", "paused")),
-                JobRow.id != job.id,
-            )
-        )
+        busy = crud.active_job_of(s, vehicle_id=vehicle, other_than=job.id)
         if busy is not None:
             raise ConflictError(f"vehicle {vehicle} is on job {busy.id}", job.status)
         bridge.assign(vehicle, mission_of(job))
@@ -136,7 +189,7 @@ def restore(sessions: sessionmaker[Session], bridge: Bridge) -> list[str]:
     bridge resumes each from its persisted record. The ids of the jobs restored."""
     out = []
     with sessions() as s, s.begin():
-        for job in s.scalars(select(JobRow).where(JobRow.status.in_(("running", "paused")))):
+        for job in crud.running_jobs(s):
             if job.vehicle_id is not None and job.mission is not None:
                 bridge.assign(job.vehicle_id, mission_of(job))
                 sync_progress(job, bridge)
@@ -157,63 +210,21 @@ def vehicle_progress(
     return ("done" if p.finished else status), p.done + 1
 
 
-def sync_progress(job: JobRow, bridge: Bridge) -> bool:
-    """Bring a running or paused job in line with its vehicle's record; True if it changed."""
+def live_progress(job: JobRow, bridge: Bridge) -> tuple[str, int]:
+    """The job's status and legs done: its row's, or its vehicle's record's where that is
+    ahead (the row catches up at the supervisor's next round)."""
     mission_id = job.mission.get("mission_id") if job.mission else None
     live = vehicle_progress(job.status, job.vehicle_id, mission_id, bridge)
-    if live is None or live == (job.status, job.legs_done):
+    return live if live is not None else (job.status, job.legs_done)
+
+
+def sync_progress(job: JobRow, bridge: Bridge) -> bool:
+    """Bring a running or paused job in line with its vehicle's record; True if it changed."""
+    live = live_progress(job, bridge)
+    if live == (job.status, job.legs_done):
         return False
     job.status, job.legs_done = live
     return True
-
-
-@dataclass
-class JobSupervisor:
-    """A thread that keeps jobs in step with the vehicles and starts scheduled ones."""
-
-    sessions: sessionmaker[Session]
-    bridge: Bridge
-    period_s: float = 1.0
-
-    def __post_init__(self) -> None:
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="job-supervisor", daemon=True)
-
-    def start(self) -> None:
-        self._thread.start()
-
-    def close(self) -> None:
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(5.0)
-
-    def _run(self) -> None:
-        while not self._stop.wait(self.period_s):
-            try:
-                self.step(datetime.now(UTC))
-            except Exception:  # a bad row must not stop the supervision of the others
-                log.exception("job supervision failed; trying again")
-
-    def step(self, now: datetime) -> list[tuple[str, str]]:
-        """One round: (job id, what happened) for each job that changed."""
-        out: list[tuple[str, str]] = []
-        with self.sessions() as s, s.begin():
-            for job in s.scalars(select(JobRow).where(JobRow.status.in_(("running", "paused")))):
-                if sync_progress(job, self.bridge):
-                    out.append((job.id, job.status))
-            for job in s.scalars(select(JobRow).where(JobRow.status == "scheduled")):
-                start_at = aware(job.start_at) if job.start_at is not None else None
-                if start_at is None or start_at > now or job.vehicle_id is None:
-                    continue
-                if not self.bridge.connected(job.vehicle_id):
-                    continue
-                try:
-                    apply_command(s, job, "start", self.bridge)
-                except ConflictError as e:
-                    log.info("scheduled job %s waits: %s", job.id, e)
-                    continue
-                out.append((job.id, "running"))
-        return out
 
 
 def field_error_location(e: FieldError) -> list[str | int]:
@@ -222,18 +233,22 @@ def field_error_location(e: FieldError) -> list[str | int]:
     return ["body", *e.loc] if e.loc else ["body", "boundary"]
 
 
-def summary(job: JobRow) -> dict[str, Any]:
-    return {
-        "id": job.id,
-        "field_id": job.field_id,
-        "vehicle_id": job.vehicle_id,
-        "status": job.status,
-        "stats": job.stats,
-        "start_at": aware(job.start_at) if job.start_at is not None else None,
-        "legs_done": job.legs_done,
-        "legs_total": legs_total(job),
-        "commands": commands_for(job.status),
-        "error": job.error,
-        "created_at": aware(job.created_at),
-        "updated_at": aware(job.updated_at),
-    }
+def public(job: JobRow, *, progress: tuple[str, int] | None = None) -> JobPublic:
+    """The job as the API shows it, with `progress` (status, legs done) for the row's."""
+    status, legs_done = progress if progress is not None else (job.status, job.legs_done)
+    return JobPublic.model_validate(
+        {
+            "id": job.id,
+            "field_id": job.field_id,
+            "vehicle_id": job.vehicle_id,
+            "status": status,
+            "stats": job.stats,
+            "start_at": aware(job.start_at) if job.start_at is not None else None,
+            "legs_done": legs_done,
+            "legs_total": legs_total(job),
+            "commands": commands_for(status),
+            "error": job.error,
+            "created_at": aware(job.created_at),
+            "updated_at": aware(job.updated_at),
+        }
+    )

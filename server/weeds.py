@@ -1,27 +1,48 @@
-"""A job's photos: recorded in the database, analysed (once each) and mapped."""
+"""A job's photos and its weed map: photos recorded in the database, analysed once each and
+mapped; an earlier job's map as the prior of a later plan.
+
+A photo is analysed by the job supervisor soon after it is recorded (`analyse_new_photos`) and
+the analysis kept in its row. A read never writes: one that finds a photo not analysed yet
+analyses it for its own answer only.
+"""
 
 from __future__ import annotations
 
+import io
 import logging
+import re
 from collections.abc import Iterable
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 from sqlalchemy.orm import Session, sessionmaker
 
+from planner import Field
 from planner.sampling import Prior
-from protocol.mission import Mission
+from protocol.messages import image_kind
+from protocol.mission import Mission, Waypoint
 from protocol.potentials import LinePotential
 from server import crud
 from server.analysis import analyse, decode_image
 from server.core.db import transaction
-from server.jobs import field_of
-from server.models import FieldRow, PhotoRow, aware
+from server.errors import (
+    ConflictError,
+    InvalidInputError,
+    NotFoundError,
+    UnsupportedMediaError,
+    found,
+)
+from server.isoxml import prescription
+from server.models import PhotoRow, aware
 from server.photos import PhotoStore
-from server.weedmap import WeedMap, to_geojson, weed_map
+from server.stored import field_of, mission_of, row_spacing_of
+from server.weedmap import WeedMap, to_geojson, to_geotiff, weed_map
 
 log = logging.getLogger(__name__)
+THUMB_PX = 256
+_SHA = re.compile(r"^[0-9a-f]{64}$")
+ANALYSED_PER_ROUND = 8  # about 50 ms each: a supervisor's round stays short
 
 
 def row_heading(mission: Mission, seq: int | None) -> float | None:
@@ -52,29 +73,60 @@ def unrecorded_photos(sessions: sessionmaker[Session], store: PhotoStore) -> lis
     return [m for m in store.all() if m["sha256"] not in known]
 
 
+def _analysis(
+    store: PhotoStore, row: PhotoRow, mission: Mission, *, row_spacing: float
+) -> dict[str, Any] | None:
+    """The photo's analysis, made now; None (logged) if its bytes do not read or decode."""
+    heading = row_heading(mission, row.seq)
+    try:
+        img = decode_image(store.path(row.sha256).read_bytes())
+    except (OSError, ValueError) as e:
+        log.warning("photo %s cannot be analysed: %s", row.sha256[:12], e)
+        return None
+    a = analyse(
+        img,
+        row_spacing=row_spacing if heading is not None else None,
+        row_angle=(heading or 0.0) - (row.theta or 0.0),
+    )
+    return asdict(a)
+
+
 def photo_analyses(
     s: Session, store: PhotoStore, mission: Mission, *, row_spacing: float
 ) -> list[dict[str, Any]]:
-    """Each recorded photo of the mission with its analysis (made once per photo, kept in
-    its row: they are stored when the caller's transaction commits)."""
+    """Each recorded photo of the mission that analyses, with its analysis (one not kept yet
+    is made for this answer only)."""
     out = []
     for row in crud.photos_of_mission(s, mission_id=mission.mission_id):
-        if row.analysis is None:
-            heading = row_heading(mission, row.seq)
-            try:
-                img = decode_image(store.path(row.sha256).read_bytes())
-            except (OSError, ValueError) as e:
-                log.warning("photo %s cannot be analysed: %s", row.sha256[:12], e)
+        analysis = row.analysis
+        if analysis is None:
+            analysis = _analysis(store, row, mission, row_spacing=row_spacing)
+            if analysis is None:
                 continue
-            a = analyse(
-                img,
-                row_spacing=row_spacing if heading is not None else None,
-                row_angle=(heading or 0.0) - (row.theta or 0.0),
-            )
-            row.analysis = asdict(a)
-            s.flush()
-        out.append({**photo_meta(row), "analysis": row.analysis})
+        out.append({**photo_meta(row), "analysis": analysis})
     return out
+
+
+def analyse_new_photos(
+    sessions: sessionmaker[Session], store: PhotoStore, *, skip: set[str]
+) -> int:
+    """Analyse a few recorded photos of jobs' missions that have no analysis yet and keep the
+    analyses; a photo that cannot be analysed joins `skip` (the caller's, for its life). How
+    many were kept."""
+    with sessions() as s:
+        pending = crud.unanalysed_photos(s, skip=skip, limit=ANALYSED_PER_ROUND)
+    missions: dict[str, Mission] = {}
+    kept = 0
+    for photo, job in pending:
+        mission = missions.setdefault(job.id, mission_of(job))
+        analysis = _analysis(store, photo, mission, row_spacing=row_spacing_of(job))
+        if analysis is None:
+            skip.add(photo.sha256)
+            continue
+        with transaction(sessions) as s:
+            crud.set_photo_analysis(s, sha256=photo.sha256, analysis=analysis)
+        kept += 1
+    return kept
 
 
 def photo_meta(row: PhotoRow) -> dict[str, Any]:
@@ -95,19 +147,148 @@ def photo_meta(row: PhotoRow) -> dict[str, Any]:
     }
 
 
-def job_weed_map(
-    field: FieldRow, photos: list[dict[str, Any]], *, cell_m: float
-) -> tuple[WeedMap, dict[str, Any]]:
+def job_photos(s: Session, store: PhotoStore, *, job_id: str) -> list[dict[str, Any]]:
+    """The job's photos with their analyses (none before it is planned)."""
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    if job.mission is None:
+        return []
+    return photo_analyses(s, store, mission_of(job), row_spacing=row_spacing_of(job))
+
+
+@dataclass(frozen=True)
+class SamplePoint:
+    """A planned sample point of a job, where a photo taken by hand is placed."""
+
+    job_status: str
+    mission: Mission
+    point: Waypoint
+
+
+def sample_point(s: Session, *, job_id: str, sample_id: str) -> SamplePoint:
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    if job.mission is None:
+        raise ConflictError("the job has no plan yet", job.status)
+    mission = mission_of(job)
+    point = next((w for w in mission.waypoints if w.id == sample_id and w.kind == "sample"), None)
+    if point is None:
+        raise InvalidInputError(
+            ("body", "sample_id"), f"the plan has no sample point {sample_id!r}", value=sample_id
+        )
+    return SamplePoint(job.status, mission, point)
+
+
+def add_photo(s: Session, store: PhotoStore, *, at: SamplePoint, data: bytes) -> PhotoRow:
+    """A photo of sample point `at` taken by hand (a JPEG or PNG, photographed from above like
+    the vehicle's camera), stored and recorded; a sample that has a photo keeps it."""
+    kind = image_kind(data)
+    if kind is None:
+        raise UnsupportedMediaError("the photo is not a JPEG or PNG image")
+    try:
+        decode_image(data)  # a JPEG's or PNG's first bytes are not a photo yet
+    except ValueError as e:
+        raise UnsupportedMediaError(f"the photo does not decode: {e}") from None
+    mission, point = at.mission, at.point
+    if crud.photo_of_sample(s, mission_id=mission.mission_id, sample_id=point.id) is not None:
+        raise ConflictError(f"sample {point.id} has a photo already", at.job_status)
+    meta = {
+        "mission_id": mission.mission_id,
+        "sample_id": point.id,
+        "seq": point.seq,
+        "x": point.x,
+        "y": point.y,
+        # taken facing along the lane, as the vehicle's camera is
+        "theta": row_heading(mission, point.seq) or 0.0,
+        "t": None,
+        "bytes": len(data),
+        "content_type": f"image/{kind}",
+        "vehicle": None,
+    }
+    # recorded here, in the caller's transaction, not by the store's hook
+    sha = store.store(data, meta, notify=False)
+    return crud.record_photo(s, meta={**meta, "sha256": sha}, source="upload")
+
+
+def photo_bytes(s: Session, store: PhotoStore, *, sha256: str) -> bytes:
+    if not _SHA.match(sha256) or crud.get_photo(s, sha256=sha256) is None:
+        raise NotFoundError("no such photo")
+    try:
+        return store.path(sha256).read_bytes()
+    except OSError:
+        raise NotFoundError("no such photo") from None
+
+
+def photo_thumbnail(s: Session, store: PhotoStore, *, sha256: str) -> bytes:
+    """The photo as a PNG at most THUMB_PX on its longer side."""
+    from PIL import Image
+
+    data = photo_bytes(s, store, sha256=sha256)
+    try:
+        img = Image.open(io.BytesIO(data))
+        img.thumbnail((THUMB_PX, THUMB_PX))
+        buf = io.BytesIO()
+        img.convert("RGB").save(buf, format="PNG")
+    except OSError:
+        raise UnsupportedMediaError("the stored photo is not an image") from None
+    return buf.getvalue()
+
+
+@dataclass(frozen=True)
+class JobWeedMap:
+    """A job's weed map on its field (`geojson` in WGS84, as `GET /jobs/{id}/weedmap`)."""
+
+    field_name: str
+    field: Field
+    map: WeedMap
+    geojson: dict[str, Any]
+
+
+def job_weed_map(s: Session, store: PhotoStore, *, job_id: str, cell_m: float) -> JobWeedMap:
+    """The weed cover map from the job's photos so far, in cells of `cell_m` [m]."""
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    mission = mission_of(job)
+    row = crud.get_field(s, field_id=job.field_id)
+    assert row is not None  # a job's field cannot be deleted under it
+    photos = photo_analyses(s, store, mission, row_spacing=row_spacing_of(job))
     if not photos:
-        raise ValueError("no photos analysed yet")
-    fld = field_of(field)
+        raise ConflictError("no photos analysed yet", job.status)
+    fld = field_of(row)
     pts = np.array([[float(p["x"]), float(p["y"])] for p in photos])
     cover = np.array([float(p["analysis"]["weed_cover_pct"]) for p in photos])
     m = weed_map(fld.boundary, pts, cover, cell_m=cell_m)
     gj = to_geojson(m, fld.projector)
     gj["properties"]["samples"] = len(photos)
     gj["properties"]["mean_cover_pct"] = round(float(np.mean(cover)), 3)
-    return m, gj
+    return JobWeedMap(row.name, fld, m, gj)
+
+
+def weed_map_geotiff(s: Session, store: PhotoStore, *, job_id: str, cell_m: float) -> bytes:
+    """The map as a GeoTIFF in the field's UTM zone: band 1 cover %, band 2 uncertainty %."""
+    got = job_weed_map(s, store, job_id=job_id, cell_m=cell_m)
+    return to_geotiff(got.map, got.field.projector)
+
+
+def weed_map_isoxml(
+    s: Session,
+    store: PhotoStore,
+    *,
+    job_id: str,
+    cell_m: float,
+    rate_l_ha: float,
+    threshold_pct: float,
+) -> bytes:
+    """An ISO 11783-10 TaskData zip: a task with a type 2 grid spraying `rate_l_ha` where the
+    weed cover is at least `threshold_pct` (see server/isoxml.py)."""
+    got = job_weed_map(s, store, job_id=job_id, cell_m=cell_m)
+    f = got.field
+    data, _summary = prescription(
+        got.map,
+        f.boundary,
+        f.projector,
+        name=got.field_name,
+        rate_l_ha=rate_l_ha,
+        threshold_pct=threshold_pct,
+    )
+    return data
 
 
 def prior_of(m: WeedMap) -> Prior:
@@ -123,3 +304,23 @@ def prior_of(m: WeedMap) -> Prior:
         density=np.clip(cover / top, 0.0, 1.0),
         uncertainty=np.clip(np.asarray(m.spread_pct, dtype=float) / top, 0.0, 1.0),
     )
+
+
+def prior_of_job(s: Session, store: PhotoStore, *, prior_job_id: str, field_id: str) -> Prior:
+    """An earlier job's weed map on field `field_id`, as the planner's prior (an
+    InvalidInputError on `prior_job_id` otherwise)."""
+    loc = ("body", "sampling", "adaptive", "prior_job_id")
+    prior_job = crud.get_job(s, job_id=prior_job_id)
+    if prior_job is None:
+        raise InvalidInputError(loc, f"no job {prior_job_id}")
+    if prior_job.field_id != field_id:
+        raise InvalidInputError(
+            loc, f"job {prior_job_id} mapped another field ({prior_job.field_id})"
+        )
+    try:
+        got = job_weed_map(s, store, job_id=prior_job_id, cell_m=1.0)
+    except ConflictError:
+        raise InvalidInputError(
+            loc, f"job {prior_job_id} has no weed map yet (no photos)"
+        ) from None
+    return prior_of(got.map)

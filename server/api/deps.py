@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import secrets
 from collections.abc import Iterator
-from dataclasses import dataclass, field
-from typing import Annotated, Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Annotated
 
 from fastapi import Depends, HTTPException, Query, Request, status
 from fastapi.security import OAuth2PasswordBearer
@@ -17,6 +17,10 @@ from server.core.config import Settings
 from server.core.security import LoginLimiter, decode_access_token
 from server.crud import get_user_by_id
 from server.models import User
+from server.zenoh_access import RouterHost
+
+if TYPE_CHECKING:  # the view loads viser, which a server without one must not import
+    from server.viewer import BaseView
 
 
 @dataclass
@@ -27,9 +31,8 @@ class AppState:
     bridge: Bridge
     limiter: LoginLimiter
     jwt_key: str  # read once at start (it may live in a file of the data dir)
-    view: Any = None  # the 3D view (server.viewer.BaseView), when it runs
-    router: Any = None  # the embedded router with credentials (server.zenoh_access.RouterHost)
-    extra: dict[str, Any] = field(default_factory=dict)
+    view: BaseView | None = None  # the 3D view, when it runs
+    router: RouterHost | None = None  # the embedded router, when it checks credentials
 
 
 @dataclass(frozen=True)

@@ -17,14 +17,15 @@ from typing import Any
 
 from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import StreamingResponse
+from sqlalchemy.orm import Session, sessionmaker
 
 from geo import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.bridge import Bridge
 from server.jobs import FINAL, commands_for, legs_total, vehicle_progress
-from server.models import JobRow
 
 router = APIRouter(tags=["jobs"])
 ALERTS = frozenset({"stop", "clear", "fault", "wheel_slip", "grip", "camera_error", "leg_timeout"})
@@ -47,10 +48,10 @@ class _Seen:
     frame: dict[str, Any] | None
 
 
-def _read(state: Any, job_id: str) -> _Seen | None:
+def _read(sessions: sessionmaker[Session], job_id: str) -> _Seen | None:
     """The job as stored (read only: the supervisor keeps the row in step)."""
-    with state.sessions() as db:
-        job = db.get(JobRow, job_id)
+    with sessions() as db:
+        job = crud.get_job(db, job_id=job_id)
         if job is None:
             return None
         mid = job.mission.get("mission_id") if job.mission else None
@@ -68,7 +69,7 @@ def _on_map(msg: Telemetry, projector: Projector | None) -> dict[str, Any]:
     return d
 
 
-def _live(seen: _Seen, bridge: Any) -> tuple[str, int]:
+def _live(seen: _Seen, bridge: Bridge) -> tuple[str, int]:
     """Status and legs done, ahead of the row by what the vehicle's record says already."""
     live = vehicle_progress(seen.status, seen.vehicle, seen.mission_id, bridge)
     return live if live is not None else (seen.status, seen.legs_done)
@@ -87,7 +88,7 @@ async def job_events(
         # STATUS_PERIOD_S, off the event loop
         loop = asyncio.get_running_loop()
         pushed: asyncio.Queue[Telemetry | Event] = asyncio.Queue(maxsize=QUEUE)
-        row = await asyncio.to_thread(_read, state, job_id)
+        row = await asyncio.to_thread(_read, state.sessions, job_id)
         if row is None:
             return
         vehicle = row.vehicle
@@ -114,7 +115,7 @@ async def job_events(
                 yield _sse("alert", ev.model_dump(mode="json"))
             while not await request.is_disconnected():
                 if loop.time() >= row_at:
-                    fresh = await asyncio.to_thread(_read, state, job_id)
+                    fresh = await asyncio.to_thread(_read, state.sessions, job_id)
                     if fresh is None:
                         return
                     row, row_at = fresh, loop.time() + STATUS_PERIOD_S

@@ -11,15 +11,16 @@ from planner import Field, FieldError, field_from_input, parse_field, to_geojson
 from planner.taskdata import is_taskdata, taskdata_field
 from protocol.plan import FieldInput
 from server import crud, orthophoto
-from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
-from server.jobs import field_error_location, field_of
+from server.api.deps import AppState, CurrentUser, Limit, Offset, SessionDep, StateDep
+from server.jobs import field_error_location
 from server.models import FieldRow, aware
 from server.schemas import FieldCreate, FieldPublic, FieldUpdate
+from server.stored import field_of
 
 router = APIRouter(prefix="/fields", tags=["fields"])
 
 
-def _public(row: FieldRow, state: Any, fld: Field | None = None) -> FieldPublic:
+def _public(row: FieldRow, state: AppState, fld: Field | None = None) -> FieldPublic:
     fld = fld or field_of(row)
     ortho = orthophoto.find(state.settings.data_dir, field_id=row.id)
     return FieldPublic(

@@ -1,17 +1,17 @@
 from __future__ import annotations
 
-from typing import Any
-
 from fastapi import APIRouter, HTTPException
 
 from server import crud
-from server.api.deps import AdminUser, CurrentUser, SessionDep, StateDep
+from server.api.deps import AdminUser, AppState, CurrentUser, SessionDep, StateDep
+from server.models import VehicleRow
 from server.schemas import VehicleCreate, VehicleCreated, VehiclePublic
+from server.vehicles import read_vehicles
 
 router = APIRouter(prefix="/vehicles", tags=["vehicles"])
 
 
-def _created(state: Any, row: Any, password: str) -> VehicleCreated:
+def _created(state: AppState, row: VehicleRow, password: str) -> VehicleCreated:
     """The answer with the credentials, once the embedded router has them (`zenoh_active`:
     whether it takes them already)."""
     active = True  # no auth, or an external router: its own configuration decides
@@ -53,24 +53,4 @@ def new_credentials(
 @router.get("")
 def list_vehicles(s: SessionDep, state: StateDep, _: CurrentUser) -> list[VehiclePublic]:
     """Each vehicle with its live state from the bridge."""
-    out = []
-    for v in crud.list_vehicles(s):
-        tel = state.bridge.telemetry.get(v.id)
-        hb = state.bridge.heartbeats.get(v.id)
-        # mode changes come as reliable events, telemetry may stop before the last one
-        modes = [e for e in state.bridge.events.get(v.id, ()) if e.kind == "mode"]
-        mode = modes[-1].detail.rsplit("-> ", 1)[-1] if modes else None
-        job = crud.active_job_of(s, vehicle_id=v.id)
-        out.append(
-            VehiclePublic(
-                id=v.id,
-                name=v.name,
-                connected=state.bridge.connected(v.id),
-                mode=mode
-                or (tel.mode if tel is not None else (hb.mode if hb is not None else None)),
-                pose=(tel.x, tel.y, tel.theta) if tel is not None else None,
-                battery=tel.battery if tel is not None else None,
-                job_id=job.id if job is not None else None,
-            )
-        )
-    return out
+    return read_vehicles(s, bridge=state.bridge)

@@ -17,10 +17,12 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy.orm import Session, sessionmaker
 
 from agbot.field_sim import free_port
 from server.app import create_app
 from server.core.config import Settings
+from server.core.db import make_engine, migrate, session_factory
 
 PG_URL = os.environ.get("AGBOT_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 ADMIN_TOKEN = "test-admin-token-" + uuid.uuid4().hex
@@ -171,3 +173,14 @@ def wait_done(c: TestClient, h: dict[str, str], job_id: str, timeout_s: float = 
         time.sleep(0.2)
     assert got["status"] == "done" and got["legs_done"] == got["legs_total"], got
     return got
+
+
+@pytest.fixture
+def sessions(db_url: str) -> Iterator[sessionmaker[Session]]:
+    """Sessions on a database of the newest schema, without an app around it."""
+    engine = make_engine(db_url)
+    migrate(engine)
+    try:
+        yield session_factory(engine)
+    finally:
+        engine.dispose()

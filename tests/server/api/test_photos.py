@@ -15,24 +15,12 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.core.config import Settings
 from server.photos import PhotoStore
+from tests.helpers.photos import soil_photo
 
 from .conftest import farmer, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
-
-
-def _image(kind: str = "JPEG", *, green: float = 0.2, seed: int = 0) -> bytes:
-    """Soil with a `green` fraction of plant-green pixels, as a JPEG or PNG."""
-    from PIL import Image
-
-    rng = np.random.default_rng(seed)
-    img = np.empty((120, 160, 3), np.uint8)
-    img[:] = (110, 80, 55)
-    img[rng.random((120, 160)) < green] = (40, 150, 40)
-    buf = io.BytesIO()
-    Image.fromarray(img).save(buf, format=kind)
-    return buf.getvalue()
 
 
 def _job(c: TestClient, h: dict[str, str]) -> tuple[str, list[str]]:
@@ -61,7 +49,7 @@ def _upload(
 def test_an_uploaded_photo_is_placed_at_its_sample_and_analysed(client: TestClient) -> None:
     h = farmer(client)
     job_id, samples = _job(client, h)
-    jpeg = _image("JPEG", green=0.3)
+    jpeg = soil_photo("JPEG", green=0.3)
     r = _upload(client, h, job_id, samples[0], jpeg)
     assert r.status_code == 201, r.text
     up = r.json()
@@ -70,7 +58,7 @@ def test_an_uploaded_photo_is_placed_at_its_sample_and_analysed(client: TestClie
     plan = client.get(f"/api/v1/jobs/{job_id}/plan", headers=h).json()
     point = next(w for w in plan["waypoints"] if w["id"] == samples[0])
     assert (up["x"], up["y"]) == (point["x"], point["y"])
-    r = _upload(client, h, job_id, samples[1], _image("PNG", green=0.05), "p.png")
+    r = _upload(client, h, job_id, samples[1], soil_photo("PNG", green=0.05), "p.png")
     assert r.status_code == 201, r.text
     photos = client.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()
     by = {p["sample_id"]: p for p in photos}
@@ -88,7 +76,7 @@ def test_bad_uploads_are_refused_and_nothing_is_stored(
     with TestClient(create_app(settings_for(max_upload_mb=0.05))) as c:
         h = farmer(c)
         job_id, samples = _job(c, h)
-        jpeg = _image()
+        jpeg = soil_photo()
         assert _upload(c, h, "nope", samples[0], jpeg).status_code == 404
         r = _upload(c, h, job_id, "no-such-sample", jpeg)
         assert r.status_code == 422
@@ -109,7 +97,7 @@ def test_bad_uploads_are_refused_and_nothing_is_stored(
         assert _upload(c, h, job_id, samples[0], buf.getvalue()).status_code == 413
         assert c.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json() == []
         assert _upload(c, h, job_id, samples[0], jpeg).status_code == 201
-        r = _upload(c, h, job_id, samples[0], _image(seed=2))
+        r = _upload(c, h, job_id, samples[0], soil_photo(seed=2))
         assert r.status_code == 409 and "has a photo already" in r.json()["detail"]["msg"]
         photos = c.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()
         assert [p["sha256"] for p in photos] == [hashlib.sha256(jpeg).hexdigest()]
@@ -128,7 +116,7 @@ def test_a_photo_on_disk_but_not_in_the_database_is_recorded_at_the_next_start(
         photos_root = c.app.state.agbot.bridge.photos.root  # type: ignore[attr-defined]
     point = next(w for w in plan["waypoints"] if w["id"] == samples[2])
     # as if the server died between writing the photo and recording it
-    png = _image("PNG", seed=3)
+    png = soil_photo("PNG", seed=3)
     sha = PhotoStore(photos_root).store(
         png,
         {
@@ -162,7 +150,7 @@ def test_an_earlier_jobs_weed_map_places_the_samples_of_a_later_one(client: Test
     mid = ys[len(ys) // 2]
     for k, sid in enumerate(samples):
         weedy = points[sid]["y"] > mid
-        r = _upload(client, h, job_id, sid, _image(green=0.35 if weedy else 0.0, seed=k))
+        r = _upload(client, h, job_id, sid, soil_photo(green=0.35 if weedy else 0.0, seed=k))
         assert r.status_code == 201, r.text
     covers = {p["sample_id"]: p["analysis"]["weed_cover_pct"]
               for p in client.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()}  # fmt: skip
@@ -179,11 +167,11 @@ def test_an_earlier_jobs_weed_map_places_the_samples_of_a_later_one(client: Test
     later = client.get(f"/api/v1/jobs/{r.json()['id']}/plan", headers=h).json()
     # where the prior (density plus uncertainty) is high: higher than where the first job's
     # regular grid sampled, and towards the weedy north more than that grid
-    from server.api.routes.jobs import _prior
+    from server.weeds import prior_of_job
 
     st = client.app.state.agbot  # type: ignore[attr-defined]
     with st.sessions() as db:
-        prior = _prior(db, st, job_id, field_id)
+        prior = prior_of_job(db, st.bridge.photos, prior_job_id=job_id, field_id=field_id)
     chosen = np.array([[w["x"], w["y"]] for w in later["waypoints"] if w["kind"] == "sample"])
     grid = np.array([[p["x"], p["y"]] for p in points.values()])
     assert prior.score(chosen, 10.0).mean() > prior.score(grid, 10.0).mean()

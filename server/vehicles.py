@@ -1,0 +1,32 @@
+"""The registered vehicles with their live state from the bridge."""
+
+from __future__ import annotations
+
+from sqlalchemy.orm import Session
+
+from server import crud
+from server.bridge import Bridge
+from server.models import VehicleRow
+from server.schemas import VehiclePublic
+
+
+def read_vehicles(s: Session, *, bridge: Bridge) -> list[VehiclePublic]:
+    return [vehicle_public(s, v, bridge=bridge) for v in crud.list_vehicles(s)]
+
+
+def vehicle_public(s: Session, v: VehicleRow, *, bridge: Bridge) -> VehiclePublic:
+    tel = bridge.telemetry.get(v.id)
+    hb = bridge.heartbeats.get(v.id)
+    # mode changes come as reliable events, telemetry may stop before the last one
+    modes = [e for e in bridge.events.get(v.id, ()) if e.kind == "mode"]
+    mode = modes[-1].detail.rsplit("-> ", 1)[-1] if modes else None
+    job = crud.active_job_of(s, vehicle_id=v.id)
+    return VehiclePublic(
+        id=v.id,
+        name=v.name,
+        connected=bridge.connected(v.id),
+        mode=mode or (tel.mode if tel is not None else (hb.mode if hb is not None else None)),
+        pose=(tel.x, tel.y, tel.theta) if tel is not None else None,
+        battery=tel.battery if tel is not None else None,
+        job_id=job.id if job is not None else None,
+    )
