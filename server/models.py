@@ -85,7 +85,7 @@ class JobRow(Base):
 
 class PhotoRow(Base):
     """A photo the vehicle sent: the bytes are on disk under their sha256 (PhotoStore), the
-    rest is here; `analysis` is filled in once, the first time the photo is mapped."""
+    rest is here; `analysis` is filled in once, by the job supervisor soon after it is recorded."""
 
     __tablename__ = "photos"
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import UTC, datetime
 
 from sqlalchemy.orm import Session, sessionmaker
@@ -20,6 +20,7 @@ from server.models import aware
 from server.weeds import analyse_new_photos
 
 log = logging.getLogger(__name__)
+THREAD = "job-supervisor"  # its thread's name: the writes a test of the reads leaves out
 
 
 @dataclass
@@ -27,12 +28,11 @@ class JobSupervisor:
     sessions: sessionmaker[Session]
     bridge: Bridge
     period_s: float = 1.0
-    # photos that would not analyse: not tried again while this supervisor runs
-    unreadable: set[str] = field(default_factory=set)
 
     def __post_init__(self) -> None:
         self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, name="job-supervisor", daemon=True)
+        self._thread = threading.Thread(target=self._run, name=THREAD, daemon=True)
+        self._unreadable: set[str] = set()  # photos that would not analyse: not tried again
 
     def start(self) -> None:
         self._thread.start()
@@ -77,4 +77,4 @@ class JobSupervisor:
 
     def analyse_photos(self) -> int:
         """Analyse a few new photos and keep the analyses; how many."""
-        return analyse_new_photos(self.sessions, self.bridge.photos, skip=self.unreadable)
+        return analyse_new_photos(self.sessions, self.bridge.photos, skip=self._unreadable)

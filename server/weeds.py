@@ -42,7 +42,6 @@ from server.weedmap import WeedMap, to_geojson, to_geotiff, weed_map
 log = logging.getLogger(__name__)
 THUMB_PX = 256
 _SHA = re.compile(r"^[0-9a-f]{64}$")
-ANALYSED_PER_ROUND = 8  # about 50 ms each: a supervisor's round stays short
 
 
 def row_heading(mission: Mission, seq: int | None) -> float | None:
@@ -108,13 +107,13 @@ def photo_analyses(
 
 
 def analyse_new_photos(
-    sessions: sessionmaker[Session], store: PhotoStore, *, skip: set[str]
+    sessions: sessionmaker[Session], store: PhotoStore, *, skip: set[str], limit: int = 8
 ) -> int:
-    """Analyse a few recorded photos of jobs' missions that have no analysis yet and keep the
-    analyses; a photo that cannot be analysed joins `skip` (the caller's, for its life). How
-    many were kept."""
+    """Analyse up to `limit` recorded photos of jobs' missions that have no analysis yet (about
+    50 ms each: a supervisor's round stays short) and keep the analyses; a photo that cannot be
+    analysed joins `skip` (the caller's, for its life). How many were kept."""
     with sessions() as s:
-        pending = crud.unanalysed_photos(s, skip=skip, limit=ANALYSED_PER_ROUND)
+        pending = crud.unanalysed_photos(s, skip=skip, limit=limit)
     missions: dict[str, Mission] = {}
     kept = 0
     for photo, job in pending:

@@ -14,6 +14,7 @@ from fastapi.testclient import TestClient
 from sqlalchemy import event
 
 from protocol.messages import LegDone
+from server import supervisor
 from tests.helpers.photos import soil_photo
 
 from .conftest import admin_headers, farmer, rectangle
@@ -29,7 +30,7 @@ def writes(client: TestClient) -> Iterator[list[str]]:
     seen: list[str] = []
 
     def count(_conn: Any, _cursor: Any, statement: str, *_: Any) -> None:
-        if threading.current_thread().name == "job-supervisor":
+        if threading.current_thread().name == supervisor.THREAD:
             return
         if statement.lstrip().split(None, 1)[0].upper() in WRITES:
             seen.append(statement)
