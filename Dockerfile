@@ -4,8 +4,10 @@ WORKDIR /app
 COPY pyproject.toml README.md ./
 COPY agbot ./agbot
 COPY protocol ./protocol
+COPY geo ./geo
 COPY planner ./planner
 COPY vehicle_agent ./vehicle_agent
+COPY viz ./viz
 COPY server ./server
 COPY scenarios ./scenarios
 COPY web ./web
