@@ -9,7 +9,6 @@ COPY planner ./planner
 COPY vehicle_agent ./vehicle_agent
 COPY viz ./viz
 COPY server ./server
-COPY scenarios ./scenarios
 COPY web ./web
 COPY tests/data/fields ./fields
 RUN pip install --no-cache-dir .

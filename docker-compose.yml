@@ -95,7 +95,7 @@ services:
       - --out
       - /data/demo
       - --scenario
-      - /app/scenarios/fig7_17_four_rows.json
+      - /app/vehicle_agent/sim/scenarios/fig7_17_four_rows.json
       - --field
       - /app/fields/nl_field_188.wkt
     volumes:

@@ -27,10 +27,10 @@ import httpx2
 
 from agbot.field_sim import free_port
 
-DEMO_PLOT = Path(__file__).resolve().parents[1] / "scenarios" / "demo_plot.geojson"
 DEMO_USER = "demo"
 DEMO_VEHICLE = "sim01"
-AGBOT = str(Path(sys.executable).with_name("agbot"))
+# this Python's agbot, wherever it is installed (a --target install has no script beside it)
+AGBOT = (sys.executable, "-m", "agbot")
 
 
 class DemoError(Exception):
@@ -40,7 +40,7 @@ class DemoError(Exception):
 @dataclass(frozen=True)
 class DemoOptions:
     out: Path
-    field: Path = DEMO_PLOT
+    field: Path
     http_port: int = 8000
     viz_port: int = 8081  # the vehicle's own view
     base_viz_port: int = 8082  # the base station's
@@ -107,7 +107,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
     procs: list[subprocess.Popen[bytes]] = []
     try:
         server = subprocess.Popen(
-            [AGBOT, "server", "--data-dir", str(out / "base"), "--port", str(http_port),
+            [*AGBOT, "server", "--data-dir", str(out / "base"), "--port", str(http_port),
              "--zenoh-listen", zenoh_ep, "--viser-port", str(base_viz)],
             env=env, stdout=server_log, stderr=subprocess.STDOUT,
         )  # fmt: skip
@@ -130,7 +130,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
                 api.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
             )
             agent = subprocess.Popen(
-                [AGBOT, "agent", "--connect", zenoh_ep, "--farm", "farm",
+                [*AGBOT, "agent", "--connect", zenoh_ep, "--farm", "farm",
                  "--vehicle", DEMO_VEHICLE, "--data-dir", str(out / "vehicle"),
                  "--zenoh-user", vehicle["zenoh_user"],
                  "--speed", f"{opts.speed:g}",

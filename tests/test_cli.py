@@ -14,6 +14,7 @@ from agbot.cli import main
 from vehicle_agent.sim.replay import OUTPUT_COLUMNS
 
 REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = REPO / "vehicle_agent" / "sim" / "scenarios"
 
 
 def write_inputs(path, rows, header="t,V1,V2,V3,V4,beta1,beta2"):
@@ -141,10 +142,7 @@ def test_params_file_changes_the_model(tmp_path):
 
 def test_sim_writes_telemetry_summary_and_plots(tmp_path):
     out = tmp_path / "run"
-    assert (
-        main(["sim", str(REPO / "scenarios" / "fig7_3_point.json"), "--out", str(out), "--plot"])
-        == 0
-    )
+    assert main(["sim", str(SCENARIOS / "fig7_3_point.json"), "--out", str(out), "--plot"]) == 0
     head, tel = read_csv(out / "telemetry.csv")
     assert head == [
         "t",

@@ -44,7 +44,7 @@ def test_compose_services_build_and_run_agbot():
 def test_the_compose_server_settings_are_valid_and_reach_its_database():
     """The server service's options make valid settings; its database is the compose
     PostgreSQL service's, its Zenoh router listens on the port it publishes."""
-    from agbot.cli import server_settings
+    from agbot.cli.server import server_settings
 
     compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
     svc = compose["services"]["server"]
@@ -74,7 +74,7 @@ def _router_endpoint(compose: dict[str, Any]) -> str:
 
 
 def test_the_compose_vehicles_connect_to_the_router_each_as_itself() -> None:
-    from agbot.cli import agent_options
+    from agbot.cli.agent import agent_options
 
     compose = yaml.safe_load((REPO / "docker-compose.yml").read_text())
     agents = {

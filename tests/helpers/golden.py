@@ -38,7 +38,7 @@ CASES = (
     Case("nl_188_ab", (str(FIELDS / "nl_field_188.wkt"), "--row-spacing", "1.0",
                        "--ab", "6.54142,51.89677,6.54118,51.89681",
                        "--entry", "6.5405,51.8972")),
-    Case("demo_plot", (str(ROOT / "scenarios" / "demo_plot.geojson"), "--row-spacing", "0.5",
+    Case("demo_plot", (str(ROOT / "agbot" / "fields" / "demo_plot.geojson"), "--row-spacing", "0.5",
                        "--sowing-direction-deg", "0", "--headland", "3",
                        "--sample-spacing", "4", "--sample-every-lanes", "2")),
 )  # fmt: skip

@@ -11,7 +11,7 @@ from vehicle_agent.sim.analysis import arc_errors, lane_offsets, recovery_time, 
 from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.simulator import run_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[2] / "scenarios"
+SCENARIOS = Path(__file__).resolve().parents[2] / "vehicle_agent" / "sim" / "scenarios"
 
 
 def load(name, **changes):

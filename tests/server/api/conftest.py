@@ -131,10 +131,10 @@ def sim_vehicle(
 ) -> SimVehicle:
     """The stepped simulator (as fast as it computes) driving `mission` for the vehicle whose
     credentials `creds` POST /vehicles gave."""
-    from agbot.agent import resume_point
     from protocol.keys import VehicleKeys
     from protocol.transport import ZenohEndpoints
     from server.zenoh_session import open_session
+    from vehicle_agent.bootstrap import resume_point
     from vehicle_agent.link.mission_client import MissionClient
     from vehicle_agent.link.zenoh_link import AgentLink
     from vehicle_agent.platforms.sim import SimPlatform, world_for

@@ -1,15 +1,21 @@
-"""`agbot agent`: the vehicle's agent in real time.
+"""The vehicle's start: from its options to a mission driven on a real-time loop.
 
-It opens a Zenoh session, waits until the base station has assigned the vehicle a mission
-(the heartbeat's answer names it), builds the platform, starts the fixed-rate control loop
-on its own thread and carries out the mission: legs and photos through the base, safety
-stops, the operator's commands. Its progress persists in DATA_DIR, so a restarted agent goes
-on at the next undone leg. The loop's jitter and overruns go out with the telemetry and are
-written to DATA_DIR/loop.json at the end.
+It opens the link to the base station, waits until the base has assigned the vehicle a mission
+(the heartbeat's answer names it), takes the mission's plan (kept from an earlier run, or asked
+from the base), builds the platform where the mission stands (`resume_point`), starts the
+fixed-rate control loop on its own thread and carries out the mission: legs and photos through
+the base, safety stops, the operator's commands. Its progress persists in `data_dir`, so a
+restarted agent goes on at the next undone leg; the missions it has completed are kept there
+too (`FinishedMissions`), so that a base still naming one is not driven again. The loop's
+jitter and overruns go out with the telemetry and are written to `data_dir/loop.json` at the
+end.
+
+The simulator is imported only for `platform="sim"`: the real vehicle never loads it.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from collections.abc import Callable, Collection
@@ -33,11 +39,11 @@ from vehicle_agent.loop import RealtimePlatform
 from vehicle_agent.platforms.camera import Camera, CommandCamera, HttpSnapshotCamera
 from vehicle_agent.platforms.hardware import CanPlatform
 from vehicle_agent.platforms.nmea import NmeaReader
-from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.safety import SafetyConfig
 
 if TYPE_CHECKING:
+    from vehicle_agent.platforms.sim import SimPlatform
     from viz import LiveView
 
 
@@ -67,6 +73,34 @@ class AgentOptions:
     wait_for_mission_s: float = 60.0
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     params: VehicleParams = field(default_factory=VehicleParams)
+
+
+@dataclass(frozen=True)
+class AgentOutcome:
+    """How a run ended (what `loop.json` holds): `loop` is the control loop's figures
+    (`LoopStats.summary`)."""
+
+    mission_id: str
+    completed: bool
+    mode: str
+    photos: int
+    simulated_s: float
+    wall_s: float
+    loop: dict[str, float]
+
+
+class FinishedMissions:
+    """The missions this vehicle has completed, one id a line in a file of its data."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+
+    def ids(self) -> list[str]:
+        return self.path.read_text().split() if self.path.exists() else []
+
+    def add(self, mission_id: str) -> None:
+        with self.path.open("a") as f:
+            f.write(mission_id + "\n")
 
 
 def wait_for_mission(
@@ -129,8 +163,19 @@ def resume_point(mission: Mission, client: MissionClient) -> tuple[int, Pose2D]:
     return min(max(done + 1, 0), len(mission.legs) - 1), start
 
 
+def build_platform(
+    mission: Mission, client: MissionClient, opts: AgentOptions
+) -> SimPlatform | CanPlatform:
+    """The platform `opts.platform` names, set where the mission stands."""
+    if opts.platform == "sim":
+        return sim_platform(mission, client, opts)
+    return hardware_platform(mission, client, opts)
+
+
 def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> SimPlatform:
     """The simulated vehicle, set where the mission stands (`resume_point`)."""
+    from vehicle_agent.platforms.sim import SimPlatform, world_for
+
     nxt, start = resume_point(mission, client)
     return SimPlatform(
         mission.legs[nxt],
@@ -141,31 +186,6 @@ def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) ->
         params=opts.params,
         seed=opts.seed,
     )
-
-
-def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> LiveView:
-    """The viser view of this vehicle, its buttons and slider wired to the agent."""
-    import viser
-
-    from viz import LiveView
-
-    server = viser.ViserServer(port=opts.viz_port or 8081, verbose=False)
-    view = LiveView(
-        server,
-        mission,
-        wheel_positions=[w.position for w in opts.params.wheels],
-        row_spacing=opts.row_spacing,
-        on_command=agent.local_command,
-        on_speed=lambda v: _tune_speed(agent, v),
-        on_teleop=agent.teleop,
-    )
-    agent.on_telemetry = view.feed
-    agent.on_event = view.feed
-    return view
-
-
-def _tune_speed(agent: MissionAgent, v: float) -> None:
-    agent.tune({"v_ref": v}, source="gui")  # a refusal is logged as an event
 
 
 def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOptions) -> CanPlatform:
@@ -213,16 +233,41 @@ def hardware_camera(opts: AgentOptions) -> Camera | None:
     return None
 
 
-def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> dict[str, Any]:
-    """Run until the mission is done, aborted or failed; the outcome and the loop's figures."""
-    given: Mission | None = None
-    if opts.sim_mission is not None:
-        try:
-            given = Mission.model_validate_json(opts.sim_mission.read_text(encoding="utf-8"))
-        except (OSError, ValueError) as e:
-            raise AgentError(f"--mission {opts.sim_mission}: {e}") from None
-    if opts.platform == "hardware" and opts.speed != 1.0:
-        raise AgentError("--speed: the hardware runs in real time only")
+def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> LiveView:
+    """The viser view of this vehicle, its buttons and slider wired to the agent."""
+    import viser
+
+    from viz import LiveView
+
+    server = viser.ViserServer(port=opts.viz_port or 8081, verbose=False)
+    view = LiveView(
+        server,
+        mission,
+        wheel_positions=[w.position for w in opts.params.wheels],
+        row_spacing=opts.row_spacing,
+        on_command=agent.local_command,
+        on_speed=lambda v: _tune_speed(agent, v),
+        on_teleop=agent.teleop,
+    )
+    agent.on_telemetry = view.feed
+    agent.on_event = view.feed
+    return view
+
+
+def _tune_speed(agent: MissionAgent, v: float) -> None:
+    agent.tune({"v_ref": v}, source="gui")  # a refusal is logged as an event
+
+
+def read_mission(path: Path) -> Mission:
+    """The mission's plan given on the command line (`--mission`)."""
+    try:
+        return Mission.model_validate_json(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        raise AgentError(f"--mission {path}: {e}") from None
+
+
+def open_link(opts: AgentOptions) -> tuple[Any, AgentLink]:
+    """The session to the base station's router and the vehicle's link over it."""
     try:
         session = open_session(opts.endpoints)
     except zenoh.ZError as e:
@@ -231,70 +276,86 @@ def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> d
             f"cannot join the Zenoh router at {', '.join(opts.endpoints.connect)}{who} "
             f"(is it up, and are the credentials right?): {str(e).split(' at ')[0]}"
         ) from None
-    link = AgentLink(session, VehicleKeys(opts.farm, opts.vehicle))
-    rt: RealtimePlatform | None = None
+    return session, AgentLink(session, VehicleKeys(opts.farm, opts.vehicle))
+
+
+def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> AgentOutcome:
+    """Run until the mission is done, aborted or failed; the outcome and the loop's figures."""
+    given = read_mission(opts.sim_mission) if opts.sim_mission is not None else None
+    if opts.platform == "hardware" and opts.speed != 1.0:
+        raise AgentError("--speed: the hardware runs in real time only")
+    session, link = open_link(opts)
     try:
-        finished = opts.data_dir / "finished.txt"  # the missions this vehicle has completed
-        done_ids = finished.read_text().split() if finished.exists() else []
-        mission_id = wait_for_mission(
-            link, timeout_s=opts.wait_for_mission_s, report=report, done=done_ids
-        )
-        mission = given or fetch_mission(link, mission_id, opts.data_dir, report=report)
-        if mission_id != mission.mission_id:
-            raise AgentError(
-                f"the base assigned mission {mission_id[:12]}, but --sim-mission is "
-                f"{mission.mission_id[:12]}: --mission must be the assigned one"
-            )
-        client = MissionClient.open(mission_id, opts.data_dir / "mission.json")
-        inner: SimPlatform | CanPlatform = (
-            sim_platform(mission, client, opts)
-            if opts.platform == "sim"
-            else hardware_platform(mission, client, opts)
-        )
-        rt = RealtimePlatform(inner, hz=opts.hz, speed=opts.speed)
-        agent = MissionAgent(
-            link,
-            client,
-            rt,
-            safety=opts.safety,
-            geofence=mission.geofence,
-            heartbeat_thread=True,
-        )
-        view = None
-        if opts.viz_port is not None:
-            view = live_view(mission, agent, opts)
-            report(f"  live 3D view: http://localhost:{opts.viz_port}")
-        report(
-            f"agbot agent {opts.vehicle}: mission {mission_id[:12]}, {len(mission.legs)} legs, "
-            f"control loop {opts.hz:g} Hz" + (f" at {opts.speed:g}x" if opts.speed != 1 else "")
-        )
-        rt.start()
-        wall0 = time.perf_counter()
-        try:
-            done = agent.run()
-        except KeyboardInterrupt:
-            rt.stop("brake")
-            report("  interrupted: braking to a stop")
-            done = False
-        stats = rt.loop.stats.summary()
-        out = {
-            "mission_id": mission_id,
-            "completed": done,
-            "mode": agent.mode,
-            "photos": len(client.photos),
-            "simulated_s": round(rt.time, 2),
-            "wall_s": round(time.perf_counter() - wall0, 2),
-            "loop": stats,
-        }
-        (opts.data_dir / "loop.json").write_text(json.dumps(out, indent=2) + "\n")
-        if done:
-            with finished.open("a") as f:
-                f.write(mission_id + "\n")
-        if view is not None:
-            view.close()
-        return out
+        return _serve(link, given, opts, report)
     finally:
-        if rt is not None:
-            rt.close()
         link.close()
         session.close()
+
+
+def _serve(
+    link: AgentLink, given: Mission | None, opts: AgentOptions, report: Callable[[str], None]
+) -> AgentOutcome:
+    """The assigned mission, driven on the platform; its outcome kept in `opts.data_dir`."""
+    finished = FinishedMissions(opts.data_dir / "finished.txt")
+    mission_id = wait_for_mission(
+        link, timeout_s=opts.wait_for_mission_s, report=report, done=finished.ids()
+    )
+    mission = given or fetch_mission(link, mission_id, opts.data_dir, report=report)
+    if mission_id != mission.mission_id:
+        raise AgentError(
+            f"the base assigned mission {mission_id[:12]}, but --sim-mission is "
+            f"{mission.mission_id[:12]}: --mission must be the assigned one"
+        )
+    client = MissionClient.open(mission_id, opts.data_dir / "mission.json")
+    rt = RealtimePlatform(build_platform(mission, client, opts), hz=opts.hz, speed=opts.speed)
+    try:
+        agent = MissionAgent(
+            link, client, rt, safety=opts.safety, geofence=mission.geofence, heartbeat_thread=True
+        )
+        outcome = _drive(agent, rt, mission, opts, report)
+    finally:
+        rt.close()
+    (opts.data_dir / "loop.json").write_text(
+        json.dumps(dataclasses.asdict(outcome), indent=2) + "\n"
+    )
+    if outcome.completed:
+        finished.add(mission_id)
+    return outcome
+
+
+def _drive(
+    agent: MissionAgent,
+    rt: RealtimePlatform,
+    mission: Mission,
+    opts: AgentOptions,
+    report: Callable[[str], None],
+) -> AgentOutcome:
+    """Start the control loop and run the mission on it (Ctrl-C brakes to a stop)."""
+    view = None
+    if opts.viz_port is not None:
+        view = live_view(mission, agent, opts)
+        report(f"  live 3D view: http://localhost:{opts.viz_port}")
+    report(
+        f"agbot agent {opts.vehicle}: mission {mission.mission_id[:12]}, {len(mission.legs)} "
+        f"legs, control loop {opts.hz:g} Hz" + (f" at {opts.speed:g}x" if opts.speed != 1 else "")
+    )
+    rt.start()
+    wall0 = time.perf_counter()
+    try:
+        done = agent.run()
+    except KeyboardInterrupt:
+        rt.stop("brake")
+        report("  interrupted: braking to a stop")
+        done = False
+    outcome = AgentOutcome(
+        mission_id=mission.mission_id,
+        completed=done,
+        mode=agent.mode,
+        photos=len(agent.client.photos),
+        simulated_s=round(rt.time, 2),
+        wall_s=round(time.perf_counter() - wall0, 2),
+        loop=rt.loop.stats.summary(),
+    )
+    if view is not None:
+        view.close()
+    return outcome

@@ -1,4 +1,4 @@
-"""`agbot fake-vehicle`: the vehicle's hardware, simulated, as its own process.
+"""The vehicle's hardware, simulated, as its own process (`agbot fake-vehicle`).
 
 Four wheel controllers on a CAN bus (`FakeVehicle` over the plant), the GPS receiver and the
 compass with its tilt sensor as NMEA on a TCP port (what `agbot agent --nmea-port

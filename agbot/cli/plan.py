@@ -1,0 +1,153 @@
+"""`agbot plan`: a field planned into lanes, turns and samples, written as a mission."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from pydantic import ValidationError
+
+from agbot.cli._common import CliError, add_params_option, describe, vehicle_params
+
+if TYPE_CHECKING:
+    from agbot.cli._common import Subparsers
+    from planner import FieldError, Loc
+    from planner.mission import Plan
+
+
+def add_parser(sub: Subparsers) -> None:
+    pl = sub.add_parser("plan", help="plan a field: lanes, turns and samples as a mission")
+    add_plan_options(pl)
+    pl.add_argument("--out", required=True, help="mission JSON")
+    pl.add_argument("--geojson", help="also write the plan as GeoJSON (WGS84)")
+    pl.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from planner.export import plan_geojson
+
+    plan = plan_from_args(args)
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(plan.mission.model_dump_json(indent=1) + "\n", encoding="utf-8")
+    if args.geojson:
+        gj = Path(args.geojson)
+        gj.parent.mkdir(parents=True, exist_ok=True)
+        gj.write_text(json.dumps(plan_geojson(plan)) + "\n", encoding="utf-8")
+    st = plan.mission.stats
+    print(
+        f"planned {len(plan.mission.legs)} legs over {st.lanes} lanes in {st.cells} cells: "
+        f"{st.path_length_m:.0f} m, about {st.estimated_time_s / 60:.0f} min, "
+        f"{st.samples} samples, {st.turns} turns; crop {st.cropped_area_m2 / 1e4:.2f} ha, "
+        f"covered {100 * st.coverage:.1f} %, "
+        f"wheel crossings of crop rows {st.wheel_crossings_in_crop} -> {out}"
+    )
+    return 0
+
+
+def add_plan_options(p: argparse.ArgumentParser) -> None:
+    """The planner's options (`plan` and `field-sim` take them)."""
+    p.add_argument("field", help="GeoJSON or WKT boundary in WGS84")
+    p.add_argument(
+        "--row-spacing", type=float, required=True, help="[m]: the track divided by a whole number"
+    )
+    way = p.add_mutually_exclusive_group(required=True)
+    way.add_argument("--sowing-direction-deg", type=float, help="degrees clockwise from north")
+    way.add_argument("--ab", help="AB line LON1,LAT1,LON2,LAT2")
+    p.add_argument("--headland", type=float, default=4.0, help="headland width [m] (default 4)")
+    p.add_argument(
+        "--sample-spacing", type=float, default=20.0, help="[m] along the lanes (default 20)"
+    )
+    p.add_argument(
+        "--sample-every-lanes", type=int, default=4, help="sample every k-th lane (default 4)"
+    )
+    p.add_argument("--prior", help="prior weed map (GeoJSON with 'density'): adaptive sampling")
+    p.add_argument("--budget", type=int, help="number of samples for adaptive sampling")
+    p.add_argument("--entry", help="field access point LON,LAT")
+    p.add_argument("--feature", help="the boundary's name in a FeatureCollection")
+    p.add_argument("--hole", action="append", default=[], help="a feature to subtract (repeatable)")
+    p.add_argument("--speed", type=float, default=1.0, help="speed along lanes [m/s]")
+    p.add_argument("--max-area-ha", type=float, default=1000.0, help="refuse larger fields")
+    add_params_option(p)
+
+
+def _lonlat(text: str, what: str) -> tuple[float, ...]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise CliError(f"{what}: {text!r} is not a comma-separated list of numbers") from None
+    if not all(map(math.isfinite, vals)):
+        raise CliError(f"{what}: {text!r} has a value that is not finite")
+    return vals
+
+
+def plan_from_args(args: argparse.Namespace) -> Plan:
+    """The plan the planner options of `args` ask for (raises CliError on bad input)."""
+    from planner import FieldError, plan_mission, read_field
+    from planner.sampling import read_prior
+    from protocol.plan import AbLine, CropSpec, PlanOptions, SamplingSpec
+
+    try:
+        options = PlanOptions(speed=args.speed, max_area_ha=args.max_area_ha)
+        ab = None
+        if args.ab is not None:
+            v = _lonlat(args.ab, "--ab")
+            if len(v) != 4:
+                raise CliError("--ab takes LON1,LAT1,LON2,LAT2")
+            ab = AbLine(lon_a=v[0], lat_a=v[1], lon_b=v[2], lat_b=v[3])
+        if args.sowing_direction_deg is not None and not math.isfinite(args.sowing_direction_deg):
+            raise CliError("--sowing-direction-deg must be a finite number of degrees")
+        crop = CropSpec(
+            row_spacing=args.row_spacing,
+            sowing_direction_deg=args.sowing_direction_deg,
+            ab_line=ab,
+            headland_m=args.headland,
+        )
+        sampling = SamplingSpec(
+            spacing_m=args.sample_spacing, every_lanes=args.sample_every_lanes, budget=args.budget
+        )
+        fld = read_field(
+            args.field, feature=args.feature, holes=args.hole, max_area_m2=options.max_area_m2
+        )
+        entry = None
+        if args.entry is not None:
+            e = _lonlat(args.entry, "--entry")
+            if len(e) != 2:
+                raise CliError("--entry takes LON,LAT")
+            entry = fld.projector.point_to_local(e[0], e[1])
+        prior = read_prior(args.prior, fld.projector) if args.prior else None
+        if prior is not None and sampling.budget is None:
+            raise CliError("--prior needs --budget (the number of samples to place)")
+        params = vehicle_params(args.params)
+        plan = plan_mission(
+            fld, crop, params=params, sampling=sampling, options=options, entry=entry, prior=prior
+        )
+    except ValidationError as e:
+        raise CliError(describe(e)) from None
+    except FieldError as e:
+        raise CliError(_field_error(e, args)) from None
+    return plan
+
+
+# the flag of each planner input a FieldError can name (its `loc`)
+_PLAN_FLAGS: dict[Loc, str] = {
+    ("feature",): "--feature",
+    ("holes",): "--hole",
+    ("row_spacing",): "--row-spacing",
+    ("headland_m",): "--headland",
+    ("speed",): "--speed",
+    ("sampling", "budget"): "--budget",
+}
+
+
+def _field_error(e: FieldError, args: argparse.Namespace) -> str:
+    """A planner error worded with the flag it is about (`--hole zone3: ...`)."""
+    match e.loc:
+        case ("holes", int(k)):
+            return f"--hole {args.hole[k]}: {e}"
+        case loc if loc in _PLAN_FLAGS:
+            return f"{_PLAN_FLAGS[loc]}: {e}"
+    return str(e)

@@ -1,0 +1,75 @@
+"""`agbot server`: the base station (REST API, Zenoh bridge, jobs) under uvicorn."""
+
+from __future__ import annotations
+
+import argparse
+from typing import TYPE_CHECKING
+
+from pydantic import ValidationError
+
+from agbot.cli._common import CliError
+
+if TYPE_CHECKING:
+    from agbot.cli._common import Subparsers
+    from server.core.config import Settings
+
+
+def add_parser(sub: Subparsers) -> None:
+    sv = sub.add_parser("server", help="the base station: REST API, Zenoh bridge, jobs")
+    sv.add_argument("--data-dir", help="database, photos and progress (AGBOT_DATA_DIR)")
+    sv.add_argument("--host", help="listen address (default 127.0.0.1)")
+    sv.add_argument("--port", type=int, help="HTTP port (default 8000)")
+    sv.add_argument("--db", help="SQLAlchemy URL; default SQLite in the data directory")
+    sv.add_argument("--farm", help="the farm id in the Zenoh keys")
+    sv.add_argument("--zenoh-listen", help="embed a router listening here (tcp/0.0.0.0:7447)")
+    sv.add_argument("--zenoh-connect", help="use an external router (zenohd) here instead")
+    sv.add_argument(
+        "--viser-port", type=int, help="the 3D view of the running jobs (AGBOT_VISER_PORT)"
+    )
+    sv.set_defaults(func=run)
+
+
+def server_settings(args: argparse.Namespace) -> Settings:
+    """The base station's settings: the environment's (AGBOT_*), then these options."""
+    from server.core.config import Settings
+
+    given = {
+        "data_dir": args.data_dir,
+        "host": args.host,
+        "port": args.port,
+        "db_url": args.db,
+        "farm": args.farm,
+        "zenoh_listen": [args.zenoh_listen] if args.zenoh_listen else None,
+        "zenoh_connect": [args.zenoh_connect] if args.zenoh_connect else None,
+        "viser_port": args.viser_port,
+    }
+    if args.zenoh_listen and args.zenoh_connect:
+        raise CliError("--zenoh-listen and --zenoh-connect: embed a router or use one, not both")
+    try:
+        s = Settings(**{k: v for k, v in given.items() if v is not None})
+        from protocol.transport import ZenohEndpoints
+
+        ZenohEndpoints(listen=s.zenoh_listen, connect=s.zenoh_connect)
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(x) for x in err["loc"])
+        raise CliError(f"--{where.replace('_', '-')}: {err['msg']}") from None
+    return s
+
+
+def run(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from server.app import create_app
+
+    s = server_settings(args)
+    zenoh = s.zenoh_connect or s.zenoh_listen
+    print(
+        f"agbot server: http://{s.host}:{s.port}/ (API /api/v1, docs /docs); "
+        f"database {s.database_url.split('://')[0]}; Zenoh "
+        f"{'client of ' if s.zenoh_connect else 'router on '}{', '.join(zenoh)}"
+        + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
+        flush=True,
+    )
+    uvicorn.run(create_app(s), host=s.host, port=s.port, log_level="warning")
+    return 0
