@@ -25,7 +25,7 @@ from typing import Any
 
 import httpx2
 
-from agbot.field_sim import free_port
+from vehicle_agent.sim.harness import free_port
 
 DEMO_USER = "demo"
 DEMO_VEHICLE = "sim01"

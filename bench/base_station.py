@@ -31,13 +31,13 @@ from typing import Any
 
 import httpx2
 
-from agbot.field_sim import free_port
 from agbot.live_demo import DemoOptions, run_demo
 from protocol.keys import VehicleKeys
 from protocol.messages import Telemetry
 from protocol.transport import ZenohEndpoints
 from server.zenoh_session import open_session
 from vehicle_agent.link.zenoh_link import AgentLink
+from vehicle_agent.sim.harness import free_port
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 PG = "postgresql+psycopg://postgres@127.0.0.1:5432"

@@ -9,12 +9,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agbot.field_sim import run_field_sim, start_pose
+from agbot.field_sim import run_field_sim
 from planner.field import local_polygon
 from planner.mission import plan_mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.vehicle import VehicleParams
 from vehicle_agent.platforms.sim import SimPlatform, world_for
+from vehicle_agent.sim.harness import start_pose
 
 SPACING = 0.5
 
@@ -51,17 +52,17 @@ def run() -> dict[str, Any]:
         s = run_field_sim(plan, Path(tmp), row_spacing=SPACING, report=lambda m: None)
     return {
         "legs": len(plan.mission.legs),
-        "samples": s["samples_planned"],
-        "completed": s["completed"] and s["record_equals_plan"],
-        "photos_stored": s["photos_stored"],
-        "simulated_s": s["simulated_s"],
-        "chain_wall_s": s["wall_s"],
-        "chain_sim_s_per_wall_s": s["simulated_s_per_wall_s"],
+        "samples": s.samples_planned,
+        "completed": s.completed and s.record_equals_plan,
+        "photos_stored": s.photos_stored,
+        "simulated_s": s.simulated_s,
+        "chain_wall_s": s.wall_s,
+        "chain_sim_s_per_wall_s": s.simulated_s_per_wall_s,
         "direct_sim_s": round(sim_s, 2),
         "direct_wall_s": round(direct_wall, 2),
         "direct_sim_s_per_wall_s": round(sim_s / direct_wall, 1),
-        "wheel_lane_offset_m": s["wheel_lane_offset_m"],
-        "implementation": s["implementation"],
+        "wheel_lane_offset_m": s.wheel_lane_offset_m.as_dict(),
+        "implementation": s.implementation,
     }
 
 

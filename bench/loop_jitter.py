@@ -18,13 +18,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agbot.field_sim import free_port
 from planner.field import local_polygon
 from planner.mission import plan_mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.transport import ZenohEndpoints
 from server.bridge import Bridge
 from server.zenoh_session import open_session
+from vehicle_agent.sim.harness import free_port
 
 SECONDS = 30.0
 FARM = "bench"

@@ -9,12 +9,12 @@ import threading
 import time
 from typing import Any
 
-from agbot.field_sim import free_port
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Telemetry, decode
 from protocol.transport import ZenohEndpoints
 from server.zenoh_session import open_session
 from vehicle_agent.link.zenoh_link import AgentLink
+from vehicle_agent.sim.harness import free_port
 
 N = 300
 RATE_HZ = 10.0

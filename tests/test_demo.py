@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from agbot.field_sim import free_port
+from vehicle_agent.sim.harness import free_port
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 

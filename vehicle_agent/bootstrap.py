@@ -249,8 +249,8 @@ def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> Live
         on_speed=lambda v: _tune_speed(agent, v),
         on_teleop=agent.teleop,
     )
-    agent.on_telemetry = view.feed
-    agent.on_event = view.feed
+    agent.on_telemetry(view.feed)
+    agent.on_event(view.feed)
     return view
 
 

@@ -11,6 +11,7 @@ loop for longer than a copy; photographs are rendered outside the lock from a po
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 import time
@@ -22,27 +23,27 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from protocol.mission import MissionLeg
+from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.manual import ManualInput
-from vehicle_agent.platforms.base import Photo
+from vehicle_agent.platforms.base import LiveTuning, ManualDriving, Photo, PlatformTelemetry
 
 
-class Steppable(Protocol):
-    """What the loop needs of a platform: one tick at a time (SimPlatform, CanPlatform)."""
-
-    on_tick: Callable[[float], None] | None
+class Steppable(ManualDriving, LiveTuning, Protocol):
+    """What the loop needs of a platform: one tick at a time (SimPlatform, CanPlatform), and
+    the capabilities the loop passes on (both platforms have them; the camera is split into a
+    pose taken under the loop's lock and a render outside it)."""
 
     @property
     def time(self) -> float: ...
     @property
     def speed(self) -> float: ...
     def tick(self) -> None: ...
+    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle: ...
     def begin_leg(self, leg: MissionLeg) -> None: ...
     def leg_end(self) -> float | None: ...
     def stop(self, how: Literal["brake", "off"] = "brake") -> None: ...
     def release(self) -> None: ...
-    def set_overrides(self, overrides: dict[str, Any]) -> None: ...
-    def manual(self, inp: ManualInput | None) -> None: ...
-    def telemetry(self) -> dict[str, Any]: ...
+    def telemetry(self) -> PlatformTelemetry: ...
     def pose(self) -> tuple[float, float, float]: ...
     def render(self, pose: tuple[float, float, float], t: float) -> Photo: ...
 
@@ -145,7 +146,8 @@ class ControlLoop:
 
 class RealtimePlatform:
     """A steppable platform run by a `ControlLoop` at `hz` (x `speed`: simulated time may run
-    faster than wall time for tests), seen by the mission thread as a `Platform`."""
+    faster than wall time for tests), seen by the mission thread as a `Platform` with every
+    capability. Tick callbacks run on the loop's thread, under its lock."""
 
     def __init__(self, inner: Steppable, *, hz: float = 50.0, speed: float = 1.0) -> None:
         if not (hz > 0 and speed > 0 and math.isfinite(hz * speed)):
@@ -154,8 +156,8 @@ class RealtimePlatform:
         self._lock = threading.RLock()
         self._ticked = threading.Condition(self._lock)
         self._interrupted = False
-        self.on_tick: Callable[[float], None] | None = None
-        inner.on_tick = self._forward
+        self._callbacks = Callbacks[[float]]()
+        self._inner_ticks = inner.on_tick(self._callbacks)
         self.loop = ControlLoop(self._step, 1.0 / (hz * speed))
 
     def start(self) -> None:
@@ -163,15 +165,15 @@ class RealtimePlatform:
 
     def close(self) -> None:
         self.loop.stop()
+        self._inner_ticks.remove()
 
     def _step(self) -> None:
         with self._lock:
             self.inner.tick()
             self._ticked.notify_all()
 
-    def _forward(self, t: float) -> None:
-        if self.on_tick is not None:
-            self.on_tick(t)
+    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+        return self._callbacks.add(fn)
 
     # --- the Platform interface (mission thread) -----------------------------------------------
 
@@ -226,11 +228,10 @@ class RealtimePlatform:
         with self._lock:
             self.inner.manual(inp)
 
-    def telemetry(self) -> dict[str, Any]:
+    def telemetry(self) -> PlatformTelemetry:
         with self._lock:
             tel = self.inner.telemetry()
-        tel["loop_jitter_ms"] = max(0.0, self.loop.last_late_s * 1e3)
-        return tel
+        return dataclasses.replace(tel, loop_jitter_ms=max(0.0, self.loop.last_late_s * 1e3))
 
     def photograph(self) -> Photo:
         with self._lock:

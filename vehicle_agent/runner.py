@@ -32,11 +32,18 @@ from protocol.messages import (
     chunks_of,
 )
 from protocol.mission import Geofence, MissionLeg
+from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
 from vehicle_agent.link.zenoh_link import AgentLink
-from vehicle_agent.platforms.base import Photo, Platform
+from vehicle_agent.platforms.base import (
+    LiveTuning,
+    ManualDriving,
+    Photo,
+    Platform,
+    SampleCamera,
+)
 from vehicle_agent.platforms.camera import CameraError
 from vehicle_agent.safety import SafetyConfig, Supervisor
 
@@ -68,6 +75,7 @@ class Fence:
         return bool(self._contains_xy(self._poly, x, y))
 
 
+NO_TUNING = "this vehicle cannot be tuned while it drives"
 V_REF_MAX = 2.0  # [m/s] about the vehicle's top speed on gravel (thesis section 8.2)
 
 
@@ -101,13 +109,18 @@ class MissionAgent:
     leg_budget_s: float = 600.0
     # True on a real-time loop: the heartbeat query runs on its own thread, never in a tick
     heartbeat_thread: bool = False
-    on_leg: Callable[[int, float | None], None] | None = None  # (seq, completed at or None)
     mode: Mode = "idle"
     photos: dict[str, PhotoRecord] = field(default_factory=dict)
-    events: list[Event] = field(default_factory=list)
-    on_telemetry: Callable[[Telemetry], None] | None = None  # e.g. the live view
-    on_event: Callable[[Event], None] | None = None
+    events: list[Event] = field(default_factory=list)  # a list shared across restarts: one log
     supervisor: Supervisor = field(init=False)
+    _legs: Callbacks[[int, float | None]] = field(default_factory=Callbacks, init=False)
+    _telemetry: Callbacks[[Telemetry]] = field(default_factory=Callbacks, init=False)
+    _events: Callbacks[[Event]] = field(default_factory=Callbacks, init=False)
+    _ticks: CallbackHandle = field(init=False)
+    # the platform's capabilities (None: it has not got it)
+    _manual: ManualDriving | None = field(default=None, init=False)
+    _tuning: LiveTuning | None = field(default=None, init=False)
+    _camera: SampleCamera | None = field(default=None, init=False)
     _next_tel: float = 0.0
     _next_hb: float = 0.0
     _seq: int | None = None
@@ -130,7 +143,11 @@ class MissionAgent:
         self.supervisor = Supervisor(self.safety)
         if self.geofence is not None:
             self._fence = Fence(self.geofence)
-        self.platform.on_tick = self._tick
+        p = self.platform
+        self._manual = p if isinstance(p, ManualDriving) else None
+        self._tuning = p if isinstance(p, LiveTuning) else None
+        self._camera = p if isinstance(p, SampleCamera) else None
+        self._ticks = p.on_tick(self._tick)
         self._next_tel = self._next_hb = self._t_start = self.platform.time
         self.link.last_answer = self.link.clock()
 
@@ -139,12 +156,27 @@ class MissionAgent:
         """The leg being driven (or last driven)."""
         return self._seq
 
+    def on_leg(self, fn: Callable[[int, float | None], None]) -> CallbackHandle:
+        """Call `fn(seq, t)` after each leg driven: completed at `t`, or None if it was not."""
+        return self._legs.add(fn)
+
+    def on_telemetry(self, fn: Callable[[Telemetry], None]) -> CallbackHandle:
+        """Call `fn` with each telemetry message as it is published (e.g. the live view)."""
+        return self._telemetry.add(fn)
+
+    def on_event(self, fn: Callable[[Event], None]) -> CallbackHandle:
+        """Call `fn` with each event as it is logged."""
+        return self._events.add(fn)
+
+    def detach(self) -> None:
+        """Stop listening to the platform's ticks (the agent is gone; the platform stays)."""
+        self._ticks.remove()
+
     def event(self, kind: str, detail: str = "", seq: int | None = None) -> None:
         ev = Event(t=self.platform.time, kind=kind, detail=detail, seq=seq)
         self.events.append(ev)
         self.link.publish_event(ev)
-        if self.on_event is not None:
-            self.on_event(ev)
+        self._events(ev)
 
     def local_command(self, name: CommandName) -> None:
         """An operator command from the vehicle's own GUI (the thesis's joystick station),
@@ -159,7 +191,7 @@ class MissionAgent:
     def tune(self, overrides: dict[str, Any], *, source: str = "local") -> str | None:
         """Queue controller settings to apply at the next loop boundary; the reason they are
         refused, or None. Every field of `ControllerSettings` may be given."""
-        why = check_overrides(overrides)
+        why = check_overrides(overrides) if self._tuning is not None else NO_TUNING
         if why is not None:
             self.event("params_refused", f"{source}: {why}", self._seq)
             return why
@@ -206,38 +238,36 @@ class MissionAgent:
         sup.update(
             t,
             link_age_s=self.link.clock() - self.link.last_answer,
-            gps_ok=bool(tel["gps_ok"]),
-            position_sigma=float(tel["position_sigma"]),
-            inside_fence=self._fence is None or self._fence.contains(tel["x"], tel["y"]),
+            gps_ok=bool(tel.gps_ok),
+            position_sigma=float(tel.position_sigma),
+            inside_fence=self._fence is None or self._fence.contains(tel.x, tel.y),
             tick_late_s=self.platform.tick_late_s,
             teleop_age_s=t - teleop[1] if teleop is not None else float("inf"),
         )
         self._apply()
-        if bool(tel.get("wheel_slip")) != self._slip:
+        if bool(tel.wheel_slip) != self._slip:
             self._slip = not self._slip
-            radar = tel.get("radar_speed")
+            radar = tel.radar_speed
             detail = f"ground speed (radar) {radar:.2f} m/s" if radar is not None else ""
             self.event("wheel_slip" if self._slip else "grip", detail, self._seq)
         if t + 1e-9 >= self._next_tel:
             self._next_tel += 1.0 / self.telemetry_hz
-            msg = Telemetry(
+            msg = tel.message(
                 t=t,
                 mission_id=self.client.mission_id,
                 seq=self._seq,
                 mode=self.mode,
                 errors=[f"{r}: {d}" for r, d in sup.reasons.items()],
-                **tel,
             )
             self.link.publish(msg)
-            if self.on_telemetry is not None:
-                self.on_telemetry(msg)
+            self._telemetry(msg)
 
     def _commands(self) -> None:
         ok: bool
         why: str | None
         while self._local:
             name = self._local.pop(0)
-            ok, why = self.supervisor.command(name)
+            ok, why = self._command(name)
             self.event("command", f"{name} (local, {'accepted' if ok else 'refused'})"
                        + (f": {why}" if why else ""), self._seq)  # fmt: skip
         for upd in self.link.take_param_updates():
@@ -245,7 +275,8 @@ class MissionAgent:
         while self._params:
             overrides, source = self._params.pop(0)
             self.overrides = {**self.overrides, **overrides}
-            self.platform.set_overrides(self.overrides)
+            if self._tuning is not None:
+                self._tuning.set_overrides(self.overrides)
             self.event("params", f"{source}: {overrides}", self._seq)
         for cmd in self.link.take_commands():
             if cmd.command_id <= self._last_cmd:
@@ -254,7 +285,7 @@ class MissionAgent:
             if cmd.mission_id is not None and cmd.mission_id != self.client.mission_id:
                 ok, why = False, f"for mission {cmd.mission_id[:12]}, not this one"
             else:
-                ok, why = self.supervisor.command(cmd.command)
+                ok, why = self._command(cmd.command)
             self.event("command", f"{cmd.command} ({'accepted' if ok else 'refused'})"
                        + (f": {why}" if why else ""), self._seq)  # fmt: skip
             self.link.acknowledge(
@@ -262,6 +293,13 @@ class MissionAgent:
                     command_id=cmd.command_id, accepted=ok, mode=self.supervisor.mode(), reason=why
                 )
             )
+
+    def _command(self, name: CommandName) -> tuple[bool, str | None]:
+        """The supervisor's answer to an operator's command, which a platform without manual
+        driving refuses for manual mode."""
+        if name == "manual" and self._manual is None:
+            return False, "this vehicle cannot be driven by hand"
+        return self.supervisor.command(name)
 
     def _apply(self) -> None:
         sup = self.supervisor
@@ -280,12 +318,12 @@ class MissionAgent:
             cap = sup.manual_speed_limit
             if cap is not None and abs(inp.speed) > cap:
                 inp = inp._replace(speed=max(-cap, min(cap, inp.speed)))
-            if inp != self._manual_sent:
-                self.platform.manual(inp)
+            if inp != self._manual_sent and self._manual is not None:
+                self._manual.manual(inp)
                 self._manual_sent = inp
             self._held = True  # a leg driven by hand is not late
-        elif self._manual_sent is not None:
-            self.platform.manual(None)
+        elif self._manual_sent is not None and self._manual is not None:
+            self._manual.manual(None)
             self._manual_sent = None
         if not self._ended:
             self._set_mode(sup.mode())
@@ -303,8 +341,7 @@ class MissionAgent:
     def _drive(self, leg: MissionLeg) -> float | None:
         self._seq = leg.seq
         t = self._drive_and_photograph(leg)
-        if self.on_leg is not None:
-            self.on_leg(leg.seq, t)
+        self._legs(leg.seq, t)
         return t
 
     def _drive_and_photograph(self, leg: MissionLeg) -> float | None:
@@ -331,7 +368,9 @@ class MissionAgent:
         failures = 0
         while not self.supervisor.aborted:
             try:
-                return self.platform.photograph()
+                if self._camera is None:
+                    raise CameraError("this vehicle has no sample camera")
+                return self._camera.photograph()
             except CameraError as e:
                 failures += 1
                 if failures <= 3 or failures % 10 == 0:

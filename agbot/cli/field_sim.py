@@ -41,7 +41,8 @@ def add_parser(sub: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from agbot.field_sim import Faults, run_field_sim
+    from agbot.field_sim import run_field_sim
+    from vehicle_agent.sim.harness import Faults
 
     try:
         faults = Faults.load(args.faults) if args.faults else None
@@ -70,14 +71,14 @@ def run(args: argparse.Namespace) -> int:
         report=lambda m: print(m, flush=True),
     )
     print(
-        f"{'completed' if s['completed'] else 'NOT completed'}: {s['legs_recorded']}/"
-        f"{s['legs_planned']} legs recorded by the base"
-        f"{' (equal to the plan)' if s['record_equals_plan'] else ' (NOT equal to the plan)'}, "
-        f"{s['photos_stored']}/{s['samples_planned']} photos stored; "
-        f"{s['simulated_s']:.0f} s simulated in {s['wall_s']:.1f} s wall "
-        f"({s['simulated_s_per_wall_s']}x)"
-        + (f"; {s['messages_dropped']} messages dropped" if s["messages_dropped"] else "")
+        f"{'completed' if s.completed else 'NOT completed'}: {s.legs_recorded}/"
+        f"{s.legs_planned} legs recorded by the base"
+        f"{' (equal to the plan)' if s.record_equals_plan else ' (NOT equal to the plan)'}, "
+        f"{s.photos_stored}/{s.samples_planned} photos stored; "
+        f"{s.simulated_s:.0f} s simulated in {s.wall_s:.1f} s wall "
+        f"({s.simulated_s_per_wall_s}x)"
+        + (f"; {s.messages_dropped} messages dropped" if s.messages_dropped else "")
         + f" -> {out}"
     )
-    ok = s["completed"] and s["record_equals_plan"] and s["every_sample_photographed"]
+    ok = s.completed and s.record_equals_plan and s.every_sample_photographed
     return 0 if ok else 1

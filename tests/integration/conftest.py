@@ -8,13 +8,13 @@ from typing import Any
 
 import pytest
 
-from agbot.field_sim import free_port
 from planner.field import local_polygon
 from planner.mission import Plan, plan_mission
 from protocol.mission import Mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.transport import ZenohEndpoints
 from server.zenoh_session import open_session
+from vehicle_agent.sim.harness import free_port
 
 FARM = "test-farm"
 

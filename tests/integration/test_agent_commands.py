@@ -12,7 +12,6 @@ from typing import Any
 
 import numpy as np
 
-from agbot.field_sim import start_pose
 from planner.mission import Plan
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Command, CommandName, Teleop, encode
@@ -21,6 +20,7 @@ from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
+from vehicle_agent.sim.harness import start_pose
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
 from .conftest import FARM, client_session, small_plan
@@ -62,16 +62,13 @@ class Rig:
         self.agent = MissionAgent(self.link, client, self.platform, geofence=plan.mission.geofence)
         self.script = sorted((script or {}).items())
         self.sent: list[tuple[float, Command]] = []
-        tick = self.platform.on_tick
-        assert tick is not None
 
         def on_tick(t: float) -> None:
-            tick(t)
             while self.script and t >= self.script[0][0]:
                 _, name = self.script.pop(0)
                 self.send(name, t)
 
-        self.platform.on_tick = on_tick
+        self.platform.on_tick(on_tick)  # after the agent's own tick
 
     def send(self, name: CommandName, t: float) -> Command:
         cmd = self.bridge.command(self.vehicle, name)
@@ -216,8 +213,7 @@ def test_garbage_on_the_agents_keys_is_logged_and_ignored(router: str, tmp_path:
     ]
     sent = {"done": False}
 
-    def flood(t: float, tick: Any = rig.platform.on_tick) -> None:
-        tick(t)
+    def flood(t: float) -> None:
         if t >= 5.0 and not sent["done"]:
             sent["done"] = True
             for b in bad:
@@ -230,7 +226,7 @@ def test_garbage_on_the_agents_keys_is_logged_and_ignored(router: str, tmp_path:
             while rig.link.rejected < len(bad) + len(bad_params) and time.perf_counter() < deadline:
                 time.sleep(0.001)
 
-    rig.platform.on_tick = flood
+    rig.platform.on_tick(flood)
     try:
         assert rig.agent.run()
         assert rig.link.rejected == len(bad) + len(bad_params)
@@ -289,11 +285,8 @@ def test_live_tuning_from_the_base_is_validated_applied_and_logged(
     plan = small_plan(12)
     rig = Rig(router, tmp_path, plan)
     sent = {"done": False}
-    tick = rig.platform.on_tick
-    assert tick is not None
 
     def operator(t: float) -> None:
-        tick(t)
         if t >= 3.0 and not sent["done"]:
             sent["done"] = True
             rig.bridge.tune("av01", {"v_ref": 5.0})  # refused: too fast
@@ -302,7 +295,7 @@ def test_live_tuning_from_the_base_is_validated_applied_and_logged(
             while len(rig.link.param_updates) < 2 and time.perf_counter() < deadline:
                 time.sleep(0.001)
 
-    rig.platform.on_tick = operator
+    rig.platform.on_tick(operator)
     try:
         assert rig.agent.run()
         refused = [d for _, d in rig.events("params_refused")]
@@ -328,12 +321,9 @@ def test_manual_mode_over_the_base_link_drives_by_joystick_and_hands_back_paused
     goes on from where it stands and the mission completes as planned."""
     plan = small_plan(12)
     rig = Rig(router, tmp_path, plan, script={10.0: "manual", 24.0: "auto", 26.0: "resume"})
-    tick = rig.platform.on_tick
-    assert tick is not None
     nxt = {"t": 10.5}
 
     def joystick(t: float) -> None:
-        tick(t)
         if nxt["t"] <= t < 16.0:
             nxt["t"] += 0.1
             rig.bridge.teleop("av01", Teleop(t=t, speed=0.4, crab=math.pi / 2))
@@ -341,7 +331,7 @@ def test_manual_mode_over_the_base_link_drives_by_joystick_and_hands_back_paused
             while rig.link.teleop is None and time.perf_counter() < deadline:
                 time.sleep(0.0005)
 
-    rig.platform.on_tick = joystick
+    rig.platform.on_tick(joystick)
     try:
         assert rig.agent.run()
         tel = rig.tel()

@@ -179,5 +179,5 @@ def test_nl_field_188_mission_completes_with_every_sample_photographed(tmp_path:
         sampling=SamplingSpec(spacing_m=20.0, every_lanes=4),
     )
     summary = run_field_sim(plan, tmp_path, row_spacing=0.5, report=lambda m: None)
-    assert summary["samples_planned"] == 82
-    _check_outputs(tmp_path, summary)
+    assert summary.samples_planned == 82
+    _check_outputs(tmp_path, summary.as_json())

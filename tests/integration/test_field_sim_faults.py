@@ -7,18 +7,18 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from agbot.field_sim import Faults, run_field_sim
+from agbot.field_sim import run_field_sim
 from planner import plan_mission, read_field
 from protocol.mission import Mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.vehicle import VehicleParams
 from vehicle_agent.sim.analysis import wheel_lane_offsets
+from vehicle_agent.sim.harness import Faults, FieldSimSummary
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
 pytestmark = pytest.mark.slow  # one faulted mission, 16 s, shared by the module
@@ -39,7 +39,7 @@ def _rows(path: Path) -> list[dict[str, str]]:
 
 
 class Run:
-    def __init__(self, out: Path, summary: dict[str, Any]) -> None:
+    def __init__(self, out: Path, summary: FieldSimSummary) -> None:
         self.out, self.summary = out, summary
         self.mission = Mission.model_validate_json((out / "mission.json").read_text())
         self.tel: NDArray[np.float64] = np.loadtxt(out / "telemetry.csv", delimiter=",", skiprows=1)
@@ -78,9 +78,9 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> Run:
 
 def test_the_faulted_mission_still_matches_the_plan(run: Run) -> None:
     s = run.summary
-    assert s["completed"] and s["record_equals_plan"] and s["every_sample_photographed"]
+    assert s.completed and s.record_equals_plan and s.every_sample_photographed
     photos = _rows(run.out / "photos.csv")
-    assert len(photos) == len({p["sample_id"] for p in photos}) == s["samples_planned"]
+    assert len(photos) == len({p["sample_id"] for p in photos}) == s.samples_planned
     assert [int(r["seq"]) for r in run.legs] == list(range(len(run.mission.legs)))
 
 
@@ -137,7 +137,7 @@ def test_a_10_s_gps_drop_out_stops_at_the_limit_and_goes_on_when_the_fix_returns
 def test_an_agent_killed_mid_leg_resumes_at_the_next_undone_leg(run: Run) -> None:
     kinds = [(e["kind"], e["detail"]) for e in run.events]
     assert ("fault", "agent killed") in kinds and ("fault", "agent started") in kinds
-    assert run.summary["agent_restarts"] == 1
+    assert run.summary.agent_restarts == 1
     seq = int(run.window(KILL - 0.05, KILL)[0, LEG])
     # the leg in progress was served again (to the new agent) and completed once
     assert int(run.legs[seq]["attempts"]) == 2

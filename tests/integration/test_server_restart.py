@@ -17,7 +17,7 @@ from typing import Any
 
 import pytest
 
-from agbot.field_sim import free_port
+from vehicle_agent.sim.harness import free_port
 
 from ..server.api.conftest import rectangle
 

@@ -12,10 +12,10 @@ from pathlib import Path
 import pytest
 import viser
 
-from agbot.field_sim import free_port
 from protocol.messages import Event
 from protocol.vehicle import VehicleParams
 from server.viewer import NONE, BaseView, ViewedJob
+from vehicle_agent.sim.harness import free_port
 
 from ..integration.conftest import small_plan
 from ..viz.test_viz import _tel

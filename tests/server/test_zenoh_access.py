@@ -12,7 +12,6 @@ import pytest
 import zenoh
 from fastapi.testclient import TestClient
 
-from agbot.field_sim import free_port
 from protocol.keys import VehicleKeys
 from protocol.messages import Event, Heartbeat
 from protocol.transport import ZenohEndpoints
@@ -21,6 +20,7 @@ from server.core.config import Settings
 from server.zenoh_access import Credentials, access_control, loopback
 from server.zenoh_session import open_session
 from vehicle_agent.link.zenoh_link import AgentLink
+from vehicle_agent.sim.harness import free_port
 
 from ..viz.test_viz import _tel
 from .api.conftest import ADMIN_TOKEN, farmer, rectangle

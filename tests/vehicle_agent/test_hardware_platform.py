@@ -153,7 +153,7 @@ def test_a_lane_driven_on_the_can_bus_against_the_fake_wheel_controllers(
     hw = CanPlatform(leg, bus=agent_bus, nmea=NmeaReader(port, PROJ), start=start)
     rt = RealtimePlatform(hw, hz=50.0)
     poses: list[tuple[float, float, float]] = []
-    hw.on_tick = lambda t: poses.append(fake.pose())
+    hw.on_tick(lambda t: poses.append(fake.pose()))
     fake.start()
     rt.start()
     try:

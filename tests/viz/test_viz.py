@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import viser
 
-from agbot.field_sim import free_port
 from protocol.messages import Event, Mode, Telemetry, Teleop
 from protocol.vehicle import VehicleParams
+from vehicle_agent.sim.harness import free_port
 from viz import LiveView, lane_error
 
 from ..integration.conftest import small_plan

@@ -16,9 +16,9 @@ from typing import Any
 import pytest
 import uvicorn
 
-from agbot.field_sim import free_port
 from server.app import create_app
 from server.core.config import Settings
+from vehicle_agent.sim.harness import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = REPO / "artifacts" / "test-ui"

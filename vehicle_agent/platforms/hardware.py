@@ -26,13 +26,14 @@ from protocol.geometry import Pose2D
 from protocol.mission import MissionLeg
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
+from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.autopilot import Autopilot, Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.readings import GpsFix, Readings
 from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
 from vehicle_agent.platforms import can_frames as cf
-from vehicle_agent.platforms.base import Photo, telemetry_fields
+from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.platforms.camera import Camera, CameraError
 from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
 
@@ -83,7 +84,7 @@ class CanPlatform:
         self._radar: float | None = None  # a new, valid radar reading this tick
         self._counter = 0
         self._camera = camera
-        self.on_tick: Callable[[float], None] | None = None
+        self._ticked = Callbacks[[float]]()
         self._grad: tuple[float, float, float] | None = None
 
     # --- the loop's side -------------------------------------------------------------------------
@@ -115,8 +116,11 @@ class CanPlatform:
             self._send(cmd.beta_ref, volts, enable=not off)
         else:
             self._send((0.0,) * 4, (0.0,) * 4, enable=False)
-        if self.on_tick is not None:
-            self.on_tick(t)
+        self._ticked(t)
+
+    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+        """Call `fn` with the time [s] after every control tick."""
+        return self._ticked.add(fn)
 
     def _read_bus(self, t: float) -> None:
         self._radar = None
@@ -215,5 +219,5 @@ class CanPlatform:
         x, y, theta = pose
         return Photo(image=self._camera.capture(), t=t, x=x, y=y, theta=theta)
 
-    def telemetry(self) -> dict[str, Any]:
-        return telemetry_fields(self.est, self.autopilot.ctrl, (0.0,) * 4, self._grad)
+    def telemetry(self) -> PlatformTelemetry:
+        return PlatformTelemetry.of(self.est, self.autopilot.ctrl, (0.0,) * 4, self._grad)

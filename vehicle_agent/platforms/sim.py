@@ -15,11 +15,12 @@ from protocol.geometry import Pose2D
 from protocol.mission import MissionLeg
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
-from vehicle_agent.platforms.base import Photo, telemetry_fields
+from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
 from vehicle_agent.sim.simulator import Simulation
@@ -29,7 +30,8 @@ _MAX_S = 24 * 3600.0
 
 
 class SimPlatform:
-    """The simulator as a platform; `sim.tel` holds the true-state telemetry."""
+    """The simulator as a platform with every capability (`ManualDriving`, `LiveTuning`,
+    `SampleCamera`); `sim.tel` holds the true-state telemetry."""
 
     def __init__(
         self,
@@ -68,8 +70,7 @@ class SimPlatform:
         self.camera = camera or CameraModel()
         self._k = 0
         self._interrupted = False
-        # called after every control tick with the time [s] (the agent publishes from it)
-        self.on_tick: Callable[[float], None] | None = None
+        self._ticked = Callbacks[[float]]()
 
     @property
     def time(self) -> float:
@@ -101,8 +102,11 @@ class SimPlatform:
             raise RuntimeError("the simulation ran out of time")
         self.sim.step(self._k)
         self._k += 1
-        if self.on_tick is not None:
-            self.on_tick(self.time)
+        self._ticked(self.time)
+
+    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+        """Call `fn` with the time [s] after every control tick (the agent publishes from it)."""
+        return self._ticked.add(fn)
 
     def interrupt(self) -> None:
         """Make `drive_leg` return (None) after the current tick."""
@@ -124,12 +128,12 @@ class SimPlatform:
     def speed(self) -> float:
         return float(self.sim.est.speed) if hasattr(self.sim, "est") else 0.0
 
-    def telemetry(self) -> dict[str, Any]:
+    def telemetry(self) -> PlatformTelemetry:
         """The fields of a `Telemetry` message from the estimate and the controller."""
         sim = self.sim
         last = sim.diag[-1] if sim.diag else None
         torque = last[5:9] if last is not None else (0.0,) * 4
-        return telemetry_fields(sim.est, sim.ctrl, torque, last[13:16] if last else None)
+        return PlatformTelemetry.of(sim.est, sim.ctrl, torque, last[13:16] if last else None)
 
     def pose(self) -> tuple[float, float, float]:
         """The true pose (x, y, theta): where the camera really is."""

@@ -1,9 +1,12 @@
-"""PNG figures of a closed-loop run, in the style of the thesis's chapter 7 figures."""
+"""PNG figures of a closed-loop run, in the style of the thesis's chapter 7 figures, and the
+map of a mission's run on its field."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Collection
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -11,11 +14,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
+from numpy.typing import NDArray
 
 from protocol.potentials import ArcPotential, LinePotential, PointPotential
 from vehicle_agent.control.potentials import evaluate, layout_of
 from vehicle_agent.sim.analysis import arc_errors, lane_offsets, leg_mask, wheel_positions
 from vehicle_agent.sim.simulator import SimResult
+
+if TYPE_CHECKING:
+    from planner.mission import Plan
 
 
 def _draw_vehicle(ax: Axes, x: float, y: float, th: float, res: SimResult, alpha: float) -> None:
@@ -144,4 +151,45 @@ def plot_timeseries(res: SimResult, path: Path) -> None:
         a.grid(True, alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_run(
+    plan: Plan, tel: NDArray[np.float64], photographed: Collection[str], path: Path
+) -> None:
+    """A map of a mission's run: field, crop rows, planned path, the driven track (true-state
+    telemetry rows, x and y in columns 1 and 2) and the samples (filled: photographed, the
+    ids in `photographed`)."""
+    fig, ax = plt.subplots(figsize=(9, 9))
+    b = plan.field.boundary
+    for ring in [b.exterior, *b.interiors]:
+        xs, ys = ring.xy
+        ax.plot(xs, ys, "-", color="k", lw=1.0)
+    for row in plan.layout.rows:
+        xs, ys = row.xy
+        ax.plot(xs, ys, "-", color="tab:green", lw=0.3, alpha=0.5)
+    for piece in plan.pieces:
+        xs, ys = zip(*piece.path, strict=True)
+        ax.plot(xs, ys, "--", color="0.6", lw=0.6)
+    ax.plot(tel[:, 1], tel[:, 2], "-", color="tab:blue", lw=0.8, label="driven (true state)")
+    shot = set(photographed)
+    sx = [w.x for w in plan.mission.waypoints if w.kind == "sample"]
+    sy = [w.y for w in plan.mission.waypoints if w.kind == "sample"]
+    ok = [w.id in shot for w in plan.mission.waypoints if w.kind == "sample"]
+    ax.scatter(
+        [x for x, o in zip(sx, ok, strict=True) if o],
+        [y for y, o in zip(sy, ok, strict=True) if o],
+        s=18, c="tab:orange", edgecolors="k", lw=0.4, label="sample, photo stored", zorder=3,
+    )  # fmt: skip
+    missed = [(x, y) for x, y, o in zip(sx, sy, ok, strict=True) if not o]
+    if missed:
+        mx, my = zip(*missed, strict=True)
+        ax.scatter(mx, my, s=18, facecolors="none", edgecolors="tab:red", label="sample, no photo")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_title(f"mission {plan.mission.mission_id[:12]}: {len(shot)}/{len(sx)} samples")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
     plt.close(fig)

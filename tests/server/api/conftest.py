@@ -19,10 +19,10 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session, sessionmaker
 
-from agbot.field_sim import free_port
 from server.app import create_app
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
+from vehicle_agent.sim.harness import free_port
 
 PG_URL = os.environ.get("AGBOT_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/test")
 ADMIN_TOKEN = "test-admin-token-" + uuid.uuid4().hex

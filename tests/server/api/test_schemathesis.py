@@ -19,9 +19,9 @@ from hypothesis import HealthCheck, given, settings
 from schemathesis.checks import not_a_server_error
 from schemathesis.specs.openapi.checks import ignored_auth, response_schema_conformance
 
-from agbot.field_sim import free_port
 from server.app import create_app
 from server.core.config import Settings
+from vehicle_agent.sim.harness import free_port
 
 from .conftest import ADMIN_TOKEN, rectangle
 
