@@ -1,5 +1,6 @@
-"""A simulated weed survey from photos to map, against its ground truth (no driving: each
-sample is photographed where the plan puts it, facing along its lane).
+"""A simulated weed survey from photos to map, against its ground truth: the vehicle's
+simulated camera (each sample photographed where the plan puts it, no driving) wired to the
+base station's analysis and map.
 
 Used by the test of the photo-to-map pipeline and by `python -m bench.weedmap`."""
 
@@ -12,11 +13,10 @@ import numpy as np
 from planner.field import Field, local_polygon
 from planner.mission import plan_mission
 from protocol.plan import CropSpec, SamplingSpec
-from protocol.potentials import LinePotential
 from server.analysis import analyse, decode_image
 from server.weedmap import WeedMap, weed_map
-from vehicle_agent.platforms.sim import world_for
-from vehicle_agent.sim.camera import CameraModel, SowingDrift, png_bytes, render
+from vehicle_agent.platforms.sim import photograph_samples, world_for
+from vehicle_agent.sim.camera import SowingDrift
 from vehicle_agent.sim.weeds import WeedField
 
 
@@ -57,16 +57,12 @@ def survey(
         weeds=truth,
         drift=SowingDrift.seeded(seed, scale=drift_m),
     )
-    legs = plan.mission.legs
     pts, covers = [], []
-    for w in plan.mission.waypoints:
-        if w.kind != "sample":
-            continue
-        pot = legs[w.seq].potential
-        heading = pot.heading if isinstance(pot, LinePotential) else 0.0
-        photo = png_bytes(render(world, w.x, w.y, heading, CameraModel()))  # as sent
-        a = analyse(decode_image(photo), row_spacing=0.5, row_angle=world.heading - heading)
-        pts.append((w.x, w.y))
+    for photo in photograph_samples(plan.mission, world):
+        a = analyse(
+            decode_image(photo.image), row_spacing=0.5, row_angle=world.heading - photo.theta
+        )
+        pts.append((photo.x, photo.y))
         covers.append(a.weed_cover_pct)
     m = weed_map(fld.boundary, np.array(pts), np.array(covers), cell_m=cell_m)
     want = np.array([100.0 * truth.cover(x, y) for x, y in m.centres])

@@ -37,6 +37,7 @@ def test_the_real_vehicle_loads_no_simulator() -> None:
             "vehicle_agent.platforms.hardware",
             "vehicle_agent.runner",
             "vehicle_agent.safety",
+            "vehicle_agent.bootstrap",  # the agent's start, for --platform hardware
         ]
     )
     sim = sorted(

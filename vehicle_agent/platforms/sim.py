@@ -12,7 +12,7 @@ from collections.abc import Callable
 from typing import Any, Literal
 
 from protocol.geometry import Pose2D
-from protocol.mission import MissionLeg
+from protocol.mission import Mission, MissionLeg
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.callbacks import CallbackHandle, Callbacks
@@ -176,3 +176,21 @@ def world_for(
         drift=drift or SowingDrift(),
         **({"weed_density": weeds.density} if weeds is not None else {}),
     )
+
+
+def photograph_samples(
+    mission: Mission, world: World, camera: CameraModel | None = None
+) -> list[Photo]:
+    """Each sample of `mission` photographed where the plan puts it, facing along its leg (a
+    line's heading, else 0), in the order of its waypoints: the photos a vehicle driving the
+    plan exactly would send, with no driving (t = 0)."""
+    camera = camera or CameraModel()
+    photos = []
+    for w in mission.waypoints:
+        if w.kind != "sample":
+            continue
+        pot = mission.legs[w.seq].potential
+        heading = pot.heading if isinstance(pot, LinePotential) else 0.0
+        image = png_bytes(render(world, w.x, w.y, heading, camera))
+        photos.append(Photo(image=image, t=0.0, x=w.x, y=w.y, theta=heading))
+    return photos
