@@ -29,8 +29,9 @@ from vehicle_agent.sim.harness import free_port
 
 DEMO_USER = "demo"
 DEMO_VEHICLE = "sim01"
-# this Python's agbot, wherever it is installed (a --target install has no script beside it)
-AGBOT = (sys.executable, "-m", "agbot")
+# this Python's agbot, wherever it is installed (a --target install has no script beside
+# it); -P: not shadowed by what the working directory holds
+AGBOT = (sys.executable, "-P", "-m", "agbot")
 
 
 class DemoError(Exception):
