@@ -17,9 +17,12 @@ class ControllerSettings(BaseModel):
     ki: integral gain k_I of (7.16-7.17); 0 turns integral action off.
     integral_p1_bound: integral action switches on once |p1| falls below this (anti-windup), and
         stays on for the rest of the leg.
-    integral_force_bound: ... and once the pull along the motion, |Sigma^T R g| [N], is below
-        this: a vehicle that starts at rest far from its target has |p1| = 0 but must not
-        integrate the large early pull (the thesis's physical test waited until 5 m from it).
+    integral_force_bound: the largest disturbance [N] integral action is meant to cancel. It
+        switches on only once the potential's whole pull |dU/dchi| is below this as well (a
+        vehicle that starts at rest far from its target has |p1| = 0, and with its wheels
+        across the pull the part along the motion is small too, but it must not integrate the
+        large early pull; the thesis's physical test waited until 5 m from the target), and
+        the integral's own force is clamped to it (a blocked vehicle cannot wind it up).
     v_ref: reference speed [m/s] of the adaptive damping (7.5.3); None keeps kd constant.
     td: integration time T_d of the adaptive damping [s].
     kd_min / kd_max: bounds of the adaptive damping (kd_min > 0 keeps the loop passive).
@@ -28,6 +31,16 @@ class ControllerSettings(BaseModel):
     gravity_compensation: fraction of gravity's pull along the motion, from the tilt sensor's
         pitch and roll, cancelled by the torques (0 = the thesis's controller; it closes the
         gap a slope leaves with integral action instead, section 7.4).
+    feasible_steering: steer the four wheels to (7.13) only as fast as they can all follow:
+        each tick the commanded configuration is the one on the way from the present one to
+        (7.13)'s (on the sphere of twist directions) that no wheel is further from than its
+        steering loop covers at its rate limit, and the whole configuration keeps one branch
+        modulo pi with hysteresis (False = (7.13) per wheel, the thesis's law).
+    aligned_propulsion: while the wheels are far from (7.13)'s angles, the energy shaping
+        pushes only with the part of the pull its direction of motion will keep: none while
+        the wheels are across it, all of it once they are within `align_angle` (False = the
+        thesis's law, which pushes along whatever direction the wheels give).
+    align_angle: [rad] see aligned_propulsion.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -42,6 +55,9 @@ class ControllerSettings(BaseModel):
     kd_max: float = Field(default=400.0, gt=0.0, allow_inf_nan=False)
     friction_compensation: float = Field(default=0.0, ge=0.0, le=1.5, allow_inf_nan=False)
     gravity_compensation: float = Field(default=0.0, ge=0.0, le=1.0, allow_inf_nan=False)
+    feasible_steering: bool = False
+    aligned_propulsion: bool = False
+    align_angle: float = Field(default=0.5, gt=0.0, le=1.5, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _bounds(self) -> Self:

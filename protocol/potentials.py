@@ -82,6 +82,10 @@ class ArcPotential(_PathSpec):
     `curvature_feedforward` shifts theta_t by dir * P * r0 / (Kth (r0^2 + 1)), P the present
     pull: (8.2) needs a heading error of about Ka/(Kth r0) to make the vehicle turn at v/r, and
     the shift makes the tangent itself the equilibrium (off = the thesis's form).
+    `heading_pull_max` [N m], if set, caps the heading term's torque (a Huber shape: beyond
+    kth * e = heading_pull_max it grows linearly in the heading error e), so a start far off the
+    tangent turns the vehicle towards it at a bounded rate instead of spinning it about an ICR
+    among its wheels (None: the thesis's quadratic).
     `start_angle` is psi where the arc starts; None means "where the vehicle is when the leg
     begins" (a runner resolves it). `sweep` is the angle to travel [rad].
     lane_offsets default to the thesis's +-0.5 with the left wheels outside when clockwise and
@@ -98,6 +102,7 @@ class ArcPotential(_PathSpec):
     kc: NonNegative | None = None
     kth: NonNegative = 1600.0
     heading_offset: Finite = 0.0
+    heading_pull_max: Positive | None = None
     curvature_feedforward: bool = False
     lane_offsets: tuple[Finite, Finite, Finite, Finite] | None = None
 

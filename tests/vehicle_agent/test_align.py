@@ -38,27 +38,43 @@ TURN_THEN_LANE = {
 }
 
 
-def _run(align: float | None) -> tuple[Simulation, np.ndarray]:
-    sim = Simulation(Scenario.model_validate(TURN_THEN_LANE | {"align_steering_rad": align}))
+def _run(align: float | None, **lane: object) -> tuple[Simulation, np.ndarray]:
+    """The turn then the lane; `lane`: controller settings over the lane leg's defaults."""
+    legs = list(TURN_THEN_LANE["legs"])  # type: ignore[call-overload]
+    legs[1] = legs[1] | {"controller": legs[1]["controller"] | lane}
+    sc = TURN_THEN_LANE | {"legs": legs, "align_steering_rad": align}
+    sim = Simulation(Scenario.model_validate(sc))
     res = sim.run()
     assert all(r.end_s is not None for r in res.leg_records)
-    lane = res.legs[1].potential
-    assert isinstance(lane, LinePotential)
+    lane_pot = res.legs[1].potential
+    assert isinstance(lane_pot, LinePotential)
     on_lane = res.telemetry[res.column("leg") == 1]
-    return sim, np.abs(wheel_lane_offsets(on_lane, lane, VehicleParams()))
+    return sim, np.abs(wheel_lane_offsets(on_lane, lane_pot, VehicleParams()))
 
 
 def test_aligning_first_keeps_the_wheels_in_their_lanes_and_driving_at_once_does_not() -> None:
-    aligned_sim, aligned = _run(0.05)
-    _, direct = _run(None)
-    entry = aligned[:3].max()  # how far off the lane the turn left it (its 5 cm tolerance)
-    assert entry <= 0.05
+    """With the thesis's propulsion, which pushes along whatever direction the wheels give."""
+    thesis = {"aligned_propulsion": False}
+    aligned_sim, aligned = _run(0.05, **thesis)
+    _, direct = _run(None, **thesis)
+    # how far off the lane the turn left it (its 5 cm tolerance, on the estimate)
+    entry = aligned[:3].max()
+    assert entry <= 0.055
     # aligned: the wheels never leave the lane by more than they entered it
     assert aligned.max() <= entry + 0.005
     # straight away: the wheels swing out while they turn from crab to straight
     assert direct.max() > 2 * aligned.max()
     assert direct.max() > 0.08
     assert aligned_sim.align_s > 0.5  # it did stop to steer
+
+
+def test_aligned_propulsion_keeps_the_wheels_in_their_lanes_without_stopping_to_steer() -> None:
+    """The tuned defaults push only with the part of the pull the wheels' direction will keep:
+    driving at once, the vehicle does not swing out while the wheels turn to the lane."""
+    sim, direct = _run(None)
+    assert sim.align_s == 0.0
+    assert direct.max() <= direct[:3].max() + 0.005
+    assert direct.max() < 0.055
 
 
 def test_the_vehicle_stays_put_while_it_aligns() -> None:

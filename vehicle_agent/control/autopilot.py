@@ -229,7 +229,11 @@ class Autopilot:
             if not self._switch(est, t):
                 self.finished = self.holding = True
         elif self.holding and seq.outside_hold(est):
-            self.holding = False  # pushed away: the last leg's potential takes over again
+            # pushed away: the last leg's potential takes over again, and the wheels re-steer;
+            # the integral learnt along the held direction does not hold along the new one
+            self.holding = False
+            if self.ctrl is not None:
+                self.ctrl = self.ctrl._replace(p_i=0.0, integral_on=False)
         elif self.finished and not self.holding and seq.reached(est):
             self.holding = True
         self.est = est
@@ -373,9 +377,9 @@ class Autopilot:
     def _aligning(self, cmd: Command, est: Estimate, t: float) -> bool:
         tol = self.align_steering_rad
         assert tol is not None and self.align_until is not None
-        i, j = cmd.pair
-        err = max(abs(cmd.pair_refs[0] - est.beta[i]), abs(cmd.pair_refs[1] - est.beta[j]))
-        if err <= tol or t >= self.align_until:
+        # how far the wheels are from where they are going (with feasible steering the
+        # references themselves are only a step on the way)
+        if cmd.steer_error <= tol or t >= self.align_until:
             self.align_until = None
             return False
         return True

@@ -111,5 +111,6 @@ def baseline_step(
         tau=(tau[0], tau[1], tau[2], tau[3]),
         p1=p1,
         grad=(0.0, 0.0, 0.0),
+        steer_error=max(abs(float(refs[i]) - m.beta[i]) for i in range(4)),
     )
     return cmd, state._replace(p_i=integ, sigma=kin.sigma, pair=pair)

@@ -73,6 +73,7 @@ class DriveLeg(BaseModel):
             merged.pop("max_pull", None)
         if kind != "arc" or merged.get("form", "heading") != "heading":
             merged.pop("curvature_feedforward", None)
+            merged.pop("heading_pull_max", None)
         out["potential"] = potential_adapter.validate_python(merged)
         return out
 

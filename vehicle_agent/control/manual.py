@@ -96,5 +96,6 @@ def manual_step(
         tau=(tau[0], tau[1], tau[2], tau[3]),
         p1=0.0,
         grad=(0.0, 0.0, 0.0),
+        steer_error=err,
     )
     return cmd, ManualState(speed=v, pair=pair)

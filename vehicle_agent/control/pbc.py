@@ -20,9 +20,21 @@ the body frame as the tilt sensor sees it. The torque along the same distributio
 
 cancels it exactly: energy shaping against the physical potential m g h.
 
-Integral action starts once |p1| <= integral_p1_bound and stays on (anti-windup: the thesis
-neither updates p_I nor feeds it back before). The optional friction compensation feeds the
-estimated static friction forward (see `ControllerSettings`); at 0 this is the thesis's law.
+Integral action starts once |p1| <= integral_p1_bound and the whole pull |g| <=
+integral_force_bound, and stays on (anti-windup: the thesis neither updates p_I nor feeds it
+back before); its own force is clamped to integral_force_bound. The optional friction
+compensation feeds the estimated static friction forward (see `ControllerSettings`); at 0 this
+is the thesis's law.
+
+Feasible steering (`feasible_steering`, off in the thesis's law): (7.13) gives each wheel its
+angle on its own, nearest modulo pi to where it is. Far from those angles that asks for steering
+the four wheels cannot follow together (a reference 90 degrees off flips by pi as the pull
+turns; the ICR sweeps past a wheel that would have to turn faster than its motor). Instead the
+configuration is moved as a whole: the twist direction Sigma_ref = +-R g / |R g| of (7.13), its
+sign (the branch modulo pi of all four wheels at once) kept with hysteresis, and the command is
+the configuration on the great circle from the present Sigma towards it that no wheel is more
+than steer_rate_max / steer_gain from: each steering loop is asked for at most its rate limit,
+all in proportion, so the wheels stay on one ICR. Once within that of (7.13) it is (7.13).
 """
 
 from __future__ import annotations
@@ -53,6 +65,13 @@ Vec4 = tuple[float, float, float, float]
 # Below this |p1| [sqrt(J)] the friction compensation acts along the pull, not the motion.
 _P1_MOVING = 0.05
 _GRAD_EPS = 1e-9
+# A wheel this close to the ICR (squared speed per unit twist) rolls at any angle.
+_AT_ICR = 1e-9
+# Feasible steering: the branch of the configuration flips only once the other one is nearer
+# by this (cosine of the angle from the present twist: about 12 degrees past the perpendicular).
+_BRANCH_HYSTERESIS = 0.2
+# Bisection steps for the furthest feasible configuration (the angle to go / 2^n).
+_BISECTIONS = 8
 
 
 class Measured(NamedTuple):
@@ -77,13 +96,15 @@ class Measured(NamedTuple):
 
 class ControllerState(NamedTuple):
     """kd: present damping; p_i: the integral state (7.16); integral_on: latched anti-windup switch;
-    sigma: the twist direction's sign reference; pair: wheels defining the ICR."""
+    sigma: the twist direction's sign reference; pair: wheels defining the ICR; branch: the sign
+    of the steering target relative to R g (feasible steering; 0 = not chosen yet)."""
 
     kd: float
     p_i: float = 0.0
     integral_on: bool = False
     sigma: Vec3 = (1.0, 0.0, 0.0)
     pair: tuple[int, int] = PAIR_12
+    branch: float = 0.0
 
 
 class Command(NamedTuple):
@@ -91,7 +112,9 @@ class Command(NamedTuple):
 
     volts (4,) propulsion voltages; pair and pair_refs: the steering command, the two wheels
     that define the ICR and their reference angles; beta_ref (4,) all four references (7.13);
-    tau (4,) the torques asked for; p1 the momentum estimate; grad the potential's gradient.
+    tau (4,) the torques asked for; p1 the momentum estimate; grad the potential's gradient;
+    steer_error: the largest angle [rad] from a wheel to where the steering is going ((7.13),
+    of which beta_ref may be a feasible step).
     """
 
     volts: Vec4
@@ -101,6 +124,7 @@ class Command(NamedTuple):
     tau: Vec4
     p1: float
     grad: Vec3
+    steer_error: float = 0.0
 
 
 DEFAULT_KD = 8.0
@@ -187,6 +211,122 @@ def _steering_references(
     return (out[0], out[1], out[2], out[3])
 
 
+def _config_angles(
+    sx: float, sy: float, st: float, beta: Sequence[float], g: Geometry
+) -> tuple[list[float], float]:
+    """The wheel angles of the body twist direction (sx, sy, st), each nearest modulo pi to
+    `beta`, and the largest change from `beta`. A wheel at the ICR keeps its angle."""
+    out = [0.0, 0.0, 0.0, 0.0]
+    worst = 0.0
+    for i in range(4):
+        vx = sx - g.py[i] * st
+        vy = sy + g.px[i] * st
+        b = float(beta[i])
+        a = b if vx * vx + vy * vy < _AT_ICR else nearest_mod_pi(math.atan2(vy, vx), b)
+        out[i] = a
+        worst = max(worst, abs(a - b))
+    return out, worst
+
+
+def feasible_references(
+    grad: Sequence[float],
+    theta: float,
+    beta_now: Sequence[float],
+    sigma_now: Sequence[float],
+    branch: float,
+    params: VehicleParams,
+) -> tuple[Vec4, float, float]:
+    """Feasible steering (see the module docstring): the references, the largest angle from a
+    wheel to (7.13)'s configuration, and the branch (+-1) the target was taken on.
+
+    `sigma_now` is the present unit twist direction (sign-continuous), `branch` the last
+    tick's (0: none yet)."""
+    return _feasible_references(
+        float(grad[0]),
+        float(grad[1]),
+        float(grad[2]),
+        theta,
+        beta_now,
+        (float(sigma_now[0]), float(sigma_now[1]), float(sigma_now[2])),
+        branch,
+        geometry_of(params),
+        params.steer_rate_max / params.steer_gain,
+    )
+
+
+def _feasible_references(
+    gx: float,
+    gy: float,
+    gt: float,
+    theta: float,
+    beta: Sequence[float],
+    sig: Vec3,
+    branch: float,
+    g: Geometry,
+    lead: float,
+) -> tuple[Vec4, float, float]:
+    c, s = math.cos(theta), math.sin(theta)
+    # (7.13) as a body twist direction: R g (each wheel along its own velocity under it)
+    bx, by, bt = c * gx + s * gy, -s * gx + c * gy, gt
+    n = math.sqrt(bx * bx + by * by + bt * bt)
+    b0, b1, b2, b3 = float(beta[0]), float(beta[1]), float(beta[2]), float(beta[3])
+    if n * n < _GRAD_EPS:
+        return (b0, b1, b2, b3), 0.0, branch
+    ux, uy, ut = bx / n, by / n, bt / n
+    dot = sig[0] * ux + sig[1] * uy + sig[2] * ut
+    if branch == 0.0:
+        branch = 1.0 if dot >= 0.0 else -1.0
+    elif branch * dot < -_BRANCH_HYSTERESIS:
+        branch = -branch
+    tx, ty, tt = branch * ux, branch * uy, branch * ut
+    goal, err = _config_angles(tx, ty, tt, beta, g)
+    if err <= lead:
+        return (goal[0], goal[1], goal[2], goal[3]), err, branch
+    # Along the great circle from sig to the target, the furthest configuration that every
+    # wheel is within `lead` of: cos(a) sig + sin(a) w, w the unit tangent towards the target.
+    cos_a = max(-1.0, min(1.0, branch * dot))
+    wx, wy, wt = tx - cos_a * sig[0], ty - cos_a * sig[1], tt - cos_a * sig[2]
+    wn = math.sqrt(wx * wx + wy * wy + wt * wt)
+    best = goal
+    if wn > 1e-12:
+        wx, wy, wt = wx / wn, wy / wn, wt / wn
+        alpha = math.acos(cos_a)
+        lo, hi = 0.0, 1.0
+        found = False
+        for _ in range(_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            ca, sa = math.cos(alpha * mid), math.sin(alpha * mid)
+            cand, step = _config_angles(
+                ca * sig[0] + sa * wx, ca * sig[1] + sa * wy, ca * sig[2] + sa * wt, beta, g
+            )
+            if step <= lead:
+                lo, best, found = mid, cand, True
+            else:
+                hi = mid
+                if not found:
+                    best = cand
+    # No step is small enough for every wheel when one is at (or next to) the ICR: on the way
+    # out its line is wherever the ICR leaves it. It turns there at its rate limit (a wheel
+    # at the ICR barely rolls) while the others move by the smallest step.
+    out = [0.0, 0.0, 0.0, 0.0]
+    for i in range(4):
+        b = float(beta[i])
+        out[i] = max(b - lead, min(b + lead, best[i]))
+    return (out[0], out[1], out[2], out[3]), err, branch
+
+
+def alignment(sig_rg: float, gx: float, gy: float, gt: float, angle: float) -> float:
+    """The share of the energy shaping kept while the twist is phi from (7.13)'s: 1 at phi = 0,
+    falling as cos(phi) does to 0 at phi = `angle` and beyond (cos(phi) = |Sigma^T R g| / |g|,
+    Sigma being a unit vector)."""
+    g2 = gx * gx + gy * gy + gt * gt
+    if g2 < _GRAD_EPS:
+        return 1.0
+    cos_phi = abs(sig_rg) / math.sqrt(g2)
+    c0 = math.cos(angle)
+    return max(0.0, min(1.0, (cos_phi - c0) / (1.0 - c0)))
+
+
 def gravity_body_force(tilt: tuple[float, float], params: VehicleParams) -> tuple[float, float]:
     """Gravity's pull [N] in the body frame on a vehicle pitched and rolled by `tilt` [rad]."""
     w = params.mass * GRAVITY
@@ -251,13 +391,24 @@ def pbc_step(
     kd = state.kd
     p_i, on = state.p_i, state.integral_on
     if settings.ki > 0.0 and not on:
-        on = abs(p1) <= settings.integral_p1_bound and abs(sig_rg) <= settings.integral_force_bound
+        # The whole pull, not its part along the present motion (Sigma^T R g): with the wheels
+        # across the pull that part is small however far the target is. |g| is the most any
+        # unit Sigma can see (7.12), what the pull along the motion becomes once the wheels
+        # are on (7.13).
+        pull = math.sqrt(gx * gx + gy * gy + gt * gt)
+        on = abs(p1) <= settings.integral_p1_bound and pull <= settings.integral_force_bound
 
     es = -r_w * sig_rg / xx
+    if settings.aligned_propulsion:
+        es *= alignment(sig_rg, gx, gy, gt, settings.align_angle)
     tau = [es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3]
 
     if on:
         p_i += dt * (-ups * sig_rg)
+        # The integral's own force along the motion, kd kI Upsilon |X|^2 p_I / r_w^2, is held
+        # within the largest disturbance it is meant to cancel.
+        p_max = settings.integral_force_bound * r_w * r_w / (kd * settings.ki * ups * xx)
+        p_i = max(-p_max, min(p_max, p_i))
         k = -kd * settings.ki * ups / r_w * (p1 - p_i)
         tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
 
@@ -268,6 +419,8 @@ def pbc_step(
         else:
             # At rest: along the pull, faded in over the last 5 % of the breakaway force.
             pull = -ups * sig_rg
+            if settings.aligned_propulsion:
+                pull *= alignment(sig_rg, gx, gy, gt, settings.align_angle)
             breakaway = ups * ts0 * sum(abs(xi) for xi in xs) / r_w
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
         f = settings.friction_compensation * ts0 * direction
@@ -285,7 +438,17 @@ def pbc_step(
 
     volts = torques_to_volts(tau, m.phidot, params, d2_estimate)
 
-    refs = _steering_references(grad, m.theta, m.beta, geom)
+    branch = state.branch
+    if settings.feasible_steering:
+        lead = params.steer_rate_max / params.steer_gain
+        refs, steer_err, branch = _feasible_references(
+            gx, gy, gt, m.theta, m.beta, kin.sigma, branch, geom, lead
+        )
+    else:
+        refs = _steering_references(grad, m.theta, m.beta, geom)
+        steer_err = 0.0
+        for i in range(4):
+            steer_err = max(steer_err, abs(refs[i] - float(m.beta[i])))
     cmd = Command(
         volts=volts,
         pair=pair,
@@ -294,5 +457,7 @@ def pbc_step(
         tau=(tau[0], tau[1], tau[2], tau[3]),
         p1=p1,
         grad=grad,
+        steer_error=steer_err,
     )
-    return cmd, ControllerState(kd=kd, p_i=p_i, integral_on=on, sigma=kin.sigma, pair=pair)
+    nxt = ControllerState(kd=kd, p_i=p_i, integral_on=on, sigma=kin.sigma, pair=pair, branch=branch)
+    return cmd, nxt

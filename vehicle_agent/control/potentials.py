@@ -261,10 +261,12 @@ def _arc(
             tx += dff_dpsi * dpsi_x
             ty += dff_dpsi * dpsi_y
         eth = wrap_angle(th - tangent)
-        u += 0.5 * kth * eth * eth
-        gx -= kth * eth * tx
-        gy -= kth * eth * ty
-        gth += kth * eth
+        cap = spec.heading_pull_max
+        uh, fh = _huber(eth, kth, None if cap is None or kth <= 0.0 else cap / kth)
+        u += uh
+        gx -= fh * tx
+        gy -= fh * ty
+        gth += fh
     ds = a_der * r0 * spec.direction
     return u + a_val, (gx + ds * dpsi_x, gy + ds * dpsi_y, gth)
 
