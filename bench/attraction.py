@@ -144,12 +144,12 @@ def simulate(
         tel[:, 6:10],
         diag[:, _REF],
         np.array(driving),
-        _errors(case, sim, tel),
+        _errors(case, sim, tel, controller),
         sim.params.steer_gain,
     )
 
 
-def _errors(case: Case, sim: Simulation, tel: np.ndarray) -> np.ndarray:
+def _errors(case: Case, sim: Simulation, tel: np.ndarray, controller: ControllerFn) -> np.ndarray:
     pot = sim.legs[0].potential
     if isinstance(pot, PointPotential):
         e = np.hypot(tel[:, 1] - pot.target.x, tel[:, 2] - pot.target.y)
@@ -160,29 +160,31 @@ def _errors(case: Case, sim: Simulation, tel: np.ndarray) -> np.ndarray:
         eh = np.abs(np.remainder(tel[:, 3] - pot.heading + math.pi, 2 * math.pi) - math.pi)
         return np.column_stack([off, eh])
     assert isinstance(pot, ArcPotential)
-    r0, h0 = _arc_steady_state(pot)
+    r0, h0 = _arc_steady_state(pot, controller)
     rx, ry = tel[:, 1] - pot.center.x, tel[:, 2] - pot.center.y
     tangent = np.arctan2(ry, rx) + pot.direction * 0.5 * math.pi + pot.heading_offset
     eh = np.remainder(tel[:, 3] - tangent - h0 + math.pi, 2 * math.pi) - math.pi
     return np.column_stack([np.abs(np.hypot(rx, ry) - r0), np.abs(eh)])
 
 
-_STEADY: dict[str, tuple[float, float]] = {}
+_STEADY: dict[tuple[str, ControllerFn], tuple[float, float]] = {}
 
 
-def _arc_steady_state(pot: ArcPotential) -> tuple[float, float]:
-    """Radius and heading to the tangent the arc's potential settles at (the inter-row form
-    (8.1) keeps the centre off r0 and the body off the tangent: its four wheels cannot all be
-    on their rings), from an ideal run started on the circle on its tangent."""
-    hit = _STEADY.get(pot.form)
+def _arc_steady_state(pot: ArcPotential, controller: ControllerFn) -> tuple[float, float]:
+    """Radius and heading to the tangent `controller` settles at on the arc, from an ideal run
+    started on the circle on its tangent: the inter-row form (8.1) keeps the PBC's centre off
+    r0 and its body off the tangent (its four wheels cannot all be on their rings), while the
+    baseline tracks the centre line itself."""
+    key = (pot.form, controller)
+    hit = _STEADY.get(key)
     if hit is not None:
         return hit
     sc = scenario(Case(f"arc_{pot.form}", 0.0, 0.0, 0), duration_s=30.0)
     sc = sc.model_copy(update={"sensors": "ideal", "static_friction": False})
-    res = Simulation(sc, stop_last=False).run()
+    res = Simulation(sc, controller=controller, stop_last=False).run()
     t = res.column("t")
     er, eh = arc_errors(res, pot, t > 20.0)
-    _STEADY[pot.form] = hit = (RADIUS + float(np.mean(er)), float(np.mean(eh)))
+    _STEADY[key] = hit = (RADIUS + float(np.mean(er)), float(np.mean(eh)))
     return hit
 
 

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from bench import (
+    attraction,
     base_station,
     field_chain,
     loop_jitter,
@@ -29,6 +30,7 @@ def main() -> None:
         ("speed", speed),
         ("tracking", tracking),
         ("point", point),
+        ("attraction", attraction),
         ("planning", planning),
         ("field_chain", field_chain),
         ("telemetry_latency", telemetry_latency),

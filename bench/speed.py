@@ -11,6 +11,7 @@ from typing import Any
 
 from bench.cases import circle, line
 from protocol import ControllerSettings, LinePotential, Point2D, VehicleParams
+from protocol.defaults import PATH_CONTROLLER
 from vehicle_agent import accel
 from vehicle_agent.sim.simulator import Simulation, run_scenario
 
@@ -46,16 +47,19 @@ def integration_error() -> dict[str, float]:
     return out
 
 
-def controller_step_us(compiled: bool = False) -> float:
-    """Median time of one PBC step on a line leg (the pure or the compiled module)."""
+def controller_step_us(compiled: bool = False, turning: bool = False) -> float:
+    """Median time of one PBC step on a line leg with the tuned defaults (the pure or the
+    compiled module); `turning`: with the wheels far from (7.13)'s angles, where feasible
+    steering searches for the furthest step the wheels can follow."""
     mod = accel.load("pbc", accelerated=compiled)
     params = VehicleParams()
     pot = LinePotential(
         origin=Point2D(x=0, y=0), heading=0.0, length=100, kc=1280, lateral_pull_max=1600
     )
-    settings = ControllerSettings(kd=7.0, v_ref=1.0, td=0.05, friction_compensation=0.9)
+    settings = ControllerSettings(**(PATH_CONTROLLER | {"kd": 7.0}))
     state = mod.ControllerState(kd=7.0)
-    m = mod.Measured(3.0, 0.02, 0.01, 1.0, (0.01, 0.012, 0.011, 0.01), (4.3, 4.3, 4.4, 4.3))
+    beta = (1.2, 0.9, 1.0, 1.3) if turning else (0.01, 0.012, 0.011, 0.01)
+    m = mod.Measured(3.0, 0.02, 0.01, 1.0, beta, (4.3, 4.3, 4.4, 4.3))
     times = []
     for _ in range(5000):
         t0 = time.perf_counter()
@@ -69,9 +73,11 @@ def run() -> dict[str, Any]:
         "realtime": realtime_factor(),
         "integration": integration_error(),
         "controller_us": controller_step_us(),
+        "controller_us_turning": controller_step_us(turning=True),
     }
     if accel.is_compiled(accel.load("pbc")):
         out["controller_us_compiled"] = controller_step_us(compiled=True)
+        out["controller_us_compiled_turning"] = controller_step_us(compiled=True, turning=True)
     return out
 
 
@@ -92,10 +98,16 @@ def report(res: dict[str, Any]) -> str:
             f"  closed-loop integration error vs 16 RK4 substeps, 60 s:"
             f" line {ie['line_mm']:.4f} mm,"
             f" circle {ie['circle_mm']:.4f} mm",
-            f"  controller step median: {res['controller_us']:.1f} us (python)"
+            f"  controller step median (tuned line leg): {res['controller_us']:.1f} us (python)"
             + (
                 f", {res['controller_us_compiled']:.1f} us (compiled)"
                 if "controller_us_compiled" in res
+                else ""
+            )
+            + f"; while the wheels turn far: {res['controller_us_turning']:.1f} us"
+            + (
+                f", {res['controller_us_compiled_turning']:.1f} us"
+                if "controller_us_compiled_turning" in res
                 else ""
             ),
         ]

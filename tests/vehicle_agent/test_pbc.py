@@ -17,6 +17,7 @@ from protocol import (
     VehicleParams,
 )
 from vehicle_agent.control import ControllerState, Measured, pbc_step, steering_references
+from vehicle_agent.control.pbc import alignment, feasible_references
 from vehicle_agent.model import c1_matrix, c2_matrix, icr_steering, kinematics, sigma_thesis
 
 P = VehicleParams(voltage_max=1e6)  # no saturation unless a test asks for it
@@ -226,3 +227,100 @@ def test_gravity_feed_forward_cancels_the_slope_in_5_6(b1, b2, th, slope, downhi
         m, pot, ControllerSettings(kd=8.0, gravity_compensation=1.0), state, P, 0.02
     )
     assert blind.tau == without.tau
+
+
+# --- the project's additions (README / docs/controller.md) -------------------------------------
+
+
+def test_integral_action_waits_for_the_whole_pull_whatever_the_wheels_angles():
+    """From rest with the wheels straight and the target 15 m to the side, |p1| = 0 and the
+    pull along the motion is nil, but the whole pull is max_pull: integral action stays off
+    (it wound up from t = 0, issue 14); 10 cm from the target it starts."""
+    beta = [0.0] * 4
+    k = kinematics(beta, P)
+    s = ControllerSettings(kd=8.0, ki=0.1, integral_force_bound=400.0)
+    state = ControllerState(kd=8.0, sigma=k.sigma)
+    far = PointPotential(target=Pose2D(x=0.0, y=15.0, theta=0.0), kp=(1600,) * 3, max_pull=1000)
+    cmd, st1 = pbc_step(measured(0, 0, 0, beta, [0] * 4), far, s, state, P, 0.02)
+    assert abs(np.dot(k.sigma, rot(0.0) @ np.array(cmd.grad))) < 1.0  # across the pull
+    assert not st1.integral_on and st1.p_i == 0.0
+    near = far.model_copy(update={"target": Pose2D(x=0.0, y=0.1, theta=0.0)})
+    _, st2 = pbc_step(measured(0, 0, 0, beta, [0] * 4), near, s, state, P, 0.02)
+    assert st2.integral_on
+
+
+def test_the_integral_force_is_held_within_its_bound():
+    """A vehicle held in place (static friction, a stone) cannot wind the integral up beyond
+    the force it is meant to cancel: kd kI Upsilon |X|^2 |p_I| / r_w^2 <= integral_force_bound."""
+    beta = [0.3] * 4
+    k = kinematics(beta, P)
+    x = np.array(k.x)
+    pot = PointPotential(target=Pose2D(x=0.1, y=0.0, theta=0.0), kp=(1600,) * 3)
+    s = ControllerSettings(kd=8.0, ki=2.0, integral_force_bound=300.0)
+    state = ControllerState(kd=8.0, sigma=k.sigma)
+    for _ in range(2000):
+        _, state = pbc_step(measured(0, 0, 0, beta, [0] * 4), pot, s, state, P, 0.02)
+    force = 8.0 * 2.0 * k.upsilon * (x @ x) * abs(state.p_i) / P.r_w**2
+    assert force == pytest.approx(300.0)
+
+
+LEAD = P.steer_rate_max / P.steer_gain
+
+
+@given(ang, ang, st.floats(-2000, 2000), st.floats(-2000, 2000), st.floats(-2000, 2000), ang)
+def test_feasible_references_are_one_icr_that_every_wheel_can_reach(b1, b2, gx, gy, gt, th):
+    """Every reference within steer_rate_max / steer_gain of its wheel (no steering loop is
+    asked for more than its rate limit), the four on one ICR (the C1 rows share a null
+    vector), on the way to (7.13)'s configuration; and (7.13) itself once within reach."""
+    assume(np.linalg.norm(sigma_thesis(b1, b2, P)) > 1e-2)
+    beta = icr_steering(b1, b2, P)
+    k = kinematics(beta, P)
+    g = np.array([gx, gy, gt])
+    assume(np.linalg.norm(g) > 1.0)
+    refs, err, branch = feasible_references(g, th, beta, k.sigma, 0.0, P)
+    step = np.abs(np.array(refs) - beta)
+    assert step.max() <= LEAD + 1e-12
+    assert branch in (-1.0, 1.0)
+    goal = np.array(steering_references(g, th, beta, P))
+    assert err == pytest.approx(np.abs(goal - beta).max(), abs=1e-9)
+    if err <= LEAD:
+        np.testing.assert_allclose(refs, goal, atol=1e-12)
+        return
+    _, sv, vt = np.linalg.svd(c1_matrix(refs, P))
+    if step.max() < LEAD * (1 - 1e-9):  # not a wheel next to the ICR turning at its limit
+        assert sv[-1] < 1e-6
+        # the twist the references make is nearer (7.13)'s than the present one
+        u = rot(th) @ g / np.linalg.norm(g)
+        assert abs(vt[-1] @ u) >= abs(np.dot(k.sigma, u)) - 1e-9
+
+
+@pytest.mark.parametrize(("dot", "held"), [(-0.1, 1.0), (-0.3, -1.0), (0.5, 1.0)])
+def test_the_steering_branch_keeps_its_sense_until_the_other_is_clearly_nearer(dot, held):
+    """With the wheels straight (Sigma = x) and the pull turned just past the perpendicular,
+    the configuration goes on towards the branch it was heading for; further past, it flips."""
+    beta = [0.0] * 4
+    g = (dot, math.sqrt(1 - dot * dot), 0.0)
+    _, _, branch = feasible_references(g, 0.0, beta, (1.0, 0.0, 0.0), 1.0, P)
+    assert branch == held
+    _, _, fresh = feasible_references(g, 0.0, beta, (1.0, 0.0, 0.0), 0.0, P)
+    assert fresh == math.copysign(1.0, dot)  # no branch yet: the nearest
+
+
+@given(ang, ang, ang, st.floats(0.1, 1.5))
+def test_aligned_propulsion_scales_the_energy_shaping_by_the_alignment(b1, b2, th, angle):
+    """tau_es times max(0, (cos phi - cos a) / (1 - cos a)), phi the angle between Sigma and
+    R g: all of (7.4) when the wheels are on (7.13), none while they are a or more off it."""
+    assume(np.linalg.norm(sigma_thesis(b1, b2, P)) > 1e-2)
+    beta = icr_steering(b1, b2, P)
+    k = kinematics(beta, P)
+    pot = PointPotential(target=Pose2D(x=1.0, y=-2.0, theta=0.5), kp=(160, 80, 80))
+    m = measured(0.3, 0.4, th, beta, [0.0] * 4)
+    state = ControllerState(kd=8.0, sigma=k.sigma)
+    thesis, _ = pbc_step(m, pot, ControllerSettings(kd=8.0), state, P, 0.02)
+    on = ControllerSettings(kd=8.0, aligned_propulsion=True, align_angle=angle)
+    cmd, _ = pbc_step(m, pot, on, state, P, 0.02)
+    g = rot(th) @ np.array(thesis.grad)
+    cos_phi = abs(np.dot(k.sigma, g)) / np.linalg.norm(g)
+    share = max(0.0, (cos_phi - math.cos(angle)) / (1 - math.cos(angle)))
+    np.testing.assert_allclose(cmd.tau, share * np.array(thesis.tau), rtol=1e-9, atol=1e-9)
+    assert alignment(float(np.dot(k.sigma, g)), *thesis.grad, angle) == pytest.approx(share)

@@ -93,9 +93,10 @@ def test_line_gradient_matches_finite_differences(
     st.booleans(),
     st.floats(-math.pi, math.pi),
     layouts(),
+    st.none() | st.floats(50, 3000),
 )
 def test_arc_gradient_matches_finite_differences(
-    x, y, th, r0, cw, form, sweep, stop, ff, start, layout
+    x, y, th, r0, cw, form, sweep, stop, ff, start, layout, heading_cap
 ):
     spec = ArcPotential(
         center=Point2D(x=0.5, y=0.25),
@@ -108,6 +109,7 @@ def test_arc_gradient_matches_finite_differences(
         curvature_feedforward=ff,
         heading_offset=0.3,
         lateral_pull_max=700.0 if ff else None,
+        heading_pull_max=heading_cap,
     )
     rx, ry = x - 0.5, y - 0.25
     assume(math.hypot(rx, ry) > 0.5)
@@ -285,3 +287,28 @@ def test_wheel_mount_layout_is_general():
         )
     )
     assert layout[0] == (1.0, 0.4)
+
+
+@given(st.floats(-math.pi, math.pi), st.floats(100, 3000))
+def test_the_capped_heading_term_is_8_2_within_its_cap_and_bounded_beyond(err, cap):
+    """heading_pull_max leaves (8.2) as it is while Kth |e| <= cap, and caps its torque."""
+    kth = 1600.0
+    spec = ArcPotential(
+        center=Point2D(x=0, y=0),
+        radius=5.0,
+        form="heading",
+        kc=0.0,
+        ka=0.0,
+        kth=kth,
+        start_angle=0.0,
+        heading_pull_max=cap,
+    )
+    tangent = -math.pi / 2  # clockwise at psi = 0, the point (5, 0)
+    assume(abs(abs(err) - math.pi) > 1e-3)
+    u, g = evaluate(spec, (5.0, 0.0, tangent + err), SQUARE)
+    if kth * abs(err) <= cap:
+        assert u == pytest.approx(0.5 * kth * err * err)
+        assert g[2] == pytest.approx(kth * err)
+    else:
+        assert g[2] == pytest.approx(math.copysign(cap, err))
+        assert u == pytest.approx(cap * (abs(err) - 0.5 * cap / kth))

@@ -64,6 +64,7 @@ class LegSequencer:
         self._arc_prev: float | None = None
         self._can_fade = False
         self._stop_end: tuple[float, float, float] | None = None
+        self._fade = 0.0
 
     @property
     def leg(self) -> DriveLeg:
@@ -81,6 +82,7 @@ class LegSequencer:
         # resolved once per leg, not per tick
         stops = isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
         self._stop_end = path_end(pot) if stops else None
+        self._fade = pot.fade_length if isinstance(pot, LinePotential | ArcPotential) else 0.0
         self._can_fade = (
             isinstance(pot, LinePotential | ArcPotential)
             and pot.stop_at_end
@@ -108,23 +110,25 @@ class LegSequencer:
 
     def _stopped_near_end(self, est: Estimate) -> bool:
         end = self._stop_end
-        if end is None:
-            return False
+        if end is None or self._remaining(est) > self._fade:
+            return False  # not in the fading pull yet (a closed arc begins at its end)
         tol = self.leg.tolerance
         return est.speed <= tol.speed and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
+
+    def _remaining(self, est: Estimate) -> float:
+        """Path left to travel on a line or arc leg [m]."""
+        pot = self.potential
+        if isinstance(pot, LinePotential):
+            return path_length(pot) - progress(pot, (est.x, est.y, est.theta))
+        if isinstance(pot, ArcPotential):
+            return pot.radius * (pot.sweep - self._arc_travel)
+        return 0.0
 
     def settings(self, est: Estimate) -> ControllerSettings:
         """The leg's controller settings; inside the fading pull of a leg that stops, the
         adaptive damping is frozen (holding v_ref there would fight the fade)."""
-        pot = self.potential
-        if self._can_fade and isinstance(pot, LinePotential | ArcPotential):
-            remaining = path_length(pot) - (
-                progress(pot, (est.x, est.y, est.theta))
-                if isinstance(pot, LinePotential)
-                else pot.radius * self._arc_travel
-            )
-            if remaining <= pot.fade_length:
-                return self._fading[self.index]
+        if self._can_fade and self._remaining(est) <= self._fade:
+            return self._fading[self.index]
         return self.leg.controller
 
     def outside_hold(self, est: Estimate) -> bool:

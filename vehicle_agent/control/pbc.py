@@ -399,8 +399,10 @@ def pbc_step(
         on = abs(p1) <= settings.integral_p1_bound and pull <= settings.integral_force_bound
 
     es = -r_w * sig_rg / xx
+    share = 1.0
     if settings.aligned_propulsion:
-        es *= alignment(sig_rg, gx, gy, gt, settings.align_angle)
+        share = alignment(sig_rg, gx, gy, gt, settings.align_angle)
+        es *= share
     tau = [es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3]
 
     if on:
@@ -419,8 +421,7 @@ def pbc_step(
         else:
             # At rest: along the pull, faded in over the last 5 % of the breakaway force.
             pull = -ups * sig_rg
-            if settings.aligned_propulsion:
-                pull *= alignment(sig_rg, gx, gy, gt, settings.align_angle)
+            pull *= share
             breakaway = ups * ts0 * sum(abs(xi) for xi in xs) / r_w
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
         f = settings.friction_compensation * ts0 * direction
@@ -433,7 +434,8 @@ def pbc_step(
         tau = _add_gravity(tau, xs, xx, sx, sy, m.tilt, settings.gravity_compensation, params)
 
     if settings.v_ref is not None:
-        kd += dt * (m.speed - settings.v_ref) / settings.td
+        # adapted only as far as the potential drives (a vehicle stopped to steer is not slow)
+        kd += share * dt * (m.speed - settings.v_ref) / settings.td
         kd = min(settings.kd_max, max(settings.kd_min, kd))
 
     volts = torques_to_volts(tau, m.phidot, params, d2_estimate)
