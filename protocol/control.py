@@ -36,10 +36,10 @@ class ControllerSettings(BaseModel):
         (7.13)'s (on the sphere of twist directions) that no wheel is further from than its
         steering loop covers at its rate limit, and the whole configuration keeps one branch
         modulo pi with hysteresis (False = (7.13) per wheel, the thesis's law).
-    aligned_propulsion: while the wheels are far from (7.13)'s angles, the energy shaping
-        pushes only with the part of the pull its direction of motion will keep: none while
-        the wheels are across it, all of it once they are within `align_angle` (False = the
-        thesis's law, which pushes along whatever direction the wheels give).
+    aligned_propulsion: while the wheels' twist is phi from (7.13)'s, the energy shaping keeps
+        the share (cos phi - cos a) / (1 - cos a) of (7.4), none from phi = a = `align_angle`
+        on: the damping stops a vehicle whose wheels are across the pull while they turn
+        (False = the thesis's law, which pushes along whatever direction the wheels give).
     align_angle: [rad] see aligned_propulsion.
     """
 

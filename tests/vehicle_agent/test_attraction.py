@@ -112,8 +112,9 @@ def test_the_issues_arc_drives_its_whole_circle_and_stops_at_its_end() -> None:
 @pytest.mark.parametrize(("direction", "heading"), [(2, 0), (3, 1), (6, 2)])
 def test_a_point_on_the_slope_from_rest_does_not_wind_up(direction: int, heading: int) -> None:
     """15 m away on a 5 deg slope, integral action only: it starts once the pull is small and
-    the vehicle slow, so it stops within 5 cm past the target (it went 1.5-3.5 m past it, the
-    integral wound up to 450-600 from t = 0) and settles within 1 cm and 0.2 deg."""
+    the vehicle slow, so it stops within 5 cm past the target (the integral wound up from
+    t = 0 to about 600, and the vehicle went up to 4.8 m past it) and settles within 1 cm and
+    0.2 deg."""
     sc, (tx, ty, th) = point_slope_case(direction, heading)
     res = run_scenario(sc)
     tel = res.telemetry
