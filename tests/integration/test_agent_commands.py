@@ -163,8 +163,13 @@ def test_abort_stops_the_vehicle_and_ends_the_mission(router: str, tmp_path: Pat
     try:
         assert rig.agent.run() is False
         assert rig.agent.mode == "aborted"
-        tel = rig.tel()
-        assert tel[-1, 0] < 15.0 and abs(tel[-1, V]) < 0.05
+        end = rig.platform.time
+        assert end < 15.0
+        # the run ends at the abort (the vehicle may be driving then); the platform it leaves
+        # makes a controlled stop
+        for _ in range(100):
+            rig.platform.tick()
+        assert np.abs(_window(rig.tel(), end + 1.0, end + 2.0)[:, V]).max() < 0.05
         p = rig.bridge.progress("av01")
         assert p is not None and not p.finished
     finally:
@@ -316,9 +321,10 @@ def test_live_tuning_from_the_base_is_validated_applied_and_logged(
 def test_manual_mode_over_the_base_link_drives_by_joystick_and_hands_back_paused(
     router: str, tmp_path: Path
 ) -> None:
-    """Manual at 10 s; the joystick (from the base, 10 Hz) crabs it sideways until 16 s and
-    then falls silent: the dead man's switch stops it. Back to auto, resumed: the same leg
-    goes on from where it stands and the mission completes as planned."""
+    """Manual at 10 s (the vehicle may be driving its lane then); the joystick (from the base,
+    10 Hz) crabs it sideways until 16 s and then falls silent: the dead man's switch stops it.
+    Back to auto, resumed: the same leg goes on from where it stands and the mission completes
+    as planned."""
     plan = small_plan(12)
     rig = Rig(router, tmp_path, plan, script={10.0: "manual", 24.0: "auto", 26.0: "resume"})
     nxt = {"t": 10.5}
@@ -337,12 +343,13 @@ def test_manual_mode_over_the_base_link_drives_by_joystick_and_hands_back_paused
         tel = rig.tel()
         leg = TELEMETRY_COLUMNS.index("leg")
         seq_at_10 = _window(tel, 9.9, 10.0)[-1, leg]
-        a, b = _window(tel, 10.0, 10.02)[0], _window(tel, 16.0, 16.02)[0]
+        # once it has come off the lane's speed, turned its wheels and ramped up (2 s)
+        a, b = _window(tel, 12.0, 12.02)[0], _window(tel, 16.0, 16.02)[0]
         dx, dy = b[1] - a[1], b[2] - a[2]
         heading = a[3]
-        # sideways (90 degrees from the heading), about 0.4 m/s after the steering and ramp
+        # sideways (90 degrees from the heading) at the joystick's 0.4 m/s
         assert abs(math.cos(math.atan2(dy, dx) - heading)) < 0.05
-        assert 1.2 < math.hypot(dx, dy) < 2.4
+        assert 1.4 < math.hypot(dx, dy) < 1.7
         stopped = _window(tel, 17.2, 26.0)
         assert np.abs(stopped[:, V]).max() < 0.01  # silent joystick: stopped within ~1 s
         assert set(_window(tel, 10.0, 26.0)[:, leg]) == {seq_at_10}  # no leg done by hand
