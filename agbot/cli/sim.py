@@ -69,7 +69,7 @@ def run_sim(
     if not quiet:
         print(
             f"simulating {scenario_path}: {scenario.duration_s:g} s at {scenario.control_hz:g} Hz, "
-            f"{len(scenario.legs)} legs, {scenario.sensors} sensors",
+            f"{len(scenario.legs)} legs, {scenario.sensors.profile} sensors, {scenario.estimator}",
             flush=True,
         )
     res = run_scenario(scenario, params)

@@ -201,7 +201,8 @@ def test_gravity_feed_forward_cancels_the_slope_in_5_6(b1, b2, th, slope, downhi
     beta = icr_steering(b1, b2, P)
     k = kinematics(beta, P)
     phidot = np.array(k.x) * k.upsilon * p1 / P.r_w
-    tilt = SensorSuite(SensorConfig(mode="ideal"), P, seed=0, slope=(slope, downhill)).tilt_at(th)
+    suite = SensorSuite(SensorConfig(profile="ideal"), P, seed=0, slope=(slope, downhill))
+    tilt = suite.tilt_at(th)
     pot = PointPotential(target=Pose2D(x=1.0, y=-2.0, theta=0.5), kp=(160, 80, 80))
     state = ControllerState(kd=8.0, sigma=k.sigma)
     m = Measured(0.3, 0.4, th, 0.0, tuple(beta), tuple(phidot))

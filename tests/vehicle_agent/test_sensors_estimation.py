@@ -1,4 +1,5 @@
-"""Simulated sensors (thesis tables 2.2-2.7) and the simple estimator."""
+"""Simulated sensors (thesis tables 2.2-2.7, harsh by default) and the estimators through
+GPS drop-outs and wheel slip (the EKF's own tests are in test_ekf.py)."""
 
 import math
 
@@ -7,7 +8,7 @@ import pytest
 
 from protocol import VehicleParams
 from protocol.vehicle import WheelMount
-from vehicle_agent.estimation import EstimatorConfig, SimpleEstimator
+from vehicle_agent.estimation import EkfEstimator, EstimatorConfig, SimpleEstimator
 from vehicle_agent.sim.analysis import lane_offsets
 from vehicle_agent.sim.plant import Loads, Plant, PlantState, motor_masters
 from vehicle_agent.sim.scenario import Scenario
@@ -15,18 +16,30 @@ from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
 from vehicle_agent.sim.simulator import run_scenario
 
 P = VehicleParams()
+# the thesis's own sensors (tables 2.2-2.7: a fibre-optic gyro, an RTK fix 50 ms late, no
+# odometry scale error), which the simple estimator was tuned on
+THESIS = {
+    "gyro_noise_dps": 0.014,
+    "gyro_bias_dps": 0.2,
+    "odometry_scale": 1.0,
+    "gps_latency_s": 0.05,
+}
 
 
-def drive(seconds, volts=2.0, sensors="realistic", outages=(), dt=0.02, seed=5):
+def drive(seconds, volts=2.0, sensors="realistic", outages=(), dt=0.02, seed=5, still_s=0.0, **cfg):
+    """2 V straight ahead from rest, after `still_s` at rest (negative times)."""
     plant = Plant(P)
     s = plant.settle(PlantState(beta=[0.0] * 4))
-    suite = SensorSuite(SensorConfig(mode=sensors, gps_outages=list(outages)), P, seed=seed)
+    config = SensorConfig(profile=sensors, gps_outages=list(outages), **cfg)
+    n0 = round(still_s / dt)
+    suite = SensorSuite(config, P, seed=seed, t0=-n0 * dt)
     m = motor_masters((0.0, 0.0), (0.0, 0.0), P.steer_gain, P.steer_rate_max)
     out = []
-    for k in range(round(seconds / dt)):
+    for k in range(-n0, round(seconds / dt)):
         t = k * dt
         out.append((t, s, suite.sample(t, s)))
-        s = plant.advance(s, dt, [volts] * 4, Loads(), m)
+        if k >= 0:
+            s = plant.advance(s, dt, [volts] * 4, Loads(), m)
     return out, suite
 
 
@@ -34,16 +47,53 @@ def test_gps_rate_noise_and_latency_are_the_rtk_receivers():
     log, _ = drive(30.0)
     fixes = [(t, r.gps) for t, _, r in log if r.gps is not None]
     assert len(fixes) == pytest.approx(300, abs=2)  # 10 Hz
-    # each fix is the position 50 ms before its delivery, plus 15 mm noise per axis
+    # each fix is the position 100 ms before its delivery, plus 15 mm noise per axis
     states = {round(t, 6): s for t, s, _ in log}
     errs = []
-    for t, g in fixes[1:]:  # (the first, at t = 0, has no history to look back on)
-        assert g.t_valid == pytest.approx(t - 0.05)
-        a, b = states.get(round(t - 0.06, 6)), states.get(round(t - 0.04, 6))
+    for t, g in fixes[2:]:  # (the first, before 0.1 s, have no history to look back on)
+        assert g.t_valid == pytest.approx(t - 0.1)
+        a, b = states.get(round(t - 0.12, 6)), states.get(round(t - 0.08, 6))
         if a is None or b is None:
             continue
         errs.append(g.y - 0.5 * (a.y + b.y))
     assert np.std(errs) == pytest.approx(0.015, rel=0.15)
+
+
+def test_a_scenario_sets_any_sensor_figure_and_a_string_is_the_profile():
+    harsh = SensorConfig.model_validate("realistic")
+    assert harsh == SensorConfig() == SensorConfig.model_validate({"profile": "realistic"})
+    assert (harsh.gyro_bias_dps, harsh.gyro_noise_dps, harsh.odometry_scale) == (0.5, 0.2, 1.01)
+    assert (harsh.gps_sigma_m, harsh.gps_latency_s, harsh.gps_hz) == (0.015, 0.1, 10.0)
+    assert harsh.compass_sigma_deg == 0.5 and harsh.dual_antenna_sigma_deg is None
+    some = SensorConfig.model_validate({"gps_latency_s": 0.2, "dual_antenna_sigma_deg": 0.1})
+    assert (some.profile, some.gps_latency_s, some.gyro_bias_dps) == ("realistic", 0.2, 0.5)
+    assert SensorConfig.model_validate("ideal").ideal
+    with pytest.raises(ValueError, match="ideal profile takes no noise figures"):
+        SensorConfig.model_validate({"profile": "ideal", "gps_sigma_m": 0.01})
+    with pytest.raises(ValueError, match="profile"):
+        SensorConfig.model_validate("noisy")
+    sc = Scenario.model_validate(
+        {
+            "duration_s": 1,
+            "sensors": {"gyro_bias_dps": 1.0},
+            "legs": [{"type": "point", "target": {"x": 1, "y": 0, "theta": 0}}],
+        }
+    )
+    assert sc.sensors.gyro_bias_dps == 1.0 and sc.estimator == "ekf"
+
+
+def test_dual_antenna_heading_comes_with_the_fix_when_the_receiver_has_two_antennas():
+    log, _ = drive(10.0, dual_antenna_sigma_deg=0.2)
+    pairs = [(t, r) for t, _, r in log if r.gps is not None]
+    assert all(r.gnss_heading is not None for _, r in pairs)
+    assert not any(r.gnss_heading is not None for _, _, r in log if r.gps is None)
+    states = {round(t, 6): s for t, s, _ in log}
+    errs = []
+    for _, r in pairs[2:]:
+        assert r.gnss_heading.t_valid == r.gps.t_valid
+        errs.append(r.gnss_heading.heading - states[round(r.gps.t_valid, 6)].theta)
+    assert math.degrees(np.std(errs)) == pytest.approx(0.2, rel=0.2)
+    assert all(r.gnss_heading is None for _, _, r in drive(2.0)[0])  # one antenna by default
 
 
 def test_compass_gyro_encoders_tachometers():
@@ -53,13 +103,21 @@ def test_compass_gyro_encoders_tachometers():
     assert math.degrees(np.std(comp)) == pytest.approx(0.5, rel=0.15)
     gyro = [r.gyro for _, _, r in log if r.gyro is not None]
     assert len(gyro) == pytest.approx(200, abs=2)  # 10 Hz
-    assert np.mean(gyro) == pytest.approx(suite.gyro_bias, abs=math.radians(0.01))
+    assert math.degrees(abs(suite.gyro_bias)) == pytest.approx(0.5, abs=0.01)  # the turn-on bias
+    assert math.degrees(np.std(gyro)) == pytest.approx(0.2, rel=0.15)
+    # four standard errors of 200 samples of 0.2 deg/s
+    assert np.mean(gyro) == pytest.approx(suite.gyro_bias, abs=math.radians(4 * 0.2 / 200**0.5))
     q = math.radians(0.0144)
     for _, _, r in log[::50]:
         assert all(abs(b / q - round(b / q)) < 1e-6 for b in r.beta)  # encoder counts
-    _, s, r = log[-1]
-    true = np.array(s.kin.x) * s.kin.upsilon * s.p1 / P.r_w
-    np.testing.assert_allclose(r.phidot, true, rtol=0.03)
+    # the tachometers read 1 % fast, within their 0.5 % noise per sample
+    ratios = [
+        w / (x * s.kin.upsilon * s.p1 / P.r_w)
+        for _, s, r in log[100:]
+        for w, x in zip(r.phidot, s.kin.x, strict=True)
+    ]
+    assert np.mean(ratios) == pytest.approx(1.01, abs=0.001)
+    assert np.std(ratios) == pytest.approx(0.005, rel=0.2)
 
 
 def test_gps_outage_and_ideal_mode():
@@ -79,9 +137,21 @@ def test_sensors_are_deterministic_given_the_seed():
     assert [r for _, _, r in a] != [r for _, _, r in c]
 
 
-def test_estimator_tracks_position_and_learns_the_gyro_bias():
-    log, suite = drive(60.0)
-    est = SimpleEstimator(P, EstimatorConfig(), x=0.0, y=0.0, theta=0.0)
+def _estimator(kind):
+    if kind == "ekf":
+        return EkfEstimator(P, SensorConfig().ekf_config(), x=0.0, y=0.0, theta=0.0)
+    return SimpleEstimator(P, EstimatorConfig(), x=0.0, y=0.0, theta=0.0)
+
+
+# the simple estimator on the thesis's sensors, the EKF on the harsh ones after its still phase
+CASES = {"simple": ({**THESIS}, 0.0), "ekf": ({}, 5.5)}
+
+
+@pytest.mark.parametrize("kind", ["simple", "ekf"])
+def test_estimator_tracks_position_and_learns_the_gyro_bias(kind):
+    cfg, still = CASES[kind]
+    log, suite = drive(60.0, still_s=still, **cfg)
+    est = _estimator(kind)
     errs, herrs = [], []
     for t, s, r in log:
         e = est.update(r)
@@ -130,35 +200,44 @@ def test_a_rectangular_layout_tracks_its_rows():
     assert abs(res.column("v")[res.column("t") > 10].mean() - 1.0) < 0.02
 
 
-def _slip_run(cfg: EstimatorConfig) -> tuple[list[tuple[float, bool, float]], SensorSuite]:
+def _slip_run(kind, blind=False):
     """2 V straight ahead (about 0.9 m/s), the wheels spinning 30 % over the ground from 10 to
-    20 s, and no GPS from 8 to 24 s: (t, slip flag, position error) per tick."""
+    20 s, and no GPS from 8 to 24 s: (t, slip flag, position error) per tick. `blind`: a
+    radar never believed."""
+    cfg, still = CASES[kind]
     plant = Plant(P)
     s = plant.settle(PlantState(beta=[0.0] * 4))
-    suite = SensorSuite(
-        SensorConfig(gps_outages=[(8.0, 24.0)], wheel_slip=[(10.0, 20.0, 0.3)]), P, seed=2
-    )
-    est = SimpleEstimator(P, cfg, x=0.0, y=0.0, theta=0.0)
+    n0 = round(still / 0.02)
+    sensors = SensorConfig(gps_outages=[(8.0, 24.0)], wheel_slip=[(10.0, 20.0, 0.3)], **cfg)
+    suite = SensorSuite(sensors, P, seed=2, t0=-n0 * 0.02)
+    never = {"slip_fraction": 100.0} if blind else {}
+    if kind == "ekf":
+        ekf = sensors.ekf_config().model_copy(update=never)
+        est = EkfEstimator(P, ekf, x=0.0, y=0.0, theta=0.0)
+    else:
+        est = SimpleEstimator(P, EstimatorConfig(**never), x=0.0, y=0.0, theta=0.0)
     m = motor_masters((0.0, 0.0), (0.0, 0.0), P.steer_gain, P.steer_rate_max)
     out = []
-    for k in range(round(24.0 / 0.02)):
+    for k in range(-n0, round(24.0 / 0.02)):
         t = k * 0.02
         e = est.update(suite.sample(t, s))
-        out.append((t, e.slip, math.hypot(e.x - s.x, e.y - s.y)))
-        s = plant.advance(s, 0.02, [2.0] * 4, Loads(), m)
-    return out, suite
+        if k >= 0:
+            out.append((t, e.slip, math.hypot(e.x - s.x, e.y - s.y)))
+            s = plant.advance(s, 0.02, [2.0] * 4, Loads(), m)
+    return out
 
 
-def test_radar_against_the_tachometers_flags_wheel_slip_and_keeps_dead_reckoning_honest():
+@pytest.mark.parametrize("kind", ["simple", "ekf"])
+def test_radar_against_the_tachometers_flags_wheel_slip_and_keeps_dead_reckoning_honest(kind):
     """Thesis section 2.1.4: the radar is there to detect slip. The flag rises within a
     second of the wheels starting to spin and falls within one of their gripping again;
-    scaled to the radar meanwhile, dead reckoning through the GPS gap ends several times
-    closer than on the tachometers alone."""
-    log, _ = _slip_run(EstimatorConfig())
+    believed meanwhile (the odometry scaled to it, or the EKF's speed measured by it), dead
+    reckoning through the GPS gap ends several times closer than on the tachometers alone."""
+    log = _slip_run(kind)
     flagged = [t for t, slip, _ in log if slip]
     assert flagged and 10.0 < flagged[0] < 11.0 and 20.0 < flagged[-1] < 21.0
     assert not any(slip for t, slip, _ in log if t < 10.0 or t > 21.0)  # no false alarm
-    blind, _ = _slip_run(EstimatorConfig(slip_fraction=100.0))  # a radar never believed
+    blind = _slip_run(kind, blind=True)
     assert not any(slip for _, slip, _ in blind)
     with_radar, without = log[-1][2], blind[-1][2]
     assert without > 2.0  # 30 % of about 9 m of spinning: the tachometers overstate it

@@ -17,6 +17,14 @@ class GpsFix(NamedTuple):
     vy: float
 
 
+class GnssHeading(NamedTuple):
+    """A dual-antenna GNSS heading [rad] (the baseline between the two antennas, along the
+    body's x axis), valid at time `t_valid` like the fix it comes with."""
+
+    t_valid: float
+    heading: float
+
+
 class Readings(NamedTuple):
     """Sensor outputs at one control tick; None where a sensor gave no new sample."""
 
@@ -29,3 +37,4 @@ class Readings(NamedTuple):
     phidot: tuple[float, float, float, float]
     radar: float | None
     tilt: tuple[float, float] | None  # (pitch, roll) [rad]: nose up, left side up positive
+    gnss_heading: GnssHeading | None = None  # where the receiver has two antennas

@@ -7,12 +7,11 @@ twist Sigma Upsilon p1. Position: that twist integrated (odometry) and corrected
 RTK fix, compared with the estimate at the fix's own (delayed) time. Through a GPS drop-out the
 odometry carries on alone, its uncertainty growing with the distance.
 
-Wheel slip (thesis section 2.1.4, the ground-speed radar): the radar's longitudinal speed is
-compared with the wheels'; a difference beyond `slip_fraction` of it (and `slip_min_mps`) for
-`slip_persist_s` flags slip, and while it is flagged the odometry is scaled to the radar's
-speed (the tachometers overstate a spinning wheel's travel). Tilt: pitch and roll low-passed
-over `tilt_tau_s` (the sensor is noisy; the slope changes slowly) for the gravity
-feed-forward.
+Wheel slip and tilt (`vehicle_agent.estimation.common`): while slip is flagged the odometry is
+scaled to the radar's speed (the tachometers overstate a spinning wheel's travel); pitch and
+roll are low-passed for the gravity feed-forward.
+
+`vehicle_agent.estimation.ekf.EkfEstimator` is the default; this one stays for comparison.
 """
 
 from __future__ import annotations
@@ -21,16 +20,17 @@ import math
 from collections import deque
 from typing import NamedTuple
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import Field
 
 from protocol.geometry import wrap_angle
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
+from vehicle_agent.estimation.common import GroundConfig, SlipDetector, TiltFilter
 from vehicle_agent.estimation.readings import Readings
 from vehicle_agent.model.kinematics import PAIR_12, Kin
 
 
-class EstimatorConfig(BaseModel):
+class EstimatorConfig(GroundConfig):
     """Filter settings.
 
     Position: a Kalman filter per axis on the odometry-propagated position. Its variance grows
@@ -40,17 +40,11 @@ class EstimatorConfig(BaseModel):
     Heading: complementary filter, gains per compass sample.
     """
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
     gps_sigma_m: float = Field(default=0.015, ge=0)
     odometry_scale: float = Field(default=0.01, ge=0)
     walk_m_sqrt_s: float = Field(default=0.001, ge=0)
     compass_gain: float = Field(default=0.02, gt=0, le=1)
     bias_gain: float = Field(default=0.002, ge=0, le=1)
-    tilt_tau_s: float = Field(default=1.0, gt=0)
-    slip_fraction: float = Field(default=0.15, gt=0)
-    slip_min_mps: float = Field(default=0.1, gt=0)
-    slip_persist_s: float = Field(default=0.5, ge=0)
 
     @classmethod
     def ideal(cls) -> EstimatorConfig:
@@ -58,7 +52,8 @@ class EstimatorConfig(BaseModel):
 
 
 class Estimate(NamedTuple):
-    """The estimated state. beta, phidot (4,) are the encoder and tachometer readings."""
+    """The estimated state. beta, phidot (4,) are the encoder and tachometer readings; speed
+    is the fused speed (the controller's v), corrected for the odometry's scale."""
 
     t: float
     x: float
@@ -80,6 +75,8 @@ class Estimate(NamedTuple):
     tilt: tuple[float, float] | None = None  # (pitch, roll) [rad], low-passed; None: no sensor
     slip: bool = False  # the wheels turn faster or slower than the ground passes (radar)
     radar: float | None = None  # the radar's last ground speed [m/s]
+    odometry_scale: float = 1.0  # the tachometers' reading over the true wheel speed
+    calibrating: bool = False  # the still phase is on: hold the vehicle still
 
 
 class SimpleEstimator:
@@ -122,12 +119,8 @@ class SimpleEstimator:
         self._t_prev: float | None = None
         self._last_fix = -math.inf
         self._hist: deque[tuple[float, float, float]] = deque(maxlen=128)
-        self._tilt: tuple[float, float] | None = None
-        self._tilt_t = 0.0
-        self._radar: float | None = None
-        self.slip = False
-        self._slip_since: float | None = None  # the radar has disagreed with the flag since
-        self._slip_scale = 1.0  # odometry scale while slipping: radar / wheels
+        self._tilt = TiltFilter(config.tilt_tau_s)
+        self._slip = SlipDetector(config)
 
     def update(self, r: Readings) -> Estimate:
         dt = 0.0 if self._t_prev is None else r.t - self._t_prev
@@ -152,11 +145,12 @@ class SimpleEstimator:
             self.theta = wrap_angle(self.theta + self._k_compass * e)
             self.bias -= self._k_bias * e
         if r.tilt is not None:
-            self._filter_tilt(r.t, r.tilt)
+            self._tilt.update(r.t, r.tilt)
+        slip = self._slip
         if r.radar is not None:
-            self._check_slip(r.t, abs(k * sx), r.radar)
-        if self.slip:
-            k *= self._slip_scale
+            slip.check(r.t, abs(k * sx), r.radar)
+        if slip.slip:
+            k *= slip.scale
         c, s = math.cos(self.theta), math.sin(self.theta)
         vx = k * (c * sx - s * sy)
         vy = k * (s * sx + c * sy)
@@ -195,34 +189,10 @@ class SimpleEstimator:
             position_sigma=math.sqrt(self._var),
             kin=kin,
             pair=self._pair,
-            tilt=self._tilt,
-            slip=self.slip,
-            radar=self._radar,
+            tilt=self._tilt.value,
+            slip=slip.slip,
+            radar=slip.radar,
         )
-
-    def _filter_tilt(self, t: float, tilt: tuple[float, float]) -> None:
-        if self._tilt is None:
-            self._tilt = tilt
-        else:
-            a = (t - self._tilt_t) / (self.cfg.tilt_tau_s + t - self._tilt_t)
-            p, q = self._tilt
-            self._tilt = (p + a * (tilt[0] - p), q + a * (tilt[1] - q))
-        self._tilt_t = t
-
-    def _check_slip(self, t: float, wheels: float, radar: float) -> None:
-        cfg = self.cfg
-        self._radar = radar
-        off = abs(wheels - radar) > max(cfg.slip_min_mps, cfg.slip_fraction * radar)
-        if off:
-            self._slip_scale = radar / wheels if wheels > 1e-3 else 1.0
-        if off == self.slip:
-            self._slip_since = None
-            return
-        if self._slip_since is None:
-            self._slip_since = t
-        if t - self._slip_since >= cfg.slip_persist_s:
-            self.slip = off
-            self._slip_since = None
 
     def _at(self, t: float) -> tuple[float, float]:
         h = self._hist

@@ -66,7 +66,7 @@ class FakeVehicle:
         self._loads = plant_mod.Loads(float(f[0]), float(f[1]), 0.0)
         self._masters = plant_mod.motor_masters
         self.sensors = SensorSuite(
-            SensorConfig(mode="realistic", wheel_slip=wheel_slip or []),
+            SensorConfig(profile="realistic", wheel_slip=wheel_slip or []),
             params,
             seed=seed,
             slope=slope,

@@ -30,8 +30,8 @@ from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.autopilot import Autopilot, Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
+from vehicle_agent.estimation.choose import make_estimator
 from vehicle_agent.estimation.readings import GpsFix, Readings
-from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.platforms.camera import Camera, CameraError
@@ -70,9 +70,7 @@ class CanPlatform:
             align_steering_rad=0.05,
         )
         self.legs = LegFeed(self.autopilot, first.seq, lambda: self.time)
-        self.estimator = SimpleEstimator(
-            params, EstimatorConfig(), x=start.x, y=start.y, theta=start.theta
-        )
+        self.estimator = make_estimator("ekf", params, x=start.x, y=start.y, theta=start.theta)
         self.est = self.estimator.update(
             Readings(0.0, None, False, None, None, (0.0,) * 4, (0.0,) * 4, None, None)
         )
@@ -109,11 +107,14 @@ class CanPlatform:
         if ready:
             readings = self._readings(t, taken)
             self.est = self.estimator.update(readings)
+        if ready and not self.est.calibrating:
             cmd = self.autopilot.control(t, self.est, self.est.beta, self.est.pair)
             self._grad = cmd.grad
             off = self.autopilot.halt == "off" or bool(self.faults)
             volts = (0.0,) * 4 if off else cmd.volts
             self._send(cmd.beta_ref, volts, enable=not off)
+        elif ready:  # the estimator's still phase: braked, the wheels held where they stand
+            self._send(self.est.beta, (0.0,) * 4, enable=False)
         else:
             self._send((0.0,) * 4, (0.0,) * 4, enable=False)
         self._ticked(t)

@@ -23,6 +23,7 @@ from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
+from vehicle_agent.sim.sensors import SensorConfig
 from vehicle_agent.sim.simulator import Simulation
 from vehicle_agent.sim.weeds import WeedField
 
@@ -40,7 +41,7 @@ class SimPlatform:
         start: Pose2D,
         world: World,
         params: VehicleParams | None = None,
-        sensors: Literal["ideal", "realistic"] = "realistic",
+        sensors: Literal["ideal", "realistic"] | SensorConfig = "realistic",
         disturbances: Disturbances | None = None,
         seed: int = 0,
         camera: CameraModel | None = None,

@@ -166,7 +166,8 @@ def summarize(res: SimResult) -> dict[str, object]:
     out: dict[str, object] = {
         "duration_s": float(t[-1]),
         "control_hz": res.scenario.control_hz,
-        "sensors": res.scenario.sensors,
+        "sensors": res.scenario.sensors.model_dump(mode="json"),
+        "estimator": res.scenario.estimator,
         "static_friction": res.scenario.static_friction,
         "legs": legs_out,
         "all_legs_completed": all(r.end_s is not None for r in res.leg_records)
@@ -180,6 +181,9 @@ def summarize(res: SimResult) -> dict[str, object]:
         "realtime_factor": float(t[-1]) / res.wall_s if res.wall_s > 0 else None,
         "controller_step_us_median": float(np.median(res.controller_us))
         if res.controller_us
+        else None,
+        "estimator_step_us_median": float(np.median(res.estimator_us))
+        if res.estimator_us
         else None,
     }
     if dist.drag_n > 0:

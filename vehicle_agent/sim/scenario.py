@@ -1,23 +1,26 @@
 """The closed-loop scenario file of `agbot sim` (JSON).
 
-Keys: duration_s, control_hz, seed, sensors ("ideal" | "realistic"), static_friction, start
-{x, y, theta}, disturbances {slope_deg, downhill_heading, drag_n, drag_start_s, gps_outages},
-legs. A leg is flat JSON: its `type` ("point" | "line" | "arc"), its geometry, optional
-potential gains (kp, kc, kth, ka, ...), optional controller gains (kd, ki, kd_min, kd_max,
-v_ref, td, integral_p1_bound, friction_compensation) and, for points, a `tolerance`. Omitted
-gains take the project's tuned defaults (`vehicle_agent.control.legs.LEG_DEFAULTS`).
+Keys: duration_s, control_hz, seed, sensors ("ideal" | "realistic", or the sensor model's
+figures: `vehicle_agent.sim.sensors.SensorConfig`), estimator ("ekf" | "simple"),
+static_friction, start {x, y, theta}, disturbances {slope_deg, downhill_heading, drag_n,
+drag_start_s, gps_outages}, legs. A leg is flat JSON: its `type` ("point" | "line" | "arc"),
+its geometry, optional potential gains (kp, kc, kth, ka, ...), optional controller gains (kd,
+ki, kd_min, kd_max, v_ref, td, integral_p1_bound, friction_compensation) and, for points, a
+`tolerance`. Omitted gains take the project's tuned defaults
+(`vehicle_agent.control.legs.LEG_DEFAULTS`).
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from protocol.geometry import Pose2D
 from vehicle_agent.control.legs import DriveLeg
+from vehicle_agent.estimation.settings import EstimatorKind
+from vehicle_agent.sim.sensors import SensorConfig
 
 
 class Disturbances(BaseModel):
@@ -52,7 +55,9 @@ class Scenario(BaseModel):
     # RK4 steps of the plant per control tick (the inputs are held over the tick either way)
     plant_substeps: int = Field(default=1, ge=1, le=1000)
     seed: int = 0
-    sensors: Literal["ideal", "realistic"] = "realistic"
+    sensors: SensorConfig = SensorConfig()
+    # the EKF, or the complementary filter it replaced (for comparison)
+    estimator: EstimatorKind = "ekf"
     static_friction: bool = True
     start: Pose2D = Pose2D(x=0.0, y=0.0, theta=0.0)
     disturbances: Disturbances = Disturbances()

@@ -24,8 +24,9 @@ from vehicle_agent.control.legs import DriveLeg, final_leg_stops
 from vehicle_agent.control.pbc import (
     Command,
 )
+from vehicle_agent.estimation.choose import Estimator, make_estimator
 from vehicle_agent.estimation.rows import RowFollower, RowPattern
-from vehicle_agent.estimation.simple import EstimatorConfig, SimpleEstimator
+from vehicle_agent.estimation.simple import EstimatorConfig
 from vehicle_agent.model.dynamics import slope_force
 from vehicle_agent.sim.camera import World
 from vehicle_agent.sim.plant import (
@@ -78,6 +79,7 @@ class SimResult:
     final_state: PlantState
     wall_s: float = 0.0
     controller_us: list[float] = field(default_factory=list)
+    estimator_us: list[float] = field(default_factory=list)
     implementation: str = "python"  # "compiled" when the accelerated plant and PBC ran
 
     def column(self, name: str) -> Array:
@@ -159,21 +161,37 @@ class Simulation(Autopilot):
         self.state: PlantState = self.plant.settle(
             impl.PlantState(x=st.x, y=st.y, theta=st.theta, beta=[0.0] * 4)
         )
-        sens_cfg = SensorConfig(
-            mode=scenario.sensors,
-            gps_outages=list(dist.gps_outages),
-            wheel_slip=list(dist.wheel_slip),
+        sensors = scenario.sensors
+        sens_cfg: SensorConfig = sensors.model_copy(
+            update={
+                "gps_outages": [*sensors.gps_outages, *dist.gps_outages],
+                "wheel_slip": [*sensors.wheel_slip, *dist.wheel_slip],
+            }
         )
+        ekf_cfg = sens_cfg.ekf_config()
+        # the still phase before t = 0 (its end left a few ticks to spare)
+        pre = round(ekf_cfg.calibration_s * scenario.control_hz)
+        pre = pre + 5 if pre > 0 else 0
         self.sensors = SensorSuite(
             sens_cfg,
             params,
             seed=scenario.seed,
             slope=(math.radians(dist.slope_deg), dist.downhill_heading),
+            t0=-pre * self.dt,
         )
-        est_cfg = EstimatorConfig.ideal() if scenario.sensors == "ideal" else EstimatorConfig()
-        self.estimator = SimpleEstimator(
-            params, est_cfg, x=st.x, y=st.y, theta=st.theta, accelerated=accelerated
+        self.estimator: Estimator = make_estimator(
+            scenario.estimator,
+            params,
+            x=st.x,
+            y=st.y,
+            theta=st.theta,
+            ekf=ekf_cfg,
+            simple=EstimatorConfig.ideal() if sensors.ideal else EstimatorConfig(),
+            accelerated=accelerated,
         )
+        for k in range(-pre, 0):
+            self.estimator.update(self.sensors.sample(k * self.dt, self.state))
+        self.est_us: list[float] = []
         f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
         self.loads: Loads = impl.Loads(float(f[0]), float(f[1]), 0.0)
         self.loads_dragged: Loads = impl.Loads(float(f[0]), float(f[1]), dist.drag_n)
@@ -184,13 +202,16 @@ class Simulation(Autopilot):
         self.diag: list[tuple[float, ...]] = []
         self._row_every = max(1, round(scenario.control_hz / row_camera_hz))
         self._row_rng = np.random.default_rng(scenario.seed + 0xC0FFEE)
-        self._row_noise = (0.0, 0.0) if scenario.sensors == "ideal" else (1e-3, math.radians(0.1))
+        self._row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, control (the autopilot), log, then integrate."""
         t = k * self.dt
         state = self.state
-        est = self.estimator.update(self.sensors.sample(t, state))
+        readings = self.sensors.sample(t, state)
+        c0 = time.perf_counter()
+        est = self.estimator.update(readings)
+        self.est_us.append((time.perf_counter() - c0) * 1e6)
         cmd = self.control(t, est, state.beta, state.pair, self._row_camera(k))
         seq = self.seq
         kin = state.kin
@@ -258,6 +279,7 @@ class Simulation(Autopilot):
             self.state,
             wall,
             self.ctrl_us,
+            self.est_us,
             self.implementation,
         )
 
