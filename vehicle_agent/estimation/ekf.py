@@ -28,8 +28,8 @@ samples are averaged; at its end b is their mean and its variance their spread s
 their number. `Estimate.calibrating` says the phase is on (a platform holds the vehicle still
 meanwhile). Later stops keep the bias learnt (step 4).
 
-Plain floats, the 6 x 6 covariance a flat row-major list: the module is compiled with the
-simulator's hot path (`vehicle_agent.accel`).
+Plain floats, the covariance packed (its upper triangle, 21 floats): the module is compiled
+with the simulator's hot path (`vehicle_agent.accel`).
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ _MIN_RADAR_MPS: Final = 0.05  # below this the radar's speed tells little
 _MIN_CAL_SAMPLES: Final = 5
 _NP: Final = N * (N + 1) // 2  # the packed covariance's length
 _SRC: Final = (ITH, IP, IS, IB)  # what the position step reads
+_NSRC: Final = 4
 
 
 def _wrap(a: float) -> float:
@@ -82,11 +83,11 @@ def _ix(i: int, j: int) -> int:
     """Where P[i][j] is in the packed covariance (the upper triangle, row by row)."""
     if i > j:
         i, j = j, i
-    return i * (11 - i) // 2 + j
+    return i * (2 * N - 1 - i) // 2 + j
 
 
 def _full(p: list[float]) -> list[float]:
-    """The packed covariance as a flat row-major 6 x 6."""
+    """The packed covariance as a flat row-major N x N."""
     return [p[_ix(i, j)] for i in range(N) for j in range(N)]
 
 
@@ -103,27 +104,27 @@ def _shear(p: list[float], i: int, j: int, e: float) -> None:
 
 
 def _advance_xy(p: list[float], e: list[float]) -> None:
-    """P <- F P F^T for F = I + E whose only rows are x (e[0:4]) and y (e[4:8]), over the
-    columns (theta, p, s, b): the position step."""
+    """P <- F P F^T for F = I + E whose only rows are x (e[:4]) and y (e[4:]), over the
+    columns _SRC (theta, p, s, b): the position step."""
     ax = [0.0] * N
     ay = [0.0] * N
     for c in range(N):
         vx = 0.0
         vy = 0.0
-        for q in range(4):
+        for q in range(_NSRC):
             pk = p[_ix(_SRC[q], c)]
             vx += e[q] * pk
-            vy += e[4 + q] * pk
+            vy += e[_NSRC + q] * pk
         ax[c] = vx
         ay[c] = vy
     exx = 0.0
     exy = 0.0
     eyy = 0.0
-    for q in range(4):
+    for q in range(_NSRC):
         src = _SRC[q]
         exx += e[q] * ax[src]
-        exy += e[4 + q] * ax[src]
-        eyy += e[4 + q] * ay[src]
+        exy += e[_NSRC + q] * ax[src]
+        eyy += e[_NSRC + q] * ay[src]
     pxx = p[_ix(IX, IX)] + 2.0 * ax[IX] + exx
     pxy = p[_ix(IX, IY)] + ax[IY] + ay[IX] + exy
     pyy = p[_ix(IY, IY)] + 2.0 * ay[IY] + eyy
@@ -290,7 +291,7 @@ class EkfEstimator:
         return list(self._x)
 
     def covariance(self) -> list[float]:
-        """The 6 x 6 covariance, flat and row-major, a copy."""
+        """The N x N covariance, flat and row-major, a copy."""
         return _full(self._p)
 
     # --- one tick ---------------------------------------------------------------------------
