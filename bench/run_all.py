@@ -9,6 +9,7 @@ from pathlib import Path
 
 from bench import (
     base_station,
+    estimation,
     field_chain,
     loop_jitter,
     planning,
@@ -28,6 +29,7 @@ def main() -> None:
     for name, mod in (
         ("speed", speed),
         ("tracking", tracking),
+        ("estimation", estimation),
         ("point", point),
         ("planning", planning),
         ("field_chain", field_chain),

@@ -177,6 +177,16 @@ def test_a_multipath_fix_is_refused_and_a_wrong_start_is_let_in():
     assert abs(e.x) < 0.05 and est.refused_total == cfg.gate_reset_count
 
 
+def test_a_dual_antenna_heading_halves_the_heading_error():
+    def heading_rms(cfg):
+        log, _ = _drive(30.0, cfg=cfg)
+        e = [math.remainder(e.theta - s.theta, 2 * math.pi) for t, s, e, _ in log if t > 10]
+        return math.degrees(math.sqrt(np.mean(np.square(e))))
+
+    one, two = heading_rms({}), heading_rms({"dual_antenna_sigma_deg": 0.1})
+    assert two < 0.7 * one and two < 0.06
+
+
 def test_ideal_sensors_are_followed_exactly():
     log, _ = _drive(10.0, still_s=0.0, cfg={"profile": "ideal"})
     assert max(math.hypot(e.x - s.x, e.y - s.y) for _, s, e, _ in log) < 1e-3
