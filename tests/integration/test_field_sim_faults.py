@@ -23,9 +23,13 @@ from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
 pytestmark = pytest.mark.slow  # one faulted mission, 16 s, shared by the module
 
-CUT = (100.0, 110.0)  # mid-row of lane 9
-GPS_SHORT = (250.0, 253.0)  # mid-row of lane 20
-GPS_LONG = (300.0, 310.0)
+# Times on this mission's own timeline, which the sensors' noise decides (re-timed for the
+# EKF and the harsh sensors). Not lane 9 any more: the sideways turn before it now takes 13 s
+# (the wheel pair choosing opposite branches of a 90 degree crab, issue 14's steering) and
+# hands the lane over 3.8 cm off.
+CUT = (155.0, 165.0)  # mid-row of lane 11
+GPS_SHORT = (262.0, 265.0)  # mid-row of lane 20
+GPS_LONG = (292.0, 302.0)  # mid-row of lane 22
 KILL = 400.0
 LINK_TIMEOUT = 2.0
 GPS_LIMIT = 5.0

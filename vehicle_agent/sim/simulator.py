@@ -2,7 +2,9 @@
 
 Each control tick (default 50 Hz): sample the sensors, update the estimate, advance the leg
 sequence, run the controller, then integrate the plant over the tick with the voltages held and
-the steering motors tracking the command. Deterministic given the scenario's seed.
+the steering motors tracking the command. Before t = 0 the vehicle stands still for the
+estimator's still phase (`EkfConfig.calibration_s`: the sensors sampled at rest, the gyro's
+bias calibrated), so a scenario's times are unchanged. Deterministic given the scenario's seed.
 """
 
 from __future__ import annotations
