@@ -10,6 +10,7 @@ from pathlib import Path
 from bench import (
     attraction,
     base_station,
+    estimation,
     field_chain,
     loop_jitter,
     planning,
@@ -29,6 +30,7 @@ def main() -> None:
     for name, mod in (
         ("speed", speed),
         ("tracking", tracking),
+        ("estimation", estimation),
         ("point", point),
         ("attraction", attraction),
         ("planning", planning),
