@@ -180,7 +180,7 @@ def _arc_steady_state(pot: ArcPotential, controller: ControllerFn) -> tuple[floa
     if hit is not None:
         return hit
     sc = scenario(Case(f"arc_{pot.form}", 0.0, 0.0, 0), duration_s=30.0)
-    sc = sc.model_copy(update={"sensors": "ideal", "static_friction": False})
+    sc = Scenario.model_validate({**sc.model_dump(), "sensors": "ideal", "static_friction": False})
     res = Simulation(sc, controller=controller, stop_last=False).run()
     t = res.column("t")
     er, eh = arc_errors(res, pot, t > 20.0)

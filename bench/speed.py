@@ -13,6 +13,7 @@ from bench.cases import circle, line
 from protocol import ControllerSettings, LinePotential, Point2D, VehicleParams
 from protocol.defaults import PATH_CONTROLLER
 from vehicle_agent import accel
+from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.simulator import Simulation, run_scenario
 
 REPEATS = 5
@@ -40,8 +41,10 @@ def realtime_factor() -> dict[str, float]:
 def integration_error() -> dict[str, float]:
     out = {}
     for name, sc in (("line", line(1)), ("circle", circle(2))):
-        a = run_scenario(sc.model_copy(update={"sensors": "ideal"}))
-        b = run_scenario(sc.model_copy(update={"sensors": "ideal", "plant_substeps": 16}))
+        a = run_scenario(Scenario.model_validate({**sc.model_dump(), "sensors": "ideal"}))
+        b = run_scenario(
+            Scenario.model_validate({**sc.model_dump(), "sensors": "ideal", "plant_substeps": 16})
+        )
         d = a.telemetry[:, 1:3] - b.telemetry[:, 1:3]
         out[name + "_mm"] = float(max(math.hypot(*row) for row in d) * 1000)
     return out

@@ -56,8 +56,9 @@ def test_a_far_start_converges_without_reversing_within_the_steering_rate(
 
 def test_the_thesis_steering_rocks_in_the_trap_the_feasible_steering_avoids() -> None:
     """The same start with (7.13) per wheel and the thesis's propulsion: it reverses again and
-    again, and asks the steering loops for far more than they can do."""
-    case = next(c for c in cases() if (c.kind, c.offset_m, c.heading_deg) == HARD[6])
+    again, and asks the steering loops for far more than they can do. (The issue's own trap:
+    with the EKF's estimate the 1 m, 225 deg start no longer traps the thesis's steering.)"""
+    case = next(c for c in cases() if (c.kind, c.offset_m, c.heading_deg) == HARD[5])
     thesis = {"feasible_steering": False, "aligned_propulsion": False}
     sc = scenario(case)
     leg = sc.legs[0]
