@@ -80,6 +80,24 @@ def _wait_healthy(api: httpx2.Client, proc: subprocess.Popen[bytes], timeout_s: 
     raise DemoError(f"the server did not answer within {timeout_s:g} s")
 
 
+def _wait_connected(
+    api: httpx2.Client,
+    h: dict[str, str],
+    vehicle: str,
+    proc: subprocess.Popen[bytes],
+    timeout_s: float,
+) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise DemoError(f"the vehicle's agent exited with code {proc.returncode}")
+        got = _ok(api.get("/api/v1/vehicles", headers=h))
+        if any(v["id"] == vehicle and v["connected"] for v in got):
+            return
+        time.sleep(0.2)
+    raise DemoError(f"vehicle {vehicle} did not connect within {timeout_s:g} s")
+
+
 def _ok(r: httpx2.Response, *also: int) -> Any:
     if r.status_code >= 400 and r.status_code not in also:
         raise DemoError(f"{r.request.method} {r.request.url.path}: {r.status_code} {r.text}")
@@ -127,9 +145,6 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             )
             mission = out / "mission.json"
             mission.write_text(api.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).text)
-            _ok(
-                api.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
-            )
             agent = subprocess.Popen(
                 [*AGBOT, "agent", "--connect", zenoh_ep, "--farm", "farm",
                  "--vehicle", DEMO_VEHICLE, "--data-dir", str(out / "vehicle"),
@@ -142,6 +157,11 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             procs.append(agent)
             report(f"  simulated vehicle {DEMO_VEHICLE} at {opts.speed:g}x real time; "
                    f"its own 3D view http://127.0.0.1:{viz_port}")  # fmt: skip
+            # the base sends out only a vehicle that is there (it heartbeats while it waits)
+            _wait_connected(api, h, DEMO_VEHICLE, agent, 60.0)
+            _ok(
+                api.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
+            )
             status = _follow(api, h, job["id"], procs, opts.timeout_s, report)
             if status != "done":
                 report(f"agbot demo: the job ended {status}; logs in {out}")

@@ -33,7 +33,7 @@ import httpx2
 
 from agbot.live_demo import DemoOptions, run_demo
 from protocol.keys import VehicleKeys
-from protocol.messages import Telemetry
+from protocol.messages import Heartbeat, Telemetry
 from protocol.transport import ZenohEndpoints
 from server.zenoh_session import open_session
 from vehicle_agent.link.zenoh_link import AgentLink
@@ -140,6 +140,10 @@ def get_job_latency(api: httpx2.Client) -> dict[str, Any]:
 
 def sse_fanout(api: httpx2.Client, vehicle: ZenohEndpoints, farm: str) -> dict[str, Any]:
     job = _job(api, vehicle="v1")
+    session = open_session(vehicle)
+    link = AgentLink(session, VehicleKeys(farm, "v1"))
+    # connected (a heartbeat), so that the job may start
+    assert link.heartbeat(Heartbeat(t=0.0, mode="idle", uptime_s=0.0)) is not None
     assert api.post(f"/api/v1/jobs/{job}/commands", json={"command": "start"}).status_code == 200
     lat: list[float] = []
     counts = [0] * CLIENTS
@@ -172,8 +176,6 @@ def sse_fanout(api: httpx2.Client, vehicle: ZenohEndpoints, farm: str) -> dict[s
     for th in threads:
         th.start()
     ready.wait(30)
-    session = open_session(vehicle)
-    link = AgentLink(session, VehicleKeys(farm, "v1"))
     n = int(STREAM_S * RATE_HZ)
     t0 = time.perf_counter()
     for k in range(n):

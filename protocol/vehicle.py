@@ -18,6 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Fraction = Annotated[float, Field(gt=0.0, le=1.0, allow_inf_nan=False)]
 
 
 class WheelMount(BaseModel):
@@ -62,6 +63,11 @@ class VehicleParams(BaseModel):
     that the top speed on flat gravel is about 2 m/s, as the thesis saw (section 8.2). The
     steering loops (thesis section 2.2.4) are rate-limited proportional velocity loops; their
     rate and gain are not in the thesis and are this project's assumptions.
+
+    Energy: the thesis gives no battery or electrical figures, so these are this project's
+    assumptions, each stated where it is set; only the rolling loss is the thesis's (the
+    static friction tau_s0 of table 5.2 on each of the four wheels, 202 N while moving).
+    `mission_energy_wh` is what a plan's summary and a rehearsal estimate from them.
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
@@ -83,6 +89,14 @@ class VehicleParams(BaseModel):
     wheel_width: Positive = 0.15
     steer_motor: DcMotor = DcMotor(r_a=1.43, k_t=0.1, j=3.1e-4, b=0.003)
     propulsion_motor: DcMotor = DcMotor(r_a=0.017, k_t=0.31, j=0.18, b=0.37)
+    # a 48 V 50 Ah LiFePO4 pack, the common size for a 230 kg field robot (assumption)
+    battery_wh: Positive = 2400.0
+    # the charge kept back to drive home and for the cold (LiFePO4 guidance: 20 %)
+    battery_reserve: Fraction = 0.2
+    # battery to wheel rim: controllers (~95 %), brushed DC motors (~75 %), gears (~85 %)
+    drive_efficiency: Fraction = 0.6
+    # always on: the computer, RTK GPS, radio, cameras and steering motors holding (assumption)
+    hotel_power_w: NonNegative = 80.0
 
     @model_validator(mode="after")
     def _distinct_wheels(self) -> Self:
@@ -111,6 +125,22 @@ class VehicleParams(BaseModel):
         front = (self.wheels[0].position[0] + self.wheels[3].position[0]) / 2
         rear = (self.wheels[1].position[0] + self.wheels[2].position[0]) / 2
         return front - rear
+
+    @property
+    def rolling_force_n(self) -> float:
+        """The thesis's rolling loss while moving: tau_s0 on each wheel at its rim [N]."""
+        return 4.0 * self.tau_s0 / self.r_w
+
+    def mission_energy_wh(self, distance_m: float, duration_s: float) -> float:
+        """The battery energy [Wh] to drive `distance_m` on the flat in `duration_s`: the
+        rolling loss through the drive's efficiency, and the always-on load."""
+        drive_j = self.rolling_force_n * max(distance_m, 0.0) / self.drive_efficiency
+        return (drive_j + self.hotel_power_w * max(duration_s, 0.0)) / 3600.0
+
+    @property
+    def usable_wh(self) -> float:
+        """The charge a mission may use [Wh]: the battery less its reserve."""
+        return self.battery_wh * (1.0 - self.battery_reserve)
 
     @classmethod
     def from_file(cls, path: str | Path) -> VehicleParams:

@@ -25,7 +25,7 @@ from protocol.vehicle import VehicleParams
 from server import crud
 from server.api.deps import AppState
 from server.api.errors import add_error_handlers
-from server.api.routes import auth, events, fields, health, jobs, photos, vehicles
+from server.api.routes import auth, events, fields, health, jobs, photos, tiles, vehicles
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
@@ -33,6 +33,7 @@ from server.core.security import LoginLimiter
 from server.jobs import restore
 from server.stored import mission_of, row_spacing_of
 from server.supervisor import JobSupervisor
+from server.tiles import MBTiles
 from server.weeds import record_photos, unrecorded_photos
 from server.zenoh_access import RouterHost
 from server.zenoh_session import open_session
@@ -159,6 +160,9 @@ def create_app(settings: Settings) -> FastAPI:
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
+            if settings.tiles is not None:
+                state.tiles = MBTiles(settings.tiles)
+                opened.callback(state.tiles.close)
             _record_photos(sessions, bridge)
             restored = restore(sessions, bridge)
             if restored:
@@ -200,7 +204,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     add_error_handlers(app)
     api = APIRouter(prefix=API)
-    routers = (health, auth, fields, vehicles, jobs, events, photos)
+    routers = (health, auth, fields, vehicles, jobs, events, photos, tiles)
     for r in (m.router for m in routers):
         api.include_router(r)
     app.include_router(api)

@@ -96,6 +96,21 @@ def delete_field(s: Session, *, row: FieldRow) -> None:
     s.flush()
 
 
+def field_named(s: Session, *, name: str, other_than: str | None = None) -> FieldRow | None:
+    """The field called `name` (the base station is one farm's: names are unique in it),
+    besides field `other_than`."""
+    q = select(FieldRow).where(FieldRow.name == name)
+    if other_than is not None:
+        q = q.where(FieldRow.id != other_than)
+    return s.scalars(q.limit(1)).first()
+
+
+def field_names(s: Session, *, like: str) -> list[str]:
+    """The names of the fields called `like` or starting with it."""
+    q = select(FieldRow.name).where(FieldRow.name.startswith(like, autoescape=True))
+    return list(s.scalars(q))
+
+
 def jobs_of_field(s: Session, *, field_id: str) -> list[JobRow]:
     return list(s.scalars(select(JobRow).where(JobRow.field_id == field_id)))
 
@@ -132,13 +147,19 @@ def get_vehicle(s: Session, *, vehicle_id: str) -> VehicleRow | None:
 def create_job(
     s: Session,
     *,
+    name: str,
     field_id: str,
     vehicle_id: str | None,
     spec: dict[str, Any],
     start_at: datetime | None,
 ) -> JobRow:
     row = JobRow(
-        field_id=field_id, vehicle_id=vehicle_id, spec=spec, start_at=start_at, status="draft"
+        name=name,
+        field_id=field_id,
+        vehicle_id=vehicle_id,
+        spec=spec,
+        start_at=start_at,
+        status="draft",
     )
     s.add(row)
     s.flush()
@@ -156,6 +177,17 @@ def list_jobs(
 
 def get_job(s: Session, *, job_id: str) -> JobRow | None:
     return s.get(JobRow, job_id)
+
+
+def update_job(s: Session, *, row: JobRow, name: str) -> JobRow:
+    row.name = name
+    s.flush()
+    return row
+
+
+def delete_job(s: Session, *, row: JobRow) -> None:
+    s.delete(row)
+    s.flush()
 
 
 ACTIVE = ("running", "paused")  # a job its vehicle is on

@@ -69,6 +69,7 @@ class JobRow(Base):
     vehicle_id: Mapped[str | None] = mapped_column(
         ForeignKey("vehicles.id", ondelete="SET NULL"), nullable=True
     )
+    name: Mapped[str] = mapped_column(String(200), default="")
     status: Mapped[str] = mapped_column(String(16), default="draft", index=True)
     spec: Mapped[dict[str, Any]] = mapped_column()  # the JobCreate as given
     mission: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)

@@ -91,6 +91,9 @@ class VehicleCreated(BaseModel):
     zenoh_active: bool = Field(
         default=True, description="the router takes them already (else once no job runs)"
     )
+    agent_command: str = Field(
+        default="", description="the command that runs its agent with these credentials"
+    )
 
 
 class VehiclePublic(BaseModel):
@@ -101,8 +104,10 @@ class VehiclePublic(BaseModel):
     pose: tuple[float, float, float] | None = Field(
         default=None, description="x, y [m] in its job's local frame, heading [rad]"
     )
-    battery: float | None = None
+    battery: float | None = Field(default=None, description="charge left, 0..1")
+    last_seen: datetime | None = Field(default=None, description="its last heartbeat")
     job_id: str | None = None
+    job_name: str | None = None
 
 
 class AdaptiveSampling(_In):
@@ -118,6 +123,9 @@ class SamplingCreate(_In):
 
 class JobCreate(_In):
     field_id: str
+    name: str | None = Field(
+        default=None, min_length=1, max_length=200, description="default: the field's, numbered"
+    )
     row_spacing: float = Field(gt=0, le=5, allow_inf_nan=False)
     sowing_direction_deg: float | None = Field(
         default=None, ge=-360, le=360, description="clockwise from north", allow_inf_nan=False
@@ -138,8 +146,13 @@ class JobCreate(_In):
         return self
 
 
+class JobUpdate(_In):
+    name: str = Field(min_length=1, max_length=200)
+
+
 class JobPublic(BaseModel):
     id: str
+    name: str
     field_id: str
     vehicle_id: str | None
     status: JobStatus
@@ -148,6 +161,11 @@ class JobPublic(BaseModel):
     legs_done: int
     legs_total: int
     commands: list[JobCommandName] = Field(description="the commands its status takes")
+    stops: list[str] = Field(
+        default_factory=list,
+        description="why its vehicle holds, as the vehicle says (running or paused only): "
+        "paused, link_lost, gps_lost, geofence, loop_stall, emergency_stop, ...",
+    )
     error: str | None
     created_at: datetime
     updated_at: datetime
@@ -162,6 +180,20 @@ class JobPreview(BaseModel):
 
 class JobCommand(_In):
     command: JobCommandName
+
+
+class BaseMap(BaseModel):
+    """The UI's base map: `offline` (the base station's own tiles), `online` (a tile URL
+    template the browser fetches), or `none` (a plain background)."""
+
+    kind: Literal["offline", "online", "none"]
+    url: str | None = Field(default=None, description="a template with {z}, {x} and {y}")
+    attribution: str = ""
+    min_zoom: int = 0
+    max_zoom: int = Field(default=19, description="the finest zoom with tiles of its own")
+    bounds: tuple[float, float, float, float] | None = Field(
+        default=None, description="west, south, east, north [deg] of the tiles"
+    )
 
 
 class Health(BaseModel):

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import time
+from datetime import UTC, datetime, timedelta
+
 from sqlalchemy.orm import Session
 
 from server import crud
@@ -21,6 +24,10 @@ def vehicle_public(s: Session, v: VehicleRow, *, bridge: Bridge) -> VehiclePubli
     modes = [e for e in bridge.events.get(v.id, ()) if e.kind == "mode"]
     mode = modes[-1].detail.rsplit("-> ", 1)[-1] if modes else None
     job = crud.active_job_of(s, vehicle_id=v.id)
+    seen = bridge.last_seen.get(v.id)  # on the monotonic clock
+    last_seen = (
+        datetime.now(UTC) - timedelta(seconds=time.monotonic() - seen) if seen is not None else None
+    )
     return VehiclePublic(
         id=v.id,
         name=v.name,
@@ -28,5 +35,7 @@ def vehicle_public(s: Session, v: VehicleRow, *, bridge: Bridge) -> VehiclePubli
         mode=mode or (tel.mode if tel is not None else (hb.mode if hb is not None else None)),
         pose=(tel.x, tel.y, tel.theta) if tel is not None else None,
         battery=tel.battery if tel is not None else None,
+        last_seen=last_seen,
         job_id=job.id if job is not None else None,
+        job_name=job.name if job is not None else None,
     )

@@ -17,6 +17,7 @@ from server.core.config import Settings
 from server.core.security import LoginLimiter, decode_access_token
 from server.crud import get_user_by_id
 from server.models import User
+from server.tiles import MBTiles
 from server.zenoh_access import RouterHost
 
 if TYPE_CHECKING:  # the view loads viser, which a server without one must not import
@@ -33,6 +34,7 @@ class AppState:
     jwt_key: str  # read once at start (it may live in a file of the data dir)
     view: BaseView | None = None  # the 3D view, when it runs
     router: RouterHost | None = None  # the embedded router, when it checks credentials
+    tiles: MBTiles | None = None  # the offline base map, when given one
 
 
 @dataclass(frozen=True)

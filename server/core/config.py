@@ -50,11 +50,41 @@ class Settings(BaseSettings):
     login_window_s: float = Field(default=300.0, gt=0)
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
     max_upload_mb: float = Field(default=20.0, gt=0)
+    telemetry_lost_s: float = Field(
+        default=5.0, gt=0, le=600, description="a job's vehicle silent this long is an alert"
+    )
+    tiles: Path | None = Field(
+        default=None,
+        description="an MBTiles file of raster tiles the base serves as the UI's base map "
+        "(offline; `agbot tiles` makes one from a GeoTIFF)",
+    )
+    tile_url: str | None = Field(
+        default=None,
+        description="an online base map's tile URL template, {z}/{x}/{y} (and {s}) in it; "
+        "the browser fetches its tiles, the base station nothing",
+    )
+    tile_attribution: str = Field(
+        default="", max_length=500, description="what the online tiles' licence asks to show"
+    )
 
     @field_validator("farm")
     @classmethod
     def _farm(cls, v: str) -> str:
         return check_id(v, "farm id")
+
+    @field_validator("tile_url")
+    @classmethod
+    def _tile_url(cls, v: str | None) -> str | None:
+        if v is None:
+            return v
+        missing = [k for k in ("{z}", "{x}", "{y}") if k not in v]
+        if missing or not v.startswith(("http://", "https://")):
+            raise ValueError(
+                "a tile URL template is http(s)://... with {z}, {x} and {y} in it, "
+                "e.g. https://tile.example.org/{z}/{x}/{y}.png"
+                + (f" ({', '.join(missing)} missing)" if missing else "")
+            )
+        return v
 
     @field_validator("cors_origins", mode="before")
     @classmethod

@@ -75,9 +75,6 @@ def test_a_server_killed_mid_job_comes_back_with_everything(tmp_path: Path) -> N
             "sampling": {"spacing_m": 6.0, "every_lanes": 2}, "vehicle_id": "av01"})  # fmt: skip
         mission = api.call("GET", f"/jobs/{job['id']}/plan")
         (tmp_path / "mission.json").write_text(json.dumps(mission))
-        assert api.call("POST", f"/jobs/{job['id']}/commands", {"command": "start"})["status"] == (
-            "running"
-        )
         agent = subprocess.Popen(
             [AGBOT, "agent", "--connect", f"tcp/127.0.0.1:{zport}", "--farm", "farm",
              "--vehicle", "av01", "--data-dir", str(tmp_path / "agent"),
@@ -86,6 +83,13 @@ def test_a_server_killed_mid_job_comes_back_with_everything(tmp_path: Path) -> N
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
             env={**os.environ, "AGBOT_ZENOH_PASSWORD": creds["zenoh_password"]},
         )  # fmt: skip
+        # started once the agent is connected (it heartbeats while it waits for a mission)
+        deadline = time.time() + 60
+        while time.time() < deadline and not api.call("GET", "/vehicles")[0]["connected"]:
+            time.sleep(0.2)
+        assert api.call("POST", f"/jobs/{job['id']}/commands", {"command": "start"})["status"] == (
+            "running"
+        )
         deadline = time.time() + 120
         before: dict[str, Any] = {}
         while time.time() < deadline and agent.poll() is None:

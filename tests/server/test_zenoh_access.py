@@ -107,17 +107,19 @@ def test_a_vehicle_added_while_a_job_runs_gets_in_when_it_ends(
               "vehicle_id": "av01"},
         headers=h,
     ).json()  # fmt: skip
-    assert c.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"},
-                  headers=h).status_code == 200  # fmt: skip
     s = _as(ep, "av01", a["zenoh_password"])
     try:
+        link = AgentLink(s, VehicleKeys("farm", "av01"))
+        # connected: a start needs that
+        assert link.heartbeat(Heartbeat(t=0.0, mode="idle", uptime_s=0.0)) is not None
+        assert c.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"},
+                      headers=h).status_code == 200  # fmt: skip
         opened = host.opened
         b = _vehicle(c, "av02")
         assert not b["zenoh_active"] and host.pending and host.opened == opened
         with pytest.raises(zenoh.ZError):
             _as(ep, "av02", b["zenoh_password"])
         # the running vehicle was not cut off
-        link = AgentLink(s, VehicleKeys("farm", "av01"))
         assert link.heartbeat(Heartbeat(t=0.0, mode="running", uptime_s=1.0)) is not None
         c.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "abort"}, headers=h)
         assert _wait(lambda: not host.pending, timeout=15.0)

@@ -102,6 +102,22 @@ def test_a_stalled_loop_stops_until_resumed() -> None:
     assert sup.command("resume")[0] and halt(sup) is None
 
 
+def test_a_running_vehicle_stopped_by_a_stall_resumes_without_a_pause_first() -> None:
+    # the base sends resume to a running job whose vehicle holds (server.jobs.RESUMABLE)
+    sup = Supervisor(SafetyConfig(loop_stall_s=0.2, wait_for_start=True))
+    assert sup.command("start")[0]
+    _ok(sup, 1.0, tick_late_s=0.5)
+    assert sup.mode() == "stopped" and halt(sup) == "brake"
+    sup.changes()
+    ok, why = sup.command("resume")
+    assert ok and why is None and halt(sup) is None and sup.mode() == "running"
+    assert [(c.reason, c.on) for c in sup.changes()] == [("loop_stall", False)]
+    _ok(sup, 1.1, tick_late_s=0.01)  # the next, punctual tick keeps it going
+    assert halt(sup) is None and "loop_stall" not in sup.reasons
+    _ok(sup, 1.2, tick_late_s=0.3)  # a new stall stops it again
+    assert sup.mode() == "stopped"
+
+
 def test_abort_is_final() -> None:
     sup = Supervisor()
     sup.command("abort")

@@ -1,9 +1,11 @@
 """`GET /jobs/{id}/events`: Server-Sent Events of a job as it runs.
 
-`progress` (status, legs done of all) when it changes; `telemetry` (the vehicle's, at up to
-10 Hz, as it comes, with `lon`, `lat` and `heading_deg` for a map); `alert` (stops and their
-clearing, faults, wheel slip, camera errors, as the agent reports them). The stream ends
-after the job's final status.
+`progress` (status, legs done of all, the commands it takes and its vehicle's stops) when it
+changes; `telemetry` (the vehicle's, at up to 10 Hz, as it comes, with `lon`, `lat` and
+`heading_deg` for a map); `alert` (stops and their clearing, faults, wheel slip, camera
+errors, as the agent reports them, and `telemetry_lost` from the base itself when a running
+or paused job's vehicle has sent no telemetry for 5 s (`telemetry_lost_s`), cleared when it
+comes again). The stream ends after the job's final status.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from protocol.mission import LocalFrame
 from server import crud
 from server.api.deps import CurrentUser, SessionDep, StateDep
 from server.bridge import Bridge
-from server.jobs import FINAL, commands_for, legs_total, vehicle_progress
+from server.jobs import FINAL, commands_for, job_stops, legs_total, vehicle_progress
 
 router = APIRouter(tags=["jobs"])
 ALERTS = frozenset({"stop", "clear", "fault", "wheel_slip", "grip", "camera_error", "leg_timeout"})
@@ -106,8 +108,21 @@ async def job_events(
                 loop.call_soon_threadsafe(offer, msg)
 
         state.bridge.listeners.append(listen)
+
+        silent_s = state.settings.telemetry_lost_s
+
+        def lost_alert(on: bool) -> str:
+            detail = (
+                f"telemetry_lost: no telemetry from {vehicle} for {silent_s:g} s"
+                if on
+                else f"telemetry_lost: telemetry from {vehicle} again"
+            )
+            kind = "telemetry_lost" if on else "clear"
+            return _sse("alert", {"t": 0.0, "kind": kind, "detail": detail, "seq": None})
+
         try:
-            last: tuple[str, int] | None = None
+            last: tuple[str, int, tuple[str, ...]] | None = None
+            heard, lost = loop.time(), False  # the stream's start counts as heard
             row_at = loop.time() + STATUS_PERIOD_S
             # the alerts so far, then each as it comes
             backlog = [e for e in state.bridge.events.get(vehicle or "", ()) if e.kind in ALERTS]
@@ -120,17 +135,23 @@ async def job_events(
                         return
                     row, row_at = fresh, loop.time() + STATUS_PERIOD_S
                 status, done = _live(row, state.bridge)
-                if (status, done) != last:
-                    last = (status, done)
+                stops = tuple(job_stops(status, vehicle, state.bridge))
+                if (status, done, stops) != last:
+                    last = (status, done, stops)
                     progress = {
                         "status": status,
                         "legs_done": done,
                         "legs_total": row.legs_total,
-                        "commands": commands_for(status),
+                        "commands": commands_for(status, stops),
+                        "stops": list(stops),
                     }
                     yield _sse("progress", progress)
                 if status in FINAL:
                     return
+                out = status in ("running", "paused")
+                if out and not lost and loop.time() - heard > silent_s:
+                    lost = True
+                    yield lost_alert(True)
                 try:
                     msg = await asyncio.wait_for(pushed.get(), timeout=PERIOD_S)
                 except TimeoutError:
@@ -138,6 +159,10 @@ async def job_events(
                 if status not in ("running", "paused"):
                     continue
                 if isinstance(msg, Telemetry):
+                    heard = loop.time()
+                    if lost:
+                        lost = False
+                        yield lost_alert(False)
                     yield _sse("telemetry", _on_map(msg, projector))
                 elif msg.kind in ALERTS:
                     yield _sse("alert", msg.model_dump(mode="json"))

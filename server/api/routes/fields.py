@@ -6,6 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 from fastapi.exceptions import RequestValidationError
+from sqlalchemy.orm import Session
 
 from planner import Field, FieldError, field_from_input, parse_field, to_geojson_geometry
 from planner.taskdata import is_taskdata, taskdata_field
@@ -59,8 +60,28 @@ def _geometry(obj: dict[str, Any]) -> dict[str, Any]:
     return geom if isinstance(geom, dict) else obj
 
 
+def _name_free(s: Session, name: str, other_than: str | None = None) -> None:
+    """409 if another field of the farm has this name (a farmer tells them apart by it)."""
+    if crud.field_named(s, name=name, other_than=other_than) is not None:
+        raise HTTPException(
+            status_code=409, detail=f"a field named {name!r} exists: give this one another name"
+        )
+
+
+def _free_name(s: Session, name: str) -> str:
+    """`name`, or with the first free number after it (a file's own name may be taken)."""
+    taken = set(crud.field_names(s, like=name))
+    # n fields can take at most n of these
+    return next(
+        c
+        for n in range(1, len(taken) + 2)
+        if (c := f"{name} ({n})" if n > 1 else name) not in taken
+    )
+
+
 @router.post("", status_code=201)
 def create_field(body: FieldCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> FieldPublic:
+    _name_free(s, body.name)
     try:
         fld = field_from_input(FieldInput(geometry=body.boundary, holes=body.holes, name=body.name))
     except FieldError as e:
@@ -87,7 +108,10 @@ async def import_field(
     """A field from a file: GeoJSON (a geometry, Feature or FeatureCollection), WKT, or ISO
     11783-10 TaskData (TASKDATA.XML or a zip): the partfield's boundary with its inner rings
     and obstacles as holes, and its AB lines (in `properties.ab_lines`). `feature` picks the
-    feature or partfield where the file has several."""
+    feature or partfield where the file has several. A `name` given must be free (409); the
+    file's own is numbered if another field has it."""
+    if name is not None:
+        _name_free(s, name)
     data = await file.read(state.settings.max_upload_bytes + 1)
     if len(data) > state.settings.max_upload_bytes:
         raise HTTPException(status_code=413, detail="the file is over the upload limit")
@@ -106,7 +130,7 @@ async def import_field(
         raise _invalid(["body", "file"], msg) from None
     row = crud.create_field(
         s,
-        name=name or fld.name or "field",
+        name=name or _free_name(s, fld.name or "field"),
         boundary=to_geojson_geometry(fld.boundary, fld.projector),
         holes=[],
         area_m2=float(fld.area_m2),
@@ -139,6 +163,8 @@ def update_field(
     row = crud.get_field(s, field_id=field_id)
     if row is None:
         raise HTTPException(status_code=404, detail=f"no field {field_id}")
+    if body.name is not None:
+        _name_free(s, body.name, other_than=field_id)
     geometry = body.boundary is not None or body.holes is not None
     if geometry and crud.jobs_of_field(s, field_id=field_id):
         raise HTTPException(
@@ -204,9 +230,14 @@ def delete_field(field_id: str, s: SessionDep, state: StateDep, _: CurrentUser) 
         raise HTTPException(status_code=404, detail=f"no field {field_id}")
     jobs = crud.jobs_of_field(s, field_id=field_id)
     if jobs:
-        raise HTTPException(
-            status_code=409, detail=f"the field has {len(jobs)} job(s): delete them first"
+        out = [j for j in jobs if j.status in crud.ACTIVE]
+        why = (
+            f"job {out[0].name!r} is {out[0].status} on it: abort it, then delete its jobs"
+            if out
+            else f"the field has {len(jobs)} job(s) with their plans and weed maps: "
+            "delete them first"
         )
+        raise HTTPException(status_code=409, detail=why)
     crud.delete_field(s, row=row)
     orthophoto.remove(state.settings.data_dir, field_id=field_id)
     return Response(status_code=204)

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Query, Response
 
 from server import jobs, weeds
 from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
-from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus
+from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -38,6 +38,20 @@ def list_jobs(
 @router.get("/{job_id}")
 def get_job(job_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPublic:
     return jobs.read_job(s, job_id=job_id, bridge=state.bridge)
+
+
+@router.patch("/{job_id}")
+def rename_job(
+    job_id: str, body: JobUpdate, s: SessionDep, state: StateDep, _: CurrentUser
+) -> JobPublic:
+    return jobs.rename_job(s, job_id=job_id, body=body, bridge=state.bridge)
+
+
+@router.delete("/{job_id}", status_code=204)
+def delete_job(job_id: str, s: SessionDep, _: CurrentUser) -> Response:
+    """Delete a job (409 while it runs or is paused: abort it first)."""
+    jobs.delete_job(s, job_id=job_id)
+    return Response(status_code=204)
 
 
 @router.get("/{job_id}/plan")

@@ -126,21 +126,13 @@ class SimVehicle:
         self.session.close()
 
 
-def sim_vehicle(
-    settings: Settings, creds: dict[str, Any], mission: Any, state_file: Path
-) -> SimVehicle:
-    """The stepped simulator (as fast as it computes) driving `mission` for the vehicle whose
-    credentials `creds` POST /vehicles gave."""
-    from protocol.keys import VehicleKeys
+def vehicle_session(settings: Settings, creds: dict[str, Any]) -> Any:
+    """A Zenoh session on the app's router as the vehicle whose credentials `creds` POST
+    /vehicles gave."""
     from protocol.transport import ZenohEndpoints
     from server.zenoh_session import open_session
-    from vehicle_agent.bootstrap import resume_point
-    from vehicle_agent.link.mission_client import MissionClient
-    from vehicle_agent.link.zenoh_link import AgentLink
-    from vehicle_agent.platforms.sim import SimPlatform, world_for
-    from vehicle_agent.runner import MissionAgent
 
-    session = open_session(
+    return open_session(
         ZenohEndpoints(
             mode="client",
             connect=settings.zenoh_listen,
@@ -148,6 +140,21 @@ def sim_vehicle(
             password=creds["zenoh_password"],
         )
     )
+
+
+def sim_vehicle(
+    settings: Settings, creds: dict[str, Any], mission: Any, state_file: Path
+) -> SimVehicle:
+    """The stepped simulator (as fast as it computes) driving `mission` for the vehicle whose
+    credentials `creds` POST /vehicles gave."""
+    from vehicle_agent.bootstrap import resume_point
+    from protocol.keys import VehicleKeys
+    from vehicle_agent.link.mission_client import MissionClient
+    from vehicle_agent.link.zenoh_link import AgentLink
+    from vehicle_agent.platforms.sim import SimPlatform, world_for
+    from vehicle_agent.runner import MissionAgent
+
+    session = vehicle_session(settings, creds)
     mc = MissionClient.open(mission.mission_id, state_file)
     nxt, start = resume_point(mission, mc)
     platform = SimPlatform(
@@ -158,6 +165,32 @@ def sim_vehicle(
     )
     agent = MissionAgent(link, mc, platform, geofence=mission.geofence)
     return SimVehicle(agent, platform, link, session)
+
+
+def heartbeat(
+    settings: Settings,
+    creds: dict[str, Any],
+    *,
+    mode: Any = "idle",
+    reasons: tuple[str, ...] = (),
+) -> None:
+    """One heartbeat from the vehicle whose credentials `creds` POST /vehicles gave, over
+    the app's router: the base counts it connected for the next 3 s (a start needs that)."""
+    from protocol.keys import VehicleKeys
+    from protocol.messages import Heartbeat
+    from vehicle_agent.link.zenoh_link import AgentLink
+
+    session = vehicle_session(settings, creds)
+    link = AgentLink(session, VehicleKeys(settings.farm, creds["zenoh_user"]))
+    try:
+        for _ in range(20):  # the router may take the new credentials a moment later
+            hb = Heartbeat(t=0.0, mode=mode, uptime_s=0.0, reasons=list(reasons))
+            if link.heartbeat(hb) is not None:
+                return
+        raise AssertionError("the base did not answer the vehicle's heartbeat")
+    finally:
+        link.close()
+        session.close()
 
 
 def wait_done(c: TestClient, h: dict[str, str], job_id: str, timeout_s: float = 10.0) -> Any:

@@ -31,7 +31,12 @@ def _job(
     updated_at: datetime | None = None,
 ) -> JobRow:
     job = crud.create_job(
-        s, field_id=field_id, vehicle_id=vehicle_id, spec={"row_spacing": 0.5}, start_at=start_at
+        s,
+        name="job",
+        field_id=field_id,
+        vehicle_id=vehicle_id,
+        spec={"row_spacing": 0.5},
+        start_at=start_at,
     )
     job.status = status
     if mission_id is not None:

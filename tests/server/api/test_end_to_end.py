@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 
 from protocol.mission import Mission
 
-from .conftest import admin_headers, farmer, sim_vehicle, wait_done
+from .conftest import admin_headers, farmer, heartbeat, sim_vehicle, wait_done
 
 FIELDS = Path(__file__).resolve().parents[2] / "data" / "fields"
 
@@ -50,6 +50,7 @@ def test_at_isoxml_zones_from_the_api_to_the_sprayer(client: TestClient, tmp_pat
     job = r.json()
     mission = Mission.model_validate(client.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json())
     assert mission.stats.samples >= 15
+    heartbeat(settings, creds)
     r = client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
     assert r.status_code == 200, r.text
 

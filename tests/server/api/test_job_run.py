@@ -16,7 +16,7 @@ from PIL import Image
 
 from protocol.mission import Mission
 
-from .conftest import admin_headers, farmer, rectangle, sim_vehicle, wait_done
+from .conftest import admin_headers, farmer, heartbeat, rectangle, sim_vehicle, wait_done
 
 
 def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path: Any) -> None:
@@ -37,6 +37,7 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
     mission = Mission.model_validate(client.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json())
     early = client.get(f"/api/v1/jobs/{job['id']}/weedmap", headers=h)
     assert early.status_code == 409  # no photos yet
+    heartbeat(settings, creds)
     r = client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
     assert r.status_code == 200 and r.json()["status"] == "running"
 

@@ -3,6 +3,8 @@ machine (409 naming the current status), and everything intact across a restart.
 
 from __future__ import annotations
 
+import json
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -11,7 +13,7 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.core.config import Settings
 
-from .conftest import admin_headers, farmer, rectangle
+from .conftest import admin_headers, farmer, heartbeat, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
@@ -99,7 +101,7 @@ def test_the_status_machine_answers_409_with_the_current_status(client: TestClie
     r = client.post(f"/api/v1/jobs/{no_vehicle['id']}/commands", json={"command": "start"},
                     headers=h)  # fmt: skip
     assert r.status_code == 409 and r.json()["detail"]["status"] == "planned"
-    _vehicle(client)
+    creds = _vehicle(client)
     job = client.post(
         "/api/v1/jobs", json={**JOB, "field_id": fid, "vehicle_id": "av01"}, headers=h
     ).json()
@@ -108,12 +110,31 @@ def test_the_status_machine_answers_409_with_the_current_status(client: TestClie
         return client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": name}, headers=h)
 
     assert cmd("pause").status_code == 409
+    # a vehicle that is not connected is not sent out: the refusal names it
+    r = cmd("start")
+    assert r.status_code == 409 and r.json()["detail"]["status"] == "planned"
+    assert "av01 is not connected" in r.json()["detail"]["msg"]
+    heartbeat(client.app.state.agbot.settings, creds)  # type: ignore[attr-defined]
     r = cmd("start")
     assert r.status_code == 200 and r.json()["status"] == "running"
     # what a UI may enable now, from the same table that checks the commands
     assert r.json()["commands"] == ["pause", "abort", "emergency_stop"]
     r = cmd("start")
     assert r.status_code == 409 and r.json()["detail"]["status"] == "running"
+    # running and not stopped: nothing to resume
+    assert cmd("resume").status_code == 409
+    # the vehicle stopped itself (a stalled control loop): the job says so, and takes a
+    # resume at once (it goes to the vehicle, whose supervisor clears the stop)
+    settings = client.app.state.agbot.settings  # type: ignore[attr-defined]
+    heartbeat(settings, creds, mode="stopped", reasons=("loop_stall",))
+    got = client.get(f"/api/v1/jobs/{job['id']}", headers=h).json()
+    assert got["stops"] == ["loop_stall"] and "resume" in got["commands"]
+    bridge = client.app.state.agbot.bridge  # type: ignore[attr-defined]
+    sent = len(bridge.pending_commands("av01"))
+    assert cmd("resume").json()["status"] == "running"
+    assert bridge.pending_commands("av01")[-1].command == "resume"
+    assert len(bridge.pending_commands("av01")) == sent + 1
+    heartbeat(settings, creds, mode="running")
     assert cmd("pause").json()["status"] == "paused"
     assert cmd("resume").json()["status"] == "running"
     # an emergency stop leaves the job paused until cleared and resumed
@@ -127,6 +148,11 @@ def test_the_status_machine_answers_409_with_the_current_status(client: TestClie
     ).json()
     r = client.post(f"/api/v1/jobs/{other['id']}/commands", json={"command": "start"}, headers=h)
     assert r.status_code == 409 and "av01" in r.json()["detail"]["msg"]
+    # a running job is neither deleted nor its field: each refusal says why
+    r = client.delete(f"/api/v1/jobs/{job['id']}", headers=h)
+    assert r.status_code == 409 and "abort it" in r.json()["detail"]["msg"]
+    r = client.delete(f"/api/v1/fields/{fid}", headers=h)
+    assert r.status_code == 409 and "running on it" in r.json()["detail"]
     assert cmd("abort").json()["status"] == "aborted"
     assert cmd("resume").status_code == 409
     bad = client.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "fly"}, headers=h)
@@ -139,8 +165,17 @@ def test_vehicles_get_their_credentials_once_and_show_live_state(client: TestCli
     assert v["zenoh_user"] == "av01" and len(v["zenoh_password"]) >= 24
     listed = client.get("/api/v1/vehicles", headers=h).json()
     assert listed == [{"id": "av01", "name": "Robot", "connected": False, "mode": None,
-                       "pose": None, "battery": None, "job_id": None}]  # fmt: skip
+                       "pose": None, "battery": None, "last_seen": None, "job_id": None,
+                       "job_name": None}]  # fmt: skip
     assert "zenoh_password" not in str(listed)
+    # the command to attach it, with its own credentials and this base's router
+    cmd = v["agent_command"]
+    settings = client.app.state.agbot.settings  # type: ignore[attr-defined]
+    assert cmd.startswith(f"AGBOT_ZENOH_PASSWORD={v['zenoh_password']} agbot agent ")
+    assert f"--connect {settings.zenoh_listen[0]} --farm farm --vehicle av01" in cmd
+    heartbeat(settings, v)
+    seen = client.get("/api/v1/vehicles", headers=h).json()[0]
+    assert seen["connected"] is True and seen["last_seen"] is not None
     r = client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers())
     assert r.status_code == 409
     r = client.post("/api/v1/vehicles", json={"id": "Bad/Id"}, headers=admin_headers())
@@ -179,3 +214,81 @@ def test_a_preview_is_the_plan_a_job_gets_and_nothing_is_stored(client: TestClie
         "/api/v1/jobs/preview", json={**JOB, "field_id": fid, "headland_m": 500}, headers=h
     )
     assert bad.status_code == 422 and bad.json()["detail"][0]["loc"] == ["body", "headland_m"]
+
+
+def test_jobs_have_names_and_are_renamed_and_deleted(client: TestClient) -> None:
+    h = farmer(client)
+    fid = _field(client, h)
+    first = client.post("/api/v1/jobs", json={**JOB, "field_id": fid}, headers=h).json()
+    second = client.post(
+        "/api/v1/jobs", json={**JOB, "field_id": fid, "name": "spring survey"}, headers=h
+    ).json()
+    assert first["name"] == "f #1" and second["name"] == "spring survey"
+    r = client.patch(f"/api/v1/jobs/{first['id']}", json={"name": "early"}, headers=h)
+    assert r.status_code == 200 and r.json()["name"] == "early"
+    assert client.get(f"/api/v1/jobs/{first['id']}", headers=h).json()["name"] == "early"
+    r = client.patch(f"/api/v1/jobs/{first['id']}", json={"name": ""}, headers=h)
+    assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "name"]
+    assert client.delete(f"/api/v1/jobs/{first['id']}", headers=h).status_code == 204
+    assert client.get(f"/api/v1/jobs/{first['id']}", headers=h).status_code == 404
+    assert client.delete(f"/api/v1/jobs/{first['id']}", headers=h).status_code == 404
+    assert [j["name"] for j in client.get("/api/v1/jobs", headers=h).json()] == ["spring survey"]
+    # the summary before a start: the energy from the vehicle parameters' battery
+    st = second["stats"]
+    assert st["energy_wh"] > 0 and 0 < st["battery_pct"] < 100 and st["battery_ok"] is True
+    from protocol.vehicle import VehicleParams
+
+    p = VehicleParams()
+    want = p.mission_energy_wh(st["path_length_m"], st["estimated_time_s"])
+    assert abs(st["energy_wh"] - want) < 0.1
+    assert abs(st["battery_pct"] - 100 * want / p.battery_wh) < 0.1
+
+
+def test_field_names_are_unique_in_the_farm(client: TestClient) -> None:
+    h = farmer(client)
+    fid = _field(client, h)
+    r = client.post("/api/v1/fields", json={"name": "f", "boundary": rectangle(0.5)}, headers=h)
+    assert r.status_code == 409 and "'f' exists" in r.json()["detail"]
+    other = client.post(
+        "/api/v1/fields", json={"name": "g", "boundary": rectangle(0.5)}, headers=h
+    ).json()
+    r = client.patch(f"/api/v1/fields/{other['id']}", json={"name": "f"}, headers=h)
+    assert r.status_code == 409
+    # renaming a field to its own name is no clash
+    assert client.patch(f"/api/v1/fields/{fid}", json={"name": "f"}, headers=h).status_code == 200
+    # an import named by its file gets the first free number
+    files = {"file": ("f.geojson", json.dumps(rectangle(0.3)).encode())}
+    r = client.post("/api/v1/fields/import", files=files, headers=h)
+    assert r.status_code == 201 and r.json()["properties"]["name"] == "f (2)"
+    r = client.post("/api/v1/fields/import", files=files, data={"name": "g"}, headers=h)
+    assert r.status_code == 409
+    names = sorted(f["properties"]["name"] for f in client.get("/api/v1/fields", headers=h).json())
+    assert names == ["f", "f (2)", "g"]
+
+
+def test_a_running_vehicle_that_goes_silent_is_an_alert(
+    settings_for: Callable[..., Settings],
+) -> None:
+    s = settings_for(telemetry_lost_s=0.5)
+    with TestClient(create_app(s)) as c:
+        h = farmer(c)
+        fid = _field(c, h)
+        creds = _vehicle(c)
+        job = c.post(
+            "/api/v1/jobs", json={**JOB, "field_id": fid, "vehicle_id": "av01"}, headers=h
+        ).json()
+        heartbeat(s, creds)
+        r = c.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
+        assert r.status_code == 200
+        t0 = time.monotonic()
+        with c.stream("GET", f"/api/v1/jobs/{job['id']}/events", headers=h) as r:
+            kind = ""
+            for line in r.iter_lines():
+                if line.startswith("event: "):
+                    kind = line[7:]
+                elif line.startswith("data: ") and kind == "alert":
+                    alert = json.loads(line[6:])
+                    break
+        waited = time.monotonic() - t0
+        assert alert["kind"] == "telemetry_lost" and "no telemetry from av01" in alert["detail"]
+        assert 0.5 <= waited < 5.0

@@ -17,7 +17,7 @@ from protocol.messages import LegDone
 from server import supervisor
 from tests.helpers.photos import soil_photo
 
-from .conftest import admin_headers, farmer, rectangle
+from .conftest import admin_headers, farmer, heartbeat, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
@@ -86,9 +86,10 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
     fid = client.post(
         "/api/v1/fields", json={"name": "f", "boundary": rectangle()}, headers=h
     ).json()["id"]
-    client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers())
+    creds = client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers()).json()
     planned = _job(client, h, fid)
     running = _job(client, h, fid, vehicle_id="av01")
+    heartbeat(client.app.state.agbot.settings, creds)  # type: ignore[attr-defined]
     r = client.post(f"/api/v1/jobs/{running['id']}/commands", json={"command": "start"}, headers=h)
     assert r.status_code == 200 and r.json()["status"] == "running"
     sha = _photographed(client, h, running["id"], seed=0)
@@ -118,6 +119,9 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
             f"{jobs}/weedmap.isoxml.zip": f"/api/v1/jobs/{job_id}/weedmap.isoxml.zip",
             "/api/v1/photos/{sha256}": f"/api/v1/photos/{sha}",
             "/api/v1/photos/{sha256}/thumbnail": f"/api/v1/photos/{sha}/thumbnail",
+            "/api/v1/basemap": "/api/v1/basemap",
+            # no tiles given: a 404 that reads nothing
+            "/api/v1/tiles/{z}/{x}/{y}": "/api/v1/tiles/1/0/0",
         }
 
     stream = "/api/v1/jobs/{job_id}/events"
@@ -126,8 +130,9 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
     for job in (planned, running):
         for route, url in urls(job["id"]).items():
             r = client.get(url, headers=h)
-            # the field has no orthophoto: that GET is a 404 (it reads no database either)
-            assert r.status_code == (404 if route.endswith("orthophoto") else 200), (url, r.text)
+            # the field has no orthophoto, the base no tiles: 404s (reading no database either)
+            missing = route.endswith(("orthophoto", "{y}"))
+            assert r.status_code == (404 if missing else 200), (url, r.text)
         status, first = _first_event(client, f"/api/v1/jobs/{job['id']}/events", h)
         assert (status, first) == (200, "event: progress")
     got = client.get(f"/api/v1/jobs/{running['id']}", headers=h).json()
