@@ -124,8 +124,10 @@ def plan(s: Session, body: JobCreate, *, photos: PhotoStore) -> tuple[FieldRow, 
     try:
         return fld, plan_job(fld, body, prior=prior)
     except FieldError as e:
-        # a row spacing points at its input, any other planner error at the field (as before)
-        loc = ("body", "row_spacing") if e.loc == ("row_spacing",) else ("body", "field_id")
+        # an error naming an input of the job (a row spacing, a headland) points at it, any
+        # other planner error at the field
+        named = bool(e.loc) and str(e.loc[0]) in JobCreate.model_fields
+        loc = ("body", *e.loc) if named else ("body", "field_id")
         raise InvalidInputError(loc, str(e)) from None
 
 

@@ -1,10 +1,11 @@
-// The fields: their list (and the job form's choice of one), the one selected, going to a
-// place (there are no tiles to find one by), importing a file, and an orthophoto under it.
+// The fields: their list (and the job form's choice of one), the one selected (the map goes
+// to it; the first view is the newest field's), renamed or deleted, going to a place,
+// importing a file, and an orthophoto under it.
 import { api } from "./api.js";
-import { $, el, replaceOptions } from "./dom.js";
+import { $, el, replaceOptions, safe } from "./dom.js";
 import { hectares } from "./format.js";
 import { latLon } from "./geo.js";
-import { clearOrtho, drawFields, drawOrtho, fieldLayer, fitTo, map } from "./map.js";
+import { clearOrtho, drawFields, drawOrtho, fitTo, map } from "./map.js";
 import { fieldById, selectedField, set, state } from "./state.js";
 
 const buttons = new Map(); // field id -> its entry in the list
@@ -28,6 +29,8 @@ export function setUpFields() {
     if (state.fieldId) upload(`/fields/${state.fieldId}/orthophoto`, "ortho-file", "ortho-error");
     else $("ortho-error").textContent = "select a field first";
   });
+  $("field-edit").addEventListener("submit", safe(renameField, "field-edit-error"));
+  $("field-delete").addEventListener("click", safe(deleteField, "field-edit-error"));
   $("ortho-show").checked = state.showOrtho;
   $("ortho-show").addEventListener("change", (ev) => {
     set({ showOrtho: ev.target.checked });
@@ -51,10 +54,35 @@ async function upload(path, input, where) {
   }
 }
 
+async function renameField(ev) {
+  ev.preventDefault();
+  $("field-edit-error").textContent = "";
+  const name = $("field-rename").value.trim();
+  if (!name) {
+    $("field-edit-error").textContent = "Give the field a name";
+    return;
+  }
+  await api(`/fields/${state.fieldId}`, { method: "PATCH", body: { name } });
+  await loadFields();
+}
+
+async function deleteField() {
+  const f = selectedField();
+  $("field-edit-error").textContent = "";
+  if (!f || !confirm(`Delete the field “${f.properties.name}”?`)) return;
+  await api(`/fields/${f.id}`, { method: "DELETE" }); // refused with the reason while it has jobs
+  set({ fieldId: "" });
+  await loadFields();
+}
+
+// the newest field (the one the farmer worked on last)
+const newest = (fields) => fields.reduce((a, f) => (!a || f.properties.created_at > a.properties.created_at ? f : a), null);
+
 export async function loadFields() {
   set({ fields: await api("/fields") });
   const was = state.fieldId;
-  const id = state.fields.some((f) => f.id === was) ? was : state.fields.length ? state.fields[0].id : "";
+  const kept = state.fields.some((f) => f.id === was);
+  const id = kept ? was : state.fields.length ? newest(state.fields).id : "";
   const ul = $("fields");
   ul.replaceChildren();
   buttons.clear();
@@ -68,8 +96,8 @@ export async function loadFields() {
   drawFields(state.fields);
   replaceOptions($("job-field_id"), state.fields.map((f) => [f.id, f.properties.name]));
   $("job-field_id").value = id;
-  if (state.fields.length && !state.draft) fitTo(fieldLayer, 19);
-  selectField(id, false);
+  // the first view (or the selected field gone): the newest field, not all of them at once
+  selectField(id, !kept && !state.draft);
 }
 
 // the field `id` selected (and the view `fit` to it): the job form and the map follow it
@@ -77,7 +105,9 @@ export function selectField(id, fit) {
   const f = fieldById(id);
   for (const [fid, b] of buttons) b.setAttribute("aria-current", String(fid === id));
   $("edit-field").disabled = !f;
+  $("field-edit").hidden = !f;
   if (!f) return;
+  $("field-rename").value = f.properties.name;
   $("job-field_id").value = id;
   if (fit) fitTo(f, 20);
   set({ fieldId: id });

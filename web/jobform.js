@@ -1,17 +1,21 @@
 // The job form: its inputs into `state.form`, its live preview (re-planned 100 ms after each
-// change), the API's errors next to the inputs they name, and the job planned on submission.
+// change), the errors in plain words next to the inputs they name (an empty number is one,
+// found here before anything is sent), a failed plan said on the map, and the job planned
+// on submission.
 import { api } from "./api.js";
 import { drawDirection } from "./direction.js";
 import { $, replaceOptions, safe } from "./dom.js";
-import { statsText } from "./format.js";
+import { INPUT_WORDS, plainError, statsText } from "./format.js";
 import { deselectJob, loadJobs, selectJob } from "./jobs.js";
-import { drawPlan } from "./map.js";
+import { drawPlan, showNote } from "./map.js";
 import { set, state, subscribe } from "./state.js";
 
 // the inputs kept in `state.form`, each as `job-<name>` (the field and the direction apart)
 const INPUTS = [
-  "row_spacing", "headland_m", "sampling", "spacing_m", "every_lanes", "budget", "speed", "start_at", "vehicle_id",
+  "name", "row_spacing", "headland_m", "sampling", "spacing_m", "every_lanes", "budget", "speed", "start_at", "vehicle_id",
 ];
+// the numbers the form needs (an empty one is an error, not 0)
+const NUMBERS = ["headland_m", "spacing_m", "every_lanes", "budget", "speed"];
 
 let previewTimer = null;
 let previewSeq = 0; // the latest preview asked for: an answer to an older one is dropped
@@ -29,7 +33,9 @@ export function setUpJobForm() {
   showBudget();
   subscribe("fieldId", () => {
     fillPriorJobs();
-    schedulePreview();
+    // a field looked at while a job is selected leaves the job be: the form re-plans when
+    // it is changed
+    if (!state.currentJob) schedulePreview();
   });
   subscribe("direction", schedulePreview);
   $("job").addEventListener("submit", submit);
@@ -51,6 +57,21 @@ function fillPriorJobs() {
   showBudget();
 }
 
+// the inputs' own errors, before anything is sent: [{ loc, msg }] as the API gives them
+function localErrors() {
+  const f = state.form,
+    out = [];
+  const check = (name, value) => {
+    const [words, unit] = INPUT_WORDS[name];
+    const u = unit ? ` in ${unit}` : "";
+    if (String(value).trim() === "") out.push({ loc: ["body", name], msg: `Give ${words}${u}` });
+    else if (!Number.isFinite(Number(value))) out.push({ loc: ["body", name], msg: `${words} must be a number${u}` });
+  };
+  for (const name of NUMBERS) if (name !== "budget" || f.sampling !== "grid") check(name, f[name]);
+  if (!state.direction.abLine) check("sowing_direction_deg", state.direction.deg);
+  return out;
+}
+
 function jobBody() {
   const f = state.form;
   const { abLine, deg } = state.direction;
@@ -65,6 +86,7 @@ function jobBody() {
     },
     speed: Number(f.speed),
     vehicle_id: f.vehicle_id || null,
+    name: f.name.trim() || null,
     start_at: f.start_at ? new Date(f.start_at).toISOString() : null,
   };
   if (abLine) body.ab_line = abLine;
@@ -72,16 +94,34 @@ function jobBody() {
   return body;
 }
 
+// each error next to the input it names (the last part of its location), in plain words;
+// the first error's input is brought into view
 function showFormErrors(e) {
   for (const p of document.querySelectorAll("#job .error")) p.textContent = "";
+  for (const i of document.querySelectorAll("#job [aria-invalid]")) i.removeAttribute("aria-invalid");
   if (!e) return;
-  // each error next to the input it names (the last part of its location)
-  for (const d of Array.isArray(e.detail) ? e.detail : []) {
+  const details = Array.isArray(e.detail) ? e.detail : [];
+  let first = null;
+  for (const d of details) {
     const name = d.loc[d.loc.length - 1];
     const p = document.querySelector(`#job .error[data-for="${name}"]`) || $("job-error");
-    p.textContent = d.msg;
+    p.textContent = p.textContent ? `${p.textContent}; ${plainError(d)}` : plainError(d);
+    const input = $(`job-${name}`);
+    if (input) input.setAttribute("aria-invalid", "true");
+    first = first || (input ? p : null) || p;
   }
-  if (!Array.isArray(e.detail)) $("job-error").textContent = e.message;
+  if (!details.length) {
+    $("job-error").textContent = e.message;
+    first = $("job-error");
+  }
+  if (first) first.scrollIntoView({ block: "nearest" });
+}
+
+// a plan that cannot be made: no preview left to mislead, and why on the map
+function failed(e) {
+  drawPlan(null);
+  const details = Array.isArray(e.detail) ? e.detail : [];
+  showNote(`No plan: ${details.length ? details.map(plainError).join("; ") : e.message}`);
 }
 
 function schedulePreview() {
@@ -94,11 +134,21 @@ async function preview() {
   if (!state.fieldId) return;
   const seq = ++previewSeq,
     t0 = performance.now();
+  const local = localErrors();
+  if (local.length) {
+    $("preview-stats").textContent = "";
+    const e = { detail: local, message: "" };
+    showFormErrors(e);
+    if (state.currentJob) deselectJob();
+    failed(e);
+    return;
+  }
   $("preview-stats").textContent = "planning…";
   try {
     const p = await api("/jobs/preview", { method: "POST", body: jobBody() });
     if (seq !== previewSeq) return;
     showFormErrors(null);
+    showNote(null);
     if (state.currentJob) deselectJob();
     drawPlan(p.plan);
     drawDirection();
@@ -108,6 +158,7 @@ async function preview() {
     if (seq !== previewSeq) return;
     $("preview-stats").textContent = "";
     showFormErrors(e);
+    if (e.status === 422) failed(e);
   }
 }
 
@@ -116,9 +167,17 @@ async function submit(ev) {
   clearTimeout(previewTimer);
   previewSeq++;
   showFormErrors(null);
+  const local = localErrors();
+  if (local.length) {
+    showFormErrors({ detail: local, message: "" });
+    return;
+  }
   try {
     const job = await api("/jobs", { method: "POST", body: jobBody() });
     $("preview-stats").textContent = "";
+    showNote(null);
+    set({ form: { ...state.form, name: "" } });
+    $("job-name").value = "";
     await loadJobs();
     await safe(selectJob)(job.id);
   } catch (e) {

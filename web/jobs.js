@@ -3,11 +3,11 @@
 import { api } from "./api.js";
 import { clearDirection } from "./direction.js";
 import { $, el, safe } from "./dom.js";
-import { jobLabel, progressText, statsText } from "./format.js";
+import { jobLabel, progressText, remainingText, statsText, stopBanner } from "./format.js";
 import { FINAL, follow as followWatch, selectWatch, watch } from "./live.js";
-import { drawPlan } from "./map.js";
+import { drawPlan, fitTo, planLayer } from "./map.js";
 import { loadPhotos, showWeedMap } from "./results.js";
-import { fieldById, set, state, subscribe } from "./state.js";
+import { set, state, subscribe } from "./state.js";
 import { showViewer } from "./viewer.js";
 
 const OUT = ["running", "paused"]; // a job's statuses with its vehicle out
@@ -22,6 +22,34 @@ export function setUpJobs() {
   $("stop-all").addEventListener("click", safe(stopAll));
   subscribe("progress", showProgress);
   subscribe("photos", showProgress);
+  subscribe("vehicles", showProgress);
+  subscribe("lostTelemetry", showBanner);
+  $("job-rename").addEventListener("submit", safe(rename, "job-edit-error"));
+  $("job-delete").addEventListener("click", safe(remove, "job-edit-error"));
+}
+
+async function rename(ev) {
+  ev.preventDefault();
+  $("job-edit-error").textContent = "";
+  const name = $("job-rename-name").value.trim();
+  if (!name) {
+    $("job-edit-error").textContent = "Give the job a name";
+    return;
+  }
+  const j = await api(`/jobs/${state.currentJob.id}`, { method: "PATCH", body: { name } });
+  set({ currentJob: { ...state.currentJob, name: j.name } });
+  $("job-name-title").textContent = j.name;
+  await loadJobs();
+}
+
+async function remove() {
+  const job = state.currentJob;
+  $("job-edit-error").textContent = "";
+  if (!job || !confirm(`Delete the job “${job.name}”, its plan and its place in the list? Its photos stay.`)) return;
+  await api(`/jobs/${job.id}`, { method: "DELETE" });
+  deselectJob();
+  drawPlan(null);
+  await loadJobs();
 }
 
 export async function loadJobs() {
@@ -32,7 +60,7 @@ export async function loadJobs() {
   ul.replaceChildren();
   buttons.clear();
   for (const j of state.jobs) {
-    const b = el("button", { type: "button", textContent: jobLabel(j, fieldById(j.field_id)) });
+    const b = el("button", { type: "button", textContent: jobLabel(j) });
     if (state.currentJob && state.currentJob.id === j.id) b.setAttribute("aria-current", "true");
     b.addEventListener("click", safe(() => selectJob(j.id)));
     ul.append(el("li", {}, b));
@@ -48,6 +76,7 @@ export function deselectJob() {
   $("job-detail").hidden = true;
   for (const b of buttons.values()) b.removeAttribute("aria-current");
   set({ currentJob: null, weedMap: null });
+  showBanner();
 }
 
 export async function selectJob(id) {
@@ -56,11 +85,17 @@ export async function selectJob(id) {
   const job = await api(`/jobs/${id}`);
   $("job-detail").hidden = false;
   $("detail-error").textContent = "";
+  $("command-error").textContent = "";
+  $("job-edit-error").textContent = "";
   $("sample").replaceChildren();
-  $("job-stats").textContent = statsText(job.stats || {});
+  $("job-name-title").textContent = job.name;
+  $("job-rename-name").value = job.name;
+  $("job-stats").textContent = `Plan: ${statsText(job.stats || {})}`;
   set({ currentJob: job, progress: job, photos: new Map(), weedMap: null });
   drawPlan(null); // the preview's goes at once
   drawPlan(await api(`/jobs/${id}/plan.geojson`));
+  fitTo(planLayer, 20); // the map goes where the job is
+  $("job-detail").scrollIntoView({ block: "nearest" });
   selectWatch(id);
   await loadPhotos();
   // its status as its progress has it by now (its stream may have moved it on)
@@ -83,10 +118,35 @@ function showProgress() {
     job = state.currentJob;
   if (!p || !job) return;
   const photographed = state.photos.size;
-  $("job-progress").textContent = progressText(p, photographed, (job.stats && job.stats.samples) || 0);
+  const running = OUT.includes(p.status);
+  $("job-progress").textContent =
+    progressText(p, photographed, (job.stats && job.stats.samples) || 0) + (running ? `; ${remainingText(job, p)}` : "");
   for (const [command, b] of commands) b.disabled = !p.commands.includes(command);
-  $("stop-all").classList.toggle("live", OUT.includes(p.status));
+  // a start needs the vehicle there: said at the button, before it is pressed
+  const v = state.vehicles.find((x) => x.id === job.vehicle_id);
+  let hint = "";
+  if (p.commands.includes("start")) {
+    if (!job.vehicle_id) hint = "No vehicle chosen for this job: plan it again with one.";
+    else if (v && !v.connected) hint = `${v.name} (${v.id}) is not connected: start its agent, then Start.`;
+  }
+  $("start-hint").textContent = hint;
+  $("stop-all").classList.toggle("live", running);
   for (const b of document.querySelectorAll("[data-export]")) b.disabled = photographed === 0;
+  showBanner();
+}
+
+// the selected job's stop in plain words above the map: what happened, what to do
+function showBanner() {
+  const job = state.currentJob,
+    p = state.progress;
+  const stops = job && p && OUT.includes(p.status) ? [...(p.stops || [])] : [];
+  if (job && state.lostTelemetry.has(job.id)) stops.push("telemetry_lost");
+  const b = stopBanner(stops);
+  const banner = $("banner");
+  banner.hidden = !b;
+  if (!b) return;
+  banner.className = b.reason === "paused" ? "" : "stop";
+  banner.replaceChildren(el("strong", { textContent: `${job.name}: ${b.what}` }), el("p", { textContent: b.todo }));
 }
 
 const isSelected = (id) => state.currentJob && state.currentJob.id === id;
@@ -119,7 +179,8 @@ export const stopPhotos = () => clearInterval(photoTimer);
 
 async function send(command) {
   if (!state.currentJob) return;
-  $("detail-error").textContent = "";
+  $("command-error").textContent = "";
+  if (command === "abort" && !confirm(`Abort the job “${state.currentJob.name}”? It cannot be resumed after.`)) return;
   try {
     const j = await api(`/jobs/${state.currentJob.id}/commands`, { method: "POST", body: { command } });
     if (!state.currentJob) return; // deselected meanwhile
@@ -127,7 +188,7 @@ async function send(command) {
     if (OUT.includes(j.status)) followJob(j);
     await loadJobs();
   } catch (e) {
-    $("detail-error").textContent = e.message;
+    $("command-error").textContent = e.message;
   }
 }
 

@@ -1,8 +1,11 @@
-// The vehicles: the form's list of them, and each running or paused job's event stream with
-// its vehicle on the map (an arrow on its heading, its trail) and its alerts.
+// The vehicles: their list (connected or last seen, battery, job; found and followed on the
+// map), an admin registering one (its credentials and agent command shown once), the form's
+// choice of one, and each running or paused job's event stream with its vehicle on the map
+// (an arrow on its heading, its trail) and its alerts.
 import { api, jobEvents } from "./api.js";
-import { $, el, replaceOptions } from "./dom.js";
-import { vehicleLayer } from "./map.js";
+import { $, el, replaceOptions, safe } from "./dom.js";
+import { plainError, vehicleText } from "./format.js";
+import { map, vehicleLayer } from "./map.js";
 import { set, state } from "./state.js";
 
 export const FINAL = ["done", "aborted", "failed"]; // a job's statuses with no stream
@@ -13,8 +16,70 @@ const ALERTS_MAX = 20;
 export const watches = new Map();
 let followed = null; // the selected job's watch (or a trail of its own, off the map)
 
+export function setUpVehicles() {
+  $("vehicle-form").addEventListener("submit", safe(register, "vehicle-error"));
+  $("follow-stop").addEventListener("click", () => followVehicle(null));
+}
+
+// an admin registers a vehicle: its one-time credentials and the command to run on it
+async function register(ev) {
+  ev.preventDefault();
+  for (const p of document.querySelectorAll("#vehicle-form .error")) p.textContent = "";
+  const body = { id: $("vehicle-id").value.trim(), name: $("vehicle-name").value.trim() };
+  try {
+    const v = await api("/vehicles", { method: "POST", body });
+    const note = v.zenoh_active ? "" : " The router takes them once no job is running.";
+    $("vehicle-created").replaceChildren(
+      el("p", { textContent: `${v.name} (${v.id}) is registered. Its password is shown only now: run this on the vehicle (add --platform hardware on the real one).${note}` }),
+      el("pre", { className: "command", textContent: v.agent_command, tabIndex: 0, ariaLabel: "the agent command" }),
+    );
+    $("vehicle-form").reset();
+    await loadVehicles();
+  } catch (e) {
+    for (const d of Array.isArray(e.detail) ? e.detail : []) {
+      const p = document.querySelector(`#vehicle-form .error[data-for="${d.loc[d.loc.length - 1]}"]`) || $("vehicle-error");
+      p.textContent = plainError(d);
+    }
+    if (!Array.isArray(e.detail)) $("vehicle-error").textContent = e.message;
+  }
+}
+
+// the map on the vehicle `id` (null: none), kept on it as it moves
+export function followVehicle(id) {
+  set({ following: id });
+  $("follow-stop").hidden = !id;
+  const w = id && [...watches.values()].find((x) => x.vehicle === id && x.marker);
+  if (w) map.setView(w.marker.getLatLng(), Math.max(map.getZoom(), 19));
+  showVehicles();
+}
+
+// the vehicles' list, as last loaded
+function showVehicles() {
+  const ul = $("vehicles");
+  const focused = document.activeElement && ul.contains(document.activeElement) ? document.activeElement.dataset.vehicle : null;
+  ul.replaceChildren();
+  for (const v of state.vehicles) {
+    const on = [...watches.values()].some((w) => w.vehicle === v.id && w.marker);
+    const find = el("button", {
+      type: "button",
+      textContent: state.following === v.id ? "Following" : "Find",
+      disabled: !on,
+      title: on ? `show ${v.name} on the map and follow it` : "no position: it is on no running job",
+    });
+    find.dataset.vehicle = v.id;
+    find.setAttribute("aria-pressed", String(state.following === v.id));
+    find.setAttribute("aria-label", `Find ${v.name} on the map`);
+    find.addEventListener("click", () => followVehicle(state.following === v.id ? null : v.id));
+    ul.append(el("li", {}, el("i", { className: `dot${v.connected ? " on" : ""}`, ariaHidden: "true" }), el("span", { textContent: vehicleText(v) }), find));
+    if (focused === v.id) find.focus();
+  }
+  if (!state.vehicles.length) ul.append(el("li", { textContent: "No vehicle registered yet." }));
+}
+
 export async function loadVehicles() {
   const vehicles = await api("/vehicles");
+  set({ vehicles });
+  showVehicles();
   // the one chosen while it is there, else the first
   const was = state.form.vehicle_id;
   const id = was && vehicles.some((v) => v.id === was) ? was : vehicles.length ? vehicles[0].id : "";
@@ -47,7 +112,18 @@ export function watch(job, onProgress) {
     onProgress(p);
   });
   w.events.addEventListener("telemetry", (e) => moveVehicle(w, JSON.parse(e.data)));
-  w.events.addEventListener("alert", (e) => addAlert(w, JSON.parse(e.data)));
+  w.events.addEventListener("alert", (e) => {
+    const ev = JSON.parse(e.data);
+    // the base's own alert: the vehicle silent (and its clearing)
+    const lost = ev.kind === "telemetry_lost" || (ev.kind === "clear" && ev.detail.startsWith("telemetry_lost"));
+    if (lost) {
+      const s = new Set(state.lostTelemetry);
+      if (ev.kind === "telemetry_lost") s.add(job.id);
+      else s.delete(job.id);
+      set({ lostTelemetry: s });
+    }
+    addAlert(w, ev);
+  });
   return w;
 }
 
@@ -82,6 +158,7 @@ function moveVehicle(w, t) {
       icon: L.divIcon({ className: "vehicle", html: "<span>&#10148;</span>", iconSize: [26, 26] }),
     }).addTo(vehicleLayer);
     w.marker.bindTooltip(w.vehicle || "vehicle", { permanent: true, direction: "right", offset: [12, 0] });
+    showVehicles(); // it can be found now
   }
   w.marker.setLatLng(at);
   // the glyph points east: turn it to the heading
@@ -90,6 +167,8 @@ function moveVehicle(w, t) {
   const pts = w.line.getLatLngs();
   if (pts.length >= TRAIL_MAX) pts.shift();
   w.line.addLatLng(at);
+  // followed: kept in view, panned only when it nears the edge (the farmer may zoom)
+  if (state.following === w.vehicle && !map.getBounds().pad(-0.2).contains(at)) map.panTo(at);
 }
 
 // the newest alert first, the oldest past ALERTS_MAX dropped

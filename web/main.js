@@ -7,8 +7,8 @@ import { cut, drawn, setUpDraft } from "./draft.js";
 import { loadFields, setUpFields } from "./fields.js";
 import { setUpJobForm } from "./jobform.js";
 import { loadJobs, setUpJobs, stopPhotos } from "./jobs.js";
-import { followedTrail, loadVehicles, stopWatching, watches } from "./live.js";
-import { map, planLayer, setUpMap, weedLayer } from "./map.js";
+import { followedTrail, loadVehicles, setUpVehicles, stopWatching, watches } from "./live.js";
+import { map, planLayer, samplePoints, setBaseMap, setUpMap, weedColour, weedLayer } from "./map.js";
 import { showSample, setUpResults } from "./results.js";
 import { TOKEN_KEY, set, state, subscribe } from "./state.js";
 
@@ -21,13 +21,18 @@ async function start() {
   $("logout").hidden = false;
   setUpMap({ onClick: safe(onMapClick, "job-error"), onDrawn: drawn, onCut: cut, onSample: safe(showSample) });
   map.invalidateSize();
+  let admin = true; // the bootstrap admin token has no user
   try {
     const me = await api("/users/me");
     $("who").textContent = me.username;
+    admin = me.role === "admin";
   } catch {
-    // the bootstrap admin token has no user
+    $("who").textContent = "admin";
   }
+  set({ admin });
+  $("add-vehicle").hidden = !admin;
   set({ health: await api("/health") });
+  setBaseMap(await api("/basemap"), state.token);
   await Promise.all([loadVehicles(), api("/jobs").then((jobs) => set({ jobs }))]);
   await loadFields();
   await loadJobs();
@@ -80,6 +85,7 @@ setUpDirection();
 setUpJobForm();
 setUpJobs();
 setUpResults();
+setUpVehicles();
 
 // the map, its layers and the vehicles' streams, for the browser tests and the console
 Object.defineProperties(window, {
@@ -88,6 +94,8 @@ Object.defineProperties(window, {
   weedLayer: { get: () => weedLayer },
   live: { get: () => watches },
   trail: { get: followedTrail },
+  samplePoints: { get: () => samplePoints },
+  weedColour: { get: () => weedColour },
 });
 
 if (state.token) safe(start)();

@@ -36,39 +36,40 @@ export async function showWeedMap(id) {
   }
 }
 
-// a sample point clicked (its marker): its photo and what the analysis found
+// a sample point clicked (its marker): its photo and what the analysis found, in a popup
+// at the point and beside the map
 export async function showSample(sampleId, marker) {
   if (!state.currentJob) return;
-  const box = $("sample");
-  const title = el("h3", { textContent: `Sample ${sampleId}` });
   const p = state.photos.get(sampleId);
-  if (!p) {
-    box.replaceChildren(title, el("p", { textContent: "no photo yet" }));
-    return;
-  }
-  const img = await request(p.thumbnail_url);
-  const a = p.analysis || {};
-  const im = el("img", { src: URL.createObjectURL(img), alt: `photo of sample ${sampleId}`, width: 256 });
-  const dl = el("dl");
-  for (const [k, v] of [
-    ["weed cover", pct(a.weed_cover_pct)],
-    ["vegetation", pct(a.vegetation_pct)],
-    ["crop", pct(a.crop_pct)],
-    ["ExG threshold", a.exg_threshold === undefined ? "–" : Number(a.exg_threshold).toFixed(3)],
-    ["taken", new Date(p.received_at).toLocaleString()],
-  ]) {
-    dl.append(el("dt", { textContent: k }), el("dd", { textContent: v }));
-  }
-  const full = el("button", { type: "button", textContent: "Open the full photo" });
-  full.addEventListener(
-    "click",
-    safe(async () => {
-      const blob = await request(p.url);
-      window.open(URL.createObjectURL(blob), "_blank", "noopener");
-    }),
-  );
-  box.replaceChildren(title, im, dl, full);
-  if (marker) marker.bindPopup(`sample ${sampleId}: weed cover ${pct(a.weed_cover_pct)}`).openPopup();
+  const url = p ? URL.createObjectURL(await request(p.thumbnail_url)) : null;
+  const card = () => {
+    const title = el("h3", { textContent: `Sample ${sampleId}` });
+    if (!p) return el("div", { className: "sample-card" }, title, el("p", { textContent: "no photo yet" }));
+    const a = p.analysis || {};
+    const im = el("img", { src: url, alt: `photo of sample ${sampleId}`, width: 200 });
+    const dl = el("dl");
+    for (const [k, v] of [
+      ["weed cover", pct(a.weed_cover_pct)],
+      ["vegetation", pct(a.vegetation_pct)],
+      ["crop", pct(a.crop_pct)],
+      ["ExG threshold", a.exg_threshold === undefined ? "–" : Number(a.exg_threshold).toFixed(3)],
+      ["taken", new Date(p.received_at).toLocaleString()],
+    ]) {
+      dl.append(el("dt", { textContent: k }), el("dd", { textContent: v }));
+    }
+    if (!p.analysis) dl.append(el("dt", { textContent: "analysis" }), el("dd", { textContent: "not yet made" }));
+    const full = el("button", { type: "button", textContent: "Open the full photo" });
+    full.addEventListener(
+      "click",
+      safe(async () => {
+        const blob = await request(p.url);
+        window.open(URL.createObjectURL(blob), "_blank", "noopener");
+      }),
+    );
+    return el("div", { className: "sample-card" }, title, im, dl, full);
+  };
+  $("sample").replaceChildren(card());
+  if (marker) marker.bindPopup(card(), { maxWidth: 260, className: "sample-popup" }).openPopup();
 }
 
 // an export of the selected job (its name in the API), as the browser saves a file

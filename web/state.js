@@ -8,12 +8,17 @@ export const TOKEN_KEY = "agbot-token";
 export const state = {
   token: sessionStorage.getItem(TOKEN_KEY),
   health: null, // the base station's /health (its 3D view's port)
+  admin: false, // the session may register vehicles
+  vehicles: [], // as GET /vehicles gives them
+  following: null, // the vehicle id the map follows (null: none)
+  lostTelemetry: new Set(), // the watched jobs whose vehicle has gone silent
   fields: [],
   fieldId: "", // the selected field's ("" while there is none)
   jobs: [],
   // the job form's inputs as typed (strings, as the inputs hold them); the field and the
   // sowing direction apart
   form: {
+    name: "",
     row_spacing: "0.5",
     headland_m: "4",
     sampling: "grid", // "grid", or the prior job's id for adaptive sampling
@@ -32,7 +37,7 @@ export const state = {
   draft: null, // the field being drawn or edited: { layer (Geoman edits it), fieldId, name }
   showOrtho: true,
   currentJob: null, // the selected job
-  progress: null, // its last progress: { status, legs_done, legs_total, commands }
+  progress: null, // its last progress: { status, legs_done, legs_total, commands, stops }
   photos: new Map(), // sample_id -> photo of the selected job
   weedMap: null,
   showUncertainty: false,

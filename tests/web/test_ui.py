@@ -203,13 +203,29 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.get_by_label("Sowing direction [deg, clockwise from north]").fill("0")
     assert page.locator("#ab-line").inner_text() == ""
 
-    # an impossible headland: the API's error appears next to that input, as you type
-    page.get_by_label("Headland [m]").fill("500")
+    # an impossible headland: the error appears next to that input, as you type, in plain
+    # words with its unit; the plan drawn goes, and the map says why
+    headland = page.get_by_label("Headland [m]")
     err = page.locator('#job .error[data-for="headland_m"]')
-    err.wait_for()
-    assert "less than or equal to 100" in err.inner_text()
-    page.get_by_label("Headland [m]").fill("4")
+    note = page.locator(".map-note")
+    for typed, said in [
+        ("500", "The headland must be at most 100 m"),
+        ("", "Give the headland in m"),  # empty is no 0
+        ("13", "Nothing is left to crop inside a 13 m headland"),  # the planner's own refusal
+    ]:
+        headland.fill(typed)
+        page.wait_for_function(
+            "(said) => document.querySelector('#job .error[data-for=\"headland_m\"]')"
+            ".textContent.includes(said)",
+            arg=said,
+        )
+        assert said in note.inner_text() and note.is_visible()
+        assert page.evaluate("() => planLayer.getLayers().length") == 0
+        assert headland.get_attribute("aria-invalid") == "true"
+    headland.fill("4")
     err.wait_for(state="hidden")
+    note.wait_for(state="detached")
+    assert page.evaluate("() => planLayer.getLayers().length") > 0
 
     # an imported field joins the list and the form
     page.get_by_label("Import GeoJSON, WKT or ISOXML").set_input_files(
@@ -251,7 +267,7 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.get_by_role("button", name="Plan the job").click()
     page.locator("#job-stats").filter(has_text="samples").wait_for()
     assert page.locator("#jobs li").count() == 1
-    assert page.locator("#map path.leaflet-interactive").count() >= 1  # the outlines
+    assert page.locator(".leaflet-overlay-pane svg path").count() >= 3  # the outlines
     kinds = page.evaluate("() => planLayer.getLayers().map(l => l.feature.properties.kind)")
     assert {"lane", "crop_row", "sample", "turn", "boundary"} <= set(kinds)
     assert "planned: 0 of" in page.locator("#job-progress").inner_text()
