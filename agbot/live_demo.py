@@ -17,6 +17,7 @@ import secrets
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -149,7 +150,7 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
                 [*AGBOT, "agent", "--connect", zenoh_ep, "--farm", "farm",
                  "--vehicle", DEMO_VEHICLE, "--data-dir", str(out / "vehicle"),
                  "--zenoh-user", vehicle["zenoh_user"],
-                 "--speed", f"{opts.speed:g}",
+                 "--speed", f"{opts.speed:g}", "--keep-serving",
                  "--viz", "--viz-port", str(viz_port)],
                 env={**env, "AGBOT_ZENOH_PASSWORD": vehicle["zenoh_password"]},
                 stdout=agent_log, stderr=subprocess.STDOUT,
@@ -162,14 +163,33 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
             _ok(
                 api.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
             )
-            status = _follow(api, h, job["id"], procs, opts.timeout_s, report)
+            stop_alerts = threading.Event()
+            alerts = threading.Thread(
+                target=_print_alerts, args=(base, h, report, stop_alerts), daemon=True
+            )
+            alerts.start()
+            try:
+                status = _follow(api, h, job["id"], procs, opts.timeout_s, report)
+            except BaseException:
+                stop_alerts.set()
+                raise
             if status != "done":
                 report(f"agbot demo: the job ended {status}; logs in {out}")
                 return 1
             _save_maps(api, h, job["id"], out, report)
             if opts.exit_when_done:
+                stop_alerts.set()
                 return 0
-            report("  the base station goes on serving; Ctrl-C stops it")
+            report(
+                f"  the base station goes on serving, and {DEMO_VEHICLE} stays connected, "
+                "waiting for its next job: plan one in the browser and press Start"
+            )
+            report(
+                f"  another vehicle: log in as {DEMO_USER!r} (an admin), Vehicles > Register a "
+                "vehicle; the page shows the `agbot agent ...` command to run with its "
+                "credentials (add --platform hardware on a real one)"
+            )
+            report("  alerts are printed here as they come; Ctrl-C stops everything")
             while server.poll() is None:
                 time.sleep(0.5)
             return 0
@@ -189,6 +209,37 @@ def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int
         agent_log.close()
 
 
+def _print_alerts(
+    base: str, h: dict[str, str], report: Callable[[str], None], stop: threading.Event
+) -> None:
+    """Each running job's alerts as they come (its event stream, one job at a time), until
+    `stop`: the demo's terminal shows what stops a vehicle, not only the browser."""
+    seen: set[tuple[str, str]] = set()
+    with httpx2.Client(base_url=base, timeout=httpx2.Timeout(10.0, read=None)) as api:
+        while not stop.wait(1.0):
+            try:
+                jobs = api.get("/api/v1/jobs", headers=h).json()
+                out = [j for j in jobs if j["status"] in ("running", "paused")]
+                if not out:
+                    continue
+                job = out[0]
+                with api.stream("GET", f"/api/v1/jobs/{job['id']}/events", headers=h) as r:
+                    kind = ""
+                    for line in r.iter_lines():
+                        if stop.is_set():
+                            return
+                        if line.startswith("event: "):
+                            kind = line[7:]
+                        elif line.startswith("data: ") and kind == "alert":
+                            a = json.loads(line[6:])
+                            key = (job["id"], f"{a.get('t')} {a['kind']} {a['detail']}")
+                            if key not in seen:  # a stream opened again sends its backlog
+                                seen.add(key)
+                                report(f"  ALERT {job['name']}: {a['kind']}: {a['detail']}")
+            except (httpx2.TransportError, ValueError, KeyError):
+                continue  # the server is stopping, or between jobs
+
+
 def _login(api: httpx2.Client, password: str) -> str:
     r = api.post("/api/v1/auth/token", data={"username": DEMO_USER, "password": password})
     return str(_ok(r)["access_token"])
@@ -202,7 +253,12 @@ def _set_up(
     ah = {"Authorization": f"Bearer {admin}"}
     password = _password(out)
     _ok(
-        api.post("/api/v1/users", json={"username": DEMO_USER, "password": password}, headers=ah),
+        # an admin: the farmer trying the demo may register another vehicle in the UI
+        api.post(
+            "/api/v1/users",
+            json={"username": DEMO_USER, "password": password, "role": "admin"},
+            headers=ah,
+        ),
         409,
     )
     r = api.post("/api/v1/vehicles", json={"id": DEMO_VEHICLE, "name": "Simulated"}, headers=ah)

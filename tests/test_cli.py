@@ -210,3 +210,23 @@ def test_console_script_is_installed():
     exe = Path(sys.executable).with_name("agbot")
     r = subprocess.run([str(exe), "--help"], capture_output=True, text=True, check=True)
     assert "replay" in r.stdout and "sim" in r.stdout and "demo" in r.stdout
+
+
+def test_plan_plot_and_tiles_write_their_files(tmp_path: Path) -> None:
+    from PIL import Image
+
+    from agbot.cli import main
+    from server.tiles import MBTiles
+    from tests.helpers.rasters import checker_geotiff
+
+    field = Path(__file__).resolve().parents[1] / "agbot" / "fields" / "demo_plot.geojson"
+    png = tmp_path / "plan.png"
+    args = [str(field), "--row-spacing", "0.5", "--sowing-direction-deg", "0"]
+    assert main(["plan", *args, "--out", str(tmp_path / "m.json"), "--plot", str(png)]) == 0
+    assert Image.open(png).size[0] > 800
+    assert main(["plan", *args, "--out", str(tmp_path / "m.json"), "--plot", "x.jpg"]) == 2
+    src = checker_geotiff(tmp_path / "o.tif", lon=5.665, lat=51.985, size_m=200.0, px=2.0)
+    out = tmp_path / "base.mbtiles"
+    assert main(["tiles", str(src), "--out", str(out)]) == 0
+    assert MBTiles(out).info.max_zoom == 16
+    assert main(["tiles", str(src), "--out", str(out), "--max-zoom", "21", "--max-tiles", "5"]) == 2

@@ -71,6 +71,8 @@ class AgentOptions:
     speed: float = 1.0
     seed: int = 0
     wait_for_mission_s: float = 60.0
+    keep_serving: bool = False  # after a mission, stay connected and wait for the next
+    viz_host: str = "127.0.0.1"  # the live 3D view's address (it has no login)
     safety: SafetyConfig = field(default_factory=SafetyConfig)
     params: VehicleParams = field(default_factory=VehicleParams)
 
@@ -239,7 +241,8 @@ def live_view(mission: Mission, agent: MissionAgent, opts: AgentOptions) -> Live
 
     from viz import LiveView
 
-    server = viser.ViserServer(port=opts.viz_port or 8081, verbose=False)
+    # loopback unless told: the view has buttons and a joystick and no login
+    server = viser.ViserServer(host=opts.viz_host, port=opts.viz_port or 8081, verbose=False)
     view = LiveView(
         server,
         mission,
@@ -280,25 +283,52 @@ def open_link(opts: AgentOptions) -> tuple[Any, AgentLink]:
 
 
 def run_agent(opts: AgentOptions, *, report: Callable[[str], None] = print) -> AgentOutcome:
-    """Run until the mission is done, aborted or failed; the outcome and the loop's figures."""
+    """Run until the mission is done, aborted or failed; the outcome and the loop's figures.
+    With `keep_serving`, the vehicle stays connected after each mission and waits for the
+    next, until Ctrl-C (the last mission's outcome then)."""
     given = read_mission(opts.sim_mission) if opts.sim_mission is not None else None
     if opts.platform == "hardware" and opts.speed != 1.0:
         raise AgentError("--speed: the hardware runs in real time only")
     session, link = open_link(opts)
     try:
-        return _serve(link, given, opts, report)
+        outcome = _serve(link, given, opts, report)
+        ended = {outcome.mission_id}  # done or not: the base's next job is another mission
+        while opts.keep_serving:
+            report(
+                f"  mission {outcome.mission_id[:12]} "
+                f"{'completed' if outcome.completed else 'ended: ' + outcome.mode}; "
+                f"{opts.vehicle} stays connected, waiting for its next job (Ctrl-C stops)"
+            )
+            try:
+                outcome = _serve(link, None, opts, report, skip=ended)
+                ended.add(outcome.mission_id)
+            except KeyboardInterrupt:
+                return outcome
+            except AgentError as e:
+                if not str(e).startswith("no mission assigned"):
+                    raise
+                # no job yet: the heartbeats go on, and so does the wait
+        return outcome
+    except KeyboardInterrupt:
+        raise AgentError("interrupted while waiting for a mission") from None
     finally:
         link.close()
         session.close()
 
 
 def _serve(
-    link: AgentLink, given: Mission | None, opts: AgentOptions, report: Callable[[str], None]
+    link: AgentLink,
+    given: Mission | None,
+    opts: AgentOptions,
+    report: Callable[[str], None],
+    *,
+    skip: Collection[str] = (),
 ) -> AgentOutcome:
-    """The assigned mission, driven on the platform; its outcome kept in `opts.data_dir`."""
+    """The assigned mission (not one in `skip`), driven on the platform; its outcome kept in
+    `opts.data_dir`."""
     finished = FinishedMissions(opts.data_dir / "finished.txt")
     mission_id = wait_for_mission(
-        link, timeout_s=opts.wait_for_mission_s, report=report, done=finished.ids()
+        link, timeout_s=opts.wait_for_mission_s, report=report, done={*finished.ids(), *skip}
     )
     mission = given or fetch_mission(link, mission_id, opts.data_dir, report=report)
     if mission_id != mission.mission_id:
@@ -334,7 +364,7 @@ def _drive(
     view = None
     if opts.viz_port is not None:
         view = live_view(mission, agent, opts)
-        report(f"  live 3D view: http://localhost:{opts.viz_port}")
+        report(f"  live 3D view: http://{opts.viz_host}:{opts.viz_port}")
     report(
         f"agbot agent {opts.vehicle}: mission {mission.mission_id[:12]}, {len(mission.legs)} "
         f"legs, control loop {opts.hz:g} Hz" + (f" at {opts.speed:g}x" if opts.speed != 1 else "")

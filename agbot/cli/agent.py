@@ -55,6 +55,16 @@ def add_parser(sub: Subparsers) -> None:
     add_params_option(ag)
     ag.add_argument("--viz", action="store_true", help="serve the live 3D view (viser)")
     ag.add_argument("--viz-port", type=int, default=8081)
+    ag.add_argument(
+        "--viz-host",
+        default="127.0.0.1",
+        help="the 3D view's address (default loopback: it has no login; 0.0.0.0 for all)",
+    )
+    ag.add_argument(
+        "--keep-serving",
+        action="store_true",
+        help="after a mission stay connected and wait for the next job (until Ctrl-C)",
+    )
     ag.set_defaults(func=run)
 
 
@@ -102,6 +112,8 @@ def agent_options(args: argparse.Namespace) -> AgentOptions:
         speed=args.speed,
         seed=args.seed,
         wait_for_mission_s=args.wait_for_mission,
+        keep_serving=args.keep_serving,
+        viz_host=args.viz_host,
         safety=SafetyConfig(link_timeout_s=args.link_timeout, auto_resume_on_link=args.auto_resume),
         params=vehicle_params(args.params),
     )

@@ -23,6 +23,9 @@ def add_parser(sub: Subparsers) -> None:
     add_plan_options(pl)
     pl.add_argument("--out", required=True, help="mission JSON")
     pl.add_argument("--geojson", help="also write the plan as GeoJSON (WGS84)")
+    pl.add_argument(
+        "--plot", help="also draw the plan as a PNG: field, lanes, turns, samples, scale bar"
+    )
     pl.set_defaults(func=run)
 
 
@@ -37,6 +40,10 @@ def run(args: argparse.Namespace) -> int:
         gj = Path(args.geojson)
         gj.parent.mkdir(parents=True, exist_ok=True)
         gj.write_text(json.dumps(plan_geojson(plan)) + "\n", encoding="utf-8")
+    if args.plot:
+        if not args.plot.endswith(".png"):
+            raise CliError(f"--plot {args.plot}: name the file .png")
+        plot_plan(plan, Path(args.plot), title=Path(args.field).name)
     st = plan.mission.stats
     print(
         f"planned {len(plan.mission.legs)} legs over {st.lanes} lanes in {st.cells} cells: "
@@ -46,6 +53,78 @@ def run(args: argparse.Namespace) -> int:
         f"wheel crossings of crop rows {st.wheel_crossings_in_crop} -> {out}"
     )
     return 0
+
+
+# how each kind of the plan's GeoJSON is drawn: colour, line width, legend label
+_KINDS = {
+    "crop_row": ("#3c8c3c", 0.4, "crop rows"),
+    "lane": ("#2f6fd0", 1.2, "lanes (wheels between the rows)"),
+    "turn": ("#d07000", 1.2, "turns"),
+    "transition": ("#8a5a00", 1.0, "transits"),
+}
+
+
+def plot_plan(plan: Plan, path: Path, *, title: str) -> None:
+    """The plan in the field's local metres (x east, y north): boundary and headland, crop
+    rows, lanes, turns and transits and the samples, with a legend and a scale bar."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon as Patch
+
+    from geo import Projector
+    from planner.export import plan_geojson
+
+    proj = Projector.from_frame(plan.mission.frame)
+
+    def local(coords: list[list[float]]) -> list[tuple[float, float]]:
+        return [proj.point_to_local(lon, lat) for lon, lat in coords]
+
+    fig, ax = plt.subplots(figsize=(9, 7))
+    feats = plan_geojson(plan)["features"]
+    labelled: set[str] = set()
+    for f in feats:
+        kind, g = f["properties"]["kind"], f["geometry"]
+        if g["type"] == "Polygon" and kind in ("boundary", "headland"):
+            edge = "#1d3b1d" if kind == "boundary" else "#8a5a00"
+            label = "field boundary" if kind == "boundary" else "headland edge"
+            for k, ring in enumerate(g["coordinates"]):
+                ax.add_patch(Patch(local(ring), closed=True, fill=kind == "boundary" and k == 0,
+                                   facecolor="#f2efe2", edgecolor=edge, lw=1.5,
+                                   ls="-" if kind == "boundary" else "--",
+                                   label=label if k == 0 else None, zorder=1))  # fmt: skip
+        elif g["type"] == "LineString" and kind in _KINDS:
+            colour, lw, label = _KINDS[kind]
+            xs, ys = zip(*local(g["coordinates"]), strict=True)
+            ax.plot(xs, ys, color=colour, lw=lw, zorder=2,
+                    label=label if label not in labelled else None)  # fmt: skip
+            labelled.add(label)
+    samples = [proj.point_to_local(*f["geometry"]["coordinates"]) for f in feats
+               if f["properties"]["kind"] == "sample"]  # fmt: skip
+    if samples:
+        ax.plot(*zip(*samples, strict=True), "o", ms=6, mfc="white", mec="#c00000", mew=1.5,
+                zorder=3, label=f"samples ({len(samples)})")  # fmt: skip
+    ax.set_aspect("equal")
+    ax.autoscale()
+    ax.set_xlabel("east [m]")
+    ax.set_ylabel("north [m]")
+    st = plan.mission.stats
+    ax.set_title(f"{title}: {len(plan.mission.legs)} legs, {st.path_length_m:.0f} m, "
+                 f"{st.samples} samples, {st.turns} turns")  # fmt: skip
+    # a scale bar: a round length about a fifth of the width, bottom left
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    raw = (x1 - x0) / 5
+    bar = min((m * 10**e for e in range(-1, 5) for m in (1, 2, 5)), key=lambda v: abs(v - raw))
+    bx, by = x0 + 0.04 * (x1 - x0), y0 + 0.05 * (y1 - y0)
+    ax.plot([bx, bx + bar], [by, by], color="black", lw=3, zorder=5)
+    ax.text(bx + bar / 2, by + 0.015 * (y1 - y0), f"{bar:g} m", ha="center", va="bottom")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
 
 
 def add_plan_options(p: argparse.ArgumentParser) -> None:

@@ -26,6 +26,9 @@ def add_parser(sub: Subparsers) -> None:
     sv.add_argument(
         "--viser-port", type=int, help="the 3D view of the running jobs (AGBOT_VISER_PORT)"
     )
+    sv.add_argument("--tiles", help="an MBTiles file (agbot tiles) as the UI's base map, offline")
+    sv.add_argument("--tile-url", help="an online base map: a tile URL template, {z}/{x}/{y}")
+    sv.add_argument("--tile-attribution", help="the online tiles' attribution")
     sv.set_defaults(func=run)
 
 
@@ -42,6 +45,9 @@ def server_settings(args: argparse.Namespace) -> Settings:
         "zenoh_listen": [args.zenoh_listen] if args.zenoh_listen else None,
         "zenoh_connect": [args.zenoh_connect] if args.zenoh_connect else None,
         "viser_port": args.viser_port,
+        "tiles": args.tiles,
+        "tile_url": args.tile_url,
+        "tile_attribution": args.tile_attribution,
     }
     if args.zenoh_listen and args.zenoh_connect:
         raise CliError("--zenoh-listen and --zenoh-connect: embed a router or use one, not both")
@@ -54,6 +60,13 @@ def server_settings(args: argparse.Namespace) -> Settings:
         err = e.errors()[0]
         where = ".".join(str(x) for x in err["loc"])
         raise CliError(f"--{where.replace('_', '-')}: {err['msg']}") from None
+    if s.tiles is not None:
+        from server.tiles import MBTiles, TilesError
+
+        try:
+            MBTiles(s.tiles).close()  # a bad file is said now, not as a failed start
+        except TilesError as e:
+            raise CliError(f"--tiles: {e}") from None
     return s
 
 

@@ -13,11 +13,11 @@ import pytest
 from fastapi.testclient import TestClient
 from PIL import Image
 
-from agbot.field_sim import free_port
 from server.app import create_app
 from server.core.config import Settings
 from server.tiles import MBTiles, TilesError, build_mbtiles, tile_bounds
 from tests.helpers.rasters import checker_geotiff
+from vehicle_agent.sim.harness import free_port
 
 from .api.conftest import ADMIN_TOKEN
 

@@ -147,8 +147,8 @@ def sim_vehicle(
 ) -> SimVehicle:
     """The stepped simulator (as fast as it computes) driving `mission` for the vehicle whose
     credentials `creds` POST /vehicles gave."""
-    from vehicle_agent.bootstrap import resume_point
     from protocol.keys import VehicleKeys
+    from vehicle_agent.bootstrap import resume_point
     from vehicle_agent.link.mission_client import MissionClient
     from vehicle_agent.link.zenoh_link import AgentLink
     from vehicle_agent.platforms.sim import SimPlatform, world_for
