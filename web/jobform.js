@@ -37,7 +37,12 @@ export function setUpJobForm() {
     // it is changed
     if (!state.currentJob) schedulePreview();
   });
-  subscribe("direction", schedulePreview);
+  // the direction follows the field too: only the farmer's own change of it re-plans over a
+  // selected job (typed here, or the arrow and lines drawn once the job is put away)
+  subscribe("direction", () => {
+    if (!state.currentJob) schedulePreview();
+  });
+  $("job-sowing_direction_deg").addEventListener("input", schedulePreview);
   $("job").addEventListener("submit", submit);
 }
 

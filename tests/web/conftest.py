@@ -44,9 +44,12 @@ class Base:
 
 @pytest.fixture
 def base(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Base]:
-    """The base station; `{"viser": True}` as the fixture's parameter adds its 3D view."""
+    """The base station; `{"viser": True}` as the fixture's parameter adds its 3D view, any
+    other key is a setting (`tiles`, `telemetry_lost_s`)."""
     port = free_port()
+    extra = {k: v for k, v in getattr(request, "param", {}).items() if k != "viser"}
     settings = Settings(
+        **extra,
         data_dir=tmp_path / "base",
         port=port,
         zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
