@@ -54,7 +54,9 @@ def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ())
 def _fields(base: Base) -> dict[str, Any]:
     """Two fields, the older one in another country; the newer."""
     base.call("/api/v1/fields", {"name": "far away", "boundary": _rect(40.0, -3.7, 50, 50)})
-    return base.call("/api/v1/fields", {"name": "home plot", "boundary": _rect(LAT0, LON0, 40, 30)})
+    return dict(
+        base.call("/api/v1/fields", {"name": "home plot", "boundary": _rect(LAT0, LON0, 40, 30)})
+    )
 
 
 def _job(base: Base, field_id: str) -> dict[str, Any]:
@@ -73,7 +75,7 @@ def _job(base: Base, field_id: str) -> dict[str, Any]:
             headers={"Authorization": f"Bearer {ADMIN}"},
         )
         assert r.status_code == 201, r.text
-    return job
+    return dict(job)
 
 
 def _map_centre(page: Any) -> tuple[float, float, float]:
