@@ -191,8 +191,13 @@ class BaseMap(BaseModel):
     attribution: str = ""
     min_zoom: int = 0
     max_zoom: int = Field(default=19, description="the finest zoom with tiles of its own")
-    bounds: tuple[float, float, float, float] | None = Field(
-        default=None, description="west, south, east, north [deg] of the tiles"
+    # a list, not a 4-tuple: FastAPI writes a tuple as an OpenAPI 3.0 `items` array, which
+    # 3.1 schema validators (schemathesis) refuse
+    bounds: list[float] | None = Field(
+        default=None,
+        min_length=4,
+        max_length=4,
+        description="west, south, east, north [deg] of the tiles",
     )
 
 

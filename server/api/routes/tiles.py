@@ -28,7 +28,7 @@ def base_map(state: StateDep, _: CurrentUser) -> BaseMap:
             attribution=info.attribution or info.name,
             min_zoom=info.min_zoom,
             max_zoom=info.max_zoom,
-            bounds=info.bounds,
+            bounds=list(info.bounds),
         )
     if cfg.tile_url is not None:
         return BaseMap(kind="online", url=cfg.tile_url, attribution=cfg.tile_attribution)
