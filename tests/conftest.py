@@ -1,11 +1,15 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
 import pytest
 from hypothesis import HealthCheck, settings
+
+from protocol.transport import ZenohEndpoints
+from transport import Link, Loopback, LoopbackLink, ZenohLink
+from vehicle_agent.sim.harness import free_port
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser
@@ -34,3 +38,37 @@ def browser() -> Iterator[Browser]:
         )
         yield b
         b.close()
+
+
+def _parties(make: Callable[[], Link]) -> Iterator[Callable[[], Link]]:
+    opened: list[Link] = []
+
+    def open_link() -> Link:
+        opened.append(make())
+        return opened[-1]
+
+    yield open_link
+    for link in reversed(opened):
+        link.close()
+
+
+@pytest.fixture
+def router() -> Iterator[str]:
+    """A Zenoh router on a free loopback port: its endpoint."""
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    r = ZenohLink(ZenohEndpoints(mode="router", listen=[ep]))
+    yield ep
+    r.close()
+
+
+@pytest.fixture
+def zenoh_links(router: str) -> Iterator[Callable[[], Link]]:
+    """Opens another client of `router` on each call (all closed after the test)."""
+    yield from _parties(lambda: ZenohLink(ZenohEndpoints(mode="client", connect=[router])))
+
+
+@pytest.fixture
+def loopback_links() -> Iterator[Callable[[], Link]]:
+    """Opens another party on one in-process loopback on each call (closed after the test)."""
+    loopback = Loopback()
+    yield from _parties(lambda: LoopbackLink(loopback))

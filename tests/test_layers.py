@@ -50,10 +50,26 @@ def test_the_real_vehicle_loads_no_simulator() -> None:
 @pytest.mark.parametrize(
     ("module", "forbidden"),
     [
-        ("viz", ("geo", "planner", "vehicle_agent", "server", "agbot")),
-        ("planner", ("vehicle_agent", "server", "agbot", "viz", "fastapi", "zenoh", "sqlalchemy")),
-        ("geo", ("planner", "vehicle_agent", "server", "agbot")),
-        ("protocol", ("geo", "planner", "vehicle_agent", "server", "agbot", "zenoh", "fastapi")),
+        ("viz", ("geo", "planner", "vehicle_agent", "server", "agbot", "transport")),
+        (
+            "planner",
+            (
+                "vehicle_agent",
+                "server",
+                "agbot",
+                "viz",
+                "transport",
+                "fastapi",
+                "zenoh",
+                "sqlalchemy",
+            ),
+        ),
+        ("geo", ("planner", "vehicle_agent", "server", "agbot", "transport")),
+        ("transport", ("geo", "planner", "viz", "vehicle_agent", "server", "agbot", "fastapi")),
+        (
+            "protocol",
+            ("geo", "planner", "vehicle_agent", "server", "agbot", "transport", "zenoh", "fastapi"),
+        ),
     ],
 )
 def test_a_layer_loads_nothing_above_it(module: str, forbidden: tuple[str, ...]) -> None:

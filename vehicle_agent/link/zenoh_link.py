@@ -40,7 +40,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.transport import ZenohEndpoints
-from vehicle_agent.link.faults import MessageLoss
+from transport import MessageLoss
 
 log = logging.getLogger(__name__)
 

@@ -37,8 +37,8 @@ from protocol.messages import CommandName, Event
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
+from transport import MessageLoss
 from vehicle_agent.callbacks import CallbackHandle
-from vehicle_agent.link.faults import MessageLoss
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.platforms.sim import SimPlatform, world_for
