@@ -8,6 +8,7 @@ COPY geo ./geo
 COPY planner ./planner
 COPY vehicle_agent ./vehicle_agent
 COPY viz ./viz
+COPY transport ./transport
 COPY server ./server
 COPY web ./web
 COPY tests/data/fields ./fields

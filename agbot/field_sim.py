@@ -11,7 +11,7 @@ from protocol.messages import CommandName
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from server.bridge import Bridge
-from server.zenoh_session import open_session
+from transport import ZenohLink
 from vehicle_agent.sim import harness
 from vehicle_agent.sim.harness import FARM, VEHICLE, BaseRecord, StoredPhoto
 
@@ -27,7 +27,7 @@ class BridgeBase:
         self._open()
 
     def _open(self) -> None:
-        self.session = open_session(self.endpoints)
+        self.session = ZenohLink(self.endpoints)
         self.bridge = Bridge(self.session, FARM, self.store)
         self.bridge.assign(VEHICLE, self.mission)
 

@@ -35,8 +35,8 @@ from agbot.live_demo import DemoOptions, run_demo
 from protocol.keys import VehicleKeys
 from protocol.messages import Heartbeat, Telemetry
 from protocol.transport import ZenohEndpoints
-from server.zenoh_session import open_session
-from vehicle_agent.link.zenoh_link import AgentLink
+from transport import ZenohLink
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.sim.harness import free_port
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
@@ -140,7 +140,7 @@ def get_job_latency(api: httpx2.Client) -> dict[str, Any]:
 
 def sse_fanout(api: httpx2.Client, vehicle: ZenohEndpoints, farm: str) -> dict[str, Any]:
     job = _job(api, vehicle="v1")
-    session = open_session(vehicle)
+    session = ZenohLink(vehicle)
     link = AgentLink(session, VehicleKeys(farm, "v1"))
     # connected (a heartbeat), so that the job may start
     assert link.heartbeat(Heartbeat(t=0.0, mode="idle", uptime_s=0.0)) is not None

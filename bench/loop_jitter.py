@@ -23,7 +23,7 @@ from planner.mission import plan_mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.transport import ZenohEndpoints
 from server.bridge import Bridge
-from server.zenoh_session import open_session
+from transport import ZenohLink
 from vehicle_agent.sim.harness import free_port
 
 SECONDS = 30.0
@@ -37,7 +37,7 @@ def _one(viz: bool) -> dict[str, Any]:
         sampling=SamplingSpec(spacing_m=10.0, every_lanes=3),
     )
     ep = f"tcp/127.0.0.1:{free_port()}"
-    router = open_session(ZenohEndpoints(mode="router", listen=[ep]))
+    router = ZenohLink(ZenohEndpoints(mode="router", listen=[ep]))
     with tempfile.TemporaryDirectory(prefix="agbot-jitter-") as tmp:
         bridge = Bridge(router, FARM, Path(tmp) / "base")
         bridge.assign("v1", plan.mission)

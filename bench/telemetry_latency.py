@@ -12,8 +12,8 @@ from typing import Any
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Telemetry, decode
 from protocol.transport import ZenohEndpoints
-from server.zenoh_session import open_session
-from vehicle_agent.link.zenoh_link import AgentLink
+from transport import Sample, ZenohLink
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.sim.harness import free_port
 
 N = 300
@@ -30,16 +30,16 @@ def _telemetry(k: int) -> Telemetry:
 
 def run() -> dict[str, Any]:
     ep = f"tcp/127.0.0.1:{free_port()}"
-    router = open_session(ZenohEndpoints(mode="router", listen=[ep]))
+    router = ZenohLink(ZenohEndpoints(mode="router", listen=[ep]))
     client = ZenohEndpoints(mode="client", connect=[ep])
-    base, agent = open_session(client), open_session(client)
+    base, agent = ZenohLink(client), ZenohLink(client)
     keys = VehicleKeys("bench", "v1")
     sent: dict[int, float] = {}
     lat: list[float] = []
     done = threading.Event()
 
-    def on_sample(sample: Any) -> None:
-        msg = decode(sample.payload.to_bytes(), expect=Telemetry)
+    def on_sample(sample: Sample) -> None:
+        msg = decode(sample.payload, expect=Telemetry)
         t1 = time.perf_counter()
         assert msg.seq is not None
         lat.append(t1 - sent[msg.seq])
@@ -58,7 +58,7 @@ def run() -> dict[str, Any]:
         done.wait(5.0)
     finally:
         link.close()
-        sub.undeclare()
+        sub.remove()
         for s in (agent, base, router):
             s.close()
     ms = sorted(x * 1e3 for x in lat)

@@ -36,7 +36,7 @@ from server.supervisor import JobSupervisor
 from server.tiles import MBTiles
 from server.weeds import record_photos, unrecorded_photos
 from server.zenoh_access import RouterHost
-from server.zenoh_session import open_session
+from transport import ZenohLink
 
 if TYPE_CHECKING:
     from server.viewer import BaseView
@@ -68,7 +68,7 @@ def _any_running(sessions: sessionmaker[Session]) -> bool:
 def open_bridge(
     settings: Settings, sessions: sessionmaker[Session]
 ) -> Iterator[tuple[Bridge, RouterHost | None]]:
-    """The protocol bridge on its Zenoh session, and the embedded router that checks
+    """The protocol bridge on its Zenoh link, and the embedded router that checks
     credentials where there is one (it takes new ones only while no job runs)."""
     router: RouterHost | None = None
     if not settings.zenoh_connect and settings.zenoh_auth:
@@ -80,15 +80,15 @@ def open_bridge(
             ping=ping_key(settings.farm),
         )
         router.start()
-        session = open_session(router.client_endpoints())
+        link = ZenohLink(router.client_endpoints())
     else:
-        session = open_session(zenoh_endpoints(settings))
-    bridge = Bridge(session, settings.farm, settings.data_dir / "bridge")
+        link = ZenohLink(zenoh_endpoints(settings))
+    bridge = Bridge(link, settings.farm, settings.data_dir / "bridge")
     try:
         yield bridge, router
     finally:
         bridge.close()
-        session.close()
+        link.close()
         if router is not None:
             router.close()
 
@@ -123,7 +123,7 @@ def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridg
     view = BaseView(
         server, wheel_positions=[w.position for w in VehicleParams().wheels], jobs=running
     )
-    bridge.listeners.append(view.feed)
+    bridge.on_message(view.feed)  # for as long as the bridge lives
     return view
 
 
@@ -134,7 +134,7 @@ def _record_photos(sessions: sessionmaker[Session], bridge: Bridge) -> None:
     def record(meta: dict[str, Any]) -> None:
         record_photos(sessions, [meta])
 
-    bridge.photos.on_stored = record
+    bridge.photos.on_stored(record)
     recorded = record_photos(sessions, unrecorded_photos(sessions, bridge.photos))
     if recorded:
         log.info("recorded %d photo(s) stored before the last stop", recorded)

@@ -1,4 +1,4 @@
-"""The base station's Zenoh side of the mission protocol (mounted by the server later).
+"""The base station's end of the mission protocol, on a link (`transport.Link`).
 
 It answers the agents' `mission/leg` and `mission/done` queries from each vehicle's stored
 mission and persisted progress (`server.progress`), and keeps the latest telemetry, heartbeat
@@ -17,8 +17,6 @@ from collections import defaultdict, deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
-
-import zenoh
 
 from protocol.keys import Topic, VehicleKeys, check_id
 from protocol.messages import (
@@ -44,6 +42,7 @@ from protocol.mission import Mission
 from protocol.store import JsonRecord
 from server.photos import PhotoStore
 from server.progress import MissionProgress
+from transport import Callbacks, Congestion, Handle, Link, Priority, Query, Sample
 
 log = logging.getLogger(__name__)
 
@@ -84,8 +83,11 @@ def ping_key(farm: str) -> str:
 
 
 class Bridge:
-    def __init__(self, session: Any, farm: str, data_dir: str | Path) -> None:
-        self.session = session
+    """The base's end on `link` (which it does not close), serving `farm`'s vehicles from the
+    missions assigned to them, its records kept under `data_dir`."""
+
+    def __init__(self, link: Link, farm: str, data_dir: str | Path) -> None:
+        self.link = link
         self.photos = PhotoStore(Path(data_dir) / "photos")
         self.farm = farm
         self.data_dir = Path(data_dir)
@@ -97,23 +99,27 @@ class Bridge:
         self.command_acks: dict[str, list[CommandAck]] = defaultdict(list)
         self.last_seen: dict[str, float] = {}  # vehicle -> wall time of its last heartbeat
         self.rejected = 0
-        # called with (vehicle, message) for each telemetry message and event (the 3D view)
-        self.listeners: list[Callable[[str, Telemetry | Event], None]] = []
+        self._listeners: Callbacks[[str, Telemetry | Event]] = Callbacks()
         self._update_id = 0
         self._outboxes: dict[str, CommandOutbox] = {}
         any_ = VehicleKeys.any_vehicle
         self._decls = [
-            session.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
-            session.declare_queryable(any_(farm, Topic.LEG_DONE), self._on_done_query),
-            session.declare_queryable(any_(farm, Topic.MISSION), self._on_mission_query),
-            session.declare_queryable(any_(farm, Topic.PHOTO), self._on_photo_query),
-            session.declare_queryable(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
-            session.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
-            session.declare_subscriber(any_(farm, Topic.EVENT), self._on_event),
-            session.declare_subscriber(any_(farm, Topic.COMMAND_ACK), self._on_command_ack),
+            link.declare_queryable(any_(farm, Topic.LEG_QUERY), self._on_leg_query),
+            link.declare_queryable(any_(farm, Topic.LEG_DONE), self._on_done_query),
+            link.declare_queryable(any_(farm, Topic.MISSION), self._on_mission_query),
+            link.declare_queryable(any_(farm, Topic.PHOTO), self._on_photo_query),
+            link.declare_queryable(any_(farm, Topic.HEARTBEAT), self._on_heartbeat),
+            link.declare_subscriber(any_(farm, Topic.TELEMETRY), self._on_telemetry),
+            link.declare_subscriber(any_(farm, Topic.EVENT), self._on_event),
+            link.declare_subscriber(any_(farm, Topic.COMMAND_ACK), self._on_command_ack),
             # proves the bridge is reachable through the router (vehicles may not ask it)
-            session.declare_queryable(ping_key(farm), lambda q: q.reply(ping_key(farm), b"")),
+            link.declare_queryable(ping_key(farm), lambda q: q.reply(b"")),
         ]
+
+    def on_message(self, listener: Callable[[str, Telemetry | Event], None]) -> Handle:
+        """Call `listener(vehicle, message)` with each telemetry message and event as it comes
+        (on the link's thread; one that raises is logged), until the handle is removed."""
+        return self._listeners.add(listener)
 
     def assign(self, vehicle: str, mission: Mission) -> MissionProgress:
         """Give `vehicle` its mission (resuming its persisted progress if it is the same one)."""
@@ -135,11 +141,11 @@ class Bridge:
             cmd = self._outbox(vehicle).add(
                 name, mission.mission.mission_id if mission is not None else None
             )
-        self.session.put(
+        self.link.put(
             VehicleKeys(self.farm, vehicle).key(Topic.COMMAND),
             encode(cmd),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            priority=zenoh.Priority.INTERACTIVE_HIGH,
+            congestion=Congestion.BLOCK,
+            priority=Priority.INTERACTIVE_HIGH,
         )
         return cmd
 
@@ -151,21 +157,21 @@ class Bridge:
         with self._lock:
             self._update_id += 1
             upd = ParamUpdate(update_id=self._update_id, changes=changes)
-        self.session.put(
+        self.link.put(
             VehicleKeys(self.farm, vehicle).key(Topic.PARAMS),
             encode(upd),
-            congestion_control=zenoh.CongestionControl.BLOCK,
+            congestion=Congestion.BLOCK,
         )
         return upd
 
     def teleop(self, vehicle: str, msg: Teleop) -> None:
         """Pass the operator's joystick state to `vehicle` (in manual mode, about 10 Hz; the
         agent stops the vehicle when these stop coming)."""
-        self.session.put(
+        self.link.put(
             VehicleKeys(self.farm, check_id(vehicle, "vehicle id")).key(Topic.TELEOP),
             encode(msg),
-            congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.INTERACTIVE_HIGH,
+            congestion=Congestion.DROP,
+            priority=Priority.INTERACTIVE_HIGH,
             express=True,
         )
 
@@ -187,9 +193,9 @@ class Bridge:
         """Undeclare everything (again: a no-op)."""
         decls, self._decls = self._decls, []
         for d in decls:
-            d.undeclare()
+            d.remove()
 
-    # --- handlers (Zenoh callback threads) ---------------------------------------------------
+    # --- handlers (the link's callback threads) ---------------------------------------------------
 
     def _vehicle(self, key: str) -> str | None:
         try:
@@ -199,26 +205,24 @@ class Bridge:
             return None
         return vehicle
 
-    def _decode_query(self, query: Any, kind: type) -> Any | None:
+    def _decode_query(self, query: Query, kind: type) -> Any | None:
         """The query's message, or None after answering an error (garbage is counted)."""
         try:
-            payload = query.payload.to_bytes() if query.payload is not None else b""
-            return decode(payload, expect=kind)
+            return decode(query.payload, expect=kind)
         except ProtocolError as e:
             self.rejected += 1
-            log.warning("rejected a query on %s: %s", query.key_expr, e)
+            log.warning("rejected a query on %s: %s", query.key, e)
             query.reply_err(f"protocol error: {e}".encode())
             return None
 
-    def _on_photo_query(self, query: Any) -> None:
+    def _on_photo_query(self, query: Query) -> None:
         chunk = self._decode_query(query, PhotoChunk)
         if chunk is not None:
-            key = str(query.key_expr)
-            ack = self.photos.on_chunk(chunk, vehicle=self._vehicle(key))
-            query.reply(key, encode(ack))
+            ack = self.photos.on_chunk(chunk, vehicle=self._vehicle(query.key))
+            query.reply(encode(ack))
 
-    def _answer(self, query: Any, kind: type, handle: Any) -> None:
-        key = str(query.key_expr)
+    def _answer(self, query: Query, kind: type, handle: Any) -> None:
+        key = query.key
         msg = self._decode_query(query, kind)
         if msg is None:
             return
@@ -229,12 +233,12 @@ class Bridge:
                 query.reply_err(f"no mission for vehicle {vehicle!r}".encode())
                 return
             reply = handle(progress, msg)
-        query.reply(key, encode(reply))
+        query.reply(encode(reply))
 
-    def _on_leg_query(self, query: Any) -> None:
+    def _on_leg_query(self, query: Query) -> None:
         self._answer(query, LegRequest, lambda p, m: p.on_request(m))
 
-    def _on_mission_query(self, query: Any) -> None:
+    def _on_mission_query(self, query: Query) -> None:
         def plan(p: MissionProgress, m: MissionRequest) -> MissionReply:
             if m.mission_id != p.mission.mission_id:
                 return MissionReply(
@@ -245,40 +249,38 @@ class Bridge:
 
         self._answer(query, MissionRequest, plan)
 
-    def _on_done_query(self, query: Any) -> None:
+    def _on_done_query(self, query: Query) -> None:
         self._answer(query, LegDone, lambda p, m: p.on_done(m))
 
-    def _on_sample(self, sample: Any, kind: type, store: Any) -> None:
-        key = str(sample.key_expr)
-        vehicle = self._vehicle(key)
+    def _on_sample(self, sample: Sample, kind: type, store: Any) -> None:
+        vehicle = self._vehicle(sample.key)
         if vehicle is None:
             return
         try:
-            store(vehicle, decode(sample.payload.to_bytes(), expect=kind))
+            store(vehicle, decode(sample.payload, expect=kind))
         except ProtocolError as e:
             self.rejected += 1
-            log.warning("dropped a message on %s: %s", key, e)
+            log.warning("dropped a message on %s: %s", sample.key, e)
 
     def _tell(self, vehicle: str, msg: Telemetry | Event) -> None:
-        for listen in list(self.listeners):
+        for listen in self._listeners:
             try:
                 listen(vehicle, msg)
             except Exception:  # a listener's fault must not stop the protocol
                 log.exception("a bridge listener failed")
 
-    def _on_telemetry(self, sample: Any) -> None:
+    def _on_telemetry(self, sample: Sample) -> None:
         def store(v: str, t: Telemetry) -> None:
             self.telemetry[v] = t
             self._tell(v, t)
 
         self._on_sample(sample, Telemetry, store)
 
-    def _on_heartbeat(self, query: Any) -> None:
+    def _on_heartbeat(self, query: Query) -> None:
         hb = self._decode_query(query, Heartbeat)
         if hb is None:
             return
-        key = str(query.key_expr)
-        vehicle = self._vehicle(key)
+        vehicle = self._vehicle(query.key)
         if vehicle is None:
             query.reply_err(b"not a vehicle key")
             return
@@ -291,12 +293,12 @@ class Bridge:
             commands=left,
             mission_id=progress.mission.mission_id if progress is not None else None,
         )
-        query.reply(key, encode(reply))
+        query.reply(encode(reply))
 
-    def _on_command_ack(self, sample: Any) -> None:
+    def _on_command_ack(self, sample: Sample) -> None:
         self._on_sample(sample, CommandAck, lambda v, a: self.command_acks[v].append(a))
 
-    def _on_event(self, sample: Any) -> None:
+    def _on_event(self, sample: Sample) -> None:
         def store(v: str, e: Event) -> None:
             self.events[v].append(e)
             self._tell(v, e)

@@ -2,9 +2,10 @@
 
 Chunks may arrive more than once or out of order (the agent retries until acknowledged); a
 photo is stored once, atomically, when all its chunks are in, its bytes hash to its name and
-they are a JPEG or PNG. The bytes and a metadata sidecar are written first, then `on_stored`
-is told (the server records the photo in its database): a crash between the two loses
-nothing, since the server records every sidecar it does not know yet when it starts.
+they are a JPEG or PNG. The bytes and a metadata sidecar are written first, then the
+`on_stored` hooks are told (the server records the photo in its database): a crash between
+the two loses nothing, since the server records every sidecar it does not know yet when it
+starts.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol.messages import MAX_PHOTO_CHUNK, PhotoAck, PhotoChunk, chunks_of, image_kind
+from transport import Callbacks, Handle
 
 log = logging.getLogger(__name__)
 
@@ -36,14 +38,16 @@ class _Partial:
 
 
 class PhotoStore:
-    def __init__(
-        self, root: str | Path, *, on_stored: Callable[[dict[str, Any]], None] | None = None
-    ) -> None:
-        """`on_stored(meta)`: called once a photo is on disk, with its metadata (`meta`)."""
+    def __init__(self, root: str | Path) -> None:
         self.root = Path(root)
-        self.on_stored = on_stored
+        self._stored: Callbacks[[dict[str, Any]]] = Callbacks()
         self._partial: dict[str, _Partial] = {}
         self._lock = threading.Lock()
+
+    def on_stored(self, hook: Callable[[dict[str, Any]], None]) -> Handle:
+        """Call `hook(meta)` once each photo is on disk, with its metadata and sha256, until
+        the handle is removed (a hook that raises is logged: the photo stays stored)."""
+        return self._stored.add(hook)
 
     def path(self, sha256: str) -> Path:
         return self.root / sha256[:2] / f"{sha256}.bin"
@@ -115,13 +119,13 @@ class PhotoStore:
 
     def store(self, blob: bytes, meta: dict[str, Any], *, notify: bool = True) -> str:
         """Write a whole photo and its metadata (atomically, the bytes first) and tell
-        `on_stored` (unless not `notify`); its sha256."""
+        the `on_stored` hooks (unless not `notify`); its sha256."""
         sha = hashlib.sha256(blob).hexdigest()
         self._write(self.path(sha), blob)
         self._write(self.meta_path(sha), json.dumps(meta).encode())
-        if notify and self.on_stored is not None:
+        for hook in self._stored if notify else ():
             try:
-                self.on_stored({**meta, "sha256": sha})
+                hook({**meta, "sha256": sha})
             except Exception:  # recorded from its sidecar when the server starts again
                 log.exception("photo %s stored, but not recorded", sha[:12])
         return sha

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol.transport import ZenohEndpoints
-from server.zenoh_session import open_session
+from transport import ZenohLink
 
 log = logging.getLogger(__name__)
 BASE_USER = "base"
@@ -140,7 +140,7 @@ class RouterHost:
         self.credentials = Credentials(data_dir / "zenoh" / "credentials.txt")
         self._router_password = secrets.token_urlsafe(24)  # only for routers it meets
         self._lock = threading.Lock()
-        self._session: Any = None
+        self._router: ZenohLink | None = None
         self.pending = False
         self.opened = 0
         self._stop = threading.Event()
@@ -184,10 +184,10 @@ class RouterHost:
         if self.ping is None:
             return True
         deadline = time.monotonic() + timeout_s
-        probe = open_session(self.client_endpoints())
+        probe = ZenohLink(self.client_endpoints())
         try:
             while time.monotonic() < deadline:
-                if any(r.ok is not None for r in probe.get(self.ping, timeout=0.5)):
+                if any(not r.error for r in probe.query(self.ping, timeout_s=0.5)):
                     return True
                 time.sleep(0.05)
         finally:
@@ -214,14 +214,14 @@ class RouterHost:
         )
 
     def _open(self) -> None:
-        self._session = open_session(self._endpoints())
+        self._router = ZenohLink(self._endpoints())
         self.opened += 1
         log.info("Zenoh router on %s (opened %d times)", ", ".join(self.listen), self.opened)
 
     def _close(self) -> None:
-        if self._session is not None:
-            self._session.close()
-            self._session = None
+        if self._router is not None:
+            self._router.close()
+            self._router = None
 
     def _run(self) -> None:
         while not self._stop.wait(self._period_s):

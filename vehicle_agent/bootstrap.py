@@ -21,9 +21,7 @@ import time
 from collections.abc import Callable, Collection
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Literal
-
-import zenoh
+from typing import TYPE_CHECKING, Literal
 
 from geo import Projector
 from protocol.geometry import Pose2D
@@ -32,9 +30,10 @@ from protocol.messages import Heartbeat
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
+from transport import Link, LinkError, ZenohLink
 from vehicle_agent.control.potentials import leg_end
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.loop import RealtimePlatform
 from vehicle_agent.platforms.camera import Camera, CommandCamera, HttpSnapshotCamera
 from vehicle_agent.platforms.hardware import CanPlatform
@@ -269,11 +268,11 @@ def read_mission(path: Path) -> Mission:
         raise AgentError(f"--mission {path}: {e}") from None
 
 
-def open_link(opts: AgentOptions) -> tuple[Any, AgentLink]:
+def open_link(opts: AgentOptions) -> tuple[Link, AgentLink]:
     """The session to the base station's router and the vehicle's link over it."""
     try:
-        session = open_session(opts.endpoints)
-    except zenoh.ZError as e:
+        session = ZenohLink(opts.endpoints)
+    except LinkError as e:
         who = f" as {opts.endpoints.user!r}" if opts.endpoints.user else " without credentials"
         raise AgentError(
             f"cannot join the Zenoh router at {', '.join(opts.endpoints.connect)}{who} "

@@ -34,9 +34,9 @@ from protocol.messages import (
 from protocol.mission import Geofence, MissionLeg
 from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.manual import ManualInput
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
-from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.base import (
     LiveTuning,
     ManualDriving,

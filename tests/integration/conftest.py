@@ -1,20 +1,12 @@
-"""Shared by the integration tests: a real Zenoh router on a free loopback port, client
-sessions on it, and small planned missions."""
+"""Shared by the integration tests: small planned missions (the links and the Zenoh router
+are the root conftest's fixtures)."""
 
 from __future__ import annotations
-
-from collections.abc import Iterator
-from typing import Any
-
-import pytest
 
 from planner.field import local_polygon
 from planner.mission import Plan, plan_mission
 from protocol.mission import Mission
 from protocol.plan import CropSpec, SamplingSpec
-from protocol.transport import ZenohEndpoints
-from server.zenoh_session import open_session
-from vehicle_agent.sim.harness import free_port
 
 FARM = "test-farm"
 
@@ -31,15 +23,3 @@ def small_plan(width: float) -> Plan:
 
 def mission(width: float) -> Mission:
     return small_plan(width).mission
-
-
-@pytest.fixture
-def router() -> Iterator[str]:
-    ep = f"tcp/127.0.0.1:{free_port()}"
-    r = open_session(ZenohEndpoints(mode="router", listen=[ep]))
-    yield ep
-    r.close()
-
-
-def client_session(ep: str) -> Any:
-    return open_session(ZenohEndpoints(mode="client", connect=[ep]))

@@ -10,11 +10,13 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from server.bridge import Bridge
+from transport import Link
 
-from .conftest import FARM, client_session, small_plan
+from .conftest import FARM, small_plan
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 
@@ -60,13 +62,12 @@ def _finish(proc: subprocess.Popen[str], timeout: float, bridge: Bridge) -> str:
 
 
 def test_the_agent_process_runs_a_mission_on_its_real_time_loop(
-    router: str, tmp_path: Path
+    router: str, zenoh_links: Callable[[], Link], tmp_path: Path
 ) -> None:
     plan = small_plan(12)
     mission_file = tmp_path / "mission.json"
     mission_file.write_text(plan.mission.model_dump_json())
-    s = client_session(router)
-    bridge = Bridge(s, FARM, tmp_path / "base")
+    bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
     try:
         bridge.assign("av01", plan.mission)
         proc = _agent(router, tmp_path, mission_file)
@@ -95,18 +96,16 @@ def test_the_agent_process_runs_a_mission_on_its_real_time_loop(
         assert again.returncode == 2 and "no mission assigned within 2 s" in again.stderr
     finally:
         bridge.close()
-        s.close()
 
 
 def test_an_agent_process_killed_mid_mission_goes_on_at_the_next_undone_leg(
-    router: str, tmp_path: Path
+    router: str, zenoh_links: Callable[[], Link], tmp_path: Path
 ) -> None:
     plan = small_plan(12)
     n = len(plan.mission.legs)
     mission_file = tmp_path / "mission.json"
     mission_file.write_text(plan.mission.model_dump_json())
-    s = client_session(router)
-    bridge = Bridge(s, FARM, tmp_path / "base")
+    bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
     try:
         p = bridge.assign("av01", plan.mission)
         proc = _agent(router, tmp_path, mission_file)
@@ -131,7 +130,6 @@ def test_an_agent_process_killed_mid_mission_goes_on_at_the_next_undone_leg(
         assert len(photos) == plan.mission.stats.samples
     finally:
         bridge.close()
-        s.close()
 
 
 def test_bad_agent_options_name_the_problem(tmp_path: Path, capsys: object) -> None:

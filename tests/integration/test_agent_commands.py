@@ -1,40 +1,44 @@
-"""Operator commands from the base to a simulated vehicle over a real Zenoh router: e-stop
-latching, pause and resume, abort, commands that miss the push, garbage on the agent's keys,
-and two vehicles on one router."""
+"""Operator commands from the base to a simulated vehicle, on the in-process loopback (the
+e-stop also over a real Zenoh router): e-stop latching, pause and resume, abort, commands that
+miss the push, garbage on the agent's keys, and two vehicles on one link."""
 
 from __future__ import annotations
 
 import math
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from planner.mission import Plan
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Command, CommandName, Teleop, encode
 from server.bridge import Bridge
+from transport import Link
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.harness import start_pose
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 
-from .conftest import FARM, client_session, small_plan
+from .conftest import FARM, small_plan
 
 V = TELEMETRY_COLUMNS.index("v")
+Open = Callable[[], Link]
 
 
 class Rig:
-    """A base bridge and one simulated agent on the router; `script` maps simulated times to
-    the commands the operator sends then."""
+    """A base bridge and one simulated agent, each on a link `links` opens; `script` maps
+    simulated times to the commands the operator sends then."""
 
     def __init__(
         self,
-        router: str,
+        links: Open,
         tmp: Path,
         plan: Plan,
         *,
@@ -42,22 +46,17 @@ class Rig:
         bridge: Bridge | None = None,
         script: dict[float, CommandName] | None = None,
     ) -> None:
-        self.sessions: list[Any] = []
         if bridge is None:
-            s = client_session(router)
-            self.sessions.append(s)
-            bridge = Bridge(s, FARM, tmp / "base")
+            bridge = Bridge(links(), FARM, tmp / "base")
         self.bridge = bridge
         bridge.assign(vehicle, plan.mission)
         self.vehicle = vehicle
-        s = client_session(router)
-        self.sessions.append(s)
         self.platform = SimPlatform(
             plan.mission.legs[0],
             start=start_pose(plan),
             world=world_for(plan.mission.legs, row_spacing=1.0, track=1.0),
         )
-        self.link = AgentLink(s, VehicleKeys(FARM, vehicle), clock=lambda: self.platform.time)
+        self.link = AgentLink(links(), VehicleKeys(FARM, vehicle), clock=lambda: self.platform.time)
         client = MissionClient.open(plan.mission.mission_id, tmp / f"{vehicle}.json")
         self.agent = MissionAgent(self.link, client, self.platform, geofence=plan.mission.geofence)
         self.script = sorted((script or {}).items())
@@ -86,8 +85,6 @@ class Rig:
 
     def close(self) -> None:
         self.link.close()
-        for s in self.sessions:
-            s.close()
 
 
 def _window(tel: np.ndarray, t0: float, t1: float) -> np.ndarray:
@@ -101,9 +98,11 @@ def _acks(bridge: Bridge, vehicle: str, n: int) -> list[Any]:
     return bridge.command_acks[vehicle]
 
 
+@pytest.mark.parametrize("medium", ["loopback", "zenoh"])
 def test_emergency_stop_latches_until_cleared_then_needs_resume(
-    router: str, tmp_path: Path
+    medium: str, request: pytest.FixtureRequest, tmp_path: Path
 ) -> None:
+    links: Open = request.getfixturevalue(f"{medium}_links")
     plan = small_plan(12)
     script: dict[float, CommandName] = {
         12.0: "emergency_stop",
@@ -111,7 +110,7 @@ def test_emergency_stop_latches_until_cleared_then_needs_resume(
         20.0: "clear_emergency_stop",
         24.0: "resume",
     }
-    rig = Rig(router, tmp_path, plan, script=script)
+    rig = Rig(links, tmp_path, plan, script=script)
     try:
         assert rig.agent.run()
         tel = rig.tel()
@@ -140,10 +139,10 @@ def test_emergency_stop_latches_until_cleared_then_needs_resume(
 
 
 def test_pause_holds_mid_leg_and_resume_goes_on_with_the_same_leg(
-    router: str, tmp_path: Path
+    loopback_links: Open, tmp_path: Path
 ) -> None:
     plan = small_plan(12)
-    rig = Rig(router, tmp_path, plan, script={10.0: "pause", 20.0: "resume"})
+    rig = Rig(loopback_links, tmp_path, plan, script={10.0: "pause", 20.0: "resume"})
     try:
         assert rig.agent.run()
         tel = rig.tel()
@@ -157,9 +156,9 @@ def test_pause_holds_mid_leg_and_resume_goes_on_with_the_same_leg(
         rig.close()
 
 
-def test_abort_stops_the_vehicle_and_ends_the_mission(router: str, tmp_path: Path) -> None:
+def test_abort_stops_the_vehicle_and_ends_the_mission(loopback_links: Open, tmp_path: Path) -> None:
     plan = small_plan(12)
-    rig = Rig(router, tmp_path, plan, script={10.0: "abort"})
+    rig = Rig(loopback_links, tmp_path, plan, script={10.0: "abort"})
     try:
         assert rig.agent.run() is False
         assert rig.agent.mode == "aborted"
@@ -177,14 +176,13 @@ def test_abort_stops_the_vehicle_and_ends_the_mission(router: str, tmp_path: Pat
 
 
 def test_a_command_sent_while_the_agent_was_away_arrives_with_a_heartbeat(
-    router: str, tmp_path: Path
+    loopback_links: Open, tmp_path: Path
 ) -> None:
     plan = small_plan(12)
-    s = client_session(router)
-    bridge = Bridge(s, FARM, tmp_path / "base")
+    bridge = Bridge(loopback_links(), FARM, tmp_path / "base")
     bridge.assign("av01", plan.mission)
     bridge.command("av01", "pause")  # nobody listens yet: it waits in the outbox
-    rig = Rig(router, tmp_path, plan, bridge=bridge, script={8.0: "resume"})
+    rig = Rig(loopback_links, tmp_path, plan, bridge=bridge, script={8.0: "resume"})
     try:
         assert rig.agent.run()
         t, detail = rig.events("command")[0]
@@ -192,13 +190,14 @@ def test_a_command_sent_while_the_agent_was_away_arrives_with_a_heartbeat(
         assert np.abs(_window(rig.tel(), 0.0, 8.0)[:, V]).max() < 0.01
     finally:
         rig.close()
-        s.close()
 
 
-def test_garbage_on_the_agents_keys_is_logged_and_ignored(router: str, tmp_path: Path) -> None:
+def test_garbage_on_the_agents_keys_is_logged_and_ignored(
+    loopback_links: Open, tmp_path: Path
+) -> None:
     plan = small_plan(12)
-    rig = Rig(router, tmp_path, plan)
-    rogue = client_session(router)
+    rig = Rig(loopback_links, tmp_path, plan)
+    rogue = loopback_links()
     key = VehicleKeys(FARM, "av01").key(Topic.COMMAND)
     bad = [
         b"",
@@ -243,17 +242,15 @@ def test_garbage_on_the_agents_keys_is_logged_and_ignored(router: str, tmp_path:
         assert p is not None and p.finished
     finally:
         rig.close()
-        rogue.close()
 
 
-def test_two_simulated_vehicles_on_one_router_without_crosstalk(
-    router: str, tmp_path: Path
+def test_two_simulated_vehicles_on_one_base_without_crosstalk(
+    loopback_links: Open, tmp_path: Path
 ) -> None:
-    s = client_session(router)
-    bridge = Bridge(s, FARM, tmp_path / "base")
+    bridge = Bridge(loopback_links(), FARM, tmp_path / "base")
     p1, p2 = small_plan(12), small_plan(16)
-    r1 = Rig(router, tmp_path, p1, vehicle="av01", bridge=bridge, script={8.0: "pause"})
-    r2 = Rig(router, tmp_path, p2, vehicle="av02", bridge=bridge)
+    r1 = Rig(loopback_links, tmp_path, p1, vehicle="av01", bridge=bridge, script={8.0: "pause"})
+    r2 = Rig(loopback_links, tmp_path, p2, vehicle="av02", bridge=bridge)
     # av01 stays paused until av02 is done: its pause must not reach av02
     results: dict[str, bool] = {}
 
@@ -281,14 +278,13 @@ def test_two_simulated_vehicles_on_one_router_without_crosstalk(
     finally:
         r1.close()
         r2.close()
-        s.close()
 
 
 def test_live_tuning_from_the_base_is_validated_applied_and_logged(
-    router: str, tmp_path: Path
+    loopback_links: Open, tmp_path: Path
 ) -> None:
     plan = small_plan(12)
-    rig = Rig(router, tmp_path, plan)
+    rig = Rig(loopback_links, tmp_path, plan)
     sent = {"done": False}
 
     def operator(t: float) -> None:
@@ -319,14 +315,14 @@ def test_live_tuning_from_the_base_is_validated_applied_and_logged(
 
 
 def test_manual_mode_over_the_base_link_drives_by_joystick_and_hands_back_paused(
-    router: str, tmp_path: Path
+    loopback_links: Open, tmp_path: Path
 ) -> None:
     """Manual at 10 s (the vehicle may be driving its lane then); the joystick (from the base,
     10 Hz) crabs it sideways until 16 s and then falls silent: the dead man's switch stops it.
     Back to auto, resumed: the same leg goes on from where it stands and the mission completes
     as planned."""
     plan = small_plan(12)
-    rig = Rig(router, tmp_path, plan, script={10.0: "manual", 24.0: "auto", 26.0: "resume"})
+    rig = Rig(loopback_links, tmp_path, plan, script={10.0: "manual", 24.0: "auto", 26.0: "resume"})
     nxt = {"t": 10.5}
 
     def joystick(t: float) -> None:

@@ -11,6 +11,7 @@ import random
 import signal
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -23,16 +24,17 @@ from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from server.bridge import Bridge
+from transport import Link
 from vehicle_agent.sim.analysis import wheel_lane_offsets
 
-from .conftest import FARM, client_session
+from .conftest import FARM
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 
 
 @pytest.mark.slow
 def test_the_hardware_agent_drives_the_fake_vehicle_across_processes(
-    router: str, tmp_path: Path
+    router: str, zenoh_links: Callable[[], Link], tmp_path: Path
 ) -> None:
     # two 10 m lanes with three samples each: about a minute of driving
     plan = plan_mission(
@@ -45,8 +47,7 @@ def test_the_hardware_agent_drives_the_fake_vehicle_across_processes(
     mission_file.write_text(m.model_dump_json())
     group = f"239.74.{random.randint(1, 254)}.{random.randint(1, 254)}"
     trace = tmp_path / "trace.csv"
-    s = client_session(router)
-    bridge = Bridge(s, FARM, tmp_path / "base")
+    bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
     fake = subprocess.Popen(
         [AGBOT, "fake-vehicle", str(mission_file), "--can-channel", group,
          "--row-spacing", "1.0", "--trace", str(trace)],
@@ -82,7 +83,6 @@ def test_the_hardware_agent_drives_the_fake_vehicle_across_processes(
         fake.send_signal(signal.SIGTERM)
         fake.wait(20)
         bridge.close()
-        s.close()
     # the truth, as the fake vehicle lived it: wheels in their inter-row lanes
     with trace.open() as f:
         rows = np.array([[float(v) for v in r] for r in list(csv.reader(f))[1:]])

@@ -12,9 +12,10 @@ from planner.mission import Plan
 from protocol.keys import VehicleKeys
 from protocol.mission import MissionLeg
 from server.bridge import Bridge
+from transport import Link
 from vehicle_agent.callbacks import CallbackHandle
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink
 from vehicle_agent.loop import RealtimePlatform
 from vehicle_agent.platforms.base import (
     LiveTuning,
@@ -27,7 +28,7 @@ from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.harness import start_pose
 
-from .conftest import FARM, client_session, small_plan
+from .conftest import FARM, small_plan
 
 
 class DriveOnly:
@@ -92,11 +93,11 @@ def test_the_simulator_and_the_real_time_loop_have_every_capability() -> None:
 
 
 def test_without_the_capabilities_manual_tuning_and_photos_are_refused(
-    router: str, tmp_path: Path
+    loopback_links: Callable[[], Link], tmp_path: Path
 ) -> None:
     sim, plan = _sim()
-    s, base_s = client_session(router), client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    s = loopback_links()
+    bridge = Bridge(loopback_links(), FARM, tmp_path / "base")
     mission = plan.mission
     bridge.assign("av01", mission)
     link = AgentLink(s, VehicleKeys(FARM, "av01"), clock=lambda: sim.time)
@@ -134,5 +135,3 @@ def test_without_the_capabilities_manual_tuning_and_photos_are_refused(
     finally:
         link.close()
         bridge.close()
-        s.close()
-        base_s.close()

@@ -96,4 +96,5 @@ def test_the_app_serves_the_view_on_its_port(tmp_path: Path) -> None:
         assert c.app.state.agbot.view is not None  # type: ignore[attr-defined]
         page = urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10).read()
         assert b"<html" in page.lower()
-        assert c.app.state.agbot.view.feed in c.app.state.agbot.bridge.listeners  # type: ignore[attr-defined]
+        state = c.app.state.agbot  # type: ignore[attr-defined]
+        assert state.view.feed in state.bridge._listeners  # fed by the bridge

@@ -9,7 +9,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-import zenoh
 from fastapi.testclient import TestClient
 
 from protocol.keys import VehicleKeys
@@ -18,8 +17,8 @@ from protocol.transport import ZenohEndpoints
 from server.app import create_app
 from server.core.config import Settings
 from server.zenoh_access import Credentials, access_control, loopback
-from server.zenoh_session import open_session
-from vehicle_agent.link.zenoh_link import AgentLink
+from transport import LinkError, ZenohLink
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.sim.harness import free_port
 
 from ..viz.test_viz import _tel
@@ -44,8 +43,8 @@ def _vehicle(c: TestClient, vid: str) -> dict[str, Any]:
     return dict(r.json())
 
 
-def _as(ep: str, user: str | None, password: str | None) -> Any:
-    return open_session(ZenohEndpoints(mode="client", connect=[ep], user=user, password=password))
+def _as(ep: str, user: str | None, password: str | None) -> ZenohLink:
+    return ZenohLink(ZenohEndpoints(mode="client", connect=[ep], user=user, password=password))
 
 
 def _wait(cond: Any, timeout: float = 5.0) -> bool:
@@ -65,7 +64,7 @@ def test_only_known_credentials_get_in_and_each_vehicle_keeps_to_its_keys(
     a, b = _vehicle(c, "av01"), _vehicle(c, "av02")
     assert a["zenoh_active"] and b["zenoh_active"]
     for user, password in ((None, None), ("av01", "wrong"), ("nobody", a["zenoh_password"])):
-        with pytest.raises(zenoh.ZError):
+        with pytest.raises(LinkError):
             _as(ep, user, password)
     s = _as(ep, "av01", a["zenoh_password"])
     try:
@@ -88,7 +87,7 @@ def test_only_known_credentials_get_in_and_each_vehicle_keeps_to_its_keys(
         bridge.command("av02", "pause")
         time.sleep(0.5)
         assert heard == []
-        sub.undeclare()
+        sub.remove()
     finally:
         s.close()
 
@@ -117,7 +116,7 @@ def test_a_vehicle_added_while_a_job_runs_gets_in_when_it_ends(
         opened = host.opened
         b = _vehicle(c, "av02")
         assert not b["zenoh_active"] and host.pending and host.opened == opened
-        with pytest.raises(zenoh.ZError):
+        with pytest.raises(LinkError):
             _as(ep, "av02", b["zenoh_password"])
         # the running vehicle was not cut off
         assert link.heartbeat(Heartbeat(t=0.0, mode="running", uptime_s=1.0)) is not None

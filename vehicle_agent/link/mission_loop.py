@@ -9,8 +9,8 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from protocol.mission import MissionLeg
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink
 
 
 def run_mission(

@@ -37,10 +37,10 @@ from protocol.messages import CommandName, Event
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
-from transport import MessageLoss
+from transport import Link, LossyLink, MessageLoss, ZenohLink
 from vehicle_agent.callbacks import CallbackHandle
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.analysis import Stats
@@ -248,7 +248,7 @@ def start_pose(plan: Plan) -> Pose2D:
 @contextmanager
 def _router(endpoint: str) -> Iterator[None]:
     """A Zenoh router (a Python session in router mode) listening at `endpoint`."""
-    router = open_session(ZenohEndpoints(mode="router", listen=[endpoint]))
+    router = ZenohLink(ZenohEndpoints(mode="router", listen=[endpoint]))
     try:
         yield
     finally:
@@ -257,10 +257,12 @@ def _router(endpoint: str) -> Iterator[None]:
 
 def _agent_link(
     endpoints: ZenohEndpoints, loss: MessageLoss | None, clock: Callable[[], float]
-) -> tuple[Any, AgentLink]:
+) -> tuple[Link, AgentLink]:
     """A session on the router and the vehicle's link over it, losing what `loss` drops."""
-    session = open_session(endpoints)
-    return session, AgentLink(session, VehicleKeys(FARM, VEHICLE), loss=loss, clock=clock)
+    session: Link = ZenohLink(endpoints)
+    if loss is not None:
+        session = LossyLink(session, loss)
+    return session, AgentLink(session, VehicleKeys(FARM, VEHICLE), clock=clock)
 
 
 def _message_loss(faults: Faults, clock: Callable[[], float]) -> MessageLoss | None:

@@ -107,7 +107,7 @@ async def job_events(
             if v == vehicle:
                 loop.call_soon_threadsafe(offer, msg)
 
-        state.bridge.listeners.append(listen)
+        listening = state.bridge.on_message(listen)
 
         silent_s = state.settings.telemetry_lost_s
 
@@ -167,7 +167,7 @@ async def job_events(
                 elif msg.kind in ALERTS:
                     yield _sse("alert", msg.model_dump(mode="json"))
         finally:
-            state.bridge.listeners.remove(listen)
+            listening.remove()
 
     return StreamingResponse(
         stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"}

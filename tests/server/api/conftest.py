@@ -127,12 +127,12 @@ class SimVehicle:
 
 
 def vehicle_session(settings: Settings, creds: dict[str, Any]) -> Any:
-    """A Zenoh session on the app's router as the vehicle whose credentials `creds` POST
+    """A Zenoh link on the app's router as the vehicle whose credentials `creds` POST
     /vehicles gave."""
     from protocol.transport import ZenohEndpoints
-    from server.zenoh_session import open_session
+    from transport import ZenohLink
 
-    return open_session(
+    return ZenohLink(
         ZenohEndpoints(
             mode="client",
             connect=settings.zenoh_listen,
@@ -149,8 +149,8 @@ def sim_vehicle(
     credentials `creds` POST /vehicles gave."""
     from protocol.keys import VehicleKeys
     from vehicle_agent.bootstrap import resume_point
+    from vehicle_agent.link.agent_link import AgentLink
     from vehicle_agent.link.mission_client import MissionClient
-    from vehicle_agent.link.zenoh_link import AgentLink
     from vehicle_agent.platforms.sim import SimPlatform, world_for
     from vehicle_agent.runner import MissionAgent
 
@@ -178,7 +178,7 @@ def heartbeat(
     the app's router: the base counts it connected for the next 3 s (a start needs that)."""
     from protocol.keys import VehicleKeys
     from protocol.messages import Heartbeat
-    from vehicle_agent.link.zenoh_link import AgentLink
+    from vehicle_agent.link.agent_link import AgentLink
 
     session = vehicle_session(settings, creds)
     link = AgentLink(session, VehicleKeys(settings.farm, creds["zenoh_user"]))

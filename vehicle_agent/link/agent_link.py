@@ -1,5 +1,6 @@
-"""The agent's Zenoh link: the mission queries (with timeouts), the heartbeat query that
-proves the link is up, the operator's commands and the agent's publications.
+"""The agent's end of the protocol on a link (`transport.Link`: Zenoh in the field, the
+loopback in tests): the mission queries (with timeouts), the heartbeat query that proves the
+link is up, the operator's commands and the agent's publications.
 
 `last_answer` is the agent's time of the last answer from the base (any query); the safety
 supervisor stops the vehicle when it gets too old. Commands arrive on a subscription (and
@@ -15,8 +16,6 @@ import time
 from collections import deque
 from collections.abc import Callable
 from typing import Any
-
-import zenoh
 
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import (
@@ -39,36 +38,24 @@ from protocol.messages import (
     decode,
     encode,
 )
-from protocol.transport import ZenohEndpoints
-from transport import MessageLoss
+from transport import Congestion, Handle, Link, LinkError, Priority, Reliability, Sample
 
 log = logging.getLogger(__name__)
 
 
-def open_session(endpoints: ZenohEndpoints) -> Any:
-    cfg = zenoh.Config()
-    for key, value in endpoints.config_items():
-        cfg.insert_json5(key, value)
-    return zenoh.open(cfg)
-
-
 class AgentLink:
-    """One vehicle's end of the protocol over a Zenoh session."""
+    """One vehicle's end of the protocol on `link` (which it does not close)."""
 
     def __init__(
         self,
-        session: Any,
+        link: Link,
         keys: VehicleKeys,
         *,
         timeout_s: float = 1.0,
-        loss: MessageLoss | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        """`loss`: drop that fraction of messages each way (fault injection): a query's
-        request before it is sent, or its reply after the base has handled it; puts and
-        received commands too. `clock`: the agent's time (simulated time in a simulation)."""
-        self.session = session
-        self.loss = loss
+        """`clock`: the agent's time (simulated time in a simulation)."""
+        self.link = link
         self.keys = keys
         self.timeout_s = timeout_s
         self.clock = clock
@@ -76,61 +63,57 @@ class AgentLink:
         self.rejected = 0
         self.commands: deque[Command] = deque()
         self._cmd_lock = threading.Lock()
-        self._command_sub = session.declare_subscriber(keys.key(Topic.COMMAND), self._on_command)
         self.param_updates: deque[ParamUpdate] = deque()
-        self._params_sub = session.declare_subscriber(keys.key(Topic.PARAMS), self._on_params)
         # only the newest joystick state matters
         self.teleop: Teleop | None = None
-        self._teleop_sub = session.declare_subscriber(keys.key(Topic.TELEOP), self._on_teleop)
-        self._acks = session.declare_publisher(
+        self._acks = link.declare_publisher(
             keys.key(Topic.COMMAND_ACK),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            reliability=zenoh.Reliability.RELIABLE,
+            congestion=Congestion.BLOCK,
+            reliability=Reliability.RELIABLE,
         )
-        self._telemetry = session.declare_publisher(
-            keys.key(Topic.TELEMETRY),
-            congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.DATA,
+        self._telemetry = link.declare_publisher(
+            keys.key(Topic.TELEMETRY), congestion=Congestion.DROP, priority=Priority.DATA
         )
-        self._events = session.declare_publisher(
-            keys.key(Topic.EVENT),
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            reliability=zenoh.Reliability.RELIABLE,
+        self._events = link.declare_publisher(
+            keys.key(Topic.EVENT), congestion=Congestion.BLOCK, reliability=Reliability.RELIABLE
         )
-        self._alive = session.liveliness().declare_token(keys.key(Topic.ALIVE))
+        self._declared: list[Handle] = [
+            link.declare_subscriber(keys.key(Topic.COMMAND), self._on_command),
+            link.declare_subscriber(keys.key(Topic.PARAMS), self._on_params),
+            link.declare_subscriber(keys.key(Topic.TELEOP), self._on_teleop),
+            link.declare_token(keys.key(Topic.ALIVE)),
+            self._acks,
+            self._telemetry,
+            self._events,
+        ]
 
     def _query(
         self, topic: Topic, msg: Any, expect: type, *, timeout_s: float | None = None
     ) -> Any | None:
         """One query; the decoded reply, or None on timeout, error reply or garbage."""
-        if self.loss is not None and self.loss.drop():
-            return None  # lost on the way out: the base never sees it
         try:
-            replies = self.session.get(
+            replies = self.link.query(
                 self.keys.key(topic),
-                payload=encode(msg),
-                timeout=self.timeout_s if timeout_s is None else timeout_s,
-                priority=zenoh.Priority.DATA_HIGH,
-                congestion_control=zenoh.CongestionControl.BLOCK,
+                encode(msg),
+                timeout_s=self.timeout_s if timeout_s is None else timeout_s,
+                priority=Priority.DATA_HIGH,
+                congestion=Congestion.BLOCK,
             )
-            for r in replies:
-                if r.ok is None:
-                    log.warning(
-                        "%s: the base answered an error: %s", topic, r.err.payload.to_bytes()
-                    )
-                    continue
-                if self.loss is not None and self.loss.drop():
-                    return None  # lost on the way back, after the base acted on it
-                try:
-                    msg = decode(r.ok.payload.to_bytes(), expect=expect)
-                except ProtocolError as e:
-                    self.rejected += 1
-                    log.warning("%s: ignored a reply: %s", topic, e)
-                    continue
-                self.last_answer = self.clock()
-                return msg
-        except zenoh.ZError as e:
+        except LinkError as e:
             log.warning("%s: query failed: %s", topic, e)
+            return None
+        for r in replies:
+            if r.error:
+                log.warning("%s: the base answered an error: %s", topic, r.payload)
+                continue
+            try:
+                msg = decode(r.payload, expect=expect)
+            except ProtocolError as e:
+                self.rejected += 1
+                log.warning("%s: ignored a reply: %s", topic, e)
+                continue
+            self.last_answer = self.clock()
+            return msg
         return None
 
     def request_leg(self, req: LegRequest) -> LegReply | None:
@@ -172,29 +155,26 @@ class AgentLink:
             self._queue(self.commands, reply.commands)
         return reply
 
-    def _received(self, sample: Any, kind: type) -> Any | None:
-        """A pushed message on a listened key; None for garbage (logged, counted) or a drop."""
+    def _received(self, sample: Sample, kind: type) -> Any | None:
+        """A pushed message on a listened key; None for garbage (logged, counted)."""
         try:
-            msg = decode(sample.payload.to_bytes(), expect=kind)
+            return decode(sample.payload, expect=kind)
         except ProtocolError as e:
             self.rejected += 1
-            log.warning("ignored a message on %s: %s", sample.key_expr, e)
+            log.warning("ignored a message on %s: %s", sample.key, e)
             return None
-        if self.loss is not None and self.loss.drop():
-            return None
-        return msg
 
-    def _on_command(self, sample: Any) -> None:
+    def _on_command(self, sample: Sample) -> None:
         cmd = self._received(sample, Command)
         if cmd is not None:
             self._queue(self.commands, [cmd])
 
-    def _on_params(self, sample: Any) -> None:
+    def _on_params(self, sample: Sample) -> None:
         upd = self._received(sample, ParamUpdate)
         if upd is not None:
             self._queue(self.param_updates, [upd])
 
-    def _on_teleop(self, sample: Any) -> None:
+    def _on_teleop(self, sample: Sample) -> None:
         msg = self._received(sample, Teleop)
         if msg is not None:
             self.teleop = msg
@@ -224,23 +204,16 @@ class AgentLink:
         return self._take(self.param_updates)
 
     def acknowledge(self, ack: CommandAck) -> None:
-        self._put(self._acks, ack)
+        self._acks.put(encode(ack))
 
     def publish(self, msg: Any) -> None:
         """Telemetry (dropped rather than queued when the link is congested)."""
-        self._put(self._telemetry, msg)
+        self._telemetry.put(encode(msg))
 
     def publish_event(self, msg: Event) -> None:
-        self._put(self._events, msg)
-
-    def _put(self, publisher: Any, msg: Any) -> None:
-        if self.loss is None or not self.loss.drop():
-            publisher.put(encode(msg))
+        self._events.put(encode(msg))
 
     def close(self) -> None:
-        self._alive.undeclare()
-        self._command_sub.undeclare()
-        self._params_sub.undeclare()
-        self._teleop_sub.undeclare()
-        for pub in (self._telemetry, self._events, self._acks):
-            pub.undeclare()
+        """Undeclare what it declared (again: a no-op)."""
+        for d in self._declared:
+            d.remove()

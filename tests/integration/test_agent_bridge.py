@@ -1,4 +1,6 @@
-"""The mission exchange over a real Zenoh router on loopback."""
+"""The mission exchange between an agent and a bridge: on the in-process loopback where the
+protocol is the point, over a real Zenoh router on loopback where Zenoh is (a whole mission
+and its telemetry, a photo too large for one message, a plan in one large reply)."""
 
 import threading
 import time
@@ -6,20 +8,18 @@ import time
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Telemetry
 from server.bridge import Bridge
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
-from vehicle_agent.link.zenoh_link import AgentLink
 
-from .conftest import FARM, client_session, mission
+from .conftest import FARM, mission
 
 
-def test_a_mission_completes_over_zenoh_and_the_record_equals_the_plan(router, tmp_path):
+def test_a_mission_completes_over_zenoh_and_the_record_equals_the_plan(zenoh_links, tmp_path):
     m = mission(30)
-    base_s = client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
     bridge.assign("av01", m)
-    agent_s = client_session(router)
-    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"))
+    link = AgentLink(zenoh_links(), VehicleKeys(FARM, "av01"))
     client = MissionClient.open(m.mission_id, tmp_path / "agent.json")
     driven = []
     assert run_mission(
@@ -51,16 +51,13 @@ def test_a_mission_completes_over_zenoh_and_the_record_equals_the_plan(router, t
     while "av01" not in bridge.telemetry and time.time() < deadline:
         time.sleep(0.02)
     assert bridge.telemetry["av01"].x == 1
-    for s in (agent_s, base_s):
-        s.close()
 
 
-def test_garbage_is_rejected_and_the_bridge_keeps_serving(router, tmp_path):
+def test_garbage_is_rejected_and_the_bridge_keeps_serving(loopback_links, tmp_path):
     m = mission(30)
-    base_s = client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge = Bridge(loopback_links(), FARM, tmp_path / "base")
     bridge.assign("av01", m)
-    agent_s = client_session(router)
+    agent_link = loopback_links()
     key = VehicleKeys(FARM, "av01")
     for payload in (
         b"",
@@ -68,55 +65,49 @@ def test_garbage_is_rejected_and_the_bridge_keeps_serving(router, tmp_path):
         b'{"v": 9}',
         b'{"v": 1, "type": "leg_request", "mission_id": ""}',
     ):
-        replies = list(agent_s.get(key.key(Topic.LEG_QUERY), payload=payload, timeout=1.0))
-        assert replies and replies[0].ok is None  # an error reply, not silence or a crash
-    agent_s.put(key.key(Topic.TELEMETRY), b"not telemetry")
-    link = AgentLink(agent_s, key)
+        replies = agent_link.query(key.key(Topic.LEG_QUERY), payload, timeout_s=1.0)
+        assert replies and replies[0].error  # an error reply, not silence or a crash
+    agent_link.put(key.key(Topic.TELEMETRY), b"not telemetry")
+    link = AgentLink(agent_link, key)
     client = MissionClient.open(m.mission_id, tmp_path / "agent.json")
     assert run_mission(link, client, lambda leg: 0.0, max_rounds=10000)
     assert bridge.rejected >= 4
-    for s in (agent_s, base_s):
-        s.close()
 
 
-def test_the_base_restarting_mid_mission_resumes_from_its_record(router, tmp_path):
+def test_the_base_restarting_mid_mission_resumes_from_its_record(loopback_links, tmp_path):
     m = mission(30)
-    base_s = client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    base_link = loopback_links()
+    bridge = Bridge(base_link, FARM, tmp_path / "base")
     bridge.assign("av01", m)
-    agent_s = client_session(router)
-    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"), timeout_s=0.5)
+    link = AgentLink(loopback_links(), VehicleKeys(FARM, "av01"), timeout_s=0.5)
     client = MissionClient.open(m.mission_id, tmp_path / "agent.json")
     half = len(m.legs) // 2
-    state = {"bridge": bridge, "session": base_s}
+    state = {"bridge": bridge, "link": base_link}
 
     def drive(leg):
         if leg.seq == half:  # the base goes down and comes back while this leg is driven
             state["bridge"].close()
-            state["session"].close()
-            state["session"] = client_session(router)
-            state["bridge"] = Bridge(state["session"], FARM, tmp_path / "base")
+            state["link"].close()
+            state["link"] = loopback_links()
+            state["bridge"] = Bridge(state["link"], FARM, tmp_path / "base")
             state["bridge"].assign("av01", m)
         return float(leg.seq)
 
     assert run_mission(link, client, drive, max_rounds=10000)
     p = state["bridge"].progress("av01")
     assert p is not None and p.finished and sorted(p.records) == list(range(len(m.legs)))
-    for s in (agent_s, state["session"]):
-        s.close()
 
 
-def test_two_vehicles_run_two_missions_without_crosstalk(router, tmp_path):
+def test_two_vehicles_run_two_missions_without_crosstalk(loopback_links, tmp_path):
     m1, m2 = mission(30), mission(45)
     assert m1.mission_id != m2.mission_id
-    base_s = client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge = Bridge(loopback_links(), FARM, tmp_path / "base")
     bridge.assign("av01", m1)
     bridge.assign("av02", m2)
     results = {}
 
     def agent(name, m):
-        s = client_session(router)
+        s = loopback_links()
         link = AgentLink(s, VehicleKeys(FARM, name))
         client = MissionClient.open(m.mission_id, tmp_path / f"{name}.json")
         seen = []
@@ -136,19 +127,16 @@ def test_two_vehicles_run_two_missions_without_crosstalk(router, tmp_path):
         t.join(60)
     assert results["av01"] == (True, list(range(len(m1.legs))))
     assert results["av02"] == (True, list(range(len(m2.legs))))
-    base_s.close()
 
 
-def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
+def test_a_large_photo_arrives_whole_over_zenoh(zenoh_links, tmp_path):
     import hashlib
     import json as _json
 
     from protocol.messages import chunks_of
 
-    base_s = client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
-    agent_s = client_session(router)
-    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"), timeout_s=2.0)
+    bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
+    link = AgentLink(zenoh_links(), VehicleKeys(FARM, "av01"), timeout_s=2.0)
     photo = _noise_png(1450, 1450)  # over 6 MB: Zenoh would drop it as one message
     assert len(photo) > 6_000_000
     chunks = chunks_of(
@@ -161,8 +149,6 @@ def test_a_large_photo_arrives_whole_over_zenoh(router, tmp_path):
     meta = _json.loads(bridge.photos.meta_path(sha).read_text())
     assert meta["sample_id"] == "s0003-00002" and meta["bytes"] == len(photo)
     assert link.upload_photo(chunks[:1])  # a repeat after a lost ack is acknowledged at once
-    for s in (agent_s, base_s):
-        s.close()
 
 
 def test_photo_store_refuses_bad_chunks_and_checks_the_hash(tmp_path):
@@ -200,7 +186,7 @@ def _noise_png(w: int, h: int) -> bytes:
     return buf.getvalue()
 
 
-def test_the_whole_plan_of_a_large_field_comes_over_zenoh(router, tmp_path):
+def test_the_whole_plan_of_a_large_field_comes_over_zenoh(zenoh_links, tmp_path):
     """A vehicle without the plan's file asks the base for it: nl_field_188's 350 legs,
     about 200 kB of JSON in one reply; only the vehicle's own mission is given."""
     from pathlib import Path
@@ -214,16 +200,13 @@ def test_the_whole_plan_of_a_large_field_comes_over_zenoh(router, tmp_path):
         CropSpec(row_spacing=0.5, sowing_direction_deg=0.0),
     ).mission
     assert len(big.model_dump_json()) > 150_000
-    base_s = client_session(router)
-    bridge = Bridge(base_s, FARM, tmp_path / "base")
+    bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
     bridge.assign("av01", big)
-    agent_s = client_session(router)
-    link = AgentLink(agent_s, VehicleKeys(FARM, "av01"))
+    agent_link = zenoh_links()
+    link = AgentLink(agent_link, VehicleKeys(FARM, "av01"))
     reply = link.fetch_mission(big.mission_id)
     assert reply is not None and reply.mission == big
     other = link.fetch_mission("0" * 64)
     assert other is not None and other.mission is None and "not this one" in (other.error or "")
-    stranger = AgentLink(agent_s, VehicleKeys(FARM, "av02"), timeout_s=0.5)
+    stranger = AgentLink(agent_link, VehicleKeys(FARM, "av02"), timeout_s=0.5)
     assert stranger.fetch_mission(big.mission_id, timeout_s=1.0) is None  # no mission: an error
-    for s in (agent_s, base_s):
-        s.close()
