@@ -195,7 +195,7 @@ class Bridge:
         for d in decls:
             d.remove()
 
-    # --- handlers (the link's callback threads) ---------------------------------------------------
+    # --- handlers (the link's callback threads) ---------------------------------------------
 
     def _vehicle(self, key: str) -> str | None:
         try:
