@@ -24,6 +24,7 @@ from transport._link import (
     Congestion,
     LinkError,
     Priority,
+    Publisher,
     Query,
     Reliability,
     Reply,
@@ -182,7 +183,7 @@ class LoopbackLink:
         priority: Priority | None = None,
         reliability: Reliability | None = None,
         express: bool | None = None,
-    ) -> _Publisher:
+    ) -> Publisher:
         self._check_open()
         return _Publisher(self, check(key))
 

@@ -15,6 +15,7 @@ from transport._link import (
     Congestion,
     LinkError,
     Priority,
+    Publisher,
     Query,
     Reliability,
     Reply,
@@ -158,7 +159,7 @@ class ZenohLink:
         priority: Priority | None = None,
         reliability: Reliability | None = None,
         express: bool | None = None,
-    ) -> _Publisher:
+    ) -> Publisher:
         options = _options(congestion, priority, reliability, express)
         with _link_errors():
             return _Publisher(self._session.declare_publisher(key, **options), key)
