@@ -1,5 +1,7 @@
 """Removable registrations: whatever a caller adds (a callback, a declaration) comes back as
-a handle whose `remove()` takes it away again, as viser's handles do."""
+a handle whose `remove()` takes it away again, as viser's handles do, never by assigning an
+attribute: several listeners can share an event, and each can leave without knowing the
+others. The base and the vehicle both register theirs this way."""
 
 from __future__ import annotations
 
@@ -61,9 +63,10 @@ class Declarations:
 
 
 class Callbacks(Generic[P]):
-    """Callbacks added with `add`, iterated in the order added (over a snapshot: one may be
-    added or removed meanwhile from any thread). What a failing callback does is the
-    caller's to decide: some log and go on, some must not hide the fault."""
+    """Functions called with the same arguments, in the order they were added, each added
+    with a handle that removes it (from any thread; a call runs over a snapshot, so one may
+    remove itself or add another mid-call). Calling them all stops at one that raises (the
+    exception goes to whoever called); a caller that must go on iterates and decides."""
 
     def __init__(self) -> None:
         self._ids = itertools.count()
@@ -80,6 +83,10 @@ class Callbacks(Generic[P]):
     def _drop(self, key: int) -> None:
         with self._lock:
             self._callbacks = {k: c for k, c in self._callbacks.items() if k != key}
+
+    def __call__(self, *args: P.args, **kwargs: P.kwargs) -> None:
+        for callback in self:
+            callback(*args, **kwargs)
 
     def __iter__(self) -> Iterator[Callable[P, None]]:
         return iter(tuple(self._callbacks.values()))

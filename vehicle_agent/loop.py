@@ -23,7 +23,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from protocol.mission import MissionLeg
-from vehicle_agent.callbacks import CallbackHandle, Callbacks
+from transport import Callbacks, Handle
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.platforms.base import LiveTuning, ManualDriving, Photo, PlatformTelemetry
 
@@ -38,7 +38,7 @@ class Steppable(ManualDriving, LiveTuning, Protocol):
     @property
     def speed(self) -> float: ...
     def tick(self) -> None: ...
-    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle: ...
+    def on_tick(self, fn: Callable[[float], None]) -> Handle: ...
     def begin_leg(self, leg: MissionLeg) -> None: ...
     def leg_end(self) -> float | None: ...
     def stop(self, how: Literal["brake", "off"] = "brake") -> None: ...
@@ -172,7 +172,7 @@ class RealtimePlatform:
             self.inner.tick()
             self._ticked.notify_all()
 
-    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+    def on_tick(self, fn: Callable[[float], None]) -> Handle:
         return self._callbacks.add(fn)
 
     # --- the Platform interface (mission thread) -----------------------------------------------

@@ -32,7 +32,7 @@ from protocol.messages import (
     chunks_of,
 )
 from protocol.mission import Geofence, MissionLeg
-from vehicle_agent.callbacks import CallbackHandle, Callbacks
+from transport import Callbacks, Handle
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
@@ -116,7 +116,7 @@ class MissionAgent:
     _legs: Callbacks[[int, float | None]] = field(default_factory=Callbacks, init=False)
     _telemetry: Callbacks[[Telemetry]] = field(default_factory=Callbacks, init=False)
     _events: Callbacks[[Event]] = field(default_factory=Callbacks, init=False)
-    _ticks: CallbackHandle = field(init=False)
+    _ticks: Handle = field(init=False)
     # the platform's capabilities (None: it has not got it)
     _manual: ManualDriving | None = field(default=None, init=False)
     _tuning: LiveTuning | None = field(default=None, init=False)
@@ -156,15 +156,15 @@ class MissionAgent:
         """The leg being driven (or last driven)."""
         return self._seq
 
-    def on_leg(self, fn: Callable[[int, float | None], None]) -> CallbackHandle:
+    def on_leg(self, fn: Callable[[int, float | None], None]) -> Handle:
         """Call `fn(seq, t)` after each leg driven: completed at `t`, or None if it was not."""
         return self._legs.add(fn)
 
-    def on_telemetry(self, fn: Callable[[Telemetry], None]) -> CallbackHandle:
+    def on_telemetry(self, fn: Callable[[Telemetry], None]) -> Handle:
         """Call `fn` with each telemetry message as it is published (e.g. the live view)."""
         return self._telemetry.add(fn)
 
-    def on_event(self, fn: Callable[[Event], None]) -> CallbackHandle:
+    def on_event(self, fn: Callable[[Event], None]) -> Handle:
         """Call `fn` with each event as it is logged."""
         return self._events.add(fn)
 

@@ -12,8 +12,7 @@ from planner.mission import Plan
 from protocol.keys import VehicleKeys
 from protocol.mission import MissionLeg
 from server.bridge import Bridge
-from transport import Link
-from vehicle_agent.callbacks import CallbackHandle
+from transport import Handle, Link
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.loop import RealtimePlatform
@@ -67,7 +66,7 @@ class DriveOnly:
     def telemetry(self) -> PlatformTelemetry:
         return self._sim.telemetry()
 
-    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+    def on_tick(self, fn: Callable[[float], None]) -> Handle:
         return self._sim.on_tick(fn)
 
 

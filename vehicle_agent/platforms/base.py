@@ -10,7 +10,7 @@ from typing import Any, Literal, Protocol, runtime_checkable
 
 from protocol.messages import Mode, Telemetry
 from protocol.mission import MissionLeg
-from vehicle_agent.callbacks import CallbackHandle
+from transport import Handle
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.control.pbc import ControllerState
 from vehicle_agent.estimation.simple import Estimate
@@ -139,7 +139,7 @@ class Platform(Protocol):
         """The estimate, steering, wheel speeds, torques, k_d, the integral state, GPS status."""
         ...
 
-    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+    def on_tick(self, fn: Callable[[float], None]) -> Handle:
         """Call `fn` with the platform's time after every control tick, after the callbacks
         added before it."""
         ...

@@ -25,8 +25,8 @@ import can
 from protocol.geometry import Pose2D
 from protocol.mission import MissionLeg
 from protocol.vehicle import VehicleParams
+from transport import Callbacks, Handle
 from vehicle_agent import accel
-from vehicle_agent.callbacks import CallbackHandle, Callbacks
 from vehicle_agent.control.autopilot import Autopilot, Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
@@ -119,7 +119,7 @@ class CanPlatform:
             self._send((0.0,) * 4, (0.0,) * 4, enable=False)
         self._ticked(t)
 
-    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+    def on_tick(self, fn: Callable[[float], None]) -> Handle:
         """Call `fn` with the time [s] after every control tick."""
         return self._ticked.add(fn)
 

@@ -15,7 +15,7 @@ from protocol.geometry import Pose2D
 from protocol.mission import Mission, MissionLeg
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.callbacks import CallbackHandle, Callbacks
+from transport import Callbacks, Handle
 from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
@@ -105,7 +105,7 @@ class SimPlatform:
         self._k += 1
         self._ticked(self.time)
 
-    def on_tick(self, fn: Callable[[float], None]) -> CallbackHandle:
+    def on_tick(self, fn: Callable[[float], None]) -> Handle:
         """Call `fn` with the time [s] after every control tick (the agent publishes from it)."""
         return self._ticked.add(fn)
 

@@ -37,8 +37,7 @@ from protocol.messages import CommandName, Event
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
-from transport import Link, LossyLink, MessageLoss, ZenohLink
-from vehicle_agent.callbacks import CallbackHandle
+from transport import Handle, Link, LossyLink, MessageLoss, ZenohLink
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.platforms.sim import SimPlatform, world_for
@@ -345,7 +344,7 @@ class FieldSim:
                 faults.remove()
                 self._down(agent)
 
-    def _start_agent(self) -> tuple[MissionAgent, CallbackHandle]:
+    def _start_agent(self) -> tuple[MissionAgent, Handle]:
         """A new agent on its persisted state, and the harness's tick after the agent's."""
         self._session, self._link = _agent_link(
             self.endpoints, self.loss, clock=lambda: self.platform.time

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from vehicle_agent.callbacks import Callbacks
+from transport import Callbacks
 
 
 def test_callbacks_run_in_the_order_added_and_a_removed_one_no_more() -> None:
