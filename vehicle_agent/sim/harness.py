@@ -37,10 +37,9 @@ from protocol.messages import CommandName, Event
 from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
-from vehicle_agent.callbacks import CallbackHandle
-from vehicle_agent.link.faults import MessageLoss
+from transport import Handle, Link, LossyLink, MessageLoss, ZenohLink
+from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
-from vehicle_agent.link.zenoh_link import AgentLink, open_session
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.analysis import Stats
@@ -248,7 +247,7 @@ def start_pose(plan: Plan) -> Pose2D:
 @contextmanager
 def _router(endpoint: str) -> Iterator[None]:
     """A Zenoh router (a Python session in router mode) listening at `endpoint`."""
-    router = open_session(ZenohEndpoints(mode="router", listen=[endpoint]))
+    router = ZenohLink(ZenohEndpoints(mode="router", listen=[endpoint]))
     try:
         yield
     finally:
@@ -257,10 +256,12 @@ def _router(endpoint: str) -> Iterator[None]:
 
 def _agent_link(
     endpoints: ZenohEndpoints, loss: MessageLoss | None, clock: Callable[[], float]
-) -> tuple[Any, AgentLink]:
+) -> tuple[Link, AgentLink]:
     """A session on the router and the vehicle's link over it, losing what `loss` drops."""
-    session = open_session(endpoints)
-    return session, AgentLink(session, VehicleKeys(FARM, VEHICLE), loss=loss, clock=clock)
+    session: Link = ZenohLink(endpoints)
+    if loss is not None:
+        session = LossyLink(session, loss)
+    return session, AgentLink(session, VehicleKeys(FARM, VEHICLE), clock=clock)
 
 
 def _message_loss(faults: Faults, clock: Callable[[], float]) -> MessageLoss | None:
@@ -343,7 +344,7 @@ class FieldSim:
                 faults.remove()
                 self._down(agent)
 
-    def _start_agent(self) -> tuple[MissionAgent, CallbackHandle]:
+    def _start_agent(self) -> tuple[MissionAgent, Handle]:
         """A new agent on its persisted state, and the harness's tick after the agent's."""
         self._session, self._link = _agent_link(
             self.endpoints, self.loss, clock=lambda: self.platform.time
