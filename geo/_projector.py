@@ -91,6 +91,16 @@ class Projector:
         lon2, lat2 = self.point_to_wgs84(x + math.cos(theta), y + math.sin(theta))
         return float(_WGS84.inv(lon, lat, lon2, lat2)[0]) % 360.0
 
+    def grid_heading(self, x: float, y: float, bearing_deg: float) -> float:
+        """The local-frame direction [rad, counter-clockwise from grid east] whose true bearing
+        at (x, y) is `bearing_deg` (clockwise from true north): the grid bearing is the true one
+        less the meridian convergence (the true bearing of grid north there); one correction
+        step takes out what the ellipsoid leaves (well under a microradian)."""
+        convergence = self.true_bearing(x, y, math.pi / 2)
+        theta = math.radians(90.0 - (bearing_deg - convergence))
+        miss = math.remainder(self.true_bearing(x, y, theta) - bearing_deg, 360.0)
+        return theta + math.radians(miss)
+
     def to_wgs84_all(self, geoms: Sequence[BaseGeometry]) -> list[BaseGeometry]:
         """`to_wgs84` of each, with one transformation of all their coordinates."""
         if not geoms:

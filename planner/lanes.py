@@ -26,7 +26,7 @@ from shapely.geometry.base import BaseGeometry
 
 from geo import Projector
 from planner.field import FieldError
-from protocol.plan import CropSpec, sowing_heading
+from protocol.plan import CropSpec
 
 Point = tuple[float, float]
 
@@ -119,9 +119,13 @@ class Layout:
         return {id(lane): i for i, lane in enumerate(self.lanes)}
 
 
-def row_direction(crop: CropSpec, projector: Projector) -> tuple[float, float | None]:
+def row_direction(
+    crop: CropSpec, projector: Projector, *, at: Point = (0.0, 0.0)
+) -> tuple[float, float | None]:
     """The rows' local heading, and the across offset of a row through the AB line (None
-    without one: the layout then places the first row)."""
+    without one: the layout then places the first row). A sowing direction is a true bearing:
+    it is turned into the grid frame at `at` (a point of the field: the convergence changes by
+    about 0.01 deg per km across a field)."""
     if crop.ab_line is not None:
         ab = crop.ab_line
         ax, ay = projector.point_to_local(ab.lon_a, ab.lat_a)
@@ -129,7 +133,7 @@ def row_direction(crop: CropSpec, projector: Projector) -> tuple[float, float | 
         heading = math.atan2(by - ay, bx - ax)
         return heading, -math.sin(heading) * ax + math.cos(heading) * ay
     assert crop.sowing_direction_deg is not None
-    return sowing_heading(crop.sowing_direction_deg), None
+    return projector.grid_heading(at[0], at[1], crop.sowing_direction_deg), None
 
 
 def _segments(geom: BaseGeometry) -> list[LineString]:
@@ -247,7 +251,8 @@ def crop_layout(
 ) -> Layout:
     """The layout of `crop`'s rows (in its direction, or through its AB line) on the cropped
     area; FieldError when no lane fits."""
-    heading, first_row = row_direction(crop, projector)
+    c = cropped.centroid
+    heading, first_row = row_direction(crop, projector, at=(float(c.x), float(c.y)))
     lay = layout(
         cropped,
         heading=heading,

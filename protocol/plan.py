@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -28,7 +27,8 @@ class AbLine(BaseModel):
 
 class CropSpec(BaseModel):
     """Row spacing [m], which must be the vehicle's track divided by a whole number; the sowing
-    direction (degrees clockwise from north) or an AB line; the headland width [m]."""
+    direction (a true bearing: degrees clockwise from true north, not the map grid's) or an AB
+    line; the headland width [m]."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
@@ -69,11 +69,6 @@ class PlanOptions(BaseModel):
     @property
     def max_area_m2(self) -> float:
         return self.max_area_ha * 1e4
-
-
-def sowing_heading(direction_deg: float) -> float:
-    """Row direction as a local-frame angle (counter-clockwise from east) from a compass bearing."""
-    return math.radians(90.0 - direction_deg)
 
 
 class FieldInput(BaseModel):

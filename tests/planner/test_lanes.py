@@ -9,12 +9,14 @@ import pytest
 import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from pyproj import Geod
 from shapely.geometry import Polygon
 
 from geo import Projector
 from planner import FieldError, build_field, local_polygon, plan_mission
 from planner.lanes import Point, cropped_area, layout, row_direction, rows_per_lane
 from protocol.plan import AbLine, CropSpec
+from protocol.potentials import LinePotential
 from tests.helpers.plans import crop
 
 
@@ -68,18 +70,52 @@ def test_a_headland_that_leaves_nothing_names_the_headland() -> None:
 
 def test_row_direction_from_a_bearing_or_an_ab_line() -> None:
     proj = Projector.for_point(10.0, 50.0)
+    # a sowing direction is a true bearing: grid north is `convergence` east of true north
+    convergence = math.remainder(proj.true_bearing(0.0, 0.0, math.pi / 2), 360.0)
+    assert 0.5 < convergence < 1.0  # 1 deg east of zone 32's meridian (9 E) at 50 N
     north = CropSpec(row_spacing=0.5, sowing_direction_deg=0.0)
     heading, first_row = row_direction(north, proj)
-    assert heading == pytest.approx(math.pi / 2) and first_row is None
+    assert heading == pytest.approx(math.pi / 2 + math.radians(convergence)) and first_row is None
     east = CropSpec(row_spacing=0.5, sowing_direction_deg=90.0)
     heading, first_row = row_direction(east, proj)
-    assert heading == pytest.approx(0.0) and first_row is None
+    assert heading == pytest.approx(math.radians(convergence)) and first_row is None
+    assert proj.true_bearing(0.0, 0.0, heading) == pytest.approx(90.0, abs=1e-6)
     ab = AbLine(lon_a=10.0, lat_a=50.0, lon_b=10.001, lat_b=50.001)
     heading, first_row = row_direction(CropSpec(row_spacing=0.5, ab_line=ab), proj)
     ax, ay = proj.point_to_local(ab.lon_a, ab.lat_a)
     bx, by = proj.point_to_local(ab.lon_b, ab.lat_b)
     assert heading == pytest.approx(math.atan2(by - ay, bx - ax))
     assert first_row == pytest.approx(-math.sin(heading) * ax + math.cos(heading) * ay)
+
+
+def _box(lon: float, lat: float, east_m: float, north_m: float) -> Polygon:
+    dlon = east_m / (111_320.0 * math.cos(math.radians(lat)))
+    dlat = north_m / 110_574.0
+    return Polygon([(lon, lat), (lon + dlon, lat), (lon + dlon, lat + dlat), (lon, lat + dlat)])
+
+
+_GEOD = Geod(ellps="WGS84")
+
+
+@settings(max_examples=20, deadline=None)
+@given(bearing=st.floats(0.0, 360.0, exclude_max=True), where=st.sampled_from(
+    [(5.6, 52.0), (26.7, 58.4)]))  # fmt: skip
+def test_lanes_run_along_the_true_bearing_typed(bearing: float, where: tuple[float, float]) -> None:
+    """2 deg (5.6 E, zone 31) and -0.26 deg (26.7 E, zone 35) of convergence: the lanes'
+    geodesic azimuth is the bearing typed, either way along them, wherever in the field."""
+    fld = build_field(_box(*where, 300.0, 200.0))
+    plan = plan_mission(fld, crop(direction=bearing, spacing=0.5))
+    lanes = [leg.potential for leg in plan.mission.legs if leg.kind == "lane"]
+    assert lanes
+    for pot in lanes[:: max(1, len(lanes) // 12)]:
+        assert isinstance(pot, LinePotential)
+        a = fld.projector.point_to_wgs84(pot.origin.x, pot.origin.y)
+        b = fld.projector.point_to_wgs84(
+            pot.origin.x + pot.length * math.cos(pot.heading),
+            pot.origin.y + pot.length * math.sin(pot.heading),
+        )
+        azimuth = _GEOD.inv(a[0], a[1], b[0], b[1])[0]
+        assert abs(math.remainder(azimuth - bearing, 180.0)) < 0.05
 
 
 def test_lanes_join_across_a_gap_only_where_the_vehicle_can_drive_through() -> None:
