@@ -32,8 +32,11 @@ Point = tuple[float, float]
 
 _MIN_LANE_M = 1.0
 _JOIN_GAP_M = 0.1
-# neighbouring lanes in one cell end at most this far apart along the rows [m]
+# neighbouring lanes that end at most this far apart along the rows are in one cell [m]
 MAX_END_JUMP_M = 10.0
+# how far the quadrilateral between two lane pieces may stray off the crop for them to be
+# neighbours [m] (the crop's outline is a buffer's: a few mm off straight)
+_HULL_TOLERANCE_M = 0.01
 
 
 @dataclass(frozen=True)
@@ -201,24 +204,42 @@ def layout(
                 merged.append([a0, a1])
         lanes.extend(Lane(j, c, a0, a1) for a0, a1 in merged if a1 - a0 >= _MIN_LANE_M)
         j += 1
-    return Layout(fr, cropped, rows, lanes, _cells(lanes), row_offsets)
+    return Layout(fr, cropped, rows, lanes, _cells(lanes, fr, cropped), row_offsets)
 
 
-def _cells(lanes: list[Lane]) -> list[Cell]:
-    """Group lane pieces into cells: a piece joins the cell of the one piece in the previous lane
-    whose extent overlaps it, when that piece overlaps nothing else in this lane (no split or
-    merge); otherwise it starts a new cell."""
+def _cells(lanes: list[Lane], frame: Frame2, cropped: BaseGeometry) -> list[Cell]:
+    """Group lane pieces into cells (a boustrophedon decomposition): a piece joins the cell of
+    the one piece in the previous lane it neighbours, when that piece neighbours nothing else
+    in this lane (no split or merge); otherwise it starts a new cell.
+
+    Two pieces of neighbouring lanes are neighbours when their extents overlap and end near
+    each other's (a snake turns at both ends), or when the crop holds the quadrilateral
+    between them: along an edge nearly parallel to the rows their ends lie far apart, yet the
+    crop is convex there (so a convex field is one cell in any direction), whereas at a step
+    of the boundary the quadrilateral leaves the crop."""
     cells: list[Cell] = []
     by_lane: dict[int, list[Lane]] = {}
     for lane in lanes:
         by_lane.setdefault(lane.index, []).append(lane)
+    inside = shapely.buffer(cropped, _HULL_TOLERANCE_M)
+    shapely.prepare(inside)
 
-    def overlap(a: Lane, b: Lane) -> bool:
-        return min(a.a1, b.a1) - max(a.a0, b.a0) > 0.5
-
-    def aligned(a: Lane, b: Lane) -> bool:
-        # a snake turns at both ends: both must be near their neighbour's
-        return abs(a.a0 - b.a0) <= MAX_END_JUMP_M and abs(a.a1 - b.a1) <= MAX_END_JUMP_M
+    def neighbours(a: Lane, b: Lane) -> bool:
+        if (
+            min(a.a1, b.a1) - max(a.a0, b.a0) > 0.5
+            and abs(a.a0 - b.a0) <= MAX_END_JUMP_M
+            and abs(a.a1 - b.a1) <= MAX_END_JUMP_M
+        ):
+            return True
+        quad = Polygon(
+            [
+                frame.point(a.a0, a.across),
+                frame.point(a.a1, a.across),
+                frame.point(b.a1, b.across),
+                frame.point(b.a0, b.across),
+            ]
+        )
+        return bool(inside.contains(quad))
 
     prev: list[Lane] = []
     for j in sorted(by_lane):
@@ -226,12 +247,8 @@ def _cells(lanes: list[Lane]) -> list[Cell]:
         if prev and j != prev[0].index + 1:
             prev = []
         for lane in cur:
-            ups = [p for p in prev if overlap(p, lane)]
-            if (
-                len(ups) == 1
-                and sum(overlap(ups[0], o) for o in cur) == 1
-                and aligned(ups[0], lane)
-            ):
+            ups = [p for p in prev if neighbours(p, lane)]
+            if len(ups) == 1 and sum(neighbours(ups[0], o) for o in cur) == 1:
                 lane.cell = ups[0].cell
                 cells[lane.cell].lanes.append(lane)
             else:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 import shapely
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from pyproj import Geod
 from shapely.geometry import Polygon
@@ -165,3 +165,40 @@ def test_lanes_lie_in_the_crop_with_their_wheels_between_rows(
     cells = sorted(id(lane) for cell in lay.cells for lane in cell.lanes)
     assert cells == sorted(id(lane) for lane in lay.lanes)
     assert all(lane.cell == cell.index for cell in lay.cells for lane in cell.lanes)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    corners=st.lists(
+        st.tuples(st.floats(-150, 150), st.floats(-100, 100)), min_size=3, max_size=12
+    ),
+    direction=st.floats(0.0, 180.0),
+    per_lane=st.integers(1, 4),
+)
+def test_a_convex_field_is_one_cell_in_any_direction(
+    corners: list[tuple[float, float]], direction: float, per_lane: int
+) -> None:
+    """Lane ends staggered along an edge nearly parallel to the rows (the 10 ha rectangle at
+    2 deg off its edges was 17 cells) still make one snake: the crop between them is convex."""
+    hull = shapely.MultiPoint(corners).convex_hull
+    assume(isinstance(hull, Polygon) and hull.area > 2000.0)
+    try:
+        crop_area = cropped_area(hull, headland=4.0, hole_padding=1.0)
+    except FieldError:
+        assume(False)
+    heading = math.radians(90.0 - direction)
+    lay = layout(crop_area, heading=heading, row_spacing=1.0 / per_lane, track=1.0)
+    assume(lay.lanes)
+    assert len(lay.cells) == 1
+    assert len({lane.index for lane in lay.lanes}) == len(lay.lanes)  # one piece a lane
+
+
+def test_a_step_in_the_boundary_still_splits_cells() -> None:
+    """An L: the lanes past the step end 50 m short of those below it, and the crop does not
+    hold the quadrilateral between them."""
+    ell = Polygon([(0, 0), (100, 0), (100, 50), (50, 50), (50, 100), (0, 100)])
+    lay = layout(cropped_area(ell, headland=4.0, hole_padding=1.0), heading=0.0,
+                 row_spacing=1.0, track=1.0)  # fmt: skip
+    assert len(lay.cells) == 2
+    below, above = sorted(lay.cells, key=lambda c: c.lanes[0].across)
+    assert max(lane.across for lane in below.lanes) < 46 < min(lane.across for lane in above.lanes)
