@@ -12,6 +12,7 @@ otherwise across the crop (its wheel crossings are counted by `planner.stats`).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,7 +23,7 @@ from shapely.geometry.base import BaseGeometry
 from shapely.ops import nearest_points
 
 from planner.field import FieldError
-from planner.lanes import Lane, Layout, Point
+from planner.lanes import Frame2, Lane, Layout, Point, chords
 from planner.route import FreeSpace
 from protocol.vehicle import VehicleParams
 
@@ -110,9 +111,56 @@ class Headland:
                     pass
         return self.free.path(a, b)  # across the crop
 
+    def routes(self, moves: Sequence[tuple[Point, Point]]) -> list[list[Point]]:
+        """`route` of each (a, b), the straight ones found in a few bulk queries (a plan's
+        turns are mostly a straight crab; only the rest are searched one by one)."""
+        if not moves:
+            return []
+        a = np.array([m[0] for m in moves], dtype=float).reshape(-1, 2)
+        b = np.array([m[1] for m in moves], dtype=float).reshape(-1, 2)
+        straight = np.zeros(len(moves), dtype=bool)
+        if self.turns is not None:
+            inside = self.turns.contains_all(a) & self.turns.contains_all(b)
+            straight = inside & self.turns.clear_all(a, b)
+        out: list[list[Point]] = []
+        for k, (pa, pb) in enumerate(moves):
+            out.append([pa, pb] if straight[k] else self.route(pa, pb))
+        return out
+
     def joined(self, a: Point, b: Point) -> bool:
         """Whether a and b open onto the same part of the headland (always, without one)."""
         return self.turns is None or self._zone(a) == self._zone(b)
+
+    def zone(self, p: Point) -> int | None:
+        """Which part of the headland p opens onto (None: no headland, or none near)."""
+        return None if self.turns is None else self._zone(p)
+
+    def zones(self, pts: np.ndarray) -> np.ndarray:
+        """`zone` of each of the (n, 2) points, -1 for None: (n,) int."""
+        if self.turns is None:
+            return np.full(len(pts), -1, dtype=np.int64)
+        return self.turns.components(self.turns.nearest(pts))
+
+    def transits(self, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """About how long the way between each two of the (n, 2) points `pts` is, through the
+        headland where they open onto the same part of it (else straight), and whether it is
+        through the headland: (n, n) lengths [m], (n, n) bool. For costing orders."""
+        pts = np.asarray(pts, dtype=float).reshape(-1, 2)
+        straight = np.hypot(pts[:, None, 0] - pts[None, :, 0], pts[:, None, 1] - pts[None, :, 1])
+        if self.turns is None:
+            return straight, np.ones(straight.shape, dtype=bool)
+        # a lane's end is where one lane is got off and, the other way round, on
+        uniq, back = np.unique(pts, axis=0, return_inverse=True)
+        back = back.reshape(-1)
+        inner = self.turns.nearest(uniq)
+        step = np.hypot(*(inner - uniq).T)
+        through = self.turns.lengths(inner) + step[:, None] + step[None, :]
+        zone = self.turns.components(inner)
+        same = (zone[:, None] == zone[None, :]) & (zone[:, None] >= 0)
+        ok = same & np.isfinite(through)
+        joined = ok[np.ix_(back, back)]
+        through = through[np.ix_(back, back)]
+        return np.where(joined, through, straight), joined
 
     def _zone(self, p: Point) -> int | None:
         assert self.turns is not None
@@ -148,68 +196,101 @@ class LaneEnds:
         crop)."""
         return self.headland.joined(a, b)
 
+    def zone(self, p: Point) -> int | None:
+        """The part of the headland p opens onto (`Headland.zone`)."""
+        return self.headland.zone(p)
+
 
 def lane_ends(layout: Layout, headland: Headland, *, reach: float) -> LaneEnds:
-    """Every lane's ends extended into the headland, both ways round, at most `reach` [m]."""
+    """Every lane's ends extended into the headland, both ways round, at most `reach` [m]:
+    from each end along its lane, the nearest point outside the crop grown by the
+    footprint's half-diagonal (so the whole footprint is off the rows for the turn), within
+    the free space; the end itself where there is no room. All at once, along the lanes'
+    lines: a plan has thousands."""
     n = len(layout.lanes)
     fr = layout.frame
-    a0s = np.array([fr.point(lane.a0, lane.across) for lane in layout.lanes]).reshape(-1, 2)
-    a1s = np.array([fr.point(lane.a1, lane.across) for lane in layout.lanes]).reshape(-1, 2)
-    u = np.array(fr.u)
-    # forward: on at a0 going -u, off at a1 going +u; backward: on at a1 (+u), off at a0 (-u)
-    pts = np.concatenate([a0s, a1s, a1s, a0s])
-    dirs = np.concatenate([np.tile(-u, (n, 1)), np.tile(u, (n, 1)),
-                           np.tile(u, (n, 1)), np.tile(-u, (n, 1))])  # fmt: skip
+    across = np.array([lane.across for lane in layout.lanes])
+    offsets, line = np.unique(across, return_inverse=True)
+    line = line.reshape(-1)
+    a0 = np.array([lane.a0 for lane in layout.lanes])
+    a1 = np.array([lane.a1 for lane in layout.lanes])
     too_close = shapely.buffer(headland.cropped, headland.clearance.crop + 0.01)
     shapely.prepare(too_close)
-    got = _extend_all(
-        pts,
-        dirs,
-        too_close=too_close,
-        too_close_edge=shapely.boundary(too_close),
-        longest=reach,
-        free=headland.free,
-    )
-    return LaneEnds(layout, got.reshape(4, n, 2), headland)
+    # off at a1 going +u (forward off, backward on), off at a0 going -u (the other two)
+    ahead = _extend(fr, offsets, line, a1, +1.0, too_close, headland.free, reach)
+    behind = _extend(fr, offsets, line, a0, -1.0, too_close, headland.free, reach)
+    pts = np.stack([_xy(fr, behind, across), _xy(fr, ahead, across)])
+    return LaneEnds(layout, pts[[0, 1, 1, 0]].reshape(4, n, 2), headland)
 
 
-def _extend_all(
-    ends: np.ndarray,
-    dirs: np.ndarray,
-    *,
+def _xy(fr: Frame2, along: np.ndarray, across: np.ndarray) -> np.ndarray:
+    (ux, uy), (nx, ny) = fr.u, fr.n
+    return np.column_stack([along * ux + across * nx, along * uy + across * ny])
+
+
+def _extend(
+    fr: Frame2,
+    offsets: np.ndarray,
+    line: np.ndarray,
+    along: np.ndarray,
+    sign: float,
     too_close: BaseGeometry,
-    too_close_edge: BaseGeometry,
-    longest: float,
     free: FreeSpace,
+    longest: float,
 ) -> np.ndarray:
-    """From each lane end (n, 2), along its lane's direction `dirs` (n, 2, unit) into the
-    headland, the nearest point outside `too_close` (the crop grown by the footprint's
-    half-diagonal, prepared), so that the whole footprint is off the rows for the turn; the
-    lane end itself if there is no room. (n, 2). All at once: a plan has hundreds."""
-
-    def first_cut(a: np.ndarray, b: np.ndarray, edge: BaseGeometry) -> np.ndarray:
-        # the distance from a along dirs to the first point past a where [a, b] meets `edge`
-        cut = shapely.intersection(shapely.linestrings(np.stack([a, b], axis=1)), edge)
-        pts, idx = shapely.get_coordinates(cut, return_index=True)
-        d = np.einsum("ij,ij->i", pts - a[idx], dirs[idx])
-        out = np.full(len(a), np.inf)
-        keep = d > 1e-9
-        np.minimum.at(out, idx[keep], d[keep])
-        return out
+    """The along-position each lane end at `along` on its `line` (index into `offsets`)
+    reaches going `sign` u: out of `too_close` by 1 mm if the free space (to 1 mm short of its
+    edge) and `longest` allow it, else where it is."""
+    xy = _xy(fr, along, offsets[line])
 
     def off(p: np.ndarray) -> np.ndarray:
         return ~shapely.contains_xy(too_close, p[:, 0], p[:, 1])
 
     # how far the centre can go (to 1 mm short of the free space's edge)
-    inside = free.contains_all(ends)
-    to_edge = first_cut(ends, ends + dirs * longest, free.edge)
-    far = np.where(inside, np.clip(to_edge - 1e-3, 0.0, longest), 0.0)
+    to_edge = _next_crossing(free.grown, fr, offsets, line, along, sign)
+    far = np.where(free.contains_all(xy), np.clip(to_edge - 1e-3, 0.0, longest), 0.0)
     # no room to get off the crop (do not drive into it either), or already off it: the end
-    stay = (far <= 0.0) | ~off(ends + dirs * far[:, None]) | off(ends)
+    stay = (far <= 0.0) | ~off(_xy(fr, along + sign * far, offsets[line])) | off(xy)
     # where the way out first leaves `too_close`, 1 mm beyond
-    leave = first_cut(ends, ends + dirs * far[:, None], too_close_edge)
-    d = np.where(np.isinf(leave), far, np.minimum(leave + 1e-3, far))
-    return np.where(stay[:, None], ends, ends + dirs * d[:, None])
+    leave = _next_crossing(too_close, fr, offsets, line, along, sign)
+    d = np.minimum(leave + 1e-3, far)
+    return np.where(stay, along, along + sign * d)
+
+
+def _next_crossing(
+    geom: BaseGeometry,
+    fr: Frame2,
+    offsets: np.ndarray,
+    line: np.ndarray,
+    along: np.ndarray,
+    sign: float,
+) -> np.ndarray:
+    """How far from `along` on each lane's line, going `sign` u, the line next crosses the
+    boundary of `geom` (more than 1e-9 on; inf if it does not)."""
+    k, c0, c1 = chords(geom, fr, offsets)
+    ends_k = np.concatenate([k, k])
+    ends_a = np.concatenate([c0, c1])
+    if len(ends_a) == 0:
+        return np.full(len(along), np.inf)
+    # one sorted key, line by line and along each: (line, along) as line * span + along
+    lo = min(float(ends_a.min()), float(along.min())) - 1.0
+    span = max(float(ends_a.max()), float(along.max())) - lo + 2.0
+    key = ends_k * span + (ends_a - lo)
+    order = np.argsort(key, kind="stable")
+    key, ends_a, ends_k = key[order], ends_a[order], ends_k[order]
+    q = line * span + (along - lo)
+    out = np.full(len(along), np.inf)
+    if sign > 0:
+        pos = np.searchsorted(key, q + 1e-9, side="right")
+        ok = pos < len(key)
+        ok[ok] &= ends_k[pos[ok]] == line[ok]
+        out[ok] = ends_a[pos[ok]] - along[ok]
+    else:
+        pos = np.searchsorted(key, q - 1e-9, side="left") - 1
+        ok = pos >= 0
+        ok[ok] &= ends_k[pos[ok]] == line[ok]
+        out[ok] = along[ok] - ends_a[pos[ok]]
+    return out
 
 
 def headland_strip(boundary: Polygon, width: float) -> BaseGeometry:

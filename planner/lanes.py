@@ -20,8 +20,9 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 
+import numpy as np
 import shapely
-from shapely.geometry import LineString, MultiLineString, Polygon
+from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
 
 from geo import Projector
@@ -139,14 +140,43 @@ def row_direction(
     return projector.grid_heading(at[0], at[1], crop.sowing_direction_deg), None
 
 
-def _segments(geom: BaseGeometry) -> list[LineString]:
-    if geom.is_empty:
-        return []
-    if isinstance(geom, LineString):
-        return [geom]
-    if isinstance(geom, MultiLineString):
-        return list(geom.geoms)
-    return [g for g in getattr(geom, "geoms", []) if isinstance(g, LineString)]
+def chords(
+    geom: BaseGeometry, frame: Frame2, offsets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the lines along the rows at the (sorted) across `offsets` lie inside `geom` (a
+    polygon or several): (k, a0, a1) of each piece, by line k and along it. A scan of the
+    rings' edges by the even-odd rule, each edge half-open across (a line through a vertex
+    crosses it once): one pass over the crossings, not a polygon clipping per line."""
+    count = len(offsets)
+    rings = [
+        np.asarray(r.coords, dtype=float)
+        for poly in getattr(geom, "geoms", [geom])
+        if isinstance(poly, Polygon)
+        for r in (poly.exterior, *poly.interiors)
+    ]
+    if not rings or count <= 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0)
+    p = np.concatenate([r[:-1] for r in rings])
+    q = np.concatenate([r[1:] for r in rings])
+    (ux, uy), (nx, ny) = frame.u, frame.n
+    x0, x1 = p @ (ux, uy), q @ (ux, uy)
+    y0, y1 = p @ (nx, ny), q @ (nx, ny)
+    lo, hi = np.minimum(y0, y1), np.maximum(y0, y1)
+    # the lines each edge may cross (one more either side), then the exact half-open test on
+    # the same offsets every edge sees
+    k0 = np.clip(np.searchsorted(offsets, lo, side="left") - 1, 0, count)
+    k1 = np.clip(np.searchsorted(offsets, hi, side="right") + 1, 0, count)
+    n = np.maximum(k1 - k0, 0)
+    edge = np.repeat(np.arange(len(p)), n)
+    k = np.repeat(k0, n) + (np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n))
+    off = offsets[k]
+    hit = (off >= lo[edge]) & (off < hi[edge])
+    edge, k, off = edge[hit], k[hit], off[hit]
+    t = (off - y0[edge]) / (y1[edge] - y0[edge])
+    a = x0[edge] + t * (x1[edge] - x0[edge])
+    order = np.lexsort((a, k))
+    k, a = k[order], a[order]
+    return k[0::2], a[0::2], a[1::2]
 
 
 def layout(
@@ -167,44 +197,53 @@ def layout(
     """
     fr = Frame2(heading)
     n = rows_per_lane(track, row_spacing)
-    coords = [c for poly in getattr(cropped, "geoms", [cropped]) for c in poly.exterior.coords]
-    across = [fr.across(x, y) for x, y in coords]
-    along = [fr.along(x, y) for x, y in coords]
-    lo, hi = min(across), max(across)
-    a_lo, a_hi = min(along) - 1.0, max(along) + 1.0
+    coords = np.array(
+        [c for poly in getattr(cropped, "geoms", [cropped]) for c in poly.exterior.coords]
+    )
+    across = coords @ np.array(fr.n)
+    lo, hi = float(across.min()), float(across.max())
     if first_row_across is None:
         r0 = lo + row_spacing / 2
     else:  # the row through the AB line, moved to the first one inside the cropped area
         r0 = first_row_across + math.ceil((lo - first_row_across) / row_spacing) * row_spacing
-    row_offsets = []
-    rows: list[LineString] = []
-    k = 0
-    while r0 + k * row_spacing <= hi:
-        off = r0 + k * row_spacing
-        row_offsets.append(off)
-        rows.extend(_segments(fr.line(off, a_lo, a_hi).intersection(cropped)))
-        k += 1
-    lanes: list[Lane] = []
+    n_rows = max(0, math.floor((hi - r0) / row_spacing) + 1)
+    row_offsets = [r0 + k * row_spacing for k in range(n_rows)]
+    k, a0, a1 = chords(cropped, fr, np.array(row_offsets))
+    keep = a1 - a0 > 1e-9
+    c = np.array(row_offsets)[k[keep]] if n_rows else np.zeros(0)
+    ends = np.stack([_points(fr, a0[keep], c), _points(fr, a1[keep], c)], axis=1)
+    rows: list[LineString] = list(np.asarray(shapely.linestrings(ends))) if len(ends) else []
     c0 = r0 + (n - 1) * row_spacing / 2
-    j = 0
-    while c0 + j * track - (n - 1) * row_spacing / 2 <= hi:
-        c = c0 + j * track
-        pieces = _segments(fr.line(c, a_lo, a_hi).intersection(cropped))
-        spans = sorted(
-            (min(e), max(e)) for e in ([fr.along(x, y) for x, y in g.coords] for g in pieces)
-        )
+    n_lanes = max(0, math.floor((hi + (n - 1) * row_spacing / 2 - c0) / track) + 1)
+    lanes: list[Lane] = []
+    lane_offsets = [c0 + j * track for j in range(n_lanes)]
+    j_all, b0, b1 = chords(cropped, fr, np.array(lane_offsets))
+    starts = np.searchsorted(j_all, np.arange(n_lanes + 1))
+    for j, cj in enumerate(lane_offsets):
         merged: list[list[float]] = []
-        for a0, a1 in spans:  # a line grazing a vertex comes back in touching pieces
+        for s0, s1 in zip(
+            b0[starts[j] : starts[j + 1]].tolist(),
+            b1[starts[j] : starts[j + 1]].tolist(),
+            strict=True,
+        ):
+            # a line grazing a vertex comes back in touching pieces
             if merged and (
-                a0 - merged[-1][1] < _JOIN_GAP_M
-                or (can_join is not None and can_join(fr.point(merged[-1][1], c), fr.point(a0, c)))
+                s0 - merged[-1][1] < _JOIN_GAP_M
+                or (
+                    can_join is not None and can_join(fr.point(merged[-1][1], cj), fr.point(s0, cj))
+                )
             ):
-                merged[-1][1] = max(merged[-1][1], a1)
+                merged[-1][1] = max(merged[-1][1], s1)
             else:
-                merged.append([a0, a1])
-        lanes.extend(Lane(j, c, a0, a1) for a0, a1 in merged if a1 - a0 >= _MIN_LANE_M)
-        j += 1
+                merged.append([s0, s1])
+        lanes.extend(Lane(j, cj, s0, s1) for s0, s1 in merged if s1 - s0 >= _MIN_LANE_M)
     return Layout(fr, cropped, rows, lanes, _cells(lanes, fr, cropped), row_offsets)
+
+
+def _points(fr: Frame2, along: np.ndarray, across: np.ndarray) -> np.ndarray:
+    """`fr.point` of each (along, across): (n, 2)."""
+    (ux, uy), (nx, ny) = fr.u, fr.n
+    return np.column_stack([along * ux + across * nx, along * uy + across * ny])
 
 
 def _cells(lanes: list[Lane], frame: Frame2, cropped: BaseGeometry) -> list[Cell]:
@@ -223,14 +262,25 @@ def _cells(lanes: list[Lane], frame: Frame2, cropped: BaseGeometry) -> list[Cell
         by_lane.setdefault(lane.index, []).append(lane)
     inside = shapely.buffer(cropped, _HULL_TOLERANCE_M)
     shapely.prepare(inside)
+    known: dict[tuple[int, int], bool] = {}
 
     def neighbours(a: Lane, b: Lane) -> bool:
+        key = (id(a), id(b))
+        if key not in known:
+            known[key] = _neighbours(a, b)
+        return known[key]
+
+    def _neighbours(a: Lane, b: Lane) -> bool:
+        overlap = min(a.a1, b.a1) - max(a.a0, b.a0)
         if (
-            min(a.a1, b.a1) - max(a.a0, b.a0) > 0.5
+            overlap > 0.5
             and abs(a.a0 - b.a0) <= MAX_END_JUMP_M
             and abs(a.a1 - b.a1) <= MAX_END_JUMP_M
         ):
             return True
+        # apart along the rows, only the one piece of each lane can continue the other
+        if overlap <= 0.0 and (len(by_lane[a.index]) > 1 or len(by_lane[b.index]) > 1):
+            return False
         quad = Polygon(
             [
                 frame.point(a.a0, a.across),

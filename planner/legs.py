@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from planner.headland import LaneEnds
-from planner.lanes import Layout, Point
+from planner.lanes import Lane, Layout, Point
 from planner.order import Route
 from planner.sampling import Sample
 from protocol import defaults as dflt
@@ -58,33 +58,40 @@ def build_legs(
     *,
     layout: Layout,
     ends: LaneEnds,
-    path: Callable[[Point, Point], list[Point]],
+    paths: Callable[[Sequence[tuple[Point, Point]]], list[list[Point]]],
     samples: Sequence[Sample],
     start: Point,
     params: VehicleParams,
     options: PlanOptions,
 ) -> Legs:
-    """The legs that drive `route` from `start`: `path(a, b)` is the centre's way between
-    lanes as its corners; each sample (on `layout.lanes[sample.lane]`) ends a leg."""
+    """The legs that drive `route` from `start`: `paths(moves)` is the centre's way for each
+    move (a, b) between lanes, as its corners; each sample (on `layout.lanes[sample.lane]`)
+    ends a leg."""
     b = _Builder(layout.frame.heading, params, options)
     by_lane: dict[int, list[Sample]] = {}
     for s in samples:
         by_lane.setdefault(s.lane, []).append(s)
-    pos = start
-    for visit in route.visits:
-        for k, (lane, fwd) in enumerate(visit.lanes(layout)):
-            on, off = ends.of(lane, forward=fwd)
-            b.move(path(pos, on), "transition" if k == 0 else "turn")
-            # the lane, cut at its samples in the order of travel
-            stops = sorted(
-                by_lane.get(layout.position(lane), []), key=lambda s: s.along, reverse=not fwd
-            )
-            at = on
-            for smp in stops:
-                b.lane(at, (smp.x, smp.y), fwd, photo=smp.id)
-                at = (smp.x, smp.y)
-            b.lane(at, off, fwd, photo=None)
-            pos = off
+    driven: list[tuple[Lane, bool, LegKind]] = [
+        (lane, fwd, "transition" if k == 0 else "turn")
+        for visit in route.visits
+        for k, (lane, fwd) in enumerate(visit.lanes(layout))
+    ]
+    on_off = [ends.of(lane, forward=fwd) for lane, fwd, _ in driven]
+    # every move is known before any is found: from each lane's way off to the next way on
+    moves = list(
+        zip([start] + [off for _, off in on_off[:-1]], [on for on, _ in on_off], strict=True)
+    )
+    for (lane, fwd, kind), (on, off), way in zip(driven, on_off, paths(moves), strict=True):
+        b.move(way, kind)
+        # the lane, cut at its samples in the order of travel
+        stops = sorted(
+            by_lane.get(layout.position(lane), []), key=lambda s: s.along, reverse=not fwd
+        )
+        at = on
+        for smp in stops:
+            b.lane(at, (smp.x, smp.y), fwd, photo=smp.id)
+            at = (smp.x, smp.y)
+        b.lane(at, off, fwd, photo=None)
     return Legs(b.legs, b.pieces, b.waypoints)
 
 
@@ -92,6 +99,8 @@ class _Builder:
     def __init__(self, heading: float, params: VehicleParams, options: PlanOptions) -> None:
         self.h = heading
         self.params = params
+        t2 = params.track / 2
+        self._offsets = {True: (t2, t2, -t2, -t2), False: (-t2, -t2, t2, t2)}
         self.legs: list[MissionLeg] = []
         self.pieces: list[PathPiece] = []
         self.waypoints: list[Waypoint] = []
@@ -105,8 +114,7 @@ class _Builder:
         length = math.dist(start, end)
         if length < 1e-6:
             return
-        t2 = self.params.track / 2
-        offsets = (t2, t2, -t2, -t2) if forward else (-t2, -t2, t2, t2)
+        offsets = self._offsets[forward]
         pot = LinePotential(
             origin=Point2D(x=start[0], y=start[1]),
             heading=math.atan2(end[1] - start[1], end[0] - start[0]),

@@ -18,12 +18,13 @@ from planner.field import Field, FieldError
 from planner.headland import Clearance, Footprint, Headland, headland_strip, lane_ends
 from planner.lanes import Layout, Point, crop_layout, cropped_area
 from planner.legs import Legs, PathPiece, build_legs
-from planner.order import GreedyOrder, Order
+from planner.order import FastestOrder, Order, Task
 from planner.sampling import Prior, Sample, place_samples
 from planner.stats import mission_stats
+from planner.timing import TimeModel, braking_distance_m
 from protocol.geometry import Pose2D
 from protocol.mission import Geofence, Mission, MissionStats
-from protocol.plan import CropSpec, PlanOptions, SamplingSpec
+from protocol.plan import CropSpec, MissionMode, PlanOptions, SamplingSpec
 from protocol.potentials import LinePotential, PointPotential
 from protocol.vehicle import VehicleParams
 
@@ -48,13 +49,17 @@ def plan_mission(
     options: PlanOptions | None = None,
     entry: Point | None = None,
     prior: Prior | None = None,
-    order: Order = GreedyOrder(),  # noqa: B008 (frozen and stateless: safe to share)
+    order: Order = FastestOrder(),  # noqa: B008 (frozen and stateless: safe to share)
 ) -> Plan:
     """Plan the whole field. `entry` is the field access point in the local frame (default: the
-    boundary's first vertex); `order` picks the order of cells and lanes."""
+    boundary's first vertex); `order` picks the order of cells and lanes. In sampling mode
+    (`options.mode`; the default when `sampling` is given) only the lanes that hold samples
+    are driven, in coverage mode every lane."""
     params = params or VehicleParams()
     options = options or PlanOptions()
+    mode: MissionMode = options.mode or ("sampling" if sampling is not None else "coverage")
     _check_feasible(fld, params, options)
+    _check_sampling(sampling, params, options, mode)
     fp = Footprint.of(params)
     clearance = Clearance.of(fp, margin_m=options.margin_m)
     cropped = cropped_area(
@@ -64,25 +69,33 @@ def plan_mission(
     lay = crop_layout(
         cropped, crop, projector=fld.projector, track=params.track, can_join=headland.free.clear
     )
-    samples = place_samples(lay, sampling, prior)
+    samples = place_samples(
+        lay, sampling, prior, track=params.track, max_samples=options.max_samples
+    )
+    if mode == "sampling" and not samples:
+        raise FieldError(
+            "the sample design places no sample in the cropped area", loc=("sampling", "spacing_m")
+        )
     start = headland.set_off(entry)
     # along an edge nearly parallel to the rows the crop is left slowly: search far (the free
     # space bounds it)
     ends = lane_ends(lay, headland, reach=8.0 * (crop.headland_m + fp.length))
-    route = order(lay, ends, start)
-    route.check(lay)
+    times = TimeModel.of(params, speed=options.speed)
+    wanted = tuple(sorted({s.lane for s in samples})) if mode == "sampling" else None
+    route = order(Task(lay, ends, start, wanted, times))
+    route.check(lay, wanted)
     legs = build_legs(
         route,
         layout=lay,
         ends=ends,
-        path=headland.route,
+        paths=headland.routes,
         samples=samples,
         start=start,
         params=params,
         options=options,
     )
     stats = mission_stats(
-        lay, route, legs.pieces, params=params, speed=options.speed, samples=len(samples)
+        lay, route, legs.pieces, params=params, times=times, samples=len(samples), mode=mode
     )
     mission = _mission(fld, legs, stats, start)
     strip = headland_strip(fld.boundary, crop.headland_m)
@@ -99,6 +112,22 @@ def _check_feasible(fld: Field, params: VehicleParams, options: PlanOptions) -> 
         raise FieldError(
             f"speed {options.speed:g} m/s is over the vehicle's top speed ({v_top:.2f} m/s)",
             loc=("speed",),
+        )
+
+
+def _check_sampling(
+    sampling: SamplingSpec | None, params: VehicleParams, options: PlanOptions, mode: MissionMode
+) -> None:
+    if mode == "sampling" and sampling is None:
+        raise FieldError("sampling mode needs a sample design", loc=("mode",))
+    if sampling is None or sampling.budget is not None:
+        return
+    stop = braking_distance_m(params, speed=options.speed)
+    if sampling.spacing_m < stop:
+        raise FieldError(
+            f"samples {sampling.spacing_m:g} m apart are closer than the vehicle's stopping "
+            f"distance at {options.speed:g} m/s ({stop:.2f} m)",
+            loc=("sampling", "spacing_m"),
         )
 
 

@@ -11,10 +11,10 @@ import heapq
 import math
 from typing import Any
 
+import numpy as np
 import shapely
-from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry import LineString, Polygon
 from shapely.geometry.base import BaseGeometry
-from shapely.prepared import prep
 
 from planner.field import FieldError
 
@@ -39,7 +39,6 @@ class FreeSpace:
         self.geom: BaseGeometry = free
         self._grown = shapely.buffer(free, 1e-6)
         shapely.prepare(self._grown)  # one index for every containment query
-        self._edge = shapely.boundary(self._grown)
         # graph nodes: the corners of the (slightly shrunk, simplified) free space
         inner = free.buffer(-1e-3).simplify(simplify)
         self._nodes: list[tuple[float, float]] = []
@@ -50,24 +49,45 @@ class FreeSpace:
         self._adj: dict[int, list[tuple[int, float]]] | None = None
         self._parts: list[Any] | None = None
 
-    def component(self, x: float, y: float) -> int | None:
-        """Which connected piece of free space (x, y) is in (None: outside)."""
+    def _part_list(self) -> list[Any]:
         if self._parts is None:
             polys = list(getattr(self.geom, "geoms", [self.geom]))
-            self._parts = [prep(p.buffer(1e-6)) for p in polys]
-        pt = Point(x, y)
-        for i, part in enumerate(self._parts):
-            if part.contains(pt):
+            self._parts = [shapely.buffer(p, 1e-6) for p in polys]
+            for part in self._parts:
+                shapely.prepare(part)
+        return self._parts
+
+    def component(self, x: float, y: float) -> int | None:
+        """Which connected piece of free space (x, y) is in (None: outside)."""
+        for i, part in enumerate(self._part_list()):
+            if shapely.contains_xy(part, x, y):
                 return i
         return None
+
+    def components(self, xy: np.ndarray) -> np.ndarray:
+        """`component` of each point of (n, 2) xy, -1 for None: (n,) int."""
+        out = np.full(len(xy), -1, dtype=np.int64)
+        for i, part in reversed(list(enumerate(self._part_list()))):  # the first part wins
+            out[shapely.contains_xy(part, xy[:, 0], xy[:, 1])] = i
+        return out
+
+    def nearest(self, xy: np.ndarray) -> np.ndarray:
+        """Each point of (n, 2) xy, or the free-space point nearest it when it is outside."""
+        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
+        out = xy.copy()
+        outside = ~self.contains_all(xy)
+        if outside.any():
+            lines = shapely.shortest_line(self.geom, shapely.points(xy[outside]))
+            out[outside] = shapely.get_coordinates(lines).reshape(-1, 2, 2)[:, 0]
+        return out
 
     def contains(self, x: float, y: float) -> bool:
         return bool(shapely.contains_xy(self._grown, x, y))
 
     @property
-    def edge(self) -> BaseGeometry:
-        """The boundary of the free space (grown by 1e-6 m, as `contains` sees it)."""
-        return self._edge
+    def grown(self) -> BaseGeometry:
+        """The free space grown by 1e-6 m, as `contains` sees it (prepared)."""
+        return self._grown
 
     def contains_all(self, xy: Any) -> Any:
         """`contains` of each point of (n, 2) xy: (n,) bool."""
@@ -79,18 +99,66 @@ class FreeSpace:
             return self.contains(*a)
         return bool(shapely.contains(self._grown, LineString([a, b])))
 
+    def clear_all(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """`clear` of each pair of rows of (n, 2) a and b, in one query: (n,) bool."""
+        if len(a) == 0:
+            return np.zeros(0, dtype=bool)
+        same = np.all(a == b, axis=1)
+        lines = shapely.linestrings(np.stack([a, b], axis=1))
+        ok = np.asarray(shapely.contains(self._grown, lines), dtype=bool)
+        if same.any():
+            ok[same] = self.contains_all(a[same])
+        return ok
+
     def _graph(self) -> dict[int, list[tuple[int, float]]]:
         if self._adj is None:
-            nodes = self._nodes
+            nodes = np.array(self._nodes, dtype=float).reshape(-1, 2)
             adj: dict[int, list[tuple[int, float]]] = {i: [] for i in range(len(nodes))}
-            for i in range(len(nodes)):
-                for j in range(i + 1, len(nodes)):
-                    if self.clear(nodes[i], nodes[j]):
-                        d = math.dist(nodes[i], nodes[j])
-                        adj[i].append((j, d))
-                        adj[j].append((i, d))
+            i, j = np.triu_indices(len(nodes), k=1)
+            seen = self.clear_all(nodes[i], nodes[j])
+            for a, b in zip(i[seen].tolist(), j[seen].tolist(), strict=True):
+                d = math.dist(self._nodes[a], self._nodes[b])
+                adj[a].append((b, d))
+                adj[b].append((a, d))
             self._adj = adj
         return self._adj
+
+    def lengths(self, pts: np.ndarray, *, neighbours: int = 8) -> np.ndarray:
+        """About the shortest path lengths between each two of the (n, 2) points `pts` inside
+        free space, (n, n), inf where none: on the graph of the points and the free space's
+        corners, the corners joined wherever they see each other and each point to the
+        `neighbours` nearest nodes it sees (a point's way along a headland goes through the
+        lane ends beside it: nearly straight). For costing orders: `path` is exact."""
+        n = len(pts)
+        corners = np.array(self._nodes, dtype=float).reshape(-1, 2)
+        nodes = np.vstack([np.asarray(pts, dtype=float).reshape(-1, 2), corners])
+        m = len(nodes)
+        d = np.hypot(nodes[:, None, 0] - nodes[None, :, 0], nodes[:, None, 1] - nodes[None, :, 1])
+        w = np.full((m, m), np.inf)
+        np.fill_diagonal(w, 0.0)
+        for a, links in self._graph().items():
+            for b, length in links:
+                w[n + a, n + b] = length
+        k = min(neighbours, m - 1)
+        if k > 0 and n > 0:
+            near = np.argpartition(d[:n], k, axis=1)[:, : k + 1]
+            i = np.repeat(np.arange(n), near.shape[1])
+            j = near.ravel()
+            keep = i != j
+            i, j = i[keep], j[keep]
+            seen = self.clear_all(nodes[i], nodes[j])
+            w[i[seen], j[seen]] = d[i[seen], j[seen]]
+            w[j[seen], i[seen]] = d[i[seen], j[seen]]
+            # a point that sees none of its nearest (behind a corner): every corner it sees
+            alone = np.isfinite(w[:n]).sum(axis=1) <= 1  # its own diagonal only
+            for p in np.flatnonzero(alone).tolist():
+                sees = n + np.flatnonzero(
+                    self.clear_all(np.tile(nodes[p], (len(corners), 1)), corners)
+                )
+                w[p, sees] = w[sees, p] = d[p, sees]
+        for v in range(m):  # Floyd-Warshall, a row of the matrix at a time
+            np.minimum(w, w[:, v : v + 1] + w[v : v + 1, :], out=w)
+        return w[:n, :n]
 
     def path(self, a: tuple[float, float], b: tuple[float, float]) -> list[tuple[float, float]]:
         """Shortest path a -> b for the centre, as its corner points (a and b included)."""
@@ -104,8 +172,11 @@ class FreeSpace:
         adj = self._graph()
         nodes = self._nodes
         start, goal = len(nodes), len(nodes) + 1
-        links_a = [(i, math.dist(a, q)) for i, q in enumerate(nodes) if self.clear(a, q)]
-        links_b = {i: math.dist(q, b) for i, q in enumerate(nodes) if self.clear(q, b)}
+        corners = np.array(nodes, dtype=float).reshape(-1, 2)
+        sees_a = self.clear_all(np.tile(np.asarray(a, dtype=float), (len(nodes), 1)), corners)
+        sees_b = self.clear_all(corners, np.tile(np.asarray(b, dtype=float), (len(nodes), 1)))
+        links_a = [(i, math.dist(a, nodes[i])) for i in np.flatnonzero(sees_a).tolist()]
+        links_b = {i: math.dist(nodes[i], b) for i in np.flatnonzero(sees_b).tolist()}
         dist = {start: 0.0}
         back: dict[int, int] = {}
         heap = [(0.0, start)]

@@ -2,7 +2,9 @@
 
 Samples lie on lane centre lines, so the vehicle reaches them without leaving the inter-row
 spaces. The grid is aligned across the whole field (every `spacing` along the rows from a
-common origin, on every k-th lane). The adaptive strategy (the base station's dynamic sampling,
+common origin, on every k-th lane); staggered, every other sampled lane is shifted by half a
+spacing, so the largest distance from a point of the field to a sample shrinks for the same
+number of samples. The adaptive strategy (the base station's dynamic sampling,
 thesis ref. [59]) scores candidate positions every spacing/4 along every lane by the prior's
 density at that point plus its uncertainty there (large far from the prior's data), and takes
 the best `budget` of them at least `min_separation` apart.
@@ -16,13 +18,17 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import shapely
 from shapely.geometry import Point, shape
 from shapely.prepared import prep
 
 from geo import Projector
 from planner.field import FieldError
-from planner.lanes import Layout
+from planner.lanes import Lane, Layout
 from protocol.plan import SamplingSpec
+
+# adaptive sampling weighs at most this many candidate points
+MAX_CANDIDATES = 200_000
 
 
 @dataclass(frozen=True)
@@ -86,36 +92,80 @@ def read_prior(path: str | Path, projector: Projector) -> Prior:
 
 
 def place_samples(
-    lay: Layout, spec: SamplingSpec | None, prior: Prior | None = None
+    lay: Layout,
+    spec: SamplingSpec | None,
+    prior: Prior | None = None,
+    *,
+    track: float = 1.0,
+    max_samples: int = 10_000,
 ) -> list[Sample]:
     """The samples `spec` asks for (none without one): placed by `prior` when there is one,
-    else on the grid."""
+    else on the grid (sampled lanes `spec.lane_step(track)` apart); FieldError naming the
+    parameter when the design asks for more than `max_samples`."""
     if spec is None:
         return []
-    return adaptive_samples(lay, spec, prior) if prior is not None else grid_samples(lay, spec)
+    if prior is not None:
+        if spec.budget is not None and spec.budget > max_samples:
+            raise FieldError(
+                f"a budget of {spec.budget} samples is over the limit of {max_samples}",
+                loc=("sampling", "budget"),
+            )
+        return adaptive_samples(lay, spec, prior)
+    return grid_samples(lay, spec, step=spec.lane_step(track), max_samples=max_samples)
 
 
-def grid_samples(lay: Layout, spec: SamplingSpec) -> list[Sample]:
+def _grid_origin(lay: Layout) -> float:
+    return min(lane.a0 for lane in lay.lanes)
+
+
+def _grid_ks(lane: Lane, origin: float, spacing: float, shift: float) -> range:
+    """The grid numbers k whose positions origin + shift + spacing / 2 + k spacing lie on
+    `lane` (k >= 0)."""
+    base = origin + shift + spacing / 2
+    k0 = max(0, math.ceil((lane.a0 - base) / spacing))
+    k1 = math.floor((lane.a1 - base) / spacing)
+    return range(k0, max(k0, k1 + 1))
+
+
+def grid_samples(
+    lay: Layout, spec: SamplingSpec, *, step: int | None = None, max_samples: int = 10_000
+) -> list[Sample]:
+    """Every `spec.spacing_m` along every `step`-th lane (default `spec.every_lanes`), from a
+    field-wide origin; staggered: every other sampled lane half a spacing on. Counted before
+    they are placed, so a design over `max_samples` is refused without being built."""
     fr = lay.frame
     if not lay.lanes:
         return []
-    inside = prep(lay.cropped.buffer(1e-9))  # a lane may drive through a gap of the crop
-    origin = min(lane.a0 for lane in lay.lanes)
-    out = []
+    step = step or spec.every_lanes
+    origin = _grid_origin(lay)
+    sp = spec.spacing_m
+    plan: list[tuple[int, Lane, range, float]] = []
+    n = 0
     for li, lane in enumerate(lay.lanes):
-        if lane.index % spec.every_lanes:
+        if lane.index % step:
             continue
-        k0 = math.ceil((lane.a0 - origin - spec.spacing_m / 2) / spec.spacing_m)
-        k = max(k0, 0)
-        while True:
-            a = origin + spec.spacing_m / 2 + k * spec.spacing_m
-            if a > lane.a1:
-                break
-            if a >= lane.a0:
-                x, y = fr.point(a, lane.across)
-                if inside.contains(Point(x, y)):
-                    out.append(Sample(f"s{lane.index:04d}-{k:05d}", li, a, x, y))
-            k += 1
+        odd = (lane.index // step) % 2 == 1
+        shift = sp / 2 if spec.pattern == "staggered" and odd else 0.0
+        ks = _grid_ks(lane, origin, sp, shift)
+        plan.append((li, lane, ks, shift))
+        n += len(ks)
+        if n > max_samples:
+            raise FieldError(
+                f"the sample design asks for over {max_samples} samples (the limit): "
+                f"space them wider than {sp:g} m",
+                loc=("sampling", "spacing_m"),
+            )
+    inside = shapely.buffer(lay.cropped, 1e-9)  # a lane may drive through a gap of the crop
+    shapely.prepare(inside)
+    out = []
+    for li, lane, ks, shift in plan:
+        a = origin + shift + sp / 2 + np.arange(ks.start, ks.stop) * sp
+        (ux, uy), (nx, ny) = fr.u, fr.n
+        x, y = a * ux + lane.across * nx, a * uy + lane.across * ny
+        keep = shapely.contains_xy(inside, x, y)
+        for k, ak, xk, yk in zip(ks, a.tolist(), x.tolist(), y.tolist(), strict=True):
+            if keep[k - ks.start]:
+                out.append(Sample(f"s{lane.index:04d}-{k:05d}", li, ak, xk, yk))
     return out
 
 
@@ -124,9 +174,16 @@ def adaptive_samples(lay: Layout, spec: SamplingSpec, prior: Prior) -> list[Samp
         raise FieldError("adaptive sampling needs a sample budget", loc=("sampling", "budget"))
     fr = lay.frame
     step = spec.spacing_m / 4
+    counts = [max(1, int(lane.length // step)) for lane in lay.lanes]
+    if sum(counts) > MAX_CANDIDATES:
+        raise FieldError(
+            f"adaptive sampling weighs a point every {step:g} m of lane: over "
+            f"{MAX_CANDIDATES} points on this field; space the samples wider than "
+            f"{spec.spacing_m:g} m",
+            loc=("sampling", "spacing_m"),
+        )
     cand: list[tuple[int, float]] = []
-    for li, lane in enumerate(lay.lanes):
-        n = max(1, int(lane.length // step))
+    for li, (lane, n) in enumerate(zip(lay.lanes, counts, strict=True)):
         cand.extend((li, lane.a0 + (i + 0.5) * lane.length / n) for i in range(n))
     if not cand:
         return []
@@ -135,7 +192,12 @@ def adaptive_samples(lay: Layout, spec: SamplingSpec, prior: Prior) -> list[Samp
     if not cand:
         return []
     pts = np.array([fr.point(a, lay.lanes[li].across) for li, a in cand])
-    order = np.argsort(-prior.score(pts, spec.spacing_m))
+    # scored in blocks: the distances to the prior's points are a block by the prior's size
+    block = max(1, 2_000_000 // max(1, len(prior.xy)))
+    score = np.concatenate(
+        [prior.score(pts[k : k + block], spec.spacing_m) for k in range(0, len(pts), block)]
+    )
+    order = np.argsort(-score, kind="stable")
     chosen: list[int] = []
     sep2 = spec.min_separation_m**2
     for i in order:

@@ -9,17 +9,15 @@ from collections.abc import Sequence
 import numpy as np
 import shapely
 from shapely import STRtree
+from shapely.geometry import Polygon
 
-from planner.lanes import Layout
+from planner.lanes import Lane, Layout
 from planner.legs import PathPiece
 from planner.order import Route
+from planner.timing import TimeModel
 from protocol.mission import MissionStats
+from protocol.plan import MissionMode
 from protocol.vehicle import VehicleParams
-
-# rough time model for the estimate: a stop for a photo, a point move's settling
-PHOTO_STOP_S = 6.0
-POINT_SETTLE_S = 4.0
-POINT_SPEED = 0.6  # [m/s] average over a point move
 
 
 def mission_stats(
@@ -28,37 +26,65 @@ def mission_stats(
     pieces: Sequence[PathPiece],
     *,
     params: VehicleParams,
-    speed: float,
+    times: TimeModel,
     samples: int,
+    mode: MissionMode,
 ) -> MissionStats:
-    """The statistics of the legs `pieces` driving `route` over `layout` at `speed` [m/s]
-    along the lanes."""
+    """The statistics of the legs `pieces` driving `route` over `layout`, timed by `times`."""
     cropped = layout.cropped
-    covered = covered_area_m2(layout, params.track)
+    driven = route.driven(layout)
+    covered = covered_area_m2(layout, params.track, driven)
     return MissionStats(
+        mode=mode,
         cropped_area_m2=float(cropped.area),
         covered_area_m2=float(covered),
         coverage=float(covered / cropped.area),
         path_length_m=path_length_m(pieces),
-        estimated_time_s=estimated_time_s(pieces, speed=speed),
+        estimated_time_s=times.legs_s(pieces),
         samples=samples,
-        turns=sum(len(layout.cells[v.cell].lanes) - 1 for v in route.visits),
+        turns=sum(len(v.lanes(layout)) - 1 for v in route.visits),
         transitions=len(route.visits),
         lanes=len(layout.lanes),
+        lanes_driven=len(driven),
         cells=len(layout.cells),
         wheel_crossings_in_crop=wheel_crossings(pieces, layout, params),
     )
 
 
-def covered_area_m2(layout: Layout, track: float) -> float:
-    """The cropped area under the lanes' swaths (a track wide each)."""
+def covered_area_m2(layout: Layout, track: float, driven: Sequence[int] | None = None) -> float:
+    """The cropped area under the swaths (a track wide each) of the lanes `driven` (positions
+    in `layout.lanes`; None: all). The swaths of a run of neighbouring lanes make one
+    staircase polygon, so a field is a few intersections, not one per lane."""
     fr = layout.frame
-    swaths = [
-        # a hair of overlap: a union of exactly touching strips can lose area in GEOS
-        fr.line(lane.across, lane.a0, lane.a1).buffer(track / 2 + 1e-4, cap_style="flat")
-        for lane in layout.lanes
-    ]
-    return float(shapely.union_all(swaths).intersection(layout.cropped).area) if swaths else 0.0
+    chosen = sorted(set(range(len(layout.lanes)) if driven is None else driven))
+    runs: list[list[Lane]] = []
+    open_runs: dict[int, list[int]] = {}  # lane index -> the runs ending in that lane
+    for li in chosen:
+        lane = layout.lanes[li]
+        joined = None
+        for r in open_runs.get(lane.index - 1, []):
+            last = runs[r][-1]
+            touching = lane.across - last.across <= track + 1e-9  # swaths side by side
+            if touching and min(lane.a1, last.a1) - max(lane.a0, last.a0) > 1e-6:
+                joined = r
+                break
+        if joined is None:
+            runs.append([lane])
+            joined = len(runs) - 1
+        else:
+            runs[joined].append(lane)
+            open_runs[lane.index - 1].remove(joined)
+        open_runs.setdefault(lane.index, []).append(joined)
+    h = track / 2
+    polys = []
+    for run in runs:
+        left = [fr.point(lane.a0, lane.across + side) for lane in run for side in (-h, h)]
+        right = [fr.point(lane.a1, lane.across + side) for lane in run[::-1] for side in (h, -h)]
+        polys.append(Polygon(left + right))
+    if not polys:
+        return 0.0
+    clipped = shapely.intersection(np.asarray(polys, dtype=object), layout.cropped)
+    return float(np.sum(shapely.area(clipped)))
 
 
 # Plain running sums in leg order: sum() compensates float rounding from Python 3.12 on,
@@ -70,19 +96,6 @@ def path_length_m(pieces: Sequence[PathPiece]) -> float:
     total = 0.0
     for p in pieces:
         total += math.dist(p.path[0], p.path[-1])
-    return total
-
-
-def estimated_time_s(pieces: Sequence[PathPiece], *, speed: float) -> float:
-    """About how long the legs take [s]: lanes at `speed`, point moves at POINT_SPEED, plus a
-    photo stop or a settling at each stop."""
-    total = 0.0
-    for p in pieces:
-        d = math.dist(p.path[0], p.path[-1])
-        if p.kind == "lane":
-            total += d / speed + (PHOTO_STOP_S if p.stops else 0.0)
-        else:
-            total += d / POINT_SPEED + (POINT_SETTLE_S if p.stops else 0.0)
     return total
 
 

@@ -86,6 +86,11 @@ class Waypoint(_Data):
 
 
 class MissionStats(_Data):
+    """`mode`: "sampling" drives the `lanes_driven` lanes (of the field's `lanes`) that hold
+    samples, "coverage" every lane; a mission planned before modes is a coverage one.
+    `covered_area_m2`: under the swaths of the lanes driven."""
+
+    mode: Literal["sampling", "coverage"] = "coverage"
     cropped_area_m2: float
     covered_area_m2: float
     coverage: float
@@ -95,6 +100,7 @@ class MissionStats(_Data):
     turns: int
     transitions: int
     lanes: int
+    lanes_driven: int | None = Field(default=None, description="None: planned before modes")
     cells: int
     wheel_crossings_in_crop: int
 
@@ -125,7 +131,9 @@ class Mission(_Data):
     def content_hash(self) -> str:
         # without a run the id is the plan's alone (as before runs were named)
         skip = {"mission_id"} if self.run is not None else {"mission_id", "run"}
-        body = self.model_dump(mode="json", exclude=skip)
+        # pydantic's JSON read back is model_dump(mode="json") (floats print shortest and
+        # parse back exact), at a fraction of the time for a plan's thousands of legs
+        body = json.loads(self.model_dump_json(exclude=skip))
         canonical = json.dumps(body, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(canonical.encode()).hexdigest()
 

@@ -44,27 +44,53 @@ class CropSpec(BaseModel):
         return self
 
 
+SamplePattern = Literal["grid", "staggered"]
+MissionMode = Literal["sampling", "coverage"]
+
+
 class SamplingSpec(BaseModel):
-    """A regular grid: every `spacing_m` along the lanes, on every `every_lanes`-th lane; or,
-    with a prior weed map, `budget` samples placed where density or its uncertainty is high."""
+    """A regular design: every `spacing_m` along the lanes, on every `every_lanes`-th lane (or
+    lanes about `across_m` apart, rounded to whole lanes); `pattern` "staggered" shifts every
+    other sampled lane by half the spacing (the same samples leave a smaller largest gap). Or,
+    with a prior weed map, `budget` samples placed where density or its uncertainty is
+    high."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     spacing_m: float = Field(default=20.0, gt=0, allow_inf_nan=False)
     every_lanes: int = Field(default=4, ge=1)
+    across_m: float | None = Field(default=None, gt=0, allow_inf_nan=False)
+    pattern: SamplePattern = "grid"
     budget: int | None = Field(default=None, ge=1)
     min_separation_m: float = Field(default=5.0, ge=0)
+
+    @model_validator(mode="after")
+    def _one_step_across(self) -> Self:
+        if self.across_m is not None and "every_lanes" in self.model_fields_set:
+            raise ValueError("give at most one of every_lanes and across_m")
+        return self
+
+    def lane_step(self, track: float) -> int:
+        """Every how many lanes a sampled one comes (`across_m` over the lane pitch, the
+        vehicle's track, rounded; at least 1)."""
+        if self.across_m is None:
+            return self.every_lanes
+        return max(1, round(self.across_m / track))
 
 
 class PlanOptions(BaseModel):
     """speed: v_ref along lanes [m/s]; max_area_ha: larger fields are refused; margin_m: the
-    clearance kept from holes and the boundary beyond half the vehicle's width."""
+    clearance kept from holes and the boundary beyond half the vehicle's width; mode:
+    "sampling" drives only the lanes that hold samples, "coverage" every lane (None: sampling
+    when samples are asked for); max_samples: a sample design asking for more is refused."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     speed: float = Field(default=1.0, gt=0, le=3.0)
     max_area_ha: float = Field(default=1000.0, gt=0)
     margin_m: float = Field(default=0.3, ge=0)
+    mode: MissionMode | None = None
+    max_samples: int = Field(default=10_000, ge=1)
 
     @property
     def max_area_m2(self) -> float:

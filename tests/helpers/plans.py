@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point
 
-from planner import Footprint, Plan, wheel_crossings
+from planner import Footprint, Plan, local_polygon, wheel_crossings
 from protocol import VehicleParams
 from protocol.mission import MissionStats
 from protocol.plan import CropSpec
@@ -67,3 +67,10 @@ def check_plan(plan: Plan) -> MissionStats:
     # no wheel crosses a crop row on a lane
     assert wheel_crossings([p for p in plan.pieces if p.kind == "lane"], plan.layout, P) == 0
     return m.stats
+
+
+# sowing directions are true bearings: the ones along a `local_polygon` field's x and y axes
+# (its frame is the UTM grid at 0.5 E 52 N, 2 degrees off true north)
+_LOCAL = local_polygon([(0, 0), (1, 0), (1, 1), (0, 1)]).projector
+ALONG_X = _LOCAL.true_bearing(0.0, 0.0, 0.0)
+ALONG_Y = _LOCAL.true_bearing(0.0, 0.0, math.pi / 2)

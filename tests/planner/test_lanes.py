@@ -17,7 +17,7 @@ from planner import FieldError, build_field, local_polygon, plan_mission
 from planner.lanes import Point, cropped_area, layout, row_direction, rows_per_lane
 from protocol.plan import AbLine, CropSpec
 from protocol.potentials import LinePotential
-from tests.helpers.plans import crop
+from tests.helpers.plans import ALONG_X, crop
 
 
 def test_rows_and_lanes_follow_the_track_rule() -> None:
@@ -31,7 +31,7 @@ def test_rows_and_lanes_follow_the_track_rule() -> None:
     # n odd: the lane's centre over a row; n even: between two rows
     fld = local_polygon([(0, 0), (50, 0), (50, 30), (0, 30)])
     for spacing, n in ((1.0, 1), (0.5, 2), (1 / 3, 3)):
-        lay = plan_mission(fld, crop(direction=90.0, spacing=spacing)).layout
+        lay = plan_mission(fld, crop(direction=ALONG_X, spacing=spacing)).layout
         rows = np.array(lay.row_offsets)
         for lane in lay.lanes[:5]:
             d = np.min(np.abs(rows - lane.across))
@@ -182,6 +182,7 @@ def test_a_convex_field_is_one_cell_in_any_direction(
     2 deg off its edges was 17 cells) still make one snake: the crop between them is convex."""
     hull = shapely.MultiPoint(corners).convex_hull
     assume(isinstance(hull, Polygon) and hull.area > 2000.0)
+    assert isinstance(hull, Polygon)
     try:
         crop_area = cropped_area(hull, headland=4.0, hole_padding=1.0)
     except FieldError:

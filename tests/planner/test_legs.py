@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from planner import Footprint, GreedyOrder, Route, Visit, local_polygon
+from planner import Footprint, GreedyOrder, Route, Task, TimeModel, Visit, local_polygon
 from planner.headland import Clearance, Headland, LaneEnds, lane_ends
 from planner.lanes import Layout, cropped_area, layout
 from planner.legs import PASS_TOLERANCE, Legs, build_legs
@@ -31,12 +31,13 @@ def _stages(
     samples = grid_samples(lay, SamplingSpec(spacing_m=10, every_lanes=3))
     start = hl.set_off((0.0, 0.0))
     ends = lane_ends(lay, hl, reach=40.0)
-    route = route or GreedyOrder()(lay, ends, start)
+    times = TimeModel.of(P, speed=OPTIONS.speed)
+    route = route or GreedyOrder()(Task(lay, ends, start, None, times))
     legs = build_legs(
         route,
         layout=lay,
         ends=ends,
-        path=hl.route,
+        paths=hl.routes,
         samples=samples,
         start=start,
         params=P,

@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
 from agbot.cli import main
-from planner import FieldError, local_polygon, plan_mission, read_field
+from planner import FieldError, local_polygon, plan_mission, read_field, wheel_crossings
 from protocol.mission import Mission
-from protocol.plan import SamplingSpec
+from protocol.plan import PlanOptions, SamplingSpec
 from tests.helpers.golden import FIELDS  # copies of ../shared/fields (see their README)
-from tests.helpers.plans import P, check_plan, crop
+from tests.helpers.plans import ALONG_X, P, check_plan, crop
 from vehicle_agent.control.potentials import evaluate, layout_of
 
 REAL = [
@@ -27,25 +27,43 @@ REAL = [
 ]
 
 
+@pytest.mark.parametrize("mode", ["coverage", "sampling"])
 @pytest.mark.parametrize("direction", [30.0, 100.0])
 @pytest.mark.parametrize(("name", "kw", "ha"), REAL)
-def test_real_fields_plan(name, kw, ha, direction):
+def test_real_fields_plan(name, kw, ha, direction, mode):
     fld = read_field(FIELDS / name, **kw)
     if name.startswith("at_"):
         assert fld.area_m2 / 1e4 == pytest.approx(ha - 0.044, abs=0.02)  # zone3 subtracted
     else:
         assert fld.area_m2 / 1e4 == pytest.approx(ha, abs=0.01)
-    plan = plan_mission(fld, crop(direction), sampling=SamplingSpec(spacing_m=20, every_lanes=4))
+    plan = plan_mission(
+        fld,
+        crop(direction),
+        sampling=SamplingSpec(spacing_m=20, every_lanes=4),
+        options=PlanOptions(mode=mode),
+    )
     stats = check_plan(plan)
-    assert stats.coverage > 0.99
+    assert stats.mode == mode
+    if mode == "coverage":
+        assert stats.coverage > 0.99 and stats.lanes_driven == stats.lanes
+    else:  # every 4th lane, and a few more only as ways out of a ring round a hole
+        sampled = {s.lane for s in plan.samples}
+        assert len(sampled) <= stats.lanes_driven <= len(sampled) + 6
+        assert stats.lanes_driven < 0.3 * stats.lanes
     assert stats.samples > 20
-    assert stats.wheel_crossings_in_crop == 0
+    if mode == "sampling":
+        assert stats.wheel_crossings_in_crop == 0
+    else:  # only where no headland joins two cells (ee_field_130 at 30 deg pinches one off)
+        for piece in plan.pieces:
+            if wheel_crossings([piece], plan.layout, P):
+                assert piece.kind == "transition"
+                assert name == "ee_field_130.wkt" and direction == 30.0
     Mission.model_validate_json(plan.mission.model_dump_json())  # the JSON round-trips
 
 
 def test_a_rectangle_is_one_cell_crossed_nowhere_and_covered():
     fld = local_polygon([(0, 0), (100, 0), (100, 60), (0, 60)])
-    plan = plan_mission(fld, crop(direction=90.0, spacing=1.0))  # rows along x (east)
+    plan = plan_mission(fld, crop(direction=ALONG_X, spacing=1.0))  # rows along x
     stats = check_plan(plan)
     assert stats.cells == 1 and stats.wheel_crossings_in_crop == 0
     assert stats.lanes == 52  # 60 m - 2 x 4 m headland, 1 m lanes
@@ -57,7 +75,7 @@ def test_holes_split_lanes_and_are_never_crossed():
     fld = local_polygon(
         [(0, 0), (120, 0), (120, 80), (0, 80)], holes=[[(50, 30), (70, 30), (70, 50), (50, 50)]]
     )
-    plan = plan_mission(fld, crop(direction=90.0, spacing=0.5))
+    plan = plan_mission(fld, crop(direction=ALONG_X, spacing=0.5))
     stats = check_plan(plan)
     assert stats.cells >= 3  # below, beside (two) and above the hole
     hole = Polygon([(50, 30), (70, 30), (70, 50), (50, 50)])
@@ -143,7 +161,7 @@ def test_adaptive_sampling_goes_where_the_prior_says(tmp_path):
     prior = read_prior(tmp_path / "prior.geojson", wgs)
     plan = plan_mission(
         fld,
-        crop(direction=90.0),
+        crop(direction=ALONG_X),
         sampling=SamplingSpec(spacing_m=10, budget=30, min_separation_m=5),
         prior=prior,
     )

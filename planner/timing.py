@@ -1,0 +1,149 @@
+"""How long a mission takes: a model of what the vehicle does on each leg.
+
+Lanes are driven at the path controller's v_ref. A lane leg begun at rest (after a sample or
+a point move) first aligns the steering and gains speed; one that stops (at a sample) fades
+its pull over its last `fade_length` metres and ends once at rest, then the photo is taken.
+Point legs (turns and transitions through the headland) run at the speed the point
+potential's capped pull and the point controller's damping settle on, slow down past each
+navigation corner and settle at their last one.
+
+The physics gives the form and the limits: the traction limit a_max = n (D1 V_max - tau_s0) /
+(r_w M_eff) and the braking distance v^2 / (2 a_brake) from the vehicle's parameters, the
+fade from the lane legs' potentials. The constants of `Calibration` were fitted to the
+closed-loop simulator (realistic sensors, static friction) leg by leg by
+`python -m bench.time_model`, which prints the fit and its residuals; `bench.time_model` also
+compares whole missions with `agbot field-sim`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from protocol.vehicle import VehicleParams
+
+
+class Piece(Protocol):
+    """A leg as the time model sees it (`planner.legs.PathPiece`)."""
+
+    @property
+    def kind(self) -> str: ...
+    @property
+    def path(self) -> list[tuple[float, float]]: ...
+    @property
+    def stops(self) -> bool: ...
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """The simulator's vehicle under the project's leg defaults (protocol.defaults): fitted by
+    `python -m bench.time_model` (least squares over legs of 0.5-60 m)."""
+
+    # a lane begun at rest reaches v_ref as a constant acceleration of this would [m/s^2]
+    lane_accel: float = 0.59
+    # steering aligned before a lane begun at rest moves off [s]
+    align_s: float = 0.45
+    # a stopping lane leg: its fade costs this fraction of fade_length / v_ref more than
+    # cruising through it, and it is done this long after [s]
+    fade_factor: float = 1.3
+    rest_s: float = 0.55
+    # point legs: cruise speed [m/s], the settling at the last corner and the slowing past
+    # each other one [s]
+    point_speed: float = 0.81
+    point_settle_s: float = 3.4
+    corner_s: float = 0.9
+
+
+@dataclass(frozen=True)
+class TimeModel:
+    """Times [s] of lanes, moves and whole legs for `speed` [m/s] along the lanes."""
+
+    speed: float
+    accel: float  # a lane's start from rest [m/s^2]
+    align_s: float
+    fade_factor: float
+    rest_s: float
+    point_speed: float
+    point_settle_s: float
+    corner_s: float
+    photo_s: float  # the camera's exposure and read-out at a sample
+
+    @classmethod
+    def of(
+        cls,
+        params: VehicleParams,
+        *,
+        speed: float,
+        photo_s: float = 0.0,
+        calibration: Calibration | None = None,
+    ) -> TimeModel:
+        c = calibration or Calibration()
+        # the fit is for the default vehicle: a weaker drive than it accelerates no faster
+        accel = min(c.lane_accel, 0.9 * traction_limit(params, speed=0.0))
+        return cls(
+            speed=speed,
+            accel=accel,
+            align_s=c.align_s,
+            fade_factor=c.fade_factor,
+            rest_s=c.rest_s,
+            point_speed=c.point_speed,
+            point_settle_s=c.point_settle_s,
+            corner_s=c.corner_s,
+            photo_s=photo_s,
+        )
+
+    def lane_s(self, length: float) -> float:
+        """A lane driven through at speed [s] (its stops and start are `leg_s`'s)."""
+        return length / self.speed
+
+    def transit_s(self, length: float) -> float:
+        """A point move of `length` [m] that ends at rest (its corners not counted) [s]."""
+        return length / self.point_speed + self.point_settle_s
+
+    def leg_s(self, kind: str, length: float, *, stops: bool, from_rest: bool) -> float:
+        """One leg [s]: a lane leg of `length` [m] begun at rest or at speed, stopping or not;
+        a point leg to its corner (`stops`: the last, settled at)."""
+        if kind != "lane":
+            return length / self.point_speed + (self.point_settle_s if stops else self.corner_s)
+        v, a = self.speed, self.accel
+        t = length / v
+        if from_rest:
+            t += self.align_s + v / (2.0 * a)
+        if stops:
+            fade = min(2.0, max(0.2, 0.5 * length))  # as planner.legs fades a stopping lane
+            t += self.fade_factor * fade / v + self.rest_s + self.photo_s
+        if from_rest and stops:
+            # too short to reach speed: accelerate and brake, the fade's pull the limit
+            t = max(t, self.align_s + 2.0 * math.sqrt(length / a) + self.rest_s + self.photo_s)
+        return t
+
+    def legs_s(self, pieces: Sequence[Piece]) -> float:
+        """A mission's legs in order [s]; the vehicle sets off at rest."""
+        total = 0.0
+        at_rest = True
+        for p in pieces:
+            length = math.dist(p.path[0], p.path[-1])
+            total += self.leg_s(p.kind, length, stops=p.stops, from_rest=at_rest)
+            at_rest = p.stops
+        return total
+
+
+def traction_limit(params: VehicleParams, *, speed: float) -> float:
+    """The largest acceleration the drive gives at `speed` on flat ground [m/s^2]: every wheel
+    at full voltage less its back-emf and static friction, over the mass with the wheels'
+    inertia."""
+    n = len(params.wheels)
+    torque = params.d1 * params.voltage_max - params.d2 * speed / params.r_w - params.tau_s0
+    m_eff = params.mass + n * params.j_w_phi / params.r_w**2
+    return max(0.0, n * torque / (params.r_w * m_eff))
+
+
+def braking_distance_m(params: VehicleParams, *, speed: float) -> float:
+    """How far the vehicle runs from `speed` [m/s] to rest braking as hard as its drive can
+    (full reverse voltage, static friction helping)."""
+    n = len(params.wheels)
+    torque = params.d1 * params.voltage_max + params.tau_s0
+    m_eff = params.mass + n * params.j_w_phi / params.r_w**2
+    return speed**2 / (2.0 * n * torque / (params.r_w * m_eff))
