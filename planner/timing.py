@@ -3,9 +3,9 @@
 Lanes are driven at the path controller's v_ref. A lane leg begun at rest (after a sample or
 a point move) first aligns the steering and gains speed; one that stops (at a sample) fades
 its pull over its last `fade_length` metres and ends once at rest, then the photo is taken.
-Point legs (turns and transitions through the headland) run at the speed the point
-potential's capped pull and the point controller's damping settle on, slow down past each
-navigation corner and settle at their last one.
+Point legs (turns and transitions through the headland) pass their navigation corners at
+about the speed the capped pull and the damping settle on, and come to rest at the last one
+as the point potential's spring and the point controller's damping let them (measured).
 
 The physics gives the form and the limits: the traction limit a_max = n (D1 V_max - tau_s0) /
 (r_w M_eff) and the braking distance v^2 / (2 a_brake) from the vehicle's parameters, the
@@ -17,6 +17,7 @@ compares whole missions with `agbot field-sim`.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -38,22 +39,26 @@ class Piece(Protocol):
 
 @dataclass(frozen=True)
 class Calibration:
-    """The simulator's vehicle under the project's leg defaults (protocol.defaults): fitted by
-    `python -m bench.time_model` (least squares over legs of 0.5-60 m)."""
+    """The simulator's vehicle under the project's leg defaults (protocol.defaults), measured
+    and fitted by `python -m bench.time_model calibrate` (which prints these)."""
 
     # a lane begun at rest reaches v_ref as a constant acceleration of this would [m/s^2]
-    lane_accel: float = 0.59
-    # steering aligned before a lane begun at rest moves off [s]
-    align_s: float = 0.45
+    lane_accel: float = 1.058
+    # steering aligned before a lane begun at rest moves off [s] (fitted to none)
+    align_s: float = 0.0
     # a stopping lane leg: its fade costs this fraction of fade_length / v_ref more than
     # cruising through it, and it is done this long after [s]
-    fade_factor: float = 1.3
-    rest_s: float = 0.55
-    # point legs: cruise speed [m/s], the settling at the last corner and the slowing past
-    # each other one [s]
-    point_speed: float = 0.81
-    point_settle_s: float = 3.4
-    corner_s: float = 0.9
+    fade_factor: float = 2.339
+    rest_s: float = 0.270
+    # a point move sideways off a lane's end to rest: (length [m], seconds), measured; a
+    # spring-damper pull settles in a time that is not linear in the distance
+    point_stop: tuple[tuple[float, float], ...] = (
+        (1.0, 2.0), (2.0, 4.56), (3.0, 9.8), (4.0, 10.06), (6.0, 11.18), (8.0, 12.66),
+        (12.0, 16.26), (16.0, 20.12), (24.0, 25.2), (32.0, 31.64), (64.0, 55.78),
+    )  # fmt: skip
+    # a passed corner's leg: speed [m/s] and what passing costs [s]
+    pass_speed: float = 1.309
+    pass_s: float = 0.940
 
 
 @dataclass(frozen=True)
@@ -65,9 +70,9 @@ class TimeModel:
     align_s: float
     fade_factor: float
     rest_s: float
-    point_speed: float
-    point_settle_s: float
-    corner_s: float
+    point_stop: tuple[tuple[float, float], ...]
+    pass_speed: float
+    pass_s: float
     photo_s: float  # the camera's exposure and read-out at a sample
 
     @classmethod
@@ -88,9 +93,9 @@ class TimeModel:
             align_s=c.align_s,
             fade_factor=c.fade_factor,
             rest_s=c.rest_s,
-            point_speed=c.point_speed,
-            point_settle_s=c.point_settle_s,
-            corner_s=c.corner_s,
+            point_stop=c.point_stop,
+            pass_speed=c.pass_speed,
+            pass_s=c.pass_s,
             photo_s=photo_s,
         )
 
@@ -100,13 +105,23 @@ class TimeModel:
 
     def transit_s(self, length: float) -> float:
         """A point move of `length` [m] that ends at rest (its corners not counted) [s]."""
-        return length / self.point_speed + self.point_settle_s
+        return self._to_rest(length)
+
+    def _to_rest(self, length: float) -> float:
+        table = self.point_stop
+        if length <= table[0][0]:
+            return table[0][1] * max(length, 0.0) / table[0][0]
+        for (d0, t0), (d1, t1) in itertools.pairwise(table):
+            if length <= d1:
+                return t0 + (t1 - t0) * (length - d0) / (d1 - d0)
+        (d0, t0), (d1, t1) = table[-2], table[-1]  # on at the longest moves' pace
+        return t1 + (t1 - t0) * (length - d1) / (d1 - d0)
 
     def leg_s(self, kind: str, length: float, *, stops: bool, from_rest: bool) -> float:
         """One leg [s]: a lane leg of `length` [m] begun at rest or at speed, stopping or not;
         a point leg to its corner (`stops`: the last, settled at)."""
         if kind != "lane":
-            return length / self.point_speed + (self.point_settle_s if stops else self.corner_s)
+            return self._to_rest(length) if stops else length / self.pass_speed + self.pass_s
         v, a = self.speed, self.accel
         t = length / v
         if from_rest:

@@ -57,12 +57,18 @@ def test_path_length_and_time_add_up_leg_by_leg() -> None:
     def stop(length: float) -> float:
         return tm.fade_factor * min(2.0, 0.5 * length) / v + tm.rest_s + 1.5
 
-    want = 5 / tm.point_speed + tm.corner_s + 3 / tm.point_speed + tm.point_settle_s
+    want = 5 / tm.pass_speed + tm.pass_s + tm.transit_s(3.0)
     want += 10 / v + start + stop(10)
     want += 8 / v + start
     want += 4 / v + stop(4)
     assert tm.legs_s(pieces) == pytest.approx(want)
     assert tm.legs_s([]) == path_length_m([]) == 0.0
+    # moves to rest by the measured table: interpolated, on at the longest moves' pace
+    (d0, t0), (d1, t1) = tm.point_stop[3], tm.point_stop[4]
+    assert tm.transit_s((d0 + d1) / 2) == pytest.approx((t0 + t1) / 2)
+    assert tm.transit_s(0.0) == 0.0
+    (d0, t0), (d1, t1) = tm.point_stop[-2:]
+    assert tm.transit_s(2 * d1 - d0) == pytest.approx(2 * t1 - t0)
     # a leg too short to reach speed takes at least accelerating and braking over it
     short = tm.leg_s("lane", 0.3, stops=True, from_rest=True)
     assert short >= 2 * (0.3 / tm.accel) ** 0.5 > 0.3 / v
