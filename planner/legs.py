@@ -71,10 +71,9 @@ def build_legs(
     by_lane: dict[int, list[Sample]] = {}
     for s in samples:
         by_lane.setdefault(s.lane, []).append(s)
+    lanes = [pair for visit in route.visits for pair in visit.lanes(layout)]
     driven: list[tuple[Lane, bool, LegKind]] = [
-        (lane, fwd, "transition" if k == 0 else "turn")
-        for visit in route.visits
-        for k, (lane, fwd) in enumerate(visit.lanes(layout))
+        (lane, fwd, kind) for (lane, fwd), kind in zip(lanes, route.moves(layout), strict=True)
     ]
     on_off = [ends.of(lane, forward=fwd) for lane, fwd, _ in driven]
     # every move is known before any is found: from each lane's way off to the next way on

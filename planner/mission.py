@@ -82,7 +82,10 @@ def plan_mission(
     ends = lane_ends(lay, headland, reach=8.0 * (crop.headland_m + fp.length))
     times = TimeModel.of(params, speed=options.speed)
     wanted = tuple(sorted({s.lane for s in samples})) if mode == "sampling" else None
-    route = order(Task(lay, ends, start, wanted, times))
+    stops: dict[int, list[float]] = {}
+    for smp in samples:
+        stops.setdefault(smp.lane, []).append(smp.along)
+    route = order(Task(lay, ends, start, wanted, times, stops))
     route.check(lay, wanted)
     legs = build_legs(
         route,

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 
@@ -69,6 +69,17 @@ class Route:
         """The positions (in `layout.lanes`) of the lanes driven, in order."""
         return [layout.position(lane) for v in self.visits for lane, _ in v.lanes(layout)]
 
+    def moves(self, layout: Layout) -> list[Literal["turn", "transition"]]:
+        """The kind of the move onto each lane driven: a turn from the lane before in the same
+        cell, a transition into another cell (or onto the first lane)."""
+        out: list[Literal["turn", "transition"]] = []
+        cell = None
+        for v in self.visits:
+            for lane, _ in v.lanes(layout):
+                out.append("turn" if lane.cell == cell else "transition")
+                cell = lane.cell
+        return out
+
     def check(self, layout: Layout, lanes: Sequence[int] | None = None) -> None:
         """ValueError unless the route drives what was asked: with `lanes` (sampling) each of
         them, and no lane twice; without (coverage) each cell of `layout` exactly once."""
@@ -97,6 +108,21 @@ class Task:
     start: Point
     lanes: tuple[int, ...] | None
     times: TimeModel
+    # where the samples are along each lane (by position in `layout.lanes`): a lane's legs stop
+    # at each, so its time depends on the end it is driven from
+    stops: Mapping[int, Sequence[float]] = field(default_factory=dict)
+
+    def lane_s(self, lane: Lane, forward: bool) -> float:
+        """How long driving `lane` takes from its way on to its way off, begun at rest."""
+        fr = self.layout.frame
+        on, off = self.ends.of(lane, forward=forward)
+        a, b = fr.along(*on), fr.along(*off)
+        at = sorted(self.stops.get(self.layout.position(lane), ()), reverse=not forward)
+        total, pos, rest = 0.0, a, True
+        for x in at:
+            total += self.times.leg_s("lane", abs(x - pos), stops=True, from_rest=rest)
+            pos, rest = x, True
+        return total + self.times.leg_s("lane", abs(b - pos), stops=False, from_rest=rest)
 
 
 class Order(Protocol):
@@ -129,7 +155,7 @@ class _Choices:
             self.item.append(item)
             self.on.append(task.ends.of(lanes[0][0], forward=lanes[0][1])[0])
             self.off.append(task.ends.of(lanes[-1][0], forward=lanes[-1][1])[1])
-            self.inner_s.append(sum(task.times.lane_s(lane.length) for lane, _ in lanes))
+            self.inner_s.append(sum(task.lane_s(lane, fwd) for lane, fwd in lanes))
 
     @property
     def items(self) -> int:
@@ -191,7 +217,7 @@ def _costs(task: Task, ch: _Choices) -> tuple[np.ndarray, np.ndarray]:
     n = len(ch.visit)
     pts = np.array([task.start, *ch.on, *ch.off], dtype=float).reshape(-1, 2)
     length, joined = task.ends.headland.transits(pts)
-    move = np.vectorize(task.times.transit_s, otypes=[float])(length)
+    move = task.times.transits_s(length)
     across = pts @ np.array(task.layout.frame.n)
     rows_crossed = np.abs(across[:, None] - across[None, :])  # [m] of rows, not their count
     move = np.where(joined, move, move + ACROSS_THE_CROP_S * (1.0 + rows_crossed))
@@ -239,7 +265,9 @@ class FastestOrder:
     """The route of least estimated time (each move through the headland and each visit's
     own time, from `Task.times`): exact by Held-Karp for at most `exact_up_to` visits, else
     OR-tools' routing: the cheapest-arc start improved by local search (moves, swaps, 2-opt,
-    a visit's other way round) to a local optimum, then by `improve` solutions of guided
+    a visit's other way round) for at most `descent` improving moves (on the 50 ha U-field's
+    59 lanes 30 come within 0.01 % of the local optimum in a fifth of the time), then by
+    `improve` solutions of guided
     local search (0: none; about 4 ms each for 40 lanes), or `rescue` of them when the local
     optimum still has to cross the crop (unsampled lanes are offered then as ways out of a
     ring of headland round a hole, and the descent does not always take them). Both stop by
@@ -247,6 +275,7 @@ class FastestOrder:
     route on any machine; `time_limit_s` only caps a pathological case."""
 
     exact_up_to: int = 12
+    descent: int = 30  # improving moves at most, the local search's bound
     improve: int = 0
     rescue: int = 100  # guided solutions when the descent still crosses the crop
     time_limit_s: float = 2.0
@@ -267,11 +296,13 @@ class FastestOrder:
                 if connectors and _route_cost(first, between, order) >= ACROSS_THE_CROP_S:
                     # the descent kept a move across the crop: search on, past local optima
                     order = self._routing(first, between, ch, max(self.improve, self.rescue))
-            # nearest first as a floor: a local optimum is never worse than the greedy route
-            for ks in (order, _greedy(first, between, ch)):
-                cost = _route_cost(first, between, ks)
+            # nearest first as a floor, both timed on their real ways through the headland (the
+            # costs above are the search's estimates): never worse than the greedy route
+            candidates = [[ch.visit[k] for k in ks] for ks in (order, _greedy(first, between, ch))]
+            for visits in [*candidates, list(GreedyOrder()(task).visits)]:
+                cost = _route_time(task, visits)
                 if best is None or cost < best[0] - 1e-9:
-                    best = (cost, [ch.visit[k] for k in ks])
+                    best = (cost, visits)
             assert best is not None
             if best[0] < ACROSS_THE_CROP_S or not extra:
                 break
@@ -308,6 +339,7 @@ class FastestOrder:
             params.solution_limit = improve
         else:
             params.local_search_metaheuristic = meta.GREEDY_DESCENT
+            params.solution_limit = self.descent
         params.time_limit.FromMilliseconds(round(self.time_limit_s * 1000))
         sol = model.SolveWithParameters(params)
         if sol is None:
@@ -318,6 +350,28 @@ class FastestOrder:
             out.append(manager.IndexToNode(idx) - 1)
             idx = sol.Value(model.NextVar(idx))
         return out
+
+
+def _route_time(task: Task, visits: Sequence[Visit | LaneVisit]) -> float:
+    """The estimated time of driving `visits` [s]: each move on the headland's own route
+    (its corners passed, at rest at its end; ACROSS_THE_CROP_S more for one across the crop)
+    and each lane with its stops."""
+    lanes = [pair for v in visits for pair in v.lanes(task.layout)]
+    on_off = [task.ends.of(lane, forward=fwd) for lane, fwd in lanes]
+    moves = list(
+        zip([task.start] + [off for _, off in on_off[:-1]], [on for on, _ in on_off], strict=True)
+    )
+    total = 0.0
+    for (a, b), way in zip(moves, task.ends.headland.routes(moves), strict=True):
+        for k in range(1, len(way)):
+            last = k == len(way) - 1
+            total += task.times.leg_s("turn", math.dist(way[k - 1], way[k]), stops=last,
+                                      from_rest=False)  # fmt: skip
+        if not task.ends.joined(a, b):
+            total += ACROSS_THE_CROP_S
+    for lane, fwd in lanes:
+        total += task.lane_s(lane, fwd)
+    return total
 
 
 def _route_cost(first: np.ndarray, between: np.ndarray, ks: Sequence[int]) -> float:

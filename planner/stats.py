@@ -33,6 +33,7 @@ def mission_stats(
     """The statistics of the legs `pieces` driving `route` over `layout`, timed by `times`."""
     cropped = layout.cropped
     driven = route.driven(layout)
+    moves = route.moves(layout)
     covered = covered_area_m2(layout, params.track, driven)
     return MissionStats(
         mode=mode,
@@ -42,8 +43,8 @@ def mission_stats(
         path_length_m=path_length_m(pieces),
         estimated_time_s=times.legs_s(pieces),
         samples=samples,
-        turns=sum(len(v.lanes(layout)) - 1 for v in route.visits),
-        transitions=len(route.visits),
+        turns=moves.count("turn"),
+        transitions=moves.count("transition"),
         lanes=len(layout.lanes),
         lanes_driven=len(driven),
         cells=len(layout.cells),

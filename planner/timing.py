@@ -23,6 +23,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
+import numpy as np
+
 from protocol.vehicle import VehicleParams
 
 
@@ -106,6 +108,15 @@ class TimeModel:
     def transit_s(self, length: float) -> float:
         """A point move of `length` [m] that ends at rest (its corners not counted) [s]."""
         return self._to_rest(length)
+
+    def transits_s(self, lengths: np.ndarray) -> np.ndarray:
+        """`transit_s` of each of an array of lengths."""
+        d = np.array([0.0] + [p[0] for p in self.point_stop])
+        t = np.array([0.0] + [p[1] for p in self.point_stop])
+        lengths = np.maximum(np.asarray(lengths, dtype=float), 0.0)
+        slope = (t[-1] - t[-2]) / (d[-1] - d[-2])
+        beyond = t[-1] + slope * (lengths - d[-1])
+        return np.asarray(np.where(lengths > d[-1], beyond, np.interp(lengths, d, t)))
 
     def _to_rest(self, length: float) -> float:
         table = self.point_stop

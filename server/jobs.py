@@ -95,16 +95,22 @@ def plan_job(row: FieldRow, spec: JobCreate, *, prior: Prior | None = None) -> P
         headland_m=spec.headland_m,
     )
     adaptive = spec.sampling.adaptive
+    across = spec.sampling.across_m
     sampling = SamplingSpec(
         spacing_m=spec.sampling.spacing_m,
-        every_lanes=spec.sampling.every_lanes,
+        pattern=spec.sampling.pattern,
         budget=adaptive.budget if adaptive is not None and prior is not None else None,
+        **(
+            {"across_m": across}
+            if across is not None
+            else {"every_lanes": spec.sampling.every_lanes}
+        ),
     )
     return plan_mission(
         field_of(row),
         crop,
         sampling=sampling,
-        options=PlanOptions(speed=spec.speed),
+        options=PlanOptions(speed=spec.speed, mode=spec.mode),
         prior=prior if adaptive is not None else None,
     )
 

@@ -8,7 +8,7 @@ from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from protocol.plan import AbLine
+from protocol.plan import AbLine, MissionMode, SamplePattern
 
 JobStatus = Literal[
     "draft", "planned", "scheduled", "running", "paused", "done", "aborted", "failed"
@@ -116,9 +116,21 @@ class AdaptiveSampling(_In):
 
 
 class SamplingCreate(_In):
+    """Every `spacing_m` along the lanes, on every `every_lanes`-th lane or lanes about
+    `across_m` apart (rounded to whole lanes); `pattern` staggered shifts every other sampled
+    lane by half the spacing."""
+
     spacing_m: float = Field(default=20.0, gt=0, le=1000, allow_inf_nan=False)
     every_lanes: int = Field(default=4, ge=1, le=1000)
+    across_m: float | None = Field(default=None, gt=0, le=1000, allow_inf_nan=False)
+    pattern: SamplePattern = "grid"
     adaptive: AdaptiveSampling | None = None
+
+    @model_validator(mode="after")
+    def _one_step_across(self) -> Self:
+        if self.across_m is not None and "every_lanes" in self.model_fields_set:
+            raise ValueError("give at most one of every_lanes and across_m")
+        return self
 
 
 class JobCreate(_In):
@@ -128,11 +140,19 @@ class JobCreate(_In):
     )
     row_spacing: float = Field(gt=0, le=5, allow_inf_nan=False)
     sowing_direction_deg: float | None = Field(
-        default=None, ge=-360, le=360, description="clockwise from north", allow_inf_nan=False
+        default=None,
+        ge=-360,
+        le=360,
+        description="a true bearing: degrees clockwise from true north",
+        allow_inf_nan=False,
     )
     ab_line: AbLine | None = None
     headland_m: float = Field(default=4.0, ge=0, le=100, allow_inf_nan=False)
     sampling: SamplingCreate = Field(default_factory=SamplingCreate)
+    mode: MissionMode = Field(
+        default="sampling",
+        description="sampling: drive only the lanes that hold samples; coverage: every lane",
+    )
     speed: float = Field(default=1.0, gt=0, le=2.0, allow_inf_nan=False)
     start_at: datetime | None = None
     vehicle_id: str | None = None

@@ -2,19 +2,14 @@
 // line drawn (two clicks) or one of the field's. Each change the farmer makes sets
 // `state.direction` (the job form re-plans on it).
 import { $, replaceOptions } from "./dom.js";
-import { gridHint } from "./format.js";
 import { ahead, bearing, norm } from "./geo.js";
 import { directionLayer, map } from "./map.js";
 import { selectedField, set, state, subscribe } from "./state.js";
 
-// sowing directions are bearings from the field's grid north (its UTM zone's, as the planner
-// takes them); the map is drawn to true north: this is the difference there
-const gridNorth = (f) => (f && f.properties.grid_north_deg) || 0;
-
 const label = (text) => L.divIcon({ className: "ab-label", html: text, iconSize: [18, 18] });
 
-// the direction [deg from grid north, as the input shows it] of a bearing from true north
-const fromGridNorth = (trueDeg) => norm(trueDeg - gridNorth(selectedField())).toFixed(1);
+// sowing directions are true bearings, as the map and the planner take them: as typed
+const shown = (trueDeg) => norm(trueDeg).toFixed(1);
 
 export function setUpDirection() {
   $("job-sowing_direction_deg").value = state.direction.deg;
@@ -30,13 +25,12 @@ export function setUpDirection() {
   });
   $("pick-edge").addEventListener("click", () => setPick("edge"));
   $("draw-ab").addEventListener("click", () => setPick("ab"));
-  // a new field: its AB lines to choose from, none chosen, its grid north said
+  // a new field: its AB lines to choose from, none chosen
   subscribe("fieldId", () => {
     const f = selectedField();
     const lines = (f.properties.ab_lines || []).map((l, i) => [String(i), l.name || `AB line ${i + 1}`]);
     replaceOptions($("job-ab_lines"), [["", "(none)"], ...lines]);
     setAbLine(null);
-    $("grid-hint").textContent = gridHint(gridNorth(f));
   });
 }
 
@@ -51,7 +45,7 @@ function setDirection(patch) {
 // the AB line that fixes the direction (null: none); `choice` the field's line's index
 function setAbLine(line, what = "AB line", choice = "") {
   if (line) {
-    const deg = fromGridNorth(bearing(L.latLng(line.lat_a, line.lon_a), L.latLng(line.lat_b, line.lon_b)));
+    const deg = shown(bearing(L.latLng(line.lat_a, line.lon_a), L.latLng(line.lat_b, line.lon_b)));
     $("job-sowing_direction_deg").value = deg;
     setDirection({ deg, abLine: line, choice, what });
   } else setDirection({ abLine: null, choice });
@@ -73,7 +67,7 @@ export function drawDirection() {
     L.marker(a, { icon: label("A"), keyboard: false, pmIgnore: true }).addTo(directionLayer);
     L.marker(b, { icon: label("B"), keyboard: false, pmIgnore: true }).addTo(directionLayer);
   }
-  const deg = norm((Number(state.direction.deg) || 0) + gridNorth(f)); // true
+  const deg = norm(Number(state.direction.deg) || 0);
   const tip = ahead(c, deg, bounds.getSouthWest().distanceTo(bounds.getNorthEast()) / 4);
   const shaft = L.polyline([c, tip], { color: "#7a1fa0", weight: 3, pmIgnore: true }).addTo(directionLayer);
   const head = L.marker(tip, {
@@ -92,11 +86,11 @@ export function drawDirection() {
     const d = bearing(c, e.target.getLatLng());
     shaft.setLatLngs([c, e.target.getLatLng()]);
     e.target.getElement().firstChild.style.transform = `rotate(${d}deg)`;
-    $("job-sowing_direction_deg").value = fromGridNorth(d);
+    $("job-sowing_direction_deg").value = shown(d);
   });
   // a direction dragged replaces an AB line
   head.on("dragend", (e) => {
-    setDirection({ deg: fromGridNorth(bearing(c, e.target.getLatLng())), abLine: null, choice: "" });
+    setDirection({ deg: shown(bearing(c, e.target.getLatLng())), abLine: null, choice: "" });
     drawDirection();
   });
 }
@@ -129,7 +123,7 @@ export function onMapClick(e) {
     setPick(null);
     // the edge as the AB line: rows exactly parallel to it (the planner projects A and B),
     // A to B the way that makes the bearing fall in [0, 180) whichever way the ring runs
-    const [a, b] = norm(bearing(best.a, best.b) - gridNorth(f)) < 180 ? [best.a, best.b] : [best.b, best.a];
+    const [a, b] = norm(bearing(best.a, best.b)) < 180 ? [best.a, best.b] : [best.b, best.a];
     setAbLine({ lon_a: a.lng, lat_a: a.lat, lon_b: b.lng, lat_b: b.lat }, "field edge");
   } else if (state.pick === "ab") {
     set({ abPoints: [...state.abPoints, e.latlng] });

@@ -14,6 +14,7 @@ export const distance = (m) => (m >= 1000 ? `${(m / 1000).toFixed(2)} km` : `${M
 // a plan's summary: what the farmer needs to decide to send the vehicle out
 export function statsText(s) {
   const parts = [
+    `${s.mode || "coverage"}: ${s.lanes_driven ?? s.lanes} of ${s.lanes} lanes`,
     `${distance(s.path_length_m || 0)} to drive`,
     `${hMin(s.estimated_time_s || 0)} h:min`,
     `${s.samples || 0} samples`,
@@ -40,13 +41,6 @@ export function remainingText(job, p) {
 export function draftText(geometry) {
   const rings = geometry.coordinates;
   return `drawn: ${(ringsArea(rings) / 1e4).toFixed(3)} ha, ${rings.length - 1} hole(s)`;
-}
-
-export function gridHint(gridNorthDeg) {
-  return (
-    `from the field's grid north (its UTM zone's, ${Math.abs(gridNorthDeg).toFixed(2)} deg ` +
-    `${gridNorthDeg >= 0 ? "east" : "west"} of true north here); or drag the arrow's head on the map,`
-  );
 }
 
 export function jobLabel(job) {
@@ -93,6 +87,7 @@ export const INPUT_WORDS = {
   headland_m: ["the headland", "m"],
   spacing_m: ["the sample spacing", "m"],
   every_lanes: ["the lanes between samples", ""],
+  mode: ["the mode", ""],
   budget: ["the number of samples", ""],
   speed: ["the speed", "m/s"],
   sowing_direction_deg: ["the sowing direction", "degrees"],

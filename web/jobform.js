@@ -12,7 +12,7 @@ import { set, state, subscribe } from "./state.js";
 
 // the inputs kept in `state.form`, each as `job-<name>` (the field and the direction apart)
 const INPUTS = [
-  "name", "row_spacing", "headland_m", "sampling", "spacing_m", "every_lanes", "budget", "speed", "start_at", "vehicle_id",
+  "name", "row_spacing", "headland_m", "mode", "sampling", "spacing_m", "every_lanes", "budget", "speed", "start_at", "vehicle_id",
 ];
 // the numbers the form needs (an empty one is an error, not 0)
 const NUMBERS = ["headland_m", "spacing_m", "every_lanes", "budget", "speed"];
@@ -89,6 +89,7 @@ function jobBody() {
       every_lanes: Number(f.every_lanes),
       adaptive: f.sampling !== "grid" ? { prior_job_id: f.sampling, budget: Number(f.budget) } : null,
     },
+    mode: f.mode,
     speed: Number(f.speed),
     vehicle_id: f.vehicle_id || null,
     name: f.name.trim() || null,

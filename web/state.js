@@ -21,6 +21,7 @@ export const state = {
     name: "",
     row_spacing: "0.5",
     headland_m: "4",
+    mode: "sampling", // or "coverage": every lane
     sampling: "grid", // "grid", or the prior job's id for adaptive sampling
     spacing_m: "20",
     every_lanes: "4",
@@ -29,7 +30,7 @@ export const state = {
     start_at: "",
     vehicle_id: "",
   },
-  // deg: from the field's grid north, as typed; abLine ({lat_a, lon_a, lat_b, lon_b}) fixes
+  // deg: a true bearing, as typed; abLine ({lat_a, lon_a, lat_b, lon_b}) fixes
   // it when set, `choice` being the field's AB line's index ("" for none), `what` its name
   direction: { deg: "0", abLine: null, choice: "", what: "AB line" },
   pick: null, // a map-click mode: "edge" or "ab"

@@ -46,8 +46,9 @@ def run(args: argparse.Namespace) -> int:
         plot_plan(plan, Path(args.plot), title=Path(args.field).name)
     st = plan.mission.stats
     print(
-        f"planned {len(plan.mission.legs)} legs over {st.lanes} lanes in {st.cells} cells: "
-        f"{st.path_length_m:.0f} m, about {st.estimated_time_s / 60:.0f} min, "
+        f"planned {len(plan.mission.legs)} legs, {st.mode}: {st.lanes_driven} of {st.lanes} "
+        f"lanes in {st.cells} cells, {st.path_length_m:.0f} m, about "
+        f"{st.estimated_time_s / 60:.0f} min, "
         f"{st.samples} samples, {st.turns} turns; crop {st.cropped_area_m2 / 1e4:.2f} ha, "
         f"covered {100 * st.coverage:.1f} %, "
         f"wheel crossings of crop rows {st.wheel_crossings_in_crop} -> {out}"
@@ -134,14 +135,33 @@ def add_plan_options(p: argparse.ArgumentParser) -> None:
         "--row-spacing", type=float, required=True, help="[m]: the track divided by a whole number"
     )
     way = p.add_mutually_exclusive_group(required=True)
-    way.add_argument("--sowing-direction-deg", type=float, help="degrees clockwise from north")
+    way.add_argument(
+        "--sowing-direction-deg",
+        type=float,
+        help="a true bearing: degrees clockwise from true north",
+    )
     way.add_argument("--ab", help="AB line LON1,LAT1,LON2,LAT2")
     p.add_argument("--headland", type=float, default=4.0, help="headland width [m] (default 4)")
     p.add_argument(
         "--sample-spacing", type=float, default=20.0, help="[m] along the lanes (default 20)"
     )
+    p.add_argument("--sample-every-lanes", type=int, help="sample every k-th lane (default 4)")
     p.add_argument(
-        "--sample-every-lanes", type=int, default=4, help="sample every k-th lane (default 4)"
+        "--sample-across",
+        type=float,
+        metavar="M",
+        help="sampled lanes about M m apart (whole lanes)",
+    )
+    p.add_argument(
+        "--sample-pattern",
+        choices=("grid", "staggered"),
+        default="grid",
+        help="staggered: every other sampled lane half a spacing on (default grid)",
+    )
+    p.add_argument(
+        "--mode",
+        choices=("sampling", "coverage"),
+        help="sampling (the default): drive only the lanes with samples; coverage: every lane",
     )
     p.add_argument("--prior", help="prior weed map (GeoJSON with 'density'): adaptive sampling")
     p.add_argument("--budget", type=int, help="number of samples for adaptive sampling")
@@ -170,7 +190,7 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
     from protocol.plan import AbLine, CropSpec, PlanOptions, SamplingSpec
 
     try:
-        options = PlanOptions(speed=args.speed, max_area_ha=args.max_area_ha)
+        options = PlanOptions(speed=args.speed, max_area_ha=args.max_area_ha, mode=args.mode)
         ab = None
         if args.ab is not None:
             v = _lonlat(args.ab, "--ab")
@@ -185,8 +205,16 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
             ab_line=ab,
             headland_m=args.headland,
         )
+        across = {} if args.sample_across is None else {"across_m": args.sample_across}
+        every = {} if args.sample_every_lanes is None else {"every_lanes": args.sample_every_lanes}
+        if across and every:
+            raise CliError("--sample-every-lanes and --sample-across: give one or the other")
         sampling = SamplingSpec(
-            spacing_m=args.sample_spacing, every_lanes=args.sample_every_lanes, budget=args.budget
+            spacing_m=args.sample_spacing,
+            budget=args.budget,
+            pattern=args.sample_pattern,
+            **every,
+            **across,
         )
         fld = read_field(
             args.field, feature=args.feature, holes=args.hole, max_area_m2=options.max_area_m2
@@ -219,6 +247,8 @@ _PLAN_FLAGS: dict[Loc, str] = {
     ("headland_m",): "--headland",
     ("speed",): "--speed",
     ("sampling", "budget"): "--budget",
+    ("sampling", "spacing_m"): "--sample-spacing",
+    ("mode",): "--mode",
 }
 
 

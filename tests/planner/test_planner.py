@@ -260,6 +260,13 @@ def test_bad_options_name_the_problem(tmp_path, capsys, args, message):
          "--headland: nothing is left to crop"),
         (["--feature", "border", "--row-spacing", "0.5", "--speed", "2.5"],
          "--speed: speed 2.5 m/s is over"),
+        (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "0.05"],
+         "--sample-spacing: samples 0.05 m apart are closer than the vehicle's stopping"),
+        (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "0.2",
+          "--sample-every-lanes", "1"],
+         "--sample-spacing: the sample design asks for over 10000 samples (the limit)"),
+        (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "900"],
+         "--sample-spacing: the sample design places no sample"),
     ],
 )  # fmt: skip
 def test_cli_names_the_flag_a_planner_error_is_about(tmp_path, capsys, args, message):
@@ -287,6 +294,8 @@ def test_cli_writes_the_mission_and_the_geojson_contract(tmp_path):
             "100",
             "--entry",
             "15.1440,48.1250",
+            "--mode",
+            "coverage",
             "--out",
             str(tmp_path / "m.json"),
             "--geojson",
@@ -336,3 +345,31 @@ def test_plan_is_deterministic_and_its_id_follows_its_content():
     b = plan_mission(fld, crop()).mission
     c = plan_mission(fld, crop(direction=31.0)).mission
     assert a.mission_id == b.mission_id != c.mission_id
+
+
+def test_the_sample_design_and_the_mode_from_the_command_line(tmp_path, capsys):
+    """Lanes about 6 m apart, staggered; coverage drives every lane with the same samples."""
+    base = ["plan", str(FIELDS / "nl_field_188.wkt"), "--row-spacing", "0.5",
+            "--sowing-direction-deg", "0", "--sample-spacing", "15"]  # fmt: skip
+    out = {}
+    for name, extra in [
+        ("every6", ["--sample-every-lanes", "6"]),
+        ("across6", ["--sample-across", "6.3", "--sample-pattern", "staggered"]),
+        ("coverage", ["--sample-across", "6.3", "--sample-pattern", "staggered",
+                      "--mode", "coverage"]),
+    ]:  # fmt: skip
+        assert main([*base, *extra, "--out", str(tmp_path / f"{name}.json")]) == 0
+        out[name] = Mission.model_validate_json((tmp_path / f"{name}.json").read_text())
+    assert "sampling: " in capsys.readouterr().out
+    a, b, c = out["every6"].stats, out["across6"].stats, out["coverage"].stats
+    assert a.mode == b.mode == "sampling" and c.mode == "coverage"
+    assert a.lanes_driven == b.lanes_driven < c.lanes_driven == c.lanes  # 6.3 m: 6 lanes
+    assert b.samples == c.samples
+    # staggered: the sampled lanes' grids alternate by half the spacing
+    ids = {w.id for w in out["across6"].waypoints if w.kind == "sample"}
+    plain = {w.id for w in out["every6"].waypoints if w.kind == "sample"}
+    assert ids != plain and ids & plain
+    code = main([*base, "--sample-every-lanes", "6", "--sample-across", "6",
+                 "--out", str(tmp_path / "x.json")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "--sample-every-lanes and --sample-across" in err

@@ -3,6 +3,7 @@ time estimate leg by leg, coverage, turns and transitions from the route."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import shapely
 
@@ -67,6 +68,8 @@ def test_path_length_and_time_add_up_leg_by_leg() -> None:
     (d0, t0), (d1, t1) = tm.point_stop[3], tm.point_stop[4]
     assert tm.transit_s((d0 + d1) / 2) == pytest.approx((t0 + t1) / 2)
     assert tm.transit_s(0.0) == 0.0
+    lengths = np.array([0.0, 0.5, 2.5, 7.0, 40.0, 100.0])
+    assert tm.transits_s(lengths) == pytest.approx([tm.transit_s(x) for x in lengths])
     (d0, t0), (d1, t1) = tm.point_stop[-2:]
     assert tm.transit_s(2 * d1 - d0) == pytest.approx(2 * t1 - t0)
     # a leg too short to reach speed takes at least accelerating and braking over it
@@ -122,5 +125,5 @@ def test_a_sampling_route_drives_and_covers_only_its_lanes() -> None:
     tm = TimeModel.of(P, speed=1.0)
     stats = mission_stats(lay, route, [], params=P, times=tm, samples=4, mode="sampling")
     assert (stats.mode, stats.lanes_driven, stats.lanes) == ("sampling", 2, 10)
-    assert (stats.turns, stats.transitions) == (0, 2)
+    assert (stats.turns, stats.transitions) == (1, 1)  # within the one cell: a turn
     assert stats.coverage == pytest.approx(0.2, rel=1e-6)

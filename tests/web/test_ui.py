@@ -61,23 +61,12 @@ def _orthophoto(lat0: float, lon0: float) -> bytes:
         return bytes(mem.read())
 
 
-def _grid_bearing(a: tuple[float, float], b: tuple[float, float]) -> float:
-    """Bearing [deg] from a to b (lat, lon) in UTM 31N's grid, as the planner measures."""
-    from pyproj import Transformer
+def _bearing(a: tuple[float, float], b: tuple[float, float]) -> float:
+    """The true bearing [deg] from a to b (lat, lon): the geodesic's azimuth, as the planner
+    takes a sowing direction."""
+    from pyproj import Geod
 
-    t = Transformer.from_crs("EPSG:4326", "EPSG:32631", always_xy=True)
-    (ea, na), (eb, nb) = t.transform(a[1], a[0]), t.transform(b[1], b[0])
-    return math.degrees(math.atan2(eb - ea, nb - na)) % 360
-
-
-def _grid_north(lat: float, lon: float) -> float:
-    """The true bearing of UTM 31N's grid north at (lat, lon)."""
-    from pyproj import Geod, Transformer
-
-    t = Transformer.from_crs("EPSG:32631", "EPSG:4326", always_xy=True)
-    e, n = Transformer.from_crs("EPSG:4326", "EPSG:32631", always_xy=True).transform(lon, lat)
-    lon2, lat2 = t.transform(e, n + 1.0)
-    return float(Geod(ellps="WGS84").inv(lon, lat, lon2, lat2)[0])
+    return float(Geod(ellps="WGS84").inv(a[1], a[0], b[1], b[0])[0]) % 360
 
 
 def _stats(page: Any) -> str:
@@ -96,7 +85,9 @@ def _replanned(page: Any, before: str) -> str:
 
 
 def _direction(page: Any) -> float:
-    return float(page.get_by_label("Sowing direction [deg, clockwise from north]").input_value())
+    return float(
+        page.get_by_label("Sowing direction [deg, clockwise from true north]").input_value()
+    )
 
 
 @pytest.mark.parametrize(("name", "size"), SIZES)
@@ -160,15 +151,20 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     assert "samples" in first and "ms)" in first
     page.get_by_label("Headland [m]").fill("3")
     second = _replanned(page, first)
+    assert "sampling:" in second  # only the lanes with samples, by default
+    page.get_by_label("Mode").select_option("coverage")
+    covered = _replanned(page, second)
+    assert "coverage:" in covered
+    page.get_by_label("Mode").select_option("sampling")
+    second = _replanned(page, covered)
 
-    # the direction from a field edge: the southern one, as the AB line along it; its bearing
-    # from the field's grid north (UTM 31N's, about 2 deg east of true north at 5.6 E), taken
-    # in [0, 180) whichever way the ring runs
+    # the direction from a field edge: the southern one, as the AB line along it; its true
+    # bearing, taken in [0, 180) whichever way the ring runs
     page.get_by_role("button", name="take a field edge").click()
     x, y = px(page, *offset(LAT0, LON0, W * 0.3, 0.0))
     page.mouse.click(x, y + 2)
     page.locator("#ab-line").filter(has_text="field edge set").wait_for()
-    assert _direction(page) == pytest.approx(_grid_bearing(corners[0], corners[1]), abs=0.2)
+    assert _direction(page) == pytest.approx(_bearing(corners[0], corners[1]), abs=0.2)
     third = _replanned(page, second)
     # the planner's lanes run along that edge (to the millimetre over its 40 m)
     lanes = page.evaluate(
@@ -176,8 +172,8 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
         ".map(l => l.feature.geometry.coordinates)"
     )
     for (lon_a, lat_a), (lon_b, lat_b) in lanes:
-        lane = _grid_bearing((lat_a, lon_a), (lat_b, lon_b)) % 180
-        assert lane == pytest.approx(_grid_bearing(corners[0], corners[1]) % 180, abs=0.01)
+        lane = _bearing((lat_a, lon_a), (lat_b, lon_b)) % 180
+        assert lane == pytest.approx(_bearing(corners[0], corners[1]) % 180, abs=0.01)
     # dragging the arrow's head turns it: north of the centre is 0 deg
     head = page.locator(".arrow-head")
     box = head.bounding_box()
@@ -187,7 +183,7 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.mouse.down()
     page.mouse.move(cx + 5, cy - 60, steps=8)
     page.mouse.up()
-    want = math.degrees(math.atan2(5, 60)) - _grid_north(LAT0 + H / 2 / 111_320, LON0)
+    want = math.degrees(math.atan2(5, 60))  # the map is drawn to true north
     assert _direction(page) == pytest.approx(want % 360, abs=2.0)
     fourth = _replanned(page, third)
     # an AB line drawn: two clicks, A then B, to the north-east
@@ -197,10 +193,10 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
         page.mouse.click(x, y)
     page.locator("#ab-line").filter(has_text="AB line set").wait_for()
     a_b = [offset(LAT0, LON0, 5, 5), offset(LAT0, LON0, 25, 25)]
-    assert _direction(page) == pytest.approx(_grid_bearing(*a_b), abs=1.0)
+    assert _direction(page) == pytest.approx(_bearing(*a_b), abs=1.0)
     _replanned(page, fourth)
     # typing a direction drops the AB line
-    page.get_by_label("Sowing direction [deg, clockwise from north]").fill("0")
+    page.get_by_label("Sowing direction [deg, clockwise from true north]").fill("0")
     assert page.locator("#ab-line").inner_text() == ""
 
     # an impossible headland: the error appears next to that input, as you type, in plain

@@ -1,7 +1,6 @@
 from __future__ import annotations
 
 import asyncio
-import math
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
@@ -36,18 +35,8 @@ def _public(row: FieldRow, state: AppState, fld: Field | None = None) -> FieldPu
             "source": row.source,
             "created_at": aware(row.created_at).isoformat(),
             "orthophoto": ortho.public() if ortho is not None else None,
-            "grid_north_deg": round(grid_north_deg(fld), 4),
         },
     )
-
-
-def grid_north_deg(fld: Field) -> float:
-    """The true bearing [deg] of the field's grid north (its UTM zone's, in which
-    `sowing_direction_deg` is measured) at its centroid: what a map drawn to true north must
-    add to a sowing direction to show it."""
-    c = fld.boundary.centroid
-    north = fld.projector.true_bearing(c.x, c.y, math.pi / 2)
-    return north - 360.0 if north > 180.0 else north  # west of true north: negative
 
 
 def _invalid(loc: list[str | int], msg: str) -> RequestValidationError:

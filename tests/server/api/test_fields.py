@@ -20,12 +20,8 @@ def test_a_field_is_stored_and_served_as_a_feature_with_its_area(client: TestCli
     f = r.json()
     assert f["type"] == "Feature" and f["geometry"]["type"] == "Polygon"
     assert f["properties"]["area_m2"] == pytest.approx(2400.0, rel=0.01)  # 40 x 60 m
-    # where its UTM grid's north points, for a map drawn to true north: PROJ's meridian
-    # convergence at the centroid (about 2.1 deg east, 2.7 deg from zone 31's meridian)
-    from pyproj import Proj
-
-    c = Proj("EPSG:32631").get_factors(LON0 + DLON / 2, LAT0 + DLAT / 2)
-    assert f["properties"]["grid_north_deg"] == pytest.approx(c.meridian_convergence, abs=1e-3)
+    # sowing directions are true bearings: the map needs no grid north
+    assert "grid_north_deg" not in f["properties"]
     got = client.get(f"/api/v1/fields/{f['id']}", headers=h).json()
     assert got == f
     assert [x["id"] for x in client.get("/api/v1/fields", headers=h).json()] == [f["id"]]

@@ -39,14 +39,25 @@ def test_a_job_is_planned_at_once_with_its_statistics(client: TestClient) -> Non
     job = r.json()
     assert job["status"] == "planned" and job["legs_total"] > 10
     st = job["stats"]
-    assert st["samples"] > 0 and st["path_length_m"] > 100 and st["coverage"] > 0.9
+    assert st["samples"] > 0 and st["path_length_m"] > 100
+    # sampling, the default: only the lanes with samples, every 4th
+    assert st["mode"] == "sampling" and 0 < st["lanes_driven"] < st["lanes"] / 3
+    whole = {**JOB, "field_id": fid, "mode": "coverage"}
+    covered = client.post("/api/v1/jobs", json=whole, headers=h).json()["stats"]
+    assert covered["mode"] == "coverage" and covered["lanes_driven"] == covered["lanes"]
+    assert covered["coverage"] > 0.9 and covered["samples"] == st["samples"]
+    design = {"spacing_m": 10.0, "across_m": 8.0, "pattern": "staggered"}
+    staggered = {**JOB, "field_id": fid, "sampling": design}
+    r = client.post("/api/v1/jobs/preview", json=staggered, headers=h)
+    assert r.status_code == 200, r.text
+    assert r.json()["stats"]["lanes_driven"] == st["lanes_driven"] / 2
     plan = client.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json()
     assert len(plan["legs"]) == job["legs_total"] and plan["mission_id"]
     gj = client.get(f"/api/v1/jobs/{job['id']}/plan.geojson", headers=h).json()
     assert gj["type"] == "FeatureCollection"
     kinds = {f["properties"]["kind"] for f in gj["features"]}
     assert {"lane", "sample"} <= kinds
-    assert [j["id"] for j in client.get("/api/v1/jobs", headers=h).json()] == [job["id"]]
+    assert job["id"] in [j["id"] for j in client.get("/api/v1/jobs", headers=h).json()]
     listed = client.get("/api/v1/jobs?status=running", headers=h).json()
     assert listed == []
 
@@ -80,6 +91,12 @@ def test_bad_jobs_name_the_field_at_fault(client: TestClient) -> None:
         ({**JOB, "field_id": fid, "speed": 9}, ["body", "speed"]),
         ({**JOB, "field_id": fid, "vehicle_id": "ghost"}, ["body", "vehicle_id"]),
         ({**JOB, "field_id": fid, "sampling": {"spacing_m": 0}}, ["body", "sampling", "spacing_m"]),
+        # closer than the vehicle stops: the planner says so, at its input
+        ({**JOB, "field_id": fid, "sampling": {"spacing_m": 0.05}},
+         ["body", "sampling", "spacing_m"]),
+        ({**JOB, "field_id": fid, "sampling": {"every_lanes": 2, "across_m": 4}},
+         ["body", "sampling"]),
+        ({**JOB, "field_id": fid, "mode": "spraying"}, ["body", "mode"]),
         ({**JOB, "field_id": fid, "start_at": "2027-04-01T06:00:00"}, ["body"]),
         ({**JOB, "field_id": fid, "tractor": True}, ["body", "tractor"]),
     ]  # fmt: skip
