@@ -111,9 +111,16 @@ class Task:
     # where the samples are along each lane (by position in `layout.lanes`): a lane's legs stop
     # at each, so its time depends on the end it is driven from
     stops: Mapping[int, Sequence[float]] = field(default_factory=dict)
+    _lane_s: dict[tuple[int, bool], float] = field(default_factory=dict, compare=False, repr=False)
 
     def lane_s(self, lane: Lane, forward: bool) -> float:
         """How long driving `lane` takes from its way on to its way off, begun at rest."""
+        key = (self.layout.position(lane), forward)
+        if key not in self._lane_s:  # asked for again and again by the search
+            self._lane_s[key] = self._time_lane(lane, forward)
+        return self._lane_s[key]
+
+    def _time_lane(self, lane: Lane, forward: bool) -> float:
         fr = self.layout.frame
         on, off = self.ends.of(lane, forward=forward)
         a, b = fr.along(*on), fr.along(*off)
@@ -282,6 +289,7 @@ class FastestOrder:
 
     def __call__(self, task: Task) -> Route:
         best: tuple[float, list[Visit | LaneVisit]] | None = None
+        within: dict[Visit | LaneVisit, float] = {}
         # connectors only where the sampled lanes alone would have to cross the crop
         extra = _connectors(task) if task.lanes is not None else []
         for connectors in ([], extra):
@@ -299,8 +307,11 @@ class FastestOrder:
             # nearest first as a floor, both timed on their real ways through the headland (the
             # costs above are the search's estimates): never worse than the greedy route
             candidates = [[ch.visit[k] for k in ks] for ks in (order, _greedy(first, between, ch))]
-            for visits in [*candidates, list(GreedyOrder()(task).visits)]:
-                cost = _route_time(task, visits)
+            candidates.append(list(GreedyOrder()(task).visits))
+            for i, visits in enumerate(candidates):
+                if visits in candidates[:i]:
+                    continue
+                cost = _route_time(task, visits, within)
                 if best is None or cost < best[0] - 1e-9:
                     best = (cost, visits)
             assert best is not None
@@ -352,25 +363,36 @@ class FastestOrder:
         return out
 
 
-def _route_time(task: Task, visits: Sequence[Visit | LaneVisit]) -> float:
+def _route_time(
+    task: Task, visits: Sequence[Visit | LaneVisit], within: dict[Visit | LaneVisit, float]
+) -> float:
     """The estimated time of driving `visits` [s]: each move on the headland's own route
     (its corners passed, at rest at its end; ACROSS_THE_CROP_S more for one across the crop)
-    and each lane with its stops."""
-    lanes = [pair for v in visits for pair in v.lanes(task.layout)]
-    on_off = [task.ends.of(lane, forward=fwd) for lane, fwd in lanes]
-    moves = list(
-        zip([task.start] + [off for _, off in on_off[:-1]], [on for on, _ in on_off], strict=True)
-    )
+    and each lane with its stops. `within`: each visit's own time (its lanes and the turns
+    between them), kept across the routes compared."""
+    todo = [v for v in dict.fromkeys(visits) if v not in within]
+    for v in todo:
+        lanes = v.lanes(task.layout)
+        on_off = [task.ends.of(lane, forward=fwd) for lane, fwd in lanes]
+        turns = [(off, on) for (_, off), (on, _) in itertools.pairwise(on_off)]
+        within[v] = _moves_s(task, turns) + sum(task.lane_s(lane, fwd) for lane, fwd in lanes)
+    ways = [v.lanes(task.layout) for v in visits]
+    ons = [task.ends.of(w[0][0], forward=w[0][1])[0] for w in ways]
+    offs = [task.ends.of(w[-1][0], forward=w[-1][1])[1] for w in ways]
+    moves = list(zip([task.start, *offs[:-1]], ons, strict=True))
+    return _moves_s(task, moves) + sum(within[v] for v in visits)
+
+
+def _moves_s(task: Task, moves: list[tuple[Point, Point]]) -> float:
     total = 0.0
+    fr = task.layout.frame
     for (a, b), way in zip(moves, task.ends.headland.routes(moves), strict=True):
         for k in range(1, len(way)):
             last = k == len(way) - 1
             total += task.times.leg_s("turn", math.dist(way[k - 1], way[k]), stops=last,
                                       from_rest=False)  # fmt: skip
-        if not task.ends.joined(a, b):
-            total += ACROSS_THE_CROP_S
-    for lane, fwd in lanes:
-        total += task.lane_s(lane, fwd)
+        if not task.ends.joined(a, b):  # as `_costs` weighs it
+            total += ACROSS_THE_CROP_S * (1.0 + abs(fr.across(*a) - fr.across(*b)))
     return total
 
 
