@@ -16,8 +16,10 @@ from planner import Field, Footprint, local_polygon, plan_mission
 from planner.sampling import grid_samples
 from protocol import VehicleParams
 from protocol.plan import CropSpec, SamplingSpec
+from tests.helpers.plans import ALONG_X
 
-CROP = CropSpec(row_spacing=1.0, sowing_direction_deg=90.0, headland_m=6.0)  # rows along x
+# rows along x, the fields' long side: a true bearing, 2 deg off 90 in this grid (0.5 E, zone 31)
+CROP = CropSpec(row_spacing=1.0, sowing_direction_deg=ALONG_X, headland_m=6.0)
 HOLE = [(480, 280), (520, 280), (520, 320), (480, 320)]
 
 

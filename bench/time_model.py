@@ -179,7 +179,7 @@ def compare() -> list[dict[str, Any]]:
         with tempfile.TemporaryDirectory() as d:
             s = run_field_sim(plan, Path(d), row_spacing=ROW_SPACING, report=lambda m: None)
         est = plan.mission.stats.estimated_time_s
-        sim = float(s["simulated_s"])
+        sim = float(s.simulated_s)
         out.append(
             {
                 "field": name,
@@ -189,8 +189,8 @@ def compare() -> list[dict[str, Any]]:
                 "estimated_s": est,
                 "simulated_s": sim,
                 "error": est / sim - 1.0,
-                "completed": bool(s["completed"]),
-                "photos": f"{s['photos_stored']}/{s['samples_planned']}",
+                "completed": s.completed,
+                "photos": f"{s.photos_stored}/{s.samples_planned}",
             }
         )
     return out

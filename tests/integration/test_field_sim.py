@@ -172,12 +172,18 @@ def test_cli_runs_a_small_field_end_to_end(
 
 @pytest.mark.slow
 def test_nl_field_188_mission_completes_with_every_sample_photographed(tmp_path: Path) -> None:
+    """A sampling mission (the default): only the lanes with samples, every sample
+    photographed, the base's record the plan, and the time the planner said."""
     fld = read_field(FIELDS / "nl_field_188.wkt")
     plan = plan_mission(
         fld,
         CropSpec(row_spacing=0.5, sowing_direction_deg=0.0),
         sampling=SamplingSpec(spacing_m=20.0, every_lanes=4),
     )
+    st = plan.mission.stats
+    assert st.mode == "sampling" and st.lanes_driven is not None
+    assert st.lanes_driven < st.lanes / 3
     summary = run_field_sim(plan, tmp_path, row_spacing=0.5, report=lambda m: None)
-    assert summary.samples_planned == 82
+    assert summary.samples_planned == len(plan.samples) == 85
     _check_outputs(tmp_path, summary.as_json())
+    assert abs(st.estimated_time_s / summary.simulated_s - 1.0) < 0.05
