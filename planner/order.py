@@ -274,20 +274,24 @@ class FastestOrder:
     OR-tools' routing: the cheapest-arc start improved by local search (moves, swaps, 2-opt,
     a visit's other way round) for at most `descent` improving moves (on the 50 ha U-field's
     59 lanes 30 come within 0.01 % of the local optimum in a fifth of the time), then by
-    `improve` solutions of guided
-    local search (0: none; about 4 ms each for 40 lanes), or `rescue` of them when the local
-    optimum still has to cross the crop (unsampled lanes are offered then as ways out of a
-    ring of headland round a hole, and the descent does not always take them). Both stop by
-    themselves or at a solution count, not at a wall time, so the same task gives the same
-    route on any machine; `time_limit_s` only caps a pathological case."""
+    `improve` solutions of guided local search (0: none; about 4 ms each for 40 lanes), or
+    `rescue` of them when the local optimum still has to cross the crop (unsampled lanes are
+    offered then as ways out of a ring of headland round a hole, and the descent does not
+    always take them). Both stop at a solution count, not at a wall time, so the same task
+    gives the same route on any machine; `time_limit_s` only caps a pathological case. Over
+    `largest` visits (the costs are a square matrix, their shortest paths cubic) it drives
+    them nearest first."""
 
     exact_up_to: int = 12
     descent: int = 30  # improving moves at most, the local search's bound
     improve: int = 0
     rescue: int = 100  # guided solutions when the descent still crosses the crop
     time_limit_s: float = 2.0
+    largest: int = 300
 
     def __call__(self, task: Task) -> Route:
+        if len(task.layout.cells if task.lanes is None else task.lanes) > self.largest:
+            return GreedyOrder()(task)
         best: tuple[float, list[Visit | LaneVisit]] | None = None
         within: dict[Visit | LaneVisit, float] = {}
         # connectors only where the sampled lanes alone would have to cross the crop

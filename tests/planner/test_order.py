@@ -24,11 +24,13 @@ from planner import (
     Visit,
     local_polygon,
     plan_mission,
+    read_field,
 )
 from planner.lanes import Layout
 from planner.order import held_karp
 from protocol.plan import PlanOptions, SamplingSpec
 from protocol.potentials import LinePotential
+from tests.helpers.golden import FIELDS
 from tests.helpers.plans import check_plan, crop
 
 # a hole in the middle: cells below, beside (two) and above it
@@ -245,3 +247,18 @@ def test_a_ring_entered_once_is_left_by_another_lane_not_across_the_crop() -> No
     assert all(moves_through_headland(fast))
     assert len(fast.driven(lay)) > len(odd.lanes)  # a connector or two
     assert not all(moves_through_headland(GreedyOrder()(odd)))
+
+
+def test_over_its_largest_problem_the_fastest_order_drives_nearest_first() -> None:
+    seen: list[Task] = []
+
+    def capture(task: Task) -> Route:
+        seen.append(task)
+        return GreedyOrder()(task)
+
+    fld = read_field(FIELDS / "nl_field_188.wkt")
+    plan_mission(fld, crop(direction=30.0), sampling=SamplingSpec(), order=capture)
+    (task,) = seen
+    assert task.lanes is not None and len(task.lanes) > 2
+    assert FastestOrder()(task) != GreedyOrder()(task)  # 4 % faster (bench.ordering)
+    assert FastestOrder(largest=2)(task) == GreedyOrder()(task)
