@@ -45,22 +45,22 @@ class Calibration:
     and fitted by `python -m bench.time_model calibrate` (which prints these)."""
 
     # a lane begun at rest reaches v_ref as a constant acceleration of this would [m/s^2]
-    lane_accel: float = 1.058
-    # steering aligned before a lane begun at rest moves off [s] (fitted to none)
-    align_s: float = 0.0
+    lane_accel: float = 1.293
+    # steering aligned before a lane begun at rest moves off [s]
+    align_s: float = 0.052
     # a stopping lane leg: its fade costs this fraction of fade_length / v_ref more than
     # cruising through it, and it is done this long after [s]
-    fade_factor: float = 2.339
-    rest_s: float = 0.270
+    fade_factor: float = 2.330
+    rest_s: float = 0.316
     # a point move sideways off a lane's end to rest: (length [m], seconds), measured; a
     # spring-damper pull settles in a time that is not linear in the distance
     point_stop: tuple[tuple[float, float], ...] = (
-        (1.0, 2.0), (2.0, 4.56), (3.0, 9.8), (4.0, 10.06), (6.0, 11.18), (8.0, 12.66),
-        (12.0, 16.26), (16.0, 20.12), (24.0, 25.2), (32.0, 31.64), (64.0, 55.78),
+        (1.0, 6.2), (2.0, 7.24), (3.0, 8.2), (4.0, 9.08), (6.0, 11.84), (8.0, 13.88),
+        (12.0, 18.52), (16.0, 23.0), (24.0, 32.24), (32.0, 41.42), (64.0, 78.0),
     )  # fmt: skip
     # a passed corner's leg: speed [m/s] and what passing costs [s]
-    pass_speed: float = 1.309
-    pass_s: float = 0.940
+    pass_speed: float = 0.877
+    pass_s: float = 0.931
 
 
 @dataclass(frozen=True)
