@@ -285,8 +285,10 @@ class FastestOrder:
     exact_up_to: int = 12
     descent: int = 30  # improving moves at most, the local search's bound
     improve: int = 0
-    rescue: int = 100  # guided solutions when the descent still crosses the crop
-    time_limit_s: float = 2.0
+    rescue: int = 40  # guided solutions when the descent still crosses the crop
+    # far beyond what the solution limits take (a second on a loaded machine): a route must
+    # not depend on the machine's speed
+    time_limit_s: float = 10.0
     largest: int = 300
 
     def __call__(self, task: Task) -> Route:
