@@ -307,12 +307,25 @@ class FastestOrder:
                 order = held_karp(first, between, ch.item, ch.items)
             else:
                 order = self._routing(first, between, ch, self.improve)
+                # and from nearest first, when that is the cheaper start
+                seed = _greedy(first, between, ch)
+                if _route_cost(first, between, seed) < _route_cost(first, between, order):
+                    order = self._routing(first, between, ch, self.improve, seed)
                 if connectors and _route_cost(first, between, order) >= ACROSS_THE_CROP_S:
                     # the descent kept a move across the crop: search on, past local optima
                     order = self._routing(first, between, ch, max(self.improve, self.rescue))
             # nearest first as a floor, both timed on their real ways through the headland (the
             # costs above are the search's estimates): never worse than the greedy route
-            candidates = [[ch.visit[k] for k in ks] for ks in (order, _greedy(first, between, ch))]
+            near = _greedy(first, between, ch)
+            searched = [order]
+            # nearest first by the costs, unless it crosses the crop where the search does not
+            if (
+                not _route_cost(first, between, order)
+                < ACROSS_THE_CROP_S
+                <= _route_cost(first, between, near)
+            ):
+                searched.append(near)
+            candidates = [[ch.visit[k] for k in ks] for ks in searched]
             candidates.append(list(GreedyOrder()(task).visits))
             for i, visits in enumerate(candidates):
                 if visits in candidates[:i]:
@@ -327,8 +340,15 @@ class FastestOrder:
         return Route(best[1])
 
     def _routing(
-        self, first: np.ndarray, between: np.ndarray, ch: _Choices, improve: int
+        self,
+        first: np.ndarray,
+        between: np.ndarray,
+        ch: _Choices,
+        improve: int,
+        start: Sequence[int] = (),
     ) -> list[int]:
+        """OR-tools' route over the variants; from `start` (variant indices) when it is
+        given, a route the search then only improves on, else from the cheapest arc."""
         from ortools.constraint_solver import pywrapcp, routing_enums_pb2
 
         n = len(ch.visit)
@@ -358,7 +378,14 @@ class FastestOrder:
             params.local_search_metaheuristic = meta.GREEDY_DESCENT
             params.solution_limit = self.descent
         params.time_limit.FromMilliseconds(round(self.time_limit_s * 1000))
-        sol = model.SolveWithParameters(params)
+        if start:
+            model.CloseModelWithParameters(params)
+            seed = model.ReadAssignmentFromRoutes(
+                [[manager.NodeToIndex(k + 1) for k in start]], True
+            )
+            sol = model.SolveFromAssignmentWithParameters(seed, params)
+        else:
+            sol = model.SolveWithParameters(params)
         if sol is None:
             raise RuntimeError("OR-tools found no route")  # cannot happen: every arc is allowed
         out = []
