@@ -12,11 +12,11 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, Polygon
 
 from agbot.cli import main
-from planner import FieldError, local_polygon, plan_mission, read_field
+from planner import FieldError, local_polygon, plan_mission, read_field, wheel_crossings
 from protocol.mission import Mission
-from protocol.plan import SamplingSpec
+from protocol.plan import PlanOptions, SamplingSpec
 from tests.helpers.golden import FIELDS  # copies of ../shared/fields (see their README)
-from tests.helpers.plans import P, check_plan, crop
+from tests.helpers.plans import ALONG_X, P, check_plan, crop
 from vehicle_agent.control.potentials import evaluate, layout_of
 
 REAL = [
@@ -27,25 +27,43 @@ REAL = [
 ]
 
 
+@pytest.mark.parametrize("mode", ["coverage", "sampling"])
 @pytest.mark.parametrize("direction", [30.0, 100.0])
 @pytest.mark.parametrize(("name", "kw", "ha"), REAL)
-def test_real_fields_plan(name, kw, ha, direction):
+def test_real_fields_plan(name, kw, ha, direction, mode):
     fld = read_field(FIELDS / name, **kw)
     if name.startswith("at_"):
         assert fld.area_m2 / 1e4 == pytest.approx(ha - 0.044, abs=0.02)  # zone3 subtracted
     else:
         assert fld.area_m2 / 1e4 == pytest.approx(ha, abs=0.01)
-    plan = plan_mission(fld, crop(direction), sampling=SamplingSpec(spacing_m=20, every_lanes=4))
+    plan = plan_mission(
+        fld,
+        crop(direction),
+        sampling=SamplingSpec(spacing_m=20, every_lanes=4),
+        options=PlanOptions(mode=mode),
+    )
     stats = check_plan(plan)
-    assert stats.coverage > 0.99
+    assert stats.mode == mode
+    if mode == "coverage":
+        assert stats.coverage > 0.99 and stats.lanes_driven == stats.lanes
+    else:  # every 4th lane, and a few more only as ways out of a ring round a hole
+        sampled = {s.lane for s in plan.samples}
+        assert len(sampled) <= stats.lanes_driven <= len(sampled) + 6
+        assert stats.lanes_driven < 0.3 * stats.lanes
     assert stats.samples > 20
-    assert stats.wheel_crossings_in_crop == 0
+    if mode == "sampling":
+        assert stats.wheel_crossings_in_crop == 0
+    else:  # only where no headland joins two cells (ee_field_130 at 30 deg pinches one off)
+        for piece in plan.pieces:
+            if wheel_crossings([piece], plan.layout, P):
+                assert piece.kind == "transition"
+                assert name == "ee_field_130.wkt" and direction == 30.0
     Mission.model_validate_json(plan.mission.model_dump_json())  # the JSON round-trips
 
 
 def test_a_rectangle_is_one_cell_crossed_nowhere_and_covered():
     fld = local_polygon([(0, 0), (100, 0), (100, 60), (0, 60)])
-    plan = plan_mission(fld, crop(direction=90.0, spacing=1.0))  # rows along x (east)
+    plan = plan_mission(fld, crop(direction=ALONG_X, spacing=1.0))  # rows along x
     stats = check_plan(plan)
     assert stats.cells == 1 and stats.wheel_crossings_in_crop == 0
     assert stats.lanes == 52  # 60 m - 2 x 4 m headland, 1 m lanes
@@ -57,7 +75,7 @@ def test_holes_split_lanes_and_are_never_crossed():
     fld = local_polygon(
         [(0, 0), (120, 0), (120, 80), (0, 80)], holes=[[(50, 30), (70, 30), (70, 50), (50, 50)]]
     )
-    plan = plan_mission(fld, crop(direction=90.0, spacing=0.5))
+    plan = plan_mission(fld, crop(direction=ALONG_X, spacing=0.5))
     stats = check_plan(plan)
     assert stats.cells >= 3  # below, beside (two) and above the hole
     hole = Polygon([(50, 30), (70, 30), (70, 50), (50, 50)])
@@ -143,7 +161,7 @@ def test_adaptive_sampling_goes_where_the_prior_says(tmp_path):
     prior = read_prior(tmp_path / "prior.geojson", wgs)
     plan = plan_mission(
         fld,
-        crop(direction=90.0),
+        crop(direction=ALONG_X),
         sampling=SamplingSpec(spacing_m=10, budget=30, min_separation_m=5),
         prior=prior,
     )
@@ -242,6 +260,13 @@ def test_bad_options_name_the_problem(tmp_path, capsys, args, message):
          "--headland: nothing is left to crop"),
         (["--feature", "border", "--row-spacing", "0.5", "--speed", "2.5"],
          "--speed: speed 2.5 m/s is over"),
+        (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "0.05"],
+         "--sample-spacing: samples 0.05 m apart are closer than the vehicle's stopping"),
+        (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "0.2",
+          "--sample-every-lanes", "1"],
+         "--sample-spacing: the sample design asks for over 10000 samples (the limit)"),
+        (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "900"],
+         "--sample-spacing: the sample design places no sample"),
     ],
 )  # fmt: skip
 def test_cli_names_the_flag_a_planner_error_is_about(tmp_path, capsys, args, message):
@@ -269,6 +294,8 @@ def test_cli_writes_the_mission_and_the_geojson_contract(tmp_path):
             "100",
             "--entry",
             "15.1440,48.1250",
+            "--mode",
+            "coverage",
             "--out",
             str(tmp_path / "m.json"),
             "--geojson",
@@ -318,3 +345,31 @@ def test_plan_is_deterministic_and_its_id_follows_its_content():
     b = plan_mission(fld, crop()).mission
     c = plan_mission(fld, crop(direction=31.0)).mission
     assert a.mission_id == b.mission_id != c.mission_id
+
+
+def test_the_sample_design_and_the_mode_from_the_command_line(tmp_path, capsys):
+    """Lanes about 6 m apart, staggered; coverage drives every lane with the same samples."""
+    base = ["plan", str(FIELDS / "nl_field_188.wkt"), "--row-spacing", "0.5",
+            "--sowing-direction-deg", "0", "--sample-spacing", "15"]  # fmt: skip
+    out = {}
+    for name, extra in [
+        ("every6", ["--sample-every-lanes", "6"]),
+        ("across6", ["--sample-across", "6.3", "--sample-pattern", "staggered"]),
+        ("coverage", ["--sample-across", "6.3", "--sample-pattern", "staggered",
+                      "--mode", "coverage"]),
+    ]:  # fmt: skip
+        assert main([*base, *extra, "--out", str(tmp_path / f"{name}.json")]) == 0
+        out[name] = Mission.model_validate_json((tmp_path / f"{name}.json").read_text())
+    assert "sampling: " in capsys.readouterr().out
+    a, b, c = out["every6"].stats, out["across6"].stats, out["coverage"].stats
+    assert a.mode == b.mode == "sampling" and c.mode == "coverage"
+    assert a.lanes_driven == b.lanes_driven < c.lanes_driven == c.lanes  # 6.3 m: 6 lanes
+    assert b.samples == c.samples
+    # staggered: the sampled lanes' grids alternate by half the spacing
+    ids = {w.id for w in out["across6"].waypoints if w.kind == "sample"}
+    plain = {w.id for w in out["every6"].waypoints if w.kind == "sample"}
+    assert ids != plain and ids & plain
+    code = main([*base, "--sample-every-lanes", "6", "--sample-across", "6",
+                 "--out", str(tmp_path / "x.json")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and "--sample-every-lanes and --sample-across" in err
