@@ -25,7 +25,13 @@ import numpy as np
 from protocol.mission import MissionLeg
 from transport import Callbacks, Handle
 from vehicle_agent.control.manual import ManualInput
-from vehicle_agent.platforms.base import LiveTuning, ManualDriving, Photo, PlatformTelemetry
+from vehicle_agent.platforms.base import (
+    LiveTuning,
+    ManualDriving,
+    Photo,
+    PlatformTelemetry,
+    settled,
+)
 
 
 class Steppable(ManualDriving, LiveTuning, Protocol):
@@ -198,10 +204,13 @@ class RealtimePlatform:
             self.inner.begin_leg(leg)
             self._interrupted = False
             end = self.inner.time + budget_s
-            while self.inner.leg_end() is None and self.inner.time < end and not self._interrupted:
+            while not self._done(leg) and self.inner.time < end and not self._interrupted:
                 self._check()
                 self._ticked.wait(1.0)
-            return self.inner.leg_end()
+            return self.inner.leg_end() if self._done(leg) else None
+
+    def _done(self, leg: MissionLeg) -> bool:
+        return self.inner.leg_end() is not None and settled(leg, self.inner.speed)
 
     def tick(self) -> None:
         """Wait for the loop's next tick."""

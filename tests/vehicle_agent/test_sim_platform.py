@@ -25,7 +25,10 @@ def _plan() -> Plan:
 def test_the_synthetic_rows_are_where_the_planner_put_them() -> None:
     plan = _plan()
     w = world_for(plan.mission.legs, row_spacing=0.5, track=VehicleParams().track)
-    assert w.heading == pytest.approx(plan.layout.frame.heading)
+    # the same direction: the lane's heading is atan2's, the planner's frame is not wrapped
+    assert math.remainder(w.heading - plan.layout.frame.heading, math.tau) == pytest.approx(
+        0.0, abs=1e-9
+    )
     assert w.row_spacing == 0.5
     for off in plan.layout.row_offsets:
         k = (off - w.row_offsets[0]) / 0.5

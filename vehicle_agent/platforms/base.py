@@ -17,6 +17,16 @@ from vehicle_agent.estimation.simple import Estimate
 
 Wheels = tuple[float, float, float, float]
 
+# a sample is photographed only below this speed [m/s] (`AtRest`'s default): a lane leg is done
+# when its length is travelled, which may be while the fading pull still slows the vehicle
+PHOTO_REST_MPS = 0.05
+
+
+def settled(leg: MissionLeg, speed: float) -> bool:
+    """Whether a completed `leg` may be handed back: at once, unless it has a sample to
+    photograph and the vehicle is not at rest yet (the brake holds it meanwhile)."""
+    return not leg.actions or speed <= PHOTO_REST_MPS
+
 
 @dataclass(frozen=True)
 class Photo:
@@ -115,7 +125,9 @@ class Platform(Protocol):
     def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
         """Drive `leg` to its end; the time it was completed, or None if it was not within
         `budget_s`. Asked again for the same leg, it goes on driving it (or, if it is done,
-        returns its completion time); a different leg while one is unfinished is an error."""
+        returns its completion time); a different leg while one is unfinished is an error.
+        A leg with a sample returns only once the vehicle is at rest (`settled`): the camera
+        photographs at rest."""
         ...
 
     def tick(self) -> None:

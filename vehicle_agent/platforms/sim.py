@@ -20,7 +20,7 @@ from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
-from vehicle_agent.platforms.base import Photo, PlatformTelemetry
+from vehicle_agent.platforms.base import Photo, PlatformTelemetry, settled
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
 from vehicle_agent.sim.sensors import SensorConfig
@@ -89,9 +89,12 @@ class SimPlatform:
         self.begin_leg(leg)
         end = self.time + budget_s
         self._interrupted = False
-        while self.leg_end() is None and self.time < end and not self._interrupted:
+        while not self._done(leg) and self.time < end and not self._interrupted:
             self.tick()
-        return self.leg_end()
+        return self.leg_end() if self._done(leg) else None
+
+    def _done(self, leg: MissionLeg) -> bool:
+        return self.leg_end() is not None and settled(leg, self.speed)
 
     @property
     def tick_late_s(self) -> float:
