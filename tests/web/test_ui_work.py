@@ -21,11 +21,6 @@ from tests.helpers.rasters import checker_geotiff
 from .conftest import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from .test_ui import CONTRAST_JS
 
-# not yet passed: the run hung in a Playwright call at a step not localised in the session
-# that wrote it (faulthandler shows only Playwright's loop); skipped so as not to hang the
-# suite, until that step is found
-pytestmark = pytest.mark.skip(reason="hangs at a step not yet localised (see docs/ui.md)")
-
 LAT0, LON0 = 51.985, 5.665
 SIZES = [("laptop", (1366, 768)), ("tablet", (820, 1180))]
 
@@ -196,7 +191,8 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
         "() => [0, 0.3, 0.5, 1].map(t => weedColour(2 + 4 * t, false, 2, 6))"
         ".concat([weedColour(0.4, true, 0, 1)])"
     )
-    want = [colormaps["YlOrRd"](t) for t in (0, 0.3, 0.5, 1)] + [colormaps["Greys"](0.4)]
+    # floats: a colormap called with an int takes it as an index into its 256 colours
+    want = [colormaps["YlOrRd"](t) for t in (0.0, 0.3, 0.5, 1.0)] + [colormaps["Greys"](0.4)]
     for g, w in zip(got, want, strict=True):
         rgb = [int(v) for v in g[4:-1].split(",")]
         assert max(abs(a - round(255 * b)) for a, b in zip(rgb, w[:3], strict=False)) <= 3, (g, w)
