@@ -130,14 +130,20 @@ function failed(e) {
   showNote(`No plan: ${details.length ? details.map(plainError).join("; ") : e.message}`);
 }
 
+const selectedId = () => (state.currentJob ? state.currentJob.id : null);
+
+// a preview 100 ms after the last change; it replaces the job selected when it was asked
+// for (the farmer changed the form over it), never one selected since (a job clicked while
+// the field's preview was on its way stays selected)
 function schedulePreview() {
   clearTimeout(previewTimer);
-  previewTimer = setTimeout(() => safe(preview, "job-error")(), 100);
+  const over = selectedId();
+  previewTimer = setTimeout(() => safe(preview, "job-error")(over), 100);
 }
 
 // the plan of the form as it is, in place of a selected job's
-async function preview() {
-  if (!state.fieldId) return;
+async function preview(over) {
+  if (!state.fieldId || selectedId() !== over) return;
   const seq = ++previewSeq,
     t0 = performance.now();
   const local = localErrors();
@@ -152,7 +158,7 @@ async function preview() {
   $("preview-stats").textContent = "planning…";
   try {
     const p = await api("/jobs/preview", { method: "POST", body: jobBody() });
-    if (seq !== previewSeq) return;
+    if (seq !== previewSeq || selectedId() !== over) return;
     showFormErrors(null);
     showNote(null);
     if (state.currentJob) deselectJob();
@@ -161,7 +167,7 @@ async function preview() {
     const ms = Math.round(performance.now() - t0);
     $("preview-stats").textContent = `Preview: ${statsText(p.stats)} (planned in ${ms} ms)`;
   } catch (e) {
-    if (seq !== previewSeq) return;
+    if (seq !== previewSeq || selectedId() !== over) return;
     $("preview-stats").textContent = "";
     showFormErrors(e);
     if (e.status === 422) failed(e);
