@@ -8,6 +8,9 @@ STAMP := $(VENV)/.installed
 ACCEL := vehicle_agent/_accel/sources.json
 # Debian's chromium for the browser tests (Playwright drives it; no browser download)
 CHROMIUM := /usr/bin/chromium
+# both cores: most tests wait on real-time loops, sockets and a browser; a file's tests stay
+# together on one worker so that module fixtures (a server, a browser page) start once
+XDIST ?= -n 2 --dist loadfile
 ACCEL_SRC := $(filter-out vehicle_agent/_accel/%,$(wildcard vehicle_agent/*.py vehicle_agent/*/*.py))
 
 .PHONY: demo test lint typecheck unit bench scenarios clean
@@ -40,8 +43,8 @@ typecheck: $(STAMP)
 	$(BIN)/mypy
 
 unit: $(STAMP) $(ACCEL) $(CHROMIUM)
-	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest
-	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest -m slow
+	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest $(XDIST)
+	AGBOT_REQUIRE_ACCEL=1 $(BIN)/pytest $(XDIST) -m slow
 
 test: lint typecheck unit
 

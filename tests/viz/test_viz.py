@@ -108,7 +108,7 @@ def test_lane_error_is_the_offset_from_the_lane_line() -> None:
     assert lane_error(m, _tel(0.0, x, y, leg.seq)) == pytest.approx(0.03, abs=1e-9)
 
 
-def _until(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+def _until(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
     deadline = time.time() + timeout
     while not cond() and time.time() < deadline:
         time.sleep(0.02)
@@ -134,6 +134,9 @@ def test_the_joystick_drives_only_in_manual_mode_and_while_a_browser_is_connecte
         teleop_hz=20.0,
     )
     page = browser.new_page()
+    # viser's client is a large bundle drawing WebGL in software: on a loaded machine its first
+    # frames take tens of seconds, and the behaviour, not the speed, is what is under test
+    page.set_default_timeout(120_000)
     try:
         page.goto(f"http://localhost:{server.get_port()}")
         assert _until(lambda: len(server.get_clients()) == 1)
