@@ -1,6 +1,12 @@
 """The fixed-rate control loop on its own thread, and a platform adapter that runs a steppable
 platform (the simulator, or the CAN hardware) on it in wall-clock time.
 
+A simulated platform runs in lockstep with its controller (as flight-stack simulators run
+their autopilots): its time advances one control period per tick and only when the tick has
+run, so the wall clock only paces it (the real-time factor drops on a busy machine, the run's
+result does not change) and a late tick is no stall: the loop-stall watchdog sees its
+lateness only on hardware, whose plant does not wait.
+
 The loop wakes at absolute deadlines (`t0 + k * period`, so lateness never accumulates),
 steps the platform under a lock, and measures each tick: how late it woke (jitter) and
 whether the tick's work ran past the next deadline (an overrun; the loop then skips to the
@@ -37,7 +43,10 @@ from vehicle_agent.platforms.base import (
 class Steppable(ManualDriving, LiveTuning, Protocol):
     """What the loop needs of a platform: one tick at a time (SimPlatform, CanPlatform), and
     the capabilities the loop passes on (both platforms have them; the camera is split into a
-    pose taken under the loop's lock and a render outside it)."""
+    pose taken under the loop's lock and a render outside it). `lockstep`: its time advances
+    only by its ticks (a simulator), not by the wall clock (hardware)."""
+
+    lockstep: bool
 
     @property
     def time(self) -> float: ...
@@ -193,7 +202,9 @@ class RealtimePlatform:
 
     @property
     def tick_late_s(self) -> float:
-        return self.loop.last_late_s
+        """How late the last tick came for the plant: never, in lockstep (a simulated plant
+        waits for its tick); on hardware, the wall clock's lateness."""
+        return 0.0 if self.inner.lockstep else self.loop.last_late_s
 
     def _check(self) -> None:
         if self.loop.error is not None:

@@ -138,6 +138,9 @@ class MissionAgent:
     _teleop: tuple[ManualInput, float] | None = None
     _manual_sent: ManualInput | None = None
     _slip: bool = False
+    # the base's last answer as the link stamped it, and the platform's time when it was seen
+    _answer: float = 0.0
+    _answer_t: float = 0.0
 
     def __post_init__(self) -> None:
         self.supervisor = Supervisor(self.safety)
@@ -148,8 +151,8 @@ class MissionAgent:
         self._tuning = p if isinstance(p, LiveTuning) else None
         self._camera = p if isinstance(p, SampleCamera) else None
         self._ticks = p.on_tick(self._tick)
-        self._next_tel = self._next_hb = self._t_start = self.platform.time
-        self.link.last_answer = self.link.clock()
+        self._next_tel = self._next_hb = self._t_start = self._answer_t = self.platform.time
+        self.link.last_answer = self._answer = self.link.clock()
 
     @property
     def seq(self) -> int | None:
@@ -237,7 +240,7 @@ class MissionAgent:
         sup = self.supervisor
         sup.update(
             t,
-            link_age_s=self.link.clock() - self.link.last_answer,
+            link_age_s=self._link_age(t),
             gps_ok=bool(tel.gps_ok),
             position_sigma=float(tel.position_sigma),
             inside_fence=self._fence is None or self._fence.contains(tel.x, tel.y),
@@ -261,6 +264,16 @@ class MissionAgent:
             )
             self.link.publish(msg)
             self._telemetry(msg)
+
+    def _link_age(self, t: float) -> float:
+        """How long the base has not answered: the shorter on the link's clock and on the
+        platform's. A simulation slower than real time (a busy machine) spaces its heartbeats
+        further apart in wall time, one faster spaces an answer's round trip further apart in
+        simulated time; neither is a lost link. On a vehicle the two clocks are one."""
+        answer, wall_age = self.link.last_answer, self.link.clock() - self.link.last_answer
+        if answer != self._answer:  # a new answer, seen now: it came wall_age ago
+            self._answer, self._answer_t = answer, t - max(wall_age, 0.0)
+        return min(wall_age, t - self._answer_t)
 
     def _commands(self) -> None:
         ok: bool

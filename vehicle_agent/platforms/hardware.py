@@ -41,6 +41,8 @@ log = logging.getLogger(__name__)
 
 
 class CanPlatform:
+    lockstep = False  # the plant runs on the wall clock: a late tick is late for the vehicle
+
     def __init__(
         self,
         first: MissionLeg,

@@ -32,7 +32,10 @@ _MAX_S = 24 * 3600.0
 
 class SimPlatform:
     """The simulator as a platform with every capability (`ManualDriving`, `LiveTuning`,
-    `SampleCamera`); `sim.tel` holds the true-state telemetry."""
+    `SampleCamera`); `sim.tel` holds the true-state telemetry. In lockstep: the plant steps
+    one control period per control tick, whatever the wall clock does."""
+
+    lockstep = True
 
     def __init__(
         self,
