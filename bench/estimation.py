@@ -123,19 +123,26 @@ def run() -> dict[str, Any]:
     return out
 
 
-def report(res: dict[str, Any]) -> str:
-    lines = [
-        f"estimation, median (worst) of {len(SEEDS)} seeds, harsh sensors, static friction on",
-        f"{'figure':26s}{'goal':>8s}" + "".join(f"{n:>26s}" for n in ESTIMATORS),
-    ]
-    for k, goal in GOALS.items():
+def goal_table(res: dict[str, Any], names: list[str], goals: dict[str, float]) -> list[str]:
+    """A header and a row per figure: its goal, then per column of `names` the median and
+    the worst (`res[name][figure]`, `res[name]["worst"][figure]`) and whether it is met."""
+    lines = [f"{'figure':26s}{'goal':>8s}" + "".join(f"{n:>26s}" for n in names)]
+    for k, goal in goals.items():
         row = f"{k:26s}{'<= ' + format(goal, 'g'):>8s}"
-        for n in ESTIMATORS:
+        for n in names:
             med, worst = res[n][k], res[n]["worst"][k]
             ok = " ok" if worst <= goal else " MISS"
             row += f"{med:>12.3f} ({worst:8.3f}){ok:5s}"
         lines.append(row)
-    lines.append("step_us: controller plus estimator per tick, median over every tick of the runs")
+    return lines
+
+
+def report(res: dict[str, Any]) -> str:
+    lines = [
+        f"estimation, median (worst) of {len(SEEDS)} seeds, harsh sensors, static friction on",
+        *goal_table(res, list(ESTIMATORS), GOALS),
+        "step_us: controller plus estimator per tick, median over every tick of the runs",
+    ]
     return "\n".join(lines)
 
 

@@ -30,6 +30,7 @@ from vehicle_agent import accel
 from vehicle_agent.model.dynamics import slope_force
 from vehicle_agent.model.kinematics import choose_pair
 from vehicle_agent.platforms import can_frames as cf
+from vehicle_agent.platforms.gps_time import DAY_S
 from vehicle_agent.platforms.nmea import sentences
 from vehicle_agent.sim.plant import Loads, PlantState
 from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
@@ -164,7 +165,10 @@ class FakeVehicle:
             )
         text = ""
         if r.gps is not None:
-            text += sentences(self.projector, x=r.gps.x, y=r.gps.y, vx=r.gps.vx, vy=r.gps.vy)
+            # stamped, as a receiver does, with the UTC time of the fix (its latency ago)
+            utc = (time.time() - (t - r.gps.t_valid)) % DAY_S
+            g = r.gps
+            text += sentences(self.projector, x=g.x, y=g.y, vx=g.vx, vy=g.vy, utc=utc)
         if r.compass is not None or r.gyro is not None:
             text += sentences(self.projector, theta=r.compass, omega=r.gyro)
         if r.tilt is not None:

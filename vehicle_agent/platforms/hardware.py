@@ -5,7 +5,10 @@ Each control tick: take every feedback frame that has arrived (steering encoders
 tachometers, the ground-speed radar) and every NMEA sentence (RTK fix, course and speed,
 heading, rate of turn, pitch and roll),
 update the estimator, run the autopilot, and send each wheel its steering reference and
-propulsion voltage (`can_frames`). Until every wheel has reported once, the wheels are sent
+propulsion voltage (`can_frames`). A GPS fix goes to the estimator with the time it was
+valid, from the receiver's own UTC stamp (`gps_time`: the PPS edge where there is one, else
+the system clock's filtered offset), so its latency is compensated. Until every wheel has
+reported once, the wheels are sent
 disabled commands. A wheel whose feedback stops for `feedback_timeout_s` is a fault: the
 platform stops (propulsion off) and says so in its telemetry. The sample camera is a
 `vehicle_agent.platforms.camera.Camera` (an HTTP snapshot or a capture command); with none
@@ -35,6 +38,7 @@ from vehicle_agent.estimation.readings import GpsFix, Readings
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.platforms.camera import Camera, CameraError
+from vehicle_agent.platforms.gps_time import PpsSource, ReceiverClock
 from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
 
 log = logging.getLogger(__name__)
@@ -55,9 +59,13 @@ class CanPlatform:
         clock: Callable[[], float] = time.monotonic,
         feedback_timeout_s: float = 0.2,
         camera: Camera | None = None,
+        pps: PpsSource | None = None,
+        utc_now: Callable[[], float] | None = time.time,
     ) -> None:
         """`start`: the initial estimate (GPS and compass correct it as they come);
-        `camera`: the sample camera."""
+        `camera`: the sample camera; `pps`: the GPS receiver's pulse per second, if wired;
+        `utc_now`: the vehicle's UTC clock (None: not to be trusted; without a PPS either,
+        fixes are stamped on arrival)."""
         self.params = params = params or VehicleParams()
         self.bus = bus
         self.nmea = nmea
@@ -86,6 +94,7 @@ class CanPlatform:
         self._camera = camera
         self._ticked = Callbacks[[float]]()
         self._grad: tuple[float, float, float] | None = None
+        self.gps_clock = ReceiverClock(clock=lambda: self.time, utc_now=utc_now, pps=pps)
 
     # --- the loop's side -------------------------------------------------------------------------
 
@@ -99,6 +108,7 @@ class CanPlatform:
 
     def tick(self) -> None:
         t = self.time
+        self.gps_clock.sample()
         self._read_bus(t)
         taken = self.nmea.poll(t)
         ready = all(f is not None for f in self.feedback)
@@ -160,7 +170,9 @@ class CanPlatform:
         rtk = st.quality in RTK_QUALITIES and st.fix_t is not None and t - st.fix_t < 1.0
         gps = None
         if "GGA" in taken and rtk and st.x is not None and st.y is not None:
-            gps = GpsFix(t, st.x, st.y, st.vx, st.vy)
+            # valid at the receiver's time of the fix, not when it came (its latency)
+            valid = t if st.fix_utc is None else self.gps_clock.fix_time(st.fix_utc, t)
+            gps = GpsFix(valid, st.x, st.y, st.vx, st.vy)
         return Readings(
             t,
             gps,

@@ -1,8 +1,9 @@
 """GPS and compass input as NMEA 0183 sentences on a serial line (thesis section 2.1.4: RTK
 GPS, a compass and a gyro).
 
-Sentences read: GGA (position, fix quality: 4 is RTK fixed, 5 RTK float), VTG (course and
-speed over ground, for the velocity), HDT (true heading from the compass), ROT (rate of
+Sentences read: GGA (position, fix quality: 4 is RTK fixed, 5 RTK float, and the fix's UTC
+time), RMC (the fix's UTC time, course and speed), VTG (course and speed over ground, for
+the velocity), HDT (true heading from the compass), ROT (rate of
 turn from the gyro) and the Honeywell HMR3000's proprietary PTNTHPR (heading, pitch and roll
 from its tilt sensor, thesis table 2.3: pitch positive nose up, roll positive right side
 down; a field whose status is not N, normal, is not used). Positions become the mission's
@@ -20,6 +21,7 @@ from typing import Any, Protocol
 import pynmea2  # type: ignore[import-untyped]
 
 from geo import Projector
+from vehicle_agent.platforms.gps_time import DAY_S, seconds_of_day
 
 log = logging.getLogger(__name__)
 RTK_QUALITIES = (4, 5)
@@ -41,6 +43,7 @@ class NmeaState:
     y: float | None = None
     quality: int = 0
     fix_t: float | None = None
+    fix_utc: float | None = None  # the newest fix's own UTC time [s of day] (GGA, RMC)
     vx: float = 0.0
     vy: float = 0.0
     heading: float | None = None  # local angle [rad], counter-clockwise from east
@@ -101,11 +104,14 @@ class NmeaReader:
                         float(msg.longitude), float(msg.latitude)
                     )
                     st.fix_t = t
+                    st.fix_utc = _utc(msg)
+            elif kind == "RMC":
+                if msg.status != "A":
+                    return None  # the receiver says the fix is void
+                st.fix_utc = _utc(msg)
+                st.vx, st.vy = _velocity(float(msg.spd_over_grnd or 0.0) * 1.852, msg.true_course)
             elif kind == "VTG":
-                kmh = float(msg.spd_over_grnd_kmph or 0.0)
-                course = math.radians(float(msg.true_track or 0.0))
-                v = kmh / 3.6
-                st.vx, st.vy = v * math.sin(course), v * math.cos(course)
+                st.vx, st.vy = _velocity(float(msg.spd_over_grnd_kmph or 0.0), msg.true_track)
             elif kind == "HDT":
                 st.heading = math.pi / 2 - math.radians(float(msg.heading))
                 st.heading_t = t
@@ -140,6 +146,25 @@ class NmeaReader:
         return "HPR"
 
 
+def _utc(msg: Any) -> float | None:
+    stamp = msg.timestamp
+    return seconds_of_day(stamp) if stamp is not None else None
+
+
+def _velocity(kmh: float, course_deg: Any) -> tuple[float, float]:
+    """(east, north) [m/s] of a speed over ground and a true course [deg]."""
+    course = math.radians(float(course_deg or 0.0))
+    v = kmh / 3.6
+    return v * math.sin(course), v * math.cos(course)
+
+
+def _hhmmss(seconds_of_day: float) -> str:
+    s = round(seconds_of_day % DAY_S, 2) % DAY_S
+    h, rest = divmod(s, 3600.0)
+    m, sec = divmod(rest, 60.0)
+    return f"{int(h):02d}{int(m):02d}{sec:05.2f}"
+
+
 def _nmea(body: str) -> str:
     cs = 0
     for ch in body:
@@ -158,10 +183,10 @@ def sentences(
     omega: float | None = None,
     tilt: tuple[float, float] | None = None,
     quality: int = 4,
-    utc: str = "120000.00",
+    utc: float = 43200.0,
 ) -> str:
     """NMEA sentences for a pose in the local frame (a GPS receiver and a compass would
-    send these; the fake wheel-controller rig does)."""
+    send these; the fake wheel-controller rig does); `utc`: the fix's time [s of day]."""
     out = []
     if x is not None and y is not None:
         lon, lat = projector.point_to_wgs84(x, y)
@@ -170,7 +195,7 @@ def sentences(
         lon_s = f"{int(lo):03d}{(lo - int(lo)) * 60:010.7f}"
         out.append(
             _nmea(
-                f"GPGGA,{utc},{lat_s},{'N' if lat >= 0 else 'S'},{lon_s},"
+                f"GPGGA,{_hhmmss(utc)},{lat_s},{'N' if lat >= 0 else 'S'},{lon_s},"
                 f"{'E' if lon >= 0 else 'W'},{quality},12,0.8,10.0,M,46.0,M,1.0,0000"
             )
         )
