@@ -36,10 +36,13 @@ from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.loop import RealtimePlatform
 from vehicle_agent.platforms.camera import Camera, CommandCamera, HttpSnapshotCamera
+from vehicle_agent.platforms.gps_time import SysfsPps
 from vehicle_agent.platforms.hardware import CanPlatform
 from vehicle_agent.platforms.nmea import NmeaReader
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.safety import SafetyConfig
+
+PPS_EXAMPLE = "/sys/class/pps/pps0/assert"
 
 if TYPE_CHECKING:
     from vehicle_agent.platforms.sim import SimPlatform
@@ -62,6 +65,7 @@ class AgentOptions:
     can_channel: str = "can0"
     nmea_port: str = "/dev/ttyUSB0"  # or a pyserial URL (socket://host:port, loop://)
     nmea_baud: int = 115200
+    pps: Path | None = None  # the GPS receiver's PPS device's assert file (PPS_EXAMPLE)
     camera_url: str | None = None  # the sample camera: an HTTP snapshot URL ...
     camera_command: str | None = None  # ... or a capture command naming {out}
     viz_port: int | None = None  # the live 3D view (viser) on this port
@@ -210,6 +214,11 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
     except (serial.SerialException, ValueError) as e:
         bus.shutdown()
         raise AgentError(f"NMEA {opts.nmea_port}: {e}") from None
+    if opts.pps is not None and not opts.pps.is_file():
+        bus.shutdown()
+        port.close()
+        raise AgentError(f"--pps {opts.pps}: no such file (a PPS device's, e.g. {PPS_EXAMPLE})")
+    pps = SysfsPps(opts.pps) if opts.pps is not None else None
     return CanPlatform(
         mission.legs[nxt],
         bus=bus,
@@ -218,6 +227,7 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
         params=opts.params,
         hz=opts.hz,
         camera=camera,
+        pps=pps,
     )
 
 

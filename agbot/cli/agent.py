@@ -37,6 +37,11 @@ def add_parser(sub: Subparsers) -> None:
     ag.add_argument("--can-channel", default="can0", help="hardware: CAN channel")
     ag.add_argument("--nmea-port", default="/dev/ttyUSB0", help="hardware: GPS/compass serial")
     ag.add_argument("--nmea-baud", type=int, default=115200)
+    ag.add_argument(
+        "--pps",
+        help="hardware: the GPS receiver's PPS device, e.g. /sys/class/pps/pps0/assert (fixes "
+        "are timed by its edge; without it, by the system clock)",
+    )
     ag.add_argument("--camera-url", help="hardware: the sample camera's HTTP snapshot URL")
     ag.add_argument(
         "--camera-command",
@@ -104,6 +109,7 @@ def agent_options(args: argparse.Namespace) -> AgentOptions:
         can_channel=args.can_channel,
         nmea_port=args.nmea_port,
         nmea_baud=args.nmea_baud,
+        pps=Path(args.pps) if args.pps else None,
         camera_url=args.camera_url,
         camera_command=args.camera_command,
         viz_port=args.viz_port if args.viz else None,

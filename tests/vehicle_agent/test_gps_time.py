@@ -5,6 +5,8 @@ estimator's latency compensation works on the hardware platform as in the simula
 from __future__ import annotations
 
 import math
+import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,7 +18,7 @@ from bench.cases import circle
 from geo import Projector
 from protocol.potentials import ArcPotential
 from vehicle_agent.estimation.readings import GpsFix, Readings
-from vehicle_agent.platforms.gps_time import DAY_S, ReceiverClock
+from vehicle_agent.platforms.gps_time import DAY_S, ReceiverClock, ShiftedPps, SysfsPps
 from vehicle_agent.platforms.nmea import NmeaReader, sentences
 from vehicle_agent.sim.analysis import arc_errors
 from vehicle_agent.sim.simulator import Simulation
@@ -156,3 +158,16 @@ def test_nmea_fixes_timed_by_the_receiver_have_no_latency_bias_on_a_circle() -> 
         assert w.rc.untimed == 0 and w.rc.via == how
     late_radial, late_heading, _ = _circle_bias("arrival")
     assert late_radial > 0.02 and late_heading > 0.2
+
+
+def test_a_linux_pps_devices_edge_is_read_onto_the_platforms_clock(tmp_path: Path) -> None:
+    """/sys/class/pps/ppsN/assert holds the kernel's stamp of the newest edge on the system
+    clock and its sequence number; an edge 0.3 s ago is 0.3 s ago on the platform's clock."""
+    assert_file = tmp_path / "assert"
+    pps = ShiftedPps(SysfsPps(assert_file, clock=time.monotonic), t0=time.monotonic() - 5.0)
+    assert pps.edge() is None  # no device
+    assert_file.write_text("0.000000000#0\n")
+    assert pps.edge() is None  # no edge yet
+    assert_file.write_text(f"{time.time() - 0.3:.9f}#42\n")
+    edge = pps.edge()
+    assert edge is not None and abs(edge - 4.7) < 0.01

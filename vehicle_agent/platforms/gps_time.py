@@ -39,16 +39,28 @@ def _wrap_day(s: float) -> float:
 
 
 class PpsSource(Protocol):
-    """The receiver's pulse per second: the newest edge, on the platform's clock [s]."""
+    """The receiver's pulse per second: the newest edge [s], on the clock it is read against
+    (for `CanPlatform`, the `clock` it is given: `time.monotonic`)."""
 
     def edge(self) -> float | None: ...
 
 
 @dataclass
+class ShiftedPps:
+    """A pulse put on a clock that starts `t0` later (the platform's time from its start)."""
+
+    pps: PpsSource
+    t0: float
+
+    def edge(self) -> float | None:
+        e = self.pps.edge()
+        return None if e is None else e - self.t0
+
+
+@dataclass
 class SysfsPps:
     """A Linux PPS device's newest assert edge (/sys/class/pps/ppsN/assert, the kernel's
-    time stamp on the system clock), put on `clock` (the platform's: `time.monotonic` less
-    its start)."""
+    time stamp on the system clock), put on `clock`."""
 
     path: Path = Path("/sys/class/pps/pps0/assert")
     clock: Callable[[], float] = time.monotonic

@@ -38,7 +38,7 @@ from vehicle_agent.estimation.readings import GpsFix, Readings
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.platforms.camera import Camera, CameraError
-from vehicle_agent.platforms.gps_time import PpsSource, ReceiverClock
+from vehicle_agent.platforms.gps_time import PpsSource, ReceiverClock, ShiftedPps
 from vehicle_agent.platforms.nmea import RTK_QUALITIES, NmeaReader
 
 log = logging.getLogger(__name__)
@@ -63,7 +63,8 @@ class CanPlatform:
         utc_now: Callable[[], float] | None = time.time,
     ) -> None:
         """`start`: the initial estimate (GPS and compass correct it as they come);
-        `camera`: the sample camera; `pps`: the GPS receiver's pulse per second, if wired;
+        `camera`: the sample camera; `pps`: the GPS receiver's pulse per second, if wired
+        (its edges on `clock`);
         `utc_now`: the vehicle's UTC clock (None: not to be trusted; without a PPS either,
         fixes are stamped on arrival)."""
         self.params = params = params or VehicleParams()
@@ -94,7 +95,11 @@ class CanPlatform:
         self._camera = camera
         self._ticked = Callbacks[[float]]()
         self._grad: tuple[float, float, float] | None = None
-        self.gps_clock = ReceiverClock(clock=lambda: self.time, utc_now=utc_now, pps=pps)
+        self.gps_clock = ReceiverClock(
+            clock=lambda: self.time,
+            utc_now=utc_now,
+            pps=ShiftedPps(pps, self._t0) if pps is not None else None,
+        )
 
     # --- the loop's side -------------------------------------------------------------------------
 
