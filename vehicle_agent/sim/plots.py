@@ -126,7 +126,8 @@ def path_figure(res: SimResult, every_s: float = 2.0) -> Figure:
     ax.set_xlabel("x (east) [m]")
     ax.set_ylabel("y (north) [m]")
     ax.set_title(_title(res, "the path, legs numbered"), fontsize=9)
-    ax.legend(loc="best", fontsize=7, framealpha=0.85)
+    # below the axes: the path fills them
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=3, fontsize=7)
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
     return fig
@@ -135,7 +136,7 @@ def path_figure(res: SimResult, every_s: float = 2.0) -> Figure:
 def plot_path(res: SimResult, path: Path, every_s: float = 2.0) -> None:
     """`path_figure` as a PNG."""
     fig = path_figure(res, every_s)
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
     plt.close(fig)
 
 
