@@ -2,9 +2,10 @@
 live, fed from the bridge's telemetry and events (the scene code is the agent's `--viz`,
 `viz`, which builds on protocol messages only).
 
-One job is shown at a time; a dropdown picks it when several run. The view only watches: the
-operator's commands go through the API (`POST /jobs/{id}/commands`), where the job's status
-is kept.
+One job is shown at a time; a dropdown picks it when several run. Once none runs, the last one
+shown stays (its field, plan and the path driven), marked ended and fed no more, until another
+starts. The view only watches: the operator's commands go through the API
+(`POST /jobs/{id}/commands`), where the job's status is kept.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from viz import LiveView
 
 log = logging.getLogger(__name__)
 NONE = "(no job running)"
+ENDED = " (ended)"  # after the label of the job still shown once it has ended
 
 
 @dataclass(frozen=True)
@@ -49,6 +51,7 @@ class BaseView:
         self._jobs_of = jobs
         self._jobs: dict[str, ViewedJob] = {}
         self.current: ViewedJob | None = None
+        self.ended = False  # the job shown has ended: kept on screen, fed no more
         self.live: LiveView | None = None
         self._lock = threading.RLock()
         self._picker: viser.GuiDropdownHandle[str] | None = None
@@ -60,22 +63,27 @@ class BaseView:
     def feed(self, vehicle: str, msg: Telemetry | Event) -> None:
         """A bridge listener: the shown vehicle's messages go to its view."""
         live, cur = self.live, self.current
-        if live is not None and cur is not None and cur.vehicle == vehicle:
+        if live is not None and cur is not None and cur.vehicle == vehicle and not self.ended:
             live.feed(msg)
 
     def refresh(self) -> None:
-        """Ask for the running jobs; show the newest if the shown one has ended."""
+        """Ask for the running jobs; show the newest if the shown one has ended, or keep it
+        (ended) when none runs."""
         jobs = self._jobs_of()
         with self._lock:
             ids = {j.job_id for j in jobs}
             if ids == set(self._jobs):
                 return
             self._jobs = {j.job_id: j for j in jobs}
+            assert self._picker is not None
             if self.current is not None and self.current.job_id in ids:
-                assert self._picker is not None  # only the choices change, not the scene
-                self._picker.options = [j.label for j in jobs]
-            else:
-                self._show(jobs[0] if jobs else None)
+                self._picker.options = [j.label for j in jobs]  # the choices, not the scene
+            elif jobs:
+                self._show(jobs[0])
+            elif self.current is not None:
+                self.ended = True
+                self._picker.options = [self.current.label + ENDED]
+                self._picker.value = self.current.label + ENDED  # type: ignore[misc]  # viser's setter, unseen by mypy
 
     def close(self) -> None:
         self._stop.set()
@@ -113,6 +121,7 @@ class BaseView:
         self.server.scene.reset()
         self.server.gui.reset()
         self.current = job
+        self.ended = False
         self._build_gui(list(self._jobs.values()))
         if job is not None:
             self.live = LiveView(

@@ -37,6 +37,7 @@ _SAMPLE_COLOURS: dict[SampleState, tuple[int, int, int]] = {
     "current": (255, 170, 0),
     "photographed": (40, 160, 60),
 }
+PLOT_PADDING = (14, 24, 0, 0)  # a live chart's padding (top, right, bottom, left) [px]
 _KIND_COLOURS = {"lane": (60, 110, 220), "turn": (150, 90, 200), "transition": (120, 120, 120)}
 
 
@@ -286,7 +287,11 @@ class FieldView:
                 *tuple(uplot.Series(label=label, stroke=colour) for label, colour in lines),
             )
             zeros = tuple(np.zeros(1) for _ in series)
-            return g.add_uplot(zeros, series, title=title, aspect=2.0, scales=x_not_time)
+            # viser's default top padding is 0: the top tick's label and a curve at the
+            # range's top were cut off (a wider aspect keeps the panel as tall as before)
+            return g.add_uplot(
+                zeros, series, title=title, aspect=2.4, scales=x_not_time, padding=PLOT_PADDING
+            )
 
         with g.add_folder("Live"):
             speed = plot("speed [m/s]", ("speed", "blue"), ("v_ref", "gray"))

@@ -1,6 +1,6 @@
 """The base station's 3D view: the running job's field and vehicle from the bridge's messages,
-the newest job shown, a dropdown to pick among several, nothing shown once none runs; and the
-app serving it on its port."""
+the newest job shown, a dropdown to pick among several, the last one kept (ended) once none
+runs; and the app serving it on its port."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import viser
 
 from protocol.messages import Event
 from protocol.vehicle import VehicleParams
-from server.viewer import NONE, BaseView, ViewedJob
+from server.viewer import ENDED, NONE, BaseView, ViewedJob
 from vehicle_agent.sim.harness import free_port
 
 from ..integration.conftest import small_plan
@@ -71,10 +71,26 @@ def test_the_running_job_is_shown_live_and_others_are_picked(server: viser.Viser
         # the shown one ends: the other is shown; none runs: nothing is
         running.remove(b)
         view.refresh()
-        assert view.current == a
+        assert view.current == a and view.live is not None
+        live = view.live
+        for k in range(3):
+            view.feed("av01", _tel(0.1 * k, 1.0 + 0.1 * k, 2.0, seq=0))
+        assert _wait(lambda: len(live.vehicle.trail_points) == 3)
+        # none runs: the last one shown stays (field, plan, path driven), ended, fed no more
         running.clear()
         view.refresh()
-        assert view.current is None and view.live is None
+        assert view.current == a and view.live is live and view.ended
+        assert view._picker.options == (a.label + ENDED,)
+        assert view._picker.value == a.label + ENDED
+        assert len(live.vehicle.trail_points) == 3
+        assert server.scene.get_handle_by_name("/field/boundary") is not None
+        view.feed("av01", _tel(1.0, 5.0, 2.0, seq=0))
+        time.sleep(0.3)
+        assert len(live.vehicle.trail_points) == 3
+        # a new job: shown, live
+        running.append(b)
+        view.refresh()
+        assert view.current == b and not view.ended and view.live is not live
     finally:
         view.close()
 

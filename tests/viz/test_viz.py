@@ -90,6 +90,9 @@ def test_the_view_follows_telemetry_and_colours_photographed_samples(
             "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop",
         }  # fmt: skip
         assert [r[0] for r in view.plots.rows] == [1.0]  # the plots got the telemetry
+        # room above each chart for its top tick's label and a curve at its top
+        for chart in (view.plots.speed, view.plots.lane, view.plots.kd):
+            assert chart.padding is not None and chart.padding[0] >= 10
         assert view.vehicle.arrow.points.shape == (1, 2, 3)  # the gradient drawn
     finally:
         view.close()
