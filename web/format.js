@@ -68,6 +68,9 @@ export function stopBanner(stops) {
   return { what, todo, reason: worst };
 }
 
+// a state of charge (0..1) in words, or null when the vehicle reports none
+export const batteryText = (b) => (b === null || b === undefined ? null : `battery ${Math.round(b * 100)} %`);
+
 // a vehicle's line in the list: connected or when last seen, its battery and job
 export function vehicleText(v, now = Date.now()) {
   let seen = "never connected";
@@ -76,7 +79,7 @@ export function vehicleText(v, now = Date.now()) {
     const s = Math.max(0, (now - Date.parse(v.last_seen)) / 1000);
     seen = `last seen ${s < 90 ? `${Math.round(s)} s` : s < 5400 ? `${Math.round(s / 60)} min` : `${Math.round(s / 3600)} h`} ago`;
   }
-  const battery = v.battery === null || v.battery === undefined ? "battery –" : `battery ${Math.round(v.battery * 100)} %`;
+  const battery = batteryText(v.battery) || "battery –";
   const job = v.job_name ? `on ${v.job_name}` : "no job";
   return `${v.name} (${v.id}): ${seen}, ${battery}, ${job}`;
 }

@@ -4,7 +4,7 @@
 // (an arrow on its heading, its trail) and its alerts.
 import { api, jobEvents } from "./api.js";
 import { $, el, replaceOptions, safe } from "./dom.js";
-import { plainError, vehicleText } from "./format.js";
+import { batteryText, plainError, vehicleText } from "./format.js";
 import { map, vehicleLayer } from "./map.js";
 import { set, state } from "./state.js";
 
@@ -12,7 +12,7 @@ export const FINAL = ["done", "aborted", "failed"]; // a job's statuses with no 
 const TRAIL_MAX = 20000; // points kept of a vehicle's trail
 const ALERTS_MAX = 20;
 
-// each watched job's { events, vehicle, marker, line } by its id
+// each watched job's { events, vehicle, marker, line, battery } by its id
 export const watches = new Map();
 let followed = null; // the selected job's watch (or a trail of its own, off the map)
 
@@ -99,6 +99,7 @@ export function watch(job, onProgress) {
   const w = {
     vehicle: job.vehicle_id,
     marker: null,
+    battery: null, // its charge in words, as last shown
     line: L.polyline([], { color: "#d04000", weight: 2, pmIgnore: true }).addTo(vehicleLayer),
     events: jobEvents(job.id),
   };
@@ -130,11 +131,13 @@ export function watch(job, onProgress) {
 // the selected job's vehicle: its watch, opened if need be (`onProgress` as for watch)
 export function follow(job, onProgress) {
   followed = watch(job, onProgress);
+  $("job-battery").textContent = followed.battery ? `Vehicle ${followed.battery}` : "";
 }
 
 // the job `id` selected: its watch if it has one
 export function selectWatch(id) {
   followed = watches.get(id) || { line: L.polyline([]), marker: null };
+  $("job-battery").textContent = followed.battery ? `Vehicle ${followed.battery}` : "";
 }
 
 export const followedTrail = () => followed;
@@ -161,6 +164,7 @@ function moveVehicle(w, t) {
     showVehicles(); // it can be found now
   }
   w.marker.setLatLng(at);
+  showBattery(w, batteryText(t.battery));
   // the glyph points east: turn it to the heading
   w.marker.getElement().firstChild.style.transform = `rotate(${t.heading_deg - 90}deg)`;
   w.marker.getElement().dataset.mode = t.mode;
@@ -169,6 +173,15 @@ function moveVehicle(w, t) {
   w.line.addLatLng(at);
   // followed: kept in view, panned only when it nears the edge (the farmer may zoom)
   if (state.following === w.vehicle && !map.getBounds().pad(-0.2).contains(at)) map.panTo(at);
+}
+
+// the vehicle's charge by its name on the map and, for the selected job, in its panel;
+// written only when the whole percent changes
+function showBattery(w, text) {
+  if (text === w.battery) return;
+  w.battery = text;
+  w.marker.setTooltipContent(text ? `${w.vehicle || "vehicle"} · ${text}` : w.vehicle || "vehicle");
+  if (w === followed) $("job-battery").textContent = text ? `Vehicle ${text}` : "";
 }
 
 // the newest alert first, the oldest past ALERTS_MAX dropped

@@ -46,6 +46,31 @@ def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ())
     heartbeat(base.settings, creds, mode="stopped" if reasons else "idle", reasons=reasons)
 
 
+def _telemetry(base: Base, creds: dict[str, Any], *, battery: float) -> None:
+    """The vehicle's telemetry with its state of charge, over the app's router for a second
+    (the router may take its new credentials a moment later)."""
+    import time
+
+    from protocol.keys import VehicleKeys
+    from protocol.messages import Telemetry
+    from tests.server.api.conftest import vehicle_session
+    from vehicle_agent.link.agent_link import AgentLink
+
+    session = vehicle_session(base.settings, creds)
+    link = AgentLink(session, VehicleKeys(base.settings.farm, creds["zenoh_user"]))
+    try:
+        for k in range(10):
+            link.publish(Telemetry(
+                t=0.1 * k, mode="running", x=2.0, y=2.0, theta=0.0, speed=0.0,
+                beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
+                gps_ok=True, position_sigma=0.01, battery=battery,
+            ))  # fmt: skip
+            time.sleep(0.1)
+    finally:
+        link.close()
+        session.close()
+
+
 def _fields(base: Base) -> dict[str, Any]:
     """Two fields, the older one in another country; the newer."""
     base.call("/api/v1/fields", {"name": "far away", "boundary": _rect(40.0, -3.7, 50, 50)})
@@ -164,6 +189,10 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     resume.click()
     page.wait_for_timeout(300)
     assert page.locator("#command-error").inner_text() == ""
+    # its state of charge, as its telemetry reports it: by its name on the map, in the panel
+    _telemetry(base, creds, battery=0.734)
+    page.locator(".leaflet-tooltip").filter(has_text="av01 · battery 73 %").wait_for()
+    page.locator("#job-battery").filter(has_text="Vehicle battery 73 %").wait_for()
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"work-{name}.png"))
 
