@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 
-from .conftest import SHOTS, Base, Console, draw_polygon, log_in, offset
+from .conftest import SHOTS, Base, Console, draw_polygon, log_in, offset, px
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 LAT0, LON0 = 52.0, 5.6
@@ -93,7 +93,7 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     page.get_by_label("Field name").fill("strip")
     page.get_by_role("button", name="Save the field").click()
     page.locator("#fields button").filter(has_text="strip").wait_for()
-    page.get_by_label("Sowing direction [deg, clockwise from north]").fill("90")
+    page.get_by_label("Sowing direction [deg, clockwise from true north]").fill("90")
     page.get_by_label("Headland [m]").fill("3")
     page.get_by_label("Sample every [m]").fill("8")
     page.get_by_label("on every n-th lane").fill("3")
@@ -149,11 +149,13 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     page.get_by_label("show the uncertainty").uncheck()
     page.locator(".legend").filter(has_text="weed cover").wait_for()
 
-    # a sample clicked: its photo (decoded by the browser) and its analysis
-    page.evaluate(
-        "() => { planLayer.getLayers().find(l => l.feature.properties.kind === 'sample')"
-        ".fire('click'); }"
-    )
+    # a sample clicked with the mouse where it is on the screen (over the weed map's cells):
+    # its photo (decoded by the browser) and its analysis
+    shot = page.evaluate("() => samplePoints().find(s => s.photographed)")
+    page.evaluate("([lat, lng]) => map.setView([lat, lng], 21)", [shot["lat"], shot["lng"]])
+    page.wait_for_timeout(400)
+    page.mouse.click(*px(page, shot["lat"], shot["lng"]))
+    page.locator(".sample-popup img").wait_for()
     img = page.locator("#sample img")
     img.wait_for()
     page.wait_for_function("() => document.querySelector('#sample img').naturalWidth > 0")

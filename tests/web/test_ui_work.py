@@ -46,7 +46,9 @@ def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ())
     heartbeat(base.settings, creds, mode="stopped" if reasons else "idle", reasons=reasons)
 
 
-def _telemetry(base: Base, creds: dict[str, Any], *, battery: float) -> None:
+def _telemetry(
+    base: Base, creds: dict[str, Any], *, battery: float, at: tuple[float, float] = (2.0, 2.0)
+) -> None:
     """The vehicle's telemetry with its state of charge, over the app's router for a second
     (the router may take its new credentials a moment later)."""
     import time
@@ -61,7 +63,7 @@ def _telemetry(base: Base, creds: dict[str, Any], *, battery: float) -> None:
     try:
         for k in range(10):
             link.publish(Telemetry(
-                t=0.1 * k, mode="running", x=2.0, y=2.0, theta=0.0, speed=0.0,
+                t=0.1 * k, mode="running", x=at[0], y=at[1], theta=0.0, speed=0.0,
                 beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
                 gps_ok=True, position_sigma=0.01, battery=battery,
             ))  # fmt: skip
@@ -145,7 +147,11 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.reload()
     page.get_by_text("boss").wait_for()
     entry = page.locator("#jobs button").filter(has_text="spring survey")
+    page.evaluate("() => map.setView([40.0, -3.7], 12)")  # looking at the other field
     entry.click()
+    page.wait_for_function(
+        "() => map.getZoom() >= 18 && map.getBounds().contains(planLayer.getBounds().getCenter())"
+    )
     page.locator("#job-stats").filter(has_text="h:min").wait_for()
     stats = page.locator("#job-stats").inner_text()
     assert " m to drive" in stats and " samples" in stats and "% of the battery" in stats
@@ -193,6 +199,20 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     _telemetry(base, creds, battery=0.734)
     page.locator(".leaflet-tooltip").filter(has_text="av01 · battery 73 %").wait_for()
     page.locator("#job-battery").filter(has_text="Vehicle battery 73 %").wait_for()
+    assert "h:min left" in page.locator("#job-progress").inner_text()  # the time remaining
+    # found with the mouse from the list, and followed as it drives out of view
+    page.evaluate("() => map.setView([40.0, -3.7], 12)")
+    page.get_by_role("button", name="Find Robot one on the map").click()
+    page.wait_for_function(
+        "() => map.getZoom() >= 19 && map.getBounds().contains(trail.marker.getLatLng())"
+    )
+    page.evaluate("() => map.setZoom(21)")
+    _telemetry(base, creds, battery=0.73, at=(38.0, 28.0))  # the field's far corner
+    page.wait_for_function(
+        "() => map.getBounds().contains(trail.marker.getLatLng())"
+        " && trail.marker.getLatLng().distanceTo(L.latLng(map.getCenter())) < 25"
+    )
+    page.get_by_role("button", name="Find Robot one on the map").click()  # "Following": off
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"work-{name}.png"))
 
