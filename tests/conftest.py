@@ -8,6 +8,8 @@ import pytest
 from hypothesis import HealthCheck, settings
 
 from protocol.transport import ZenohEndpoints
+from tests.helpers.chromium import headless_chromium
+from tests.helpers.links import parties
 from transport import Link, Loopback, LoopbackLink, ZenohLink
 from vehicle_agent.sim.harness import free_port
 
@@ -24,32 +26,11 @@ settings.register_profile(
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
-CHROMIUM = os.environ.get("AGBOT_CHROMIUM", "/usr/bin/chromium")
-
-
 @pytest.fixture(scope="session")
 def browser() -> Iterator[Browser]:
     """Debian's chromium under Playwright (the Makefile installs it; never downloaded)."""
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as pw:
-        b = pw.chromium.launch(
-            executable_path=CHROMIUM, args=["--headless", "--no-sandbox", "--disable-gpu"]
-        )
+    with headless_chromium() as b:
         yield b
-        b.close()
-
-
-def _parties(make: Callable[[], Link]) -> Iterator[Callable[[], Link]]:
-    opened: list[Link] = []
-
-    def open_link() -> Link:
-        opened.append(make())
-        return opened[-1]
-
-    yield open_link
-    for link in reversed(opened):
-        link.close()
 
 
 @pytest.fixture
@@ -64,11 +45,11 @@ def router() -> Iterator[str]:
 @pytest.fixture
 def zenoh_links(router: str) -> Iterator[Callable[[], Link]]:
     """Opens another client of `router` on each call (all closed after the test)."""
-    yield from _parties(lambda: ZenohLink(ZenohEndpoints(mode="client", connect=[router])))
+    yield from parties(lambda: ZenohLink(ZenohEndpoints(mode="client", connect=[router])))
 
 
 @pytest.fixture
 def loopback_links() -> Iterator[Callable[[], Link]]:
     """Opens another party on one in-process loopback on each call (closed after the test)."""
     loopback = Loopback()
-    yield from _parties(lambda: LoopbackLink(loopback))
+    yield from parties(lambda: LoopbackLink(loopback))

@@ -8,11 +8,10 @@ import time
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Telemetry
 from server.bridge import Bridge
+from tests.helpers.missions import FARM, mission
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.link.mission_loop import run_mission
-
-from .conftest import FARM, mission
 
 
 def test_a_mission_completes_over_zenoh_and_the_record_equals_the_plan(zenoh_links, tmp_path):

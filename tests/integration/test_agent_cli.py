@@ -14,9 +14,8 @@ from collections.abc import Callable
 from pathlib import Path
 
 from server.bridge import Bridge
+from tests.helpers.missions import FARM, small_plan
 from transport import Link
-
-from .conftest import FARM, small_plan
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 

@@ -18,6 +18,7 @@ from planner.mission import Plan
 from protocol.keys import Topic, VehicleKeys
 from protocol.messages import Command, CommandName, Teleop, encode
 from server.bridge import Bridge
+from tests.helpers.missions import FARM, small_plan
 from transport import Link
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
@@ -25,8 +26,6 @@ from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.harness import start_pose
 from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
-
-from .conftest import FARM, small_plan
 
 V = TELEMETRY_COLUMNS.index("v")
 Open = Callable[[], Link]

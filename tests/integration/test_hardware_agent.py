@@ -24,10 +24,9 @@ from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from server.bridge import Bridge
+from tests.helpers.missions import FARM
 from transport import Link
 from vehicle_agent.sim.analysis import wheel_lane_offsets
-
-from .conftest import FARM
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 

@@ -12,6 +12,7 @@ from planner.mission import Plan
 from protocol.keys import VehicleKeys
 from protocol.mission import MissionLeg
 from server.bridge import Bridge
+from tests.helpers.missions import FARM, small_plan
 from transport import Handle, Link
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
@@ -26,8 +27,6 @@ from vehicle_agent.platforms.base import (
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.sim.harness import start_pose
-
-from .conftest import FARM, small_plan
 
 
 class DriveOnly:

@@ -17,9 +17,8 @@ from typing import Any
 
 import pytest
 
+from tests.helpers.api import rectangle
 from vehicle_agent.sim.harness import free_port
-
-from ..server.api.conftest import rectangle
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 TOKEN = "restart-test-token"

@@ -33,7 +33,7 @@ finite = st.floats(-1e6, 1e6, allow_nan=False)
 
 
 def _a_mission():
-    from ..integration.conftest import mission
+    from tests.helpers.missions import mission
 
     return mission(12)
 

@@ -16,10 +16,9 @@ from PIL import Image
 from server.app import create_app
 from server.core.config import Settings
 from server.tiles import MBTiles, TilesError, build_mbtiles, tile_bounds
+from tests.helpers.api import ADMIN_TOKEN
 from tests.helpers.rasters import checker_geotiff
 from vehicle_agent.sim.harness import free_port
-
-from .api.conftest import ADMIN_TOKEN
 
 LON, LAT = 5.6650, 51.9850
 

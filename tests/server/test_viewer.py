@@ -15,9 +15,9 @@ import viser
 from protocol.messages import Event
 from protocol.vehicle import VehicleParams
 from server.viewer import NONE, BaseView, ViewedJob
+from tests.helpers.missions import small_plan
 from vehicle_agent.sim.harness import free_port
 
-from ..integration.conftest import small_plan
 from ..viz.test_viz import _tel
 
 WHEELS = [w.position for w in VehicleParams().wheels]

@@ -17,12 +17,12 @@ from protocol.transport import ZenohEndpoints
 from server.app import create_app
 from server.core.config import Settings
 from server.zenoh_access import Credentials, access_control, loopback
+from tests.helpers.api import ADMIN_TOKEN, farmer, rectangle
 from transport import LinkError, ZenohLink
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.sim.harness import free_port
 
 from ..viz.test_viz import _tel
-from .api.conftest import ADMIN_TOKEN, farmer, rectangle
 
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 

@@ -16,10 +16,9 @@ import viser
 
 from protocol.messages import Event, Mode, Telemetry, Teleop
 from protocol.vehicle import VehicleParams
+from tests.helpers.missions import small_plan
 from vehicle_agent.sim.harness import free_port
 from viz import LiveView, lane_error
-
-from ..integration.conftest import small_plan
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser

@@ -11,7 +11,7 @@ from typing import Any
 
 import pytest
 
-from .conftest import REPO, SHOTS, Base, Console, draw_polygon, log_in, offset, px
+from tests.helpers.browser import REPO, SHOTS, Base, Console, draw_polygon, log_in, offset, px
 
 LAT0, LON0 = 52.0, 5.6  # the drawn field's south-west corner
 W, H = 40.0, 24.0  # its size, east and north [m]

@@ -19,7 +19,7 @@ from typing import Any
 
 import pytest
 
-from .conftest import SHOTS, Base, Console, draw_polygon, log_in, offset
+from tests.helpers.browser import SHOTS, Base, Console, draw_polygon, log_in, offset
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 LAT0, LON0 = 52.0, 5.6

@@ -15,10 +15,10 @@ from typing import Any
 import httpx2
 import pytest
 
+from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from tests.helpers.photos import soil_photo
 from tests.helpers.rasters import checker_geotiff
 
-from .conftest import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from .test_ui import CONTRAST_JS
 
 # not yet passed: the run hung in a Playwright call at a step not localised in the session
@@ -46,7 +46,7 @@ def _rect(lat: float, lon: float, w: float, h: float) -> dict[str, Any]:
 
 
 def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ()) -> None:
-    from tests.server.api.conftest import heartbeat
+    from tests.helpers.api import heartbeat
 
     heartbeat(base.settings, creds, mode="stopped" if reasons else "idle", reasons=reasons)
 

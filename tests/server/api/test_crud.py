@@ -12,8 +12,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from server import crud
 from server.core.db import transaction
 from server.models import JobRow
-
-from .conftest import rectangle
+from tests.helpers.api import rectangle
 
 
 def _at(day: int) -> datetime:

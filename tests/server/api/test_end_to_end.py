@@ -16,8 +16,7 @@ import pytest
 from fastapi.testclient import TestClient
 
 from protocol.mission import Mission
-
-from .conftest import admin_headers, farmer, heartbeat, sim_vehicle, wait_done
+from tests.helpers.api import admin_headers, farmer, heartbeat, sim_vehicle, wait_done
 
 FIELDS = Path(__file__).resolve().parents[2] / "data" / "fields"
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from .conftest import DLAT, DLON, LAT0, LON0, farmer, rectangle
+from tests.helpers.api import DLAT, DLON, LAT0, LON0, farmer, rectangle
 
 FIELDS = Path(__file__).resolve().parents[2] / "data" / "fields"
 

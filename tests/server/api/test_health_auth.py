@@ -12,8 +12,7 @@ from fastapi.testclient import TestClient
 
 from server.app import create_app
 from server.core.config import Settings
-
-from .conftest import admin_headers, farmer, login
+from tests.helpers.api import admin_headers, farmer, login
 
 
 def test_health_names_the_database(client: TestClient, db_url: str) -> None:

@@ -15,8 +15,7 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from protocol.mission import Mission
-
-from .conftest import admin_headers, farmer, heartbeat, rectangle, sim_vehicle, wait_done
+from tests.helpers.api import admin_headers, farmer, heartbeat, rectangle, sim_vehicle, wait_done
 
 
 def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path: Any) -> None:

@@ -12,8 +12,7 @@ from fastapi.testclient import TestClient
 
 from server.app import create_app
 from server.core.config import Settings
-
-from .conftest import admin_headers, farmer, heartbeat, rectangle
+from tests.helpers.api import admin_headers, farmer, heartbeat, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip

@@ -13,9 +13,8 @@ from server.core.db import transaction
 from server.photos import PhotoStore
 from server.schemas import JobCreate
 from server.stored import mission_of
+from tests.helpers.api import rectangle
 from tests.helpers.photos import soil_photo
-
-from .conftest import rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip

@@ -15,9 +15,8 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.core.config import Settings
 from server.photos import PhotoStore
+from tests.helpers.api import farmer, rectangle
 from tests.helpers.photos import soil_photo
-
-from .conftest import farmer, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip

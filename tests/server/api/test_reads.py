@@ -15,9 +15,8 @@ from sqlalchemy import event
 
 from protocol.messages import LegDone
 from server import supervisor
+from tests.helpers.api import admin_headers, farmer, heartbeat, rectangle
 from tests.helpers.photos import soil_photo
-
-from .conftest import admin_headers, farmer, heartbeat, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip

@@ -21,9 +21,8 @@ from schemathesis.specs.openapi.checks import ignored_auth, response_schema_conf
 
 from server.app import create_app
 from server.core.config import Settings
+from tests.helpers.api import ADMIN_TOKEN, rectangle
 from vehicle_agent.sim.harness import free_port
-
-from .conftest import ADMIN_TOKEN, rectangle
 
 AUTH = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 

@@ -1,5 +1,4 @@
-"""Shared by the integration tests: small planned missions (the links and the Zenoh router
-are the root conftest's fixtures)."""
+"""Small planned missions, for the integration tests and others."""
 
 from __future__ import annotations
 
