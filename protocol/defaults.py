@@ -1,5 +1,5 @@
-"""The project's tuned leg defaults (README "Where this project adds to the printed thesis",
-docs/controller.md).
+"""The project's tuned leg defaults (docs/model.md "Where this project adds to the printed
+thesis", docs/controller.md).
 
 Shared by the planner's missions and the simulator's scenarios so both drive the same way.
 """

@@ -1,7 +1,7 @@
 """Zenoh key expressions: `agbot/<farm>/<vehicle>/<topic>`.
 
 Ids are lower-case letters, digits, `-` and `_` (no `/`, `*`, `$` or `?`, which mean something
-to Zenoh). The table in the README gives each key's direction, rate, payload and QoS.
+to Zenoh). docs/protocol.md tabulates each key's direction, rate, payload and QoS.
 """
 
 from __future__ import annotations

@@ -19,7 +19,7 @@ if TYPE_CHECKING:
 
 _CONTROLLER_KEYS = set(ControllerSettings.model_fields)
 
-# The project's tuned defaults per leg type (see README "Tuning"); a scenario overrides any.
+# The project's tuned defaults per leg type (docs/model.md); a scenario overrides any.
 LEG_DEFAULTS: dict[str, dict[str, Any]] = {
     "point": {**d.POINT_POTENTIAL, **d.POINT_CONTROLLER, "tolerance": d.POINT_TOLERANCE},
     "line": {**d.LINE_POTENTIAL, **d.PATH_CONTROLLER, "tolerance": d.PATH_TOLERANCE},
