@@ -74,7 +74,8 @@ class Frame2:
 def rows_per_lane(track: float, row_spacing: float) -> int:
     n = track / row_spacing
     k = round(n)
-    if k < 1 or abs(n - k) > 1e-6 * max(1.0, n):
+    # an absolute tolerance: one relative to n would take any tiny spacing
+    if k < 1 or abs(n - k) > 1e-6:
         choices = ", ".join(f"{track / i:.4g}" for i in range(1, 5))
         raise FieldError(
             f"row spacing {row_spacing:g} m is not the vehicle's track ({track:g} m) divided by a "

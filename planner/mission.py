@@ -18,6 +18,7 @@ from planner.field import Field, FieldError
 from planner.headland import Clearance, Footprint, Headland, headland_strip, lane_ends
 from planner.lanes import Layout, Point, crop_layout, cropped_area
 from planner.legs import Legs, PathPiece, build_legs
+from planner.limits import PlanLimits
 from planner.order import FastestOrder, Order, Task
 from planner.sampling import Prior, Sample, place_samples
 from planner.stats import mission_stats
@@ -50,16 +51,20 @@ def plan_mission(
     entry: Point | None = None,
     prior: Prior | None = None,
     order: Order = FastestOrder(),  # noqa: B008 (frozen and stateless: safe to share)
+    limits: PlanLimits = PlanLimits(),  # noqa: B008 (frozen)
 ) -> Plan:
     """Plan the whole field. `entry` is the field access point in the local frame (default: the
     boundary's first vertex); `order` picks the order of cells and lanes. In sampling mode
     (`options.mode`; the default when `sampling` is given) only the lanes that hold samples
-    are driven, in coverage mode every lane."""
+    are driven, in coverage mode every lane. `limits` bound the work: estimated and checked
+    before anything is built, and the time checked between the stages."""
     params = params or VehicleParams()
     options = options or PlanOptions()
     mode: MissionMode = options.mode or ("sampling" if sampling is not None else "coverage")
     _check_feasible(fld, params, options)
     _check_sampling(sampling, params, options, mode)
+    limits.check(fld, crop, track=params.track, sampling=sampling)
+    deadline = limits.deadline()
     fp = Footprint.of(params)
     clearance = Clearance.of(fp, margin_m=options.margin_m)
     cropped = cropped_area(
@@ -69,6 +74,7 @@ def plan_mission(
     lay = crop_layout(
         cropped, crop, projector=fld.projector, track=params.track, can_join=headland.free.clear
     )
+    deadline.check("the crop layout")
     samples = place_samples(
         lay, sampling, prior, track=params.track, max_samples=options.max_samples
     )
@@ -76,6 +82,7 @@ def plan_mission(
         raise FieldError(
             "the sample design places no sample in the cropped area", loc=("sampling", "spacing_m")
         )
+    deadline.check("the samples")
     start = headland.set_off(entry)
     # along an edge nearly parallel to the rows the crop is left slowly: search far (the free
     # space bounds it)
@@ -87,6 +94,7 @@ def plan_mission(
         stops.setdefault(smp.lane, []).append(smp.along)
     route = order(Task(lay, ends, start, wanted, times, stops))
     route.check(lay, wanted)
+    deadline.check("the order of the lanes")
     legs = build_legs(
         route,
         layout=lay,
@@ -97,6 +105,7 @@ def plan_mission(
         params=params,
         options=options,
     )
+    deadline.check("the legs")
     stats = mission_stats(
         lay, route, legs.pieces, params=params, times=times, samples=len(samples), mode=mode
     )

@@ -264,7 +264,7 @@ def test_bad_options_name_the_problem(tmp_path, capsys, args, message):
          "--sample-spacing: samples 0.05 m apart are closer than the vehicle's stopping"),
         (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "0.2",
           "--sample-every-lanes", "1"],
-         "--sample-spacing: the sample design asks for over 10000 samples (the limit)"),
+         "--sample-spacing: samples 0.2 m apart on this field makes about"),
         (["--feature", "border", "--row-spacing", "0.5", "--sample-spacing", "900"],
          "--sample-spacing: the sample design places no sample"),
     ],
