@@ -13,6 +13,7 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from anyio import to_thread
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
@@ -28,13 +29,14 @@ from server.api.errors import add_error_handlers
 from server.api.routes import auth, events, fields, health, jobs, photos, tiles, vehicles
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
-from server.core.db import make_engine, migrate, session_factory
+from server.core.db import make_engine, migrate, pool_size_for, session_factory
 from server.core.security import LoginLimiter
 from server.jobs import restore
 from server.stored import mission_of, row_spacing_of
 from server.supervisor import JobSupervisor
 from server.tiles import MBTiles
 from server.weeds import record_photos, unrecorded_photos
+from server.workers import PlanPool
 from server.zenoh_access import RouterHost
 from transport import ZenohLink
 
@@ -104,10 +106,11 @@ def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridg
     def running() -> list[ViewedJob]:
         with sessions() as s:
             jobs = [job for job in crud.running_jobs(s) if job.vehicle_id is not None]
+            for job in jobs:
+                if job.id not in missions:  # loaded (deferred) only the first time
+                    missions[job.id] = mission_of(job)
         out = []
         for job in jobs:
-            if job.id not in missions:
-                missions[job.id] = mission_of(job)
             out.append(
                 ViewedJob(
                     job_id=job.id,
@@ -146,7 +149,9 @@ def create_app(settings: Settings) -> FastAPI:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
         # closed in reverse: the view, the supervisor, the bridge, the database
         with ExitStack() as opened:
-            engine = make_engine(settings.database_url)
+            # every route thread may hold a connection at once: the pool is sized for them
+            to_thread.current_default_thread_limiter().total_tokens = settings.threads
+            engine = make_engine(settings.database_url, pool_size=pool_size_for(settings.threads))
             opened.callback(engine.dispose)
             migrate(engine)
             sessions = session_factory(engine)
@@ -160,6 +165,12 @@ def create_app(settings: Settings) -> FastAPI:
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
+            state.plans = PlanPool(
+                workers=settings.plan_workers,
+                queue=settings.plan_queue,
+                budget_s=settings.plan_budget_s,
+            )
+            opened.callback(state.plans.close)
             if settings.tiles is not None:
                 state.tiles = MBTiles(settings.tiles)
                 opened.callback(state.tiles.close)

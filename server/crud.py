@@ -7,8 +7,8 @@ from collections.abc import Collection, Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, undefer
 
 from server.core.security import hash_password, verify_password
 from server.models import FieldRow, JobRow, PhotoRow, User, VehicleRow
@@ -115,6 +115,11 @@ def jobs_of_field(s: Session, *, field_id: str) -> list[JobRow]:
     return list(s.scalars(select(JobRow).where(JobRow.field_id == field_id)))
 
 
+def count_jobs_of_field(s: Session, *, field_id: str) -> int:
+    q = select(func.count()).select_from(JobRow).where(JobRow.field_id == field_id)
+    return int(s.scalar(q) or 0)
+
+
 def create_vehicle(s: Session, *, vehicle_id: str, name: str) -> tuple[VehicleRow, str]:
     """The new vehicle and its Zenoh password (returned once, stored hashed)."""
     password = secrets.token_urlsafe(24)
@@ -147,6 +152,7 @@ def get_vehicle(s: Session, *, vehicle_id: str) -> VehicleRow | None:
 def create_job(
     s: Session,
     *,
+    job_id: str | None = None,
     name: str,
     field_id: str,
     vehicle_id: str | None,
@@ -154,6 +160,7 @@ def create_job(
     start_at: datetime | None,
 ) -> JobRow:
     row = JobRow(
+        **({"id": job_id} if job_id is not None else {}),
         name=name,
         field_id=field_id,
         vehicle_id=vehicle_id,
@@ -193,9 +200,12 @@ def delete_job(s: Session, *, row: JobRow) -> None:
 ACTIVE = ("running", "paused")  # a job its vehicle is on
 
 
-def running_jobs(s: Session) -> list[JobRow]:
-    """The running and paused jobs, the last changed first."""
+def running_jobs(s: Session, *, missions: bool = False) -> list[JobRow]:
+    """The running and paused jobs, the last changed first; with their `missions` loaded
+    (for use after the session) or not (the supervisor's rounds need only the columns)."""
     q = select(JobRow).where(JobRow.status.in_(ACTIVE))
+    if missions:
+        q = q.options(undefer(JobRow.mission))
     return list(s.scalars(q.order_by(JobRow.updated_at.desc(), JobRow.id)))
 
 
@@ -265,8 +275,9 @@ def unanalysed_photos(
 ) -> list[tuple[PhotoRow, JobRow]]:
     """Photos of a job's mission with no analysis yet (but those in `skip`), each with its
     job, the oldest first."""
-    of_job = JobRow.mission["mission_id"].as_string() == PhotoRow.mission_id
+    of_job = JobRow.mission_id == PhotoRow.mission_id
     q = select(PhotoRow, JobRow).join(JobRow, of_job).where(PhotoRow.analysis.is_(None))
+    q = q.options(undefer(JobRow.mission))  # read after the session, to analyse
     if skip:
         q = q.where(PhotoRow.sha256.not_in(skip))
     q = q.order_by(PhotoRow.received_at, PhotoRow.sha256).limit(limit)

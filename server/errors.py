@@ -33,6 +33,14 @@ class InvalidInputError(Exception):
         self.value = value
 
 
+class BusyError(Exception):
+    """Too much is being done already: try again after `retry_after_s` (503, Retry-After)."""
+
+    def __init__(self, message: str, *, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
 class UnsupportedMediaError(Exception):
     """Bytes that are not what they must be, e.g. a photo that is no JPEG or PNG (415)."""
 

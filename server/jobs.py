@@ -13,25 +13,27 @@ two rounds of the supervisor shows the vehicle's progress without storing it.
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Collection
 from typing import Any
 
 from sqlalchemy.orm import Session, sessionmaker
+from starlette.concurrency import run_in_threadpool
 
-from planner import FieldError, Plan, plan_geojson, plan_mission
-from planner.sampling import Prior
-from protocol.plan import CropSpec, PlanOptions, SamplingSpec
-from protocol.vehicle import VehicleParams
+from planner import FieldError
+from planner.limits import PlanLimits
+from protocol.mission import Mission
 from server import crud
 from server.bridge import Bridge
+from server.core.db import transaction
 from server.errors import ConflictError, InvalidInputError, found
-from server.models import FieldRow, JobRow, aware
+from server.models import JobRow, aware, new_id
 from server.photos import PhotoStore
+from server.planning import PlanInput, PlanOutput, make_plan
 from server.schemas import JobCommandName, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
-from server.stored import field_of, mission_of, planned
+from server.stored import mission_of, planned
 from server.weeds import prior_of_job
+from server.workers import PlanPool
 
 log = logging.getLogger(__name__)
 
@@ -69,54 +71,16 @@ def job_stops(status: str, vehicle: str | None, bridge: Bridge) -> list[str]:
     return list(hb.reasons) if hb is not None else []
 
 
-def with_energy(stats: dict[str, Any], params: VehicleParams | None = None) -> dict[str, Any]:
-    """A plan's statistics with the battery energy it needs (`energy_wh`), that as a share of
-    the battery (`battery_pct`) and whether it fits in the usable charge (`battery_ok`), from
-    the vehicle parameters' energy figures (protocol.vehicle)."""
-    p = params or VehicleParams()
-    wh = p.mission_energy_wh(
-        float(stats.get("path_length_m") or 0.0), float(stats.get("estimated_time_s") or 0.0)
-    )
-    return {
-        **stats,
-        "energy_wh": round(wh, 1),
-        "battery_pct": round(100.0 * wh / p.battery_wh, 1),
-        "battery_ok": wh <= p.usable_wh,
-    }
-
-
-def plan_job(row: FieldRow, spec: JobCreate, *, prior: Prior | None = None) -> Plan:
-    """The plan of `spec` on the field (samples placed by `prior` when the spec asks for
-    adaptive sampling); FieldError if it cannot be made."""
-    crop = CropSpec(
-        row_spacing=spec.row_spacing,
-        sowing_direction_deg=spec.sowing_direction_deg,
-        ab_line=spec.ab_line,
-        headland_m=spec.headland_m,
-    )
-    adaptive = spec.sampling.adaptive
-    across = spec.sampling.across_m
-    sampling = SamplingSpec(
-        spacing_m=spec.sampling.spacing_m,
-        pattern=spec.sampling.pattern,
-        budget=adaptive.budget if adaptive is not None and prior is not None else None,
-        **(
-            {"across_m": across}
-            if across is not None
-            else {"every_lanes": spec.sampling.every_lanes}
-        ),
-    )
-    return plan_mission(
-        field_of(row),
-        crop,
-        sampling=sampling,
-        options=PlanOptions(speed=spec.speed, mode=spec.mode),
-        prior=prior if adaptive is not None else None,
-    )
-
-
-def plan(s: Session, body: JobCreate, *, photos: PhotoStore) -> tuple[FieldRow, Plan]:
-    """The field and the plan of `body`, or an InvalidInputError naming the input at fault."""
+def planning_input(
+    s: Session,
+    body: JobCreate,
+    *,
+    photos: PhotoStore,
+    limits: PlanLimits,
+    run: str | None = None,
+) -> PlanInput:
+    """What the plan of `body` needs from the database (read now, in one short session), or
+    an InvalidInputError naming the input at fault."""
     fld = crud.get_field(s, field_id=body.field_id)
     if fld is None:
         raise InvalidInputError(("body", "field_id"), f"no field {body.field_id}")
@@ -127,53 +91,133 @@ def plan(s: Session, body: JobCreate, *, photos: PhotoStore) -> tuple[FieldRow, 
         prior = prior_of_job(
             s, photos, prior_job_id=body.sampling.adaptive.prior_job_id, field_id=fld.id
         )
+    return PlanInput(
+        boundary=fld.boundary,
+        holes=list(fld.holes),
+        field_name=fld.name,
+        spec=body,
+        prior=prior,
+        run=run,
+        limits=limits,
+    )
+
+
+def input_error(e: FieldError) -> InvalidInputError:
+    """A planner error as the API's 422: one naming an input of the job (a row spacing, a
+    headland) points at it, any other at the field."""
+    named = bool(e.loc) and str(e.loc[0]) in JobCreate.model_fields
+    loc = ("body", *e.loc) if named else ("body", "field_id")
+    return InvalidInputError(loc, str(e))
+
+
+async def make_plan_off_loop(
+    sessions: sessionmaker[Session],
+    pool: PlanPool,
+    body: JobCreate,
+    *,
+    photos: PhotoStore,
+    run: str | None = None,
+) -> tuple[PlanInput, PlanOutput]:
+    """The plan of `body`, made by the planning pool: the database read in a short session
+    first, none held while it plans (BusyError when the pool is full)."""
+
+    # the planner's own deadline a little before the pool's kill: its error names the stage
+    limits = PlanLimits(time_budget_s=0.9 * pool.budget_s)
+
+    def read() -> PlanInput:
+        with sessions() as s:
+            return planning_input(s, body, photos=photos, limits=limits, run=run)
+
+    inp = await run_in_threadpool(read)
     try:
-        return fld, plan_job(fld, body, prior=prior)
+        return inp, await pool.run(make_plan, inp)
     except FieldError as e:
-        # an error naming an input of the job (a row spacing, a headland) points at it, any
-        # other planner error at the field
-        named = bool(e.loc) and str(e.loc[0]) in JobCreate.model_fields
-        loc = ("body", *e.loc) if named else ("body", "field_id")
-        raise InvalidInputError(loc, str(e)) from None
+        raise input_error(e) from None
 
 
-def preview_job(s: Session, body: JobCreate, *, photos: PhotoStore) -> JobPreview:
+async def preview_job(
+    sessions: sessionmaker[Session], pool: PlanPool, body: JobCreate, *, photos: PhotoStore
+) -> JobPreview:
     """The plan `create_job` would make, not stored."""
-    _, made = plan(s, body, photos=photos)
-    stats = with_energy(made.mission.stats.model_dump(mode="json"))
-    return JobPreview(stats=stats, plan=plan_geojson(made))
+    _, out = await make_plan_off_loop(sessions, pool, body, photos=photos)
+    return JobPreview(stats=out.stats, plan=out.geojson)
 
 
-def create_job(s: Session, body: JobCreate, *, photos: PhotoStore) -> JobPublic:
-    """A job planned at once (its answer carries the plan's statistics)."""
-    fld, made = plan(s, body, photos=photos)
-    number = len(crud.jobs_of_field(s, field_id=fld.id)) + 1
+async def create_job(
+    sessions: sessionmaker[Session], pool: PlanPool, body: JobCreate, *, photos: PhotoStore
+) -> JobPublic:
+    """A job planned at once (its answer carries the plan's statistics); the row is written
+    once the plan is made, in a transaction of its own."""
+    job_id = new_id()
+    inp, out = await make_plan_off_loop(sessions, pool, body, photos=photos, run=job_id)
+
+    def store() -> JobPublic:
+        with transaction(sessions) as s:
+            return _store_job(s, body, job_id=job_id, field_name=inp.field_name, out=out)
+
+    return await run_in_threadpool(store)
+
+
+def create_job_here(
+    s: Session, body: JobCreate, *, photos: PhotoStore, limits: PlanLimits | None = None
+) -> JobPublic:
+    """`create_job` planned in this thread, in the caller's session (scripts and tests; the
+    API plans in the pool)."""
+    job_id = new_id()
+    limits = limits or PlanLimits()
+    inp = planning_input(s, body, photos=photos, limits=limits, run=job_id)
+    try:
+        out = make_plan(inp)
+    except FieldError as e:
+        raise input_error(e) from None
+    return _store_job(s, body, job_id=job_id, field_name=inp.field_name, out=out)
+
+
+def _store_job(
+    s: Session, body: JobCreate, *, job_id: str, field_name: str, out: PlanOutput
+) -> JobPublic:
+    if crud.get_field(s, field_id=body.field_id) is None:  # deleted while it was planned
+        raise InvalidInputError(("body", "field_id"), f"no field {body.field_id}")
+    number = crud.count_jobs_of_field(s, field_id=body.field_id) + 1
     job = crud.create_job(
         s,
-        name=body.name or f"{fld.name} #{number}",
-        field_id=fld.id,
+        job_id=job_id,
+        name=body.name or f"{field_name} #{number}",
+        field_id=body.field_id,
         vehicle_id=body.vehicle_id,
         spec=body.model_dump(mode="json"),
         start_at=body.start_at,
     )
-    store_plan(job, made)
+    store_plan(job, out)
     s.flush()
     return public(job)
 
 
-def store_plan(job: JobRow, plan: Plan) -> None:
-    """The plan as this job's mission: named by the job, so the same plan run by another
-    job is another mission (its own id, progress and photos)."""
-    assert job.id, "the job row must be flushed first"
-    mission = plan.mission.model_copy(update={"run": job.id}).with_id()
-    job.mission = mission.model_dump(mode="json")
-    job.stats = with_energy(mission.stats.model_dump(mode="json"))
-    job.plan_geojson = plan_geojson(dataclasses.replace(plan, mission=mission))
+def store_plan(job: JobRow, out: PlanOutput) -> None:
+    """The plan as this job's mission (made for it: `PlanInput.run` is the job's id)."""
+    assert out.mission is not None, "a preview's plan is not stored"
+    mission = Mission.model_validate(out.mission)
+    assert mission.run == job.id, "the mission is named by its job"
+    job.mission = out.mission
+    job.stats = out.stats
+    job.plan_geojson = out.geojson
+    set_counts(job, mission)
     job.status = "scheduled" if job.start_at is not None and job.vehicle_id else "planned"
 
 
+def set_counts(job: JobRow, mission: Mission) -> None:
+    """The mission's counts and ids in the job's columns: what listing jobs and following
+    one read, without the mission."""
+    job.mission_id = mission.mission_id
+    job.frame = mission.frame.model_dump(mode="json")
+    job.legs_total = len(mission.legs)
+    job.waypoints_total = len(mission.waypoints)
+    job.samples_total = sum(1 for w in mission.waypoints if w.kind == "sample")
+    job.distance_m = mission.stats.path_length_m
+
+
 def legs_total(job: JobRow) -> int:
-    return len(job.mission["legs"]) if job.mission else 0
+    return job.legs_total
 
 
 def read_jobs(
@@ -289,8 +333,7 @@ def vehicle_progress(
 def live_progress(job: JobRow, bridge: Bridge) -> tuple[str, int]:
     """The job's status and legs done: its row's, or its vehicle's record's where that is
     ahead (the row catches up at the supervisor's next round)."""
-    mission_id = job.mission.get("mission_id") if job.mission else None
-    live = vehicle_progress(job.status, job.vehicle_id, mission_id, bridge)
+    live = vehicle_progress(job.status, job.vehicle_id, job.mission_id, bridge)
     return live if live is not None else (job.status, job.legs_done)
 
 

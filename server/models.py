@@ -72,9 +72,17 @@ class JobRow(Base):
     name: Mapped[str] = mapped_column(String(200), default="")
     status: Mapped[str] = mapped_column(String(16), default="draft", index=True)
     spec: Mapped[dict[str, Any]] = mapped_column()  # the JobCreate as given
-    mission: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    # the mission and its GeoJSON are megabytes on a large field: loaded only by what returns
+    # or drives them; listings and event streams read the counts and ids below
+    mission: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
     stats: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
-    plan_geojson: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+    plan_geojson: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
+    mission_id: Mapped[str | None] = mapped_column(String(64), nullable=True, index=True)
+    frame: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # its LocalFrame
+    legs_total: Mapped[int] = mapped_column(Integer, default=0)
+    waypoints_total: Mapped[int] = mapped_column(Integer, default=0)
+    samples_total: Mapped[int] = mapped_column(Integer, default=0)
+    distance_m: Mapped[float | None] = mapped_column(Float, nullable=True)
     start_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     legs_done: Mapped[int] = mapped_column(Integer, default=0)
     error: Mapped[str | None] = mapped_column(Text, nullable=True)

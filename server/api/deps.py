@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import asyncio
+import contextlib
 import secrets
-from collections.abc import Iterator
+from collections.abc import Coroutine, Iterator
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
 from fastapi import Depends, HTTPException, Query, Request, status
 from fastapi.security import OAuth2PasswordBearer
@@ -18,6 +20,7 @@ from server.core.security import LoginLimiter, decode_access_token
 from server.crud import get_user_by_id
 from server.models import User
 from server.tiles import MBTiles
+from server.workers import PlanPool
 from server.zenoh_access import RouterHost
 
 if TYPE_CHECKING:  # the view loads viser, which a server without one must not import
@@ -35,6 +38,7 @@ class AppState:
     view: BaseView | None = None  # the 3D view, when it runs
     router: RouterHost | None = None  # the embedded router, when it checks credentials
     tiles: MBTiles | None = None  # the offline base map, when given one
+    plans: PlanPool | None = None  # the planning workers (server/workers.py)
 
 
 @dataclass(frozen=True)
@@ -59,6 +63,31 @@ def get_state(request: Request) -> AppState:
 
 
 StateDep = Annotated[AppState, Depends(get_state)]
+T = TypeVar("T")
+GONE_POLL_S = 0.1
+
+
+def plans(state: AppState) -> PlanPool:
+    assert state.plans is not None, "the planning pool starts with the app"
+    return state.plans
+
+
+async def until_gone(request: Request, work: Coroutine[Any, Any, T]) -> T:
+    """`work`'s result, or its cancellation (its worker killed) when the client goes away."""
+    task = asyncio.ensure_future(work)
+    try:
+        while True:
+            done, _ = await asyncio.wait({task}, timeout=GONE_POLL_S)
+            if done:
+                return task.result()
+            if await request.is_disconnected():
+                task.cancel()
+                with contextlib.suppress(asyncio.CancelledError):
+                    await task
+                raise HTTPException(status_code=499, detail="the client went away")
+    finally:
+        if not task.done():  # the request itself cancelled (the server stopping)
+            task.cancel()
 
 
 def get_session(state: StateDep) -> Iterator[Session]:

@@ -11,7 +11,13 @@ from fastapi.exception_handlers import request_validation_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from server.errors import ConflictError, InvalidInputError, NotFoundError, UnsupportedMediaError
+from server.errors import (
+    BusyError,
+    ConflictError,
+    InvalidInputError,
+    NotFoundError,
+    UnsupportedMediaError,
+)
 
 
 async def _not_found(_: Request, e: Exception) -> JSONResponse:
@@ -25,6 +31,12 @@ async def _conflict(_: Request, e: Exception) -> JSONResponse:
 
 async def _unsupported(_: Request, e: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(e)}, status_code=415)
+
+
+async def _busy(_: Request, e: Exception) -> JSONResponse:
+    assert isinstance(e, BusyError)
+    headers = {"Retry-After": str(e.retry_after_s)}
+    return JSONResponse({"detail": str(e)}, status_code=503, headers=headers)
 
 
 async def _invalid(request: Request, e: Exception) -> JSONResponse:
@@ -41,3 +53,4 @@ def add_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(ConflictError, _conflict)
     app.add_exception_handler(UnsupportedMediaError, _unsupported)
     app.add_exception_handler(InvalidInputError, _invalid)
+    app.add_exception_handler(BusyError, _busy)

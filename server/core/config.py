@@ -50,6 +50,22 @@ class Settings(BaseSettings):
     login_window_s: float = Field(default=300.0, gt=0)
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
     max_upload_mb: float = Field(default=20.0, gt=0)
+    threads: int = Field(
+        default=40,
+        ge=1,
+        le=400,
+        description="the routes' thread pool; the database's "
+        "connection pool is sized to it (server/core/db.py)",
+    )
+    plan_workers: int = Field(
+        default=2, ge=1, le=64, description="plans made at once, each in its own process"
+    )
+    plan_queue: int = Field(
+        default=4, ge=0, le=1000, description="plans that may wait for a worker; more are a 503"
+    )
+    plan_budget_s: float = Field(
+        default=30.0, gt=0, le=3600, description="a plan taking longer is stopped (a 422)"
+    )
     telemetry_lost_s: float = Field(
         default=5.0, gt=0, le=600, description="a job's vehicle silent this long is an alert"
     )

@@ -56,9 +56,10 @@ def _read(sessions: sessionmaker[Session], job_id: str) -> _Seen | None:
         job = crud.get_job(db, job_id=job_id)
         if job is None:
             return None
-        mid = job.mission.get("mission_id") if job.mission else None
-        frame = job.mission.get("frame") if job.mission else None
-        return _Seen(job.status, job.legs_done, legs_total(job), job.vehicle_id, mid, frame)
+        # the columns only: the mission itself is never loaded here
+        return _Seen(
+            job.status, job.legs_done, legs_total(job), job.vehicle_id, job.mission_id, job.frame
+        )
 
 
 def _on_map(msg: Telemetry, projector: Projector | None) -> dict[str, Any]:

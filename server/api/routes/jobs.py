@@ -2,25 +2,35 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Query, Response
+from fastapi import APIRouter, Query, Request, Response
 
 from server import jobs, weeds
-from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep
+from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep, plans, until_gone
 from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 
 @router.post("/preview")
-def preview_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPreview:
-    """The plan `POST /jobs` would make, not stored: for a form that re-plans as it changes."""
-    return jobs.preview_job(s, body, photos=state.bridge.photos)
+async def preview_job(
+    body: JobCreate, request: Request, s: SessionDep, state: StateDep, _: CurrentUser
+) -> JobPreview:
+    """The plan `POST /jobs` would make, not stored: for a form that re-plans as it changes.
+    Planned by the planning pool (503 with Retry-After when it is full), stopped when the
+    client goes away."""
+    s.close()  # the request's session was for the login: planning holds no connection
+    plan = jobs.preview_job(state.sessions, plans(state), body, photos=state.bridge.photos)
+    return await until_gone(request, plan)
 
 
 @router.post("", status_code=201)
-def create_job(body: JobCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> JobPublic:
+async def create_job(
+    body: JobCreate, request: Request, s: SessionDep, state: StateDep, _: CurrentUser
+) -> JobPublic:
     """Plan a job at once; the answer carries the plan's statistics."""
-    return jobs.create_job(s, body, photos=state.bridge.photos)
+    s.close()
+    plan = jobs.create_job(state.sessions, plans(state), body, photos=state.bridge.photos)
+    return await until_gone(request, plan)
 
 
 @router.get("")

@@ -27,7 +27,9 @@ def test_a_photo_is_analysed_once_and_reads_keep_nothing(
     store = PhotoStore(tmp_path / "photos")
     with transaction(sessions) as s:
         fid = crud.create_field(s, name="f", boundary=rectangle(), holes=[], area_m2=2400.0).id
-        job = jobs.create_job(s, JobCreate.model_validate({**JOB, "field_id": fid}), photos=store)
+        job = jobs.create_job_here(
+            s, JobCreate.model_validate({**JOB, "field_id": fid}), photos=store
+        )
         row = crud.get_job(s, job_id=job.id)
         assert row is not None
         samples = [w.id for w in mission_of(row).waypoints if w.kind == "sample"][:3]
