@@ -41,6 +41,7 @@ def _job(
     job.status = status
     if mission_id is not None:
         job.mission = {"mission_id": mission_id, "legs": []}
+        job.mission_id = mission_id  # the column jobs are found by (server.jobs.set_counts)
     if updated_at is not None:
         job.updated_at = updated_at
     s.flush()
