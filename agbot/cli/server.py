@@ -84,5 +84,9 @@ def run(args: argparse.Namespace) -> int:
         + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
         flush=True,
     )
-    uvicorn.run(create_app(s), host=s.host, port=s.port, log_level="warning")
+    # SIGTERM: requests still running after 2 s are cancelled (a plan's worker killed with
+    # them), so the server stops within seconds whatever it is doing
+    uvicorn.run(
+        create_app(s), host=s.host, port=s.port, log_level="warning", timeout_graceful_shutdown=2
+    )
     return 0
