@@ -16,17 +16,17 @@ from typing import Any
 import numpy as np
 import shapely
 from numpy.typing import NDArray
-from shapely.geometry import Polygon, box
+from scipy.spatial import cKDTree
+from shapely.geometry import Polygon, mapping
 
 from geo import Projector
-from planner import to_geojson_geometry
 
 
 @dataclass(frozen=True)
 class WeedMap:
     cell_m: float
     centres: NDArray[np.float64]  # (n, 2) local frame [m]
-    cells: list[Polygon]  # each clipped to the field
+    cells: NDArray[np.object_]  # (n,) shapely polygons, each clipped to the field
     cover_pct: NDArray[np.float64]  # (n,)
     spread_pct: NDArray[np.float64]  # (n,) weighted std of the samples used
     nearest_m: NDArray[np.float64]  # (n,)
@@ -37,6 +37,10 @@ class WeedMap:
     values: NDArray[np.float64]  # (k,) their cover [%]
 
 
+BLOCK = 65_536  # points interpolated at once: bounds the (block, neighbours) arrays
+MAX_CELLS = 4_000_000  # a grid larger than this is refused (about 400 ha at 1 m)
+
+
 def idw(
     samples: NDArray[np.float64],
     values: NDArray[np.float64],
@@ -44,21 +48,74 @@ def idw(
     *,
     power: float = 2.0,
     neighbours: int = 12,
+    radius_m: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(estimate, weighted std, nearest distance) at points `at` (m, 2) from `samples`
-    (n, 2) with `values` (n,)."""
+    (n, 2) with `values` (n,): inverse-distance weights over the `neighbours` nearest samples
+    (found with a KD-tree), those beyond `radius_m` left out but for the nearest one. Memory
+    is O(n + BLOCK * neighbours) whatever m."""
+    samples = np.asarray(samples, dtype=np.float64).reshape(-1, 2)
+    values = np.asarray(values, dtype=np.float64)
+    at = np.asarray(at, dtype=np.float64).reshape(-1, 2)
     if len(samples) == 0:
         raise ValueError("no samples to interpolate")
-    d = np.linalg.norm(at[:, None, :] - samples[None, :, :], axis=2)  # (m, n)
+    tree = cKDTree(samples)
     k = min(neighbours, len(samples))
-    idx = np.argpartition(d, k - 1, axis=1)[:, :k]
-    dk = np.take_along_axis(d, idx, axis=1)
-    vk = values[idx]
-    w = 1.0 / np.maximum(dk, 1e-6) ** power
-    w /= w.sum(axis=1, keepdims=True)
-    est = (w * vk).sum(axis=1)
-    spread = np.sqrt((w * (vk - est[:, None]) ** 2).sum(axis=1))
-    return est, spread, dk.min(axis=1)
+    est = np.empty(len(at))
+    spread = np.empty(len(at))
+    near = np.empty(len(at))
+    for i in range(0, len(at), BLOCK):
+        sl = slice(i, i + BLOCK)
+        d, idx = tree.query(at[sl], k=k)
+        d, idx = d.reshape(-1, k), idx.reshape(-1, k)  # k = 1 gives flat arrays
+        w = 1.0 / np.maximum(d, 1e-6) ** power
+        if radius_m is not None:
+            w[:, 1:] *= d[:, 1:] <= radius_m  # the nearest always counts
+        w /= w.sum(axis=1, keepdims=True)
+        vk = values[idx]
+        e = (w * vk).sum(axis=1)
+        est[sl] = e
+        spread[sl] = np.sqrt((w * (vk - e[:, None]) ** 2).sum(axis=1))
+        near[sl] = d[:, 0]
+    return est, spread, near
+
+
+def grid_cells(
+    field_local: Polygon, *, cell_m: float
+) -> tuple[NDArray[np.object_], NDArray[np.int64], tuple[float, float], tuple[int, int]]:
+    """The square cells of `cell_m` over the field's bounds that hold some of it, clipped to
+    it: (cells, their (row, column), the grid's origin, its shape). Vectorised a block of
+    rows at a time; only the cells on the boundary are intersected."""
+    if cell_m <= 0:
+        raise ValueError("cell_m must be positive")
+    x0, y0, x1, y1 = field_local.bounds
+    ncols = max(1, int(np.ceil((x1 - x0) / cell_m - 1e-9)))
+    nrows = max(1, int(np.ceil((y1 - y0) / cell_m - 1e-9)))
+    if nrows * ncols > MAX_CELLS:
+        raise ValueError(
+            f"a {cell_m:g} m grid over this field has {nrows * ncols:,} cells, over the limit "
+            f"of {MAX_CELLS:,}: ask for larger cells"
+        )
+    shapely.prepare(field_local)
+    min_area = 1e-6 * cell_m * cell_m
+    parts: list[NDArray[np.object_]] = []
+    where: list[NDArray[np.int64]] = []
+    per_block = max(1, BLOCK // ncols)
+    for r0 in range(0, nrows, per_block):
+        rr, cc = np.divmod(np.arange(r0 * ncols, min(nrows, r0 + per_block) * ncols), ncols)
+        boxes = shapely.box(
+            x0 + cc * cell_m, y0 + rr * cell_m, x0 + (cc + 1) * cell_m, y0 + (rr + 1) * cell_m
+        )
+        inside = shapely.contains_properly(field_local, boxes)
+        edge = ~inside & shapely.intersects(field_local, boxes)
+        cells = boxes.copy()
+        cells[edge] = shapely.intersection(boxes[edge], field_local)
+        keep = inside | (edge & (shapely.area(cells) > min_area))
+        parts.append(cells[keep])
+        where.append(np.column_stack([rr[keep], cc[keep]]))
+    cells_all = np.concatenate(parts) if parts else np.empty(0, dtype=object)
+    index = np.concatenate(where).astype(np.int64) if where else np.zeros((0, 2), np.int64)
+    return cells_all, index.reshape(-1, 2), (x0, y0), (nrows, ncols)
 
 
 def weed_map(
@@ -68,25 +125,8 @@ def weed_map(
     *,
     cell_m: float = 1.0,
 ) -> WeedMap:
-    if cell_m <= 0:
-        raise ValueError("cell_m must be positive")
-    x0, y0, x1, y1 = field_local.bounds
-    ncols = max(1, int(np.ceil((x1 - x0) / cell_m - 1e-9)))
-    nrows = max(1, int(np.ceil((y1 - y0) / cell_m - 1e-9)))
-    shapely.prepare(field_local)
-    cells: list[Polygon] = []
-    index: list[tuple[int, int]] = []
-    for r in range(nrows):
-        for c in range(ncols):
-            g = box(x0 + c * cell_m, y0 + r * cell_m, x0 + (c + 1) * cell_m, y0 + (r + 1) * cell_m)
-            if not field_local.intersects(g):
-                continue
-            part = field_local.intersection(g)
-            if part.is_empty or part.area <= 1e-6 * cell_m * cell_m:
-                continue
-            cells.append(part)  # type: ignore[arg-type]
-            index.append((r, c))
-    centres = np.array([[c.centroid.x, c.centroid.y] for c in cells], dtype=np.float64)
+    cells, index, origin, shape = grid_cells(field_local, cell_m=cell_m)
+    centres = shapely.get_coordinates(shapely.centroid(cells)).reshape(-1, 2)
     est, spread, near = idw(samples, cover_pct, centres)
     return WeedMap(
         cell_m,
@@ -95,9 +135,9 @@ def weed_map(
         est,
         spread,
         near,
-        origin=(x0, y0),
-        shape=(nrows, ncols),
-        index=np.array(index, dtype=np.int64).reshape(-1, 2),
+        origin=origin,
+        shape=shape,
+        index=index,
         samples=np.asarray(samples, dtype=np.float64),
         values=np.asarray(cover_pct, dtype=np.float64),
     )
@@ -146,21 +186,46 @@ def to_geotiff(m: WeedMap, projector: Projector) -> bytes:
 
 
 def to_geojson(m: WeedMap, projector: Projector) -> dict[str, Any]:
-    """The map as a GeoJSON FeatureCollection of cells in WGS84."""
+    """The map as a GeoJSON FeatureCollection of cells in WGS84 (all cells' coordinates
+    projected in one transformation)."""
+    geoms = _geojson_geometries(np.asarray(projector.to_wgs84_all(list(m.cells)), dtype=object))
+    cover = np.round(m.cover_pct, 3).tolist()
+    spread = np.round(m.spread_pct, 3).tolist()
+    near = np.round(m.nearest_m, 2).tolist()
     feats = [
         {
             "type": "Feature",
-            "geometry": to_geojson_geometry(cell, projector),
+            "geometry": geom,
             "properties": {
-                "cover_pct": {"weed": round(float(m.cover_pct[i]), 3)},
-                "uncertainty_pct": round(float(m.spread_pct[i]), 3),
-                "nearest_sample_m": round(float(m.nearest_m[i]), 2),
+                "cover_pct": {"weed": cover[i]},
+                "uncertainty_pct": spread[i],
+                "nearest_sample_m": near[i],
             },
         }
-        for i, cell in enumerate(m.cells)
+        for i, geom in enumerate(geoms)
     ]
     return {
         "type": "FeatureCollection",
         "properties": {"cell_m": m.cell_m, "classes": ["weed"], "method": "idw"},
         "features": feats,
     }
+
+
+def _geojson_geometries(geoms: NDArray[np.object_]) -> list[dict[str, Any]]:
+    """GeoJSON geometries of `geoms`: the plain polygons (nearly every cell) sliced out of
+    one array of all coordinates, the few others (a cell cut in two, or round a hole) one by
+    one. The same as shapely's `mapping` of each, with lists for tuples."""
+    coords, owner = shapely.get_coordinates(geoms, return_index=True)
+    starts = np.searchsorted(owner, np.arange(len(geoms) + 1)).tolist()
+    plain = (shapely.get_type_id(geoms) == shapely.GeometryType.POLYGON) & (
+        shapely.get_num_interior_rings(geoms) == 0
+    )
+    xy = coords.tolist()
+    out: list[dict[str, Any]] = []
+    for i, simple in enumerate(plain.tolist()):
+        if simple:
+            ring = xy[starts[i] : starts[i + 1]]
+            out.append({"type": "Polygon", "coordinates": [ring]})
+        else:
+            out.append(dict(mapping(geoms[i])))
+    return out
