@@ -97,6 +97,9 @@ class VehicleParams(BaseModel):
     drive_efficiency: Fraction = 0.6
     # always on: the computer, RTK GPS, radio, cameras and steering motors holding (assumption)
     hotel_power_w: NonNegative = 80.0
+    # battery to motor terminals in a rehearsal, whose motor model (5.10, 7.8) has the motors'
+    # and gears' losses itself: the motor controllers alone (MOSFET drives, ~95 %; assumption)
+    motor_controller_efficiency: Fraction = 0.95
 
     @model_validator(mode="after")
     def _distinct_wheels(self) -> Self:

@@ -9,11 +9,22 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from agbot.cli import agent, demo, fake_vehicle, field_sim, plan, replay, server, sim, tiles
+from agbot.cli import (
+    agent,
+    demo,
+    fake_vehicle,
+    field_sim,
+    plan,
+    rehearse,
+    replay,
+    server,
+    sim,
+    tiles,
+)
 from agbot.cli._common import CliError
 
 # in the order `agbot --help` lists them
-COMMANDS = (replay, sim, plan, field_sim, agent, server, fake_vehicle, demo, tiles)
+COMMANDS = (replay, sim, plan, rehearse, field_sim, agent, server, fake_vehicle, demo, tiles)
 
 __all__ = ["CliError", "build_parser", "main"]
 

@@ -1,0 +1,47 @@
+"""The propulsion's electrical power from the thesis's motor model.
+
+Each propulsion motor is the first-order DC motor of figure 2.17 behind (5.10),
+tau = D1 V - D2 phidot with D1 = K_t / R_a: its armature current is I = (V - K_e phidot) / R_a
+and the power drawn is P_e = sum V_i I_i, the total of (7.8) (section 7.2: armature loss,
+friction and mechanical power; K_e = K_t in SI units). The motor constants are
+`VehicleParams.propulsion_motor` (table 2.10); the torque split itself is the controller's
+(7.7), so P_e is what its commands cost.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from protocol.vehicle import VehicleParams
+
+
+def wheel_speeds(
+    x: Sequence[float], upsilon: float, p1: float, r_w: float
+) -> tuple[float, float, float, float]:
+    """phidot = C2 Sigma Upsilon p1 / r_w (5.6), from the kinematics' X = C2 Sigma [rad/s]."""
+    k = upsilon * p1 / r_w
+    return (x[0] * k, x[1] * k, x[2] * k, x[3] * k)
+
+
+def propulsion_power_w(
+    volts: Sequence[float], phidot: Sequence[float], params: VehicleParams
+) -> float:
+    """The electrical power the four propulsion motors draw [W]. A motor braking against its
+    own back-emf would feed the battery; the controllers are taken not to recover it (a
+    brushed-motor H-bridge without regeneration), so each motor counts at least zero."""
+    m = params.propulsion_motor
+    total = 0.0
+    for v, w in zip(volts, phidot, strict=True):
+        total += max(v * (v - m.k_t * w) / m.r_a, 0.0)
+    return total
+
+
+def battery_power_w(
+    volts: Sequence[float], phidot: Sequence[float], params: VehicleParams
+) -> float:
+    """What the battery gives [W]: the motors' power through the motor controllers, and the
+    always-on load."""
+    return (
+        propulsion_power_w(volts, phidot, params) / params.motor_controller_efficiency
+        + params.hotel_power_w
+    )
