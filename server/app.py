@@ -25,12 +25,23 @@ from protocol.vehicle import VehicleParams
 from server import crud
 from server.api.deps import AppState
 from server.api.errors import add_error_handlers
-from server.api.routes import auth, events, fields, health, jobs, photos, tiles, vehicles
+from server.api.routes import (
+    auth,
+    events,
+    fields,
+    health,
+    jobs,
+    photos,
+    rehearsals,
+    tiles,
+    vehicles,
+)
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
 from server.jobs import restore
+from server.rehearsal import Rehearsals, Rehearser
 from server.stored import mission_of, row_spacing_of
 from server.supervisor import JobSupervisor
 from server.tiles import MBTiles
@@ -140,7 +151,10 @@ def _record_photos(sessions: sessionmaker[Session], bridge: Bridge) -> None:
         log.info("recorded %d photo(s) stored before the last stop", recorded)
 
 
-def create_app(settings: Settings) -> FastAPI:
+def create_app(settings: Settings, *, rehearser: Rehearser | None = None) -> FastAPI:
+    """`rehearser`: what rehearses a job's mission in simulation (agbot gives worker
+    processes running `agbot rehearse`); without one the rehearsal routes answer 503."""
+
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.data_dir.mkdir(parents=True, exist_ok=True)
@@ -160,6 +174,14 @@ def create_app(settings: Settings) -> FastAPI:
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
+            if rehearser is not None:
+                state.rehearsals = Rehearsals(
+                    rehearser,
+                    settings.data_dir / "rehearsals",
+                    running=settings.rehearsals_running,
+                    queued=settings.rehearsals_queued,
+                )
+                opened.callback(state.rehearsals.close)
             if settings.tiles is not None:
                 state.tiles = MBTiles(settings.tiles)
                 opened.callback(state.tiles.close)
@@ -204,7 +226,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     add_error_handlers(app)
     api = APIRouter(prefix=API)
-    routers = (health, auth, fields, vehicles, jobs, events, photos, tiles)
+    routers = (health, auth, fields, vehicles, rehearsals, jobs, events, photos, tiles)
     for r in (m.router for m in routers):
         api.include_router(r)
     app.include_router(api)

@@ -73,6 +73,7 @@ def server_settings(args: argparse.Namespace) -> Settings:
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from agbot.rehearser import SubprocessRehearser
     from server.app import create_app
 
     s = server_settings(args)
@@ -84,5 +85,6 @@ def run(args: argparse.Namespace) -> int:
         + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
         flush=True,
     )
-    uvicorn.run(create_app(s), host=s.host, port=s.port, log_level="warning")
+    app = create_app(s, rehearser=SubprocessRehearser())
+    uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
     return 0

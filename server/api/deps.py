@@ -21,6 +21,7 @@ from server.tiles import MBTiles
 from server.zenoh_access import RouterHost
 
 if TYPE_CHECKING:  # the view loads viser, which a server without one must not import
+    from server.rehearsal import Rehearsals
     from server.viewer import BaseView
 
 
@@ -35,6 +36,7 @@ class AppState:
     view: BaseView | None = None  # the 3D view, when it runs
     router: RouterHost | None = None  # the embedded router, when it checks credentials
     tiles: MBTiles | None = None  # the offline base map, when given one
+    rehearsals: Rehearsals | None = None  # when the composition root gave a rehearser
 
 
 @dataclass(frozen=True)

@@ -63,6 +63,12 @@ class Settings(BaseSettings):
         description="an online base map's tile URL template, {z}/{x}/{y} (and {s}) in it; "
         "the browser fetches its tiles, the base station nothing",
     )
+    rehearsals_running: int = Field(
+        default=1, ge=1, le=16, description="mission rehearsals run at once (each a process)"
+    )
+    rehearsals_queued: int = Field(
+        default=2, ge=0, le=100, description="rehearsals waiting; beyond, POST answers 503"
+    )
     tile_attribution: str = Field(
         default="", max_length=500, description="what the online tiles' licence asks to show"
     )
