@@ -443,6 +443,8 @@ class _SegmentDriver:
         sim.ctrl_us.clear()
         energy_j *= dt
         lane_rms, max_off, reason = self._figures(leg, tel, reason)
+        if reason is not None:
+            reason += self._slope_note(leg)
         t_end = self.time if end is None else self.t_base + end
         dist = float(np.sum(np.abs(tel[:, 4]))) * dt if len(tel) else 0.0
         return LegResult(
@@ -459,10 +461,24 @@ class _SegmentDriver:
         ), end is not None
 
     def _stall_reason(self, leg: MissionLeg) -> str:
-        why = f"stalled: standing for {_STALL_S:.0f} s short of its end"
-        if self.config.slope_deg:
-            why += f" on a {self.config.slope_deg:g} degree slope"
-        return why
+        return f"stalled: standing for {_STALL_S:.0f} s short of its end"
+
+    def _slope_note(self, leg: MissionLeg) -> str:
+        """Why a leg up the slope could not be driven, when the slope is the reason."""
+        c, p = self.config, self.config.params
+        pot = leg.potential
+        heading = pot.heading if isinstance(pot, LinePotential) else None
+        if not c.slope_deg or heading is None:
+            return ""
+        up = -math.cos(heading - c.downhill_heading)  # 1: straight up the slope
+        need = p.mass * 9.81 * math.sin(math.radians(c.slope_deg)) * max(up, 0.0)
+        give = 4.0 * (p.d1 * p.voltage_max - p.tau_s0) / p.r_w
+        if need <= give:
+            return ""
+        return (
+            f" (up a {c.slope_deg:g} degree slope: it pulls {need:.0f} N back, the motors"
+            f" push at most {give:.0f} N)"
+        )
 
     def _figures(
         self, leg: MissionLeg, tel: Array, reason: str | None

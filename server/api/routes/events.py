@@ -5,7 +5,8 @@ changes; `telemetry` (the vehicle's, at up to 10 Hz, as it comes, with `lon`, `l
 `heading_deg` for a map); `alert` (stops and their clearing, faults, wheel slip, camera
 errors, as the agent reports them, and `telemetry_lost` from the base itself when a running
 or paused job's vehicle has sent no telemetry for 5 s (`telemetry_lost_s`), cleared when it
-comes again). The stream ends after the job's final status.
+comes again); `rehearsal` (state, legs rehearsed of all) as a rehearsal of the job goes.
+The stream ends after the job's final status.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from geo import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud
-from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.api.deps import AppState, CurrentUser, SessionDep, StateDep
 from server.bridge import Bridge
 from server.jobs import FINAL, commands_for, job_stops, legs_total, vehicle_progress
 
@@ -59,6 +60,12 @@ def _read(sessions: sessionmaker[Session], job_id: str) -> _Seen | None:
         mid = job.mission.get("mission_id") if job.mission else None
         frame = job.mission.get("frame") if job.mission else None
         return _Seen(job.status, job.legs_done, legs_total(job), job.vehicle_id, mid, frame)
+
+
+def _rehearsal(state: AppState, job_id: str) -> dict[str, Any] | None:
+    """The job's rehearsal's state and progress, if it has one."""
+    st = state.rehearsals.status(job_id) if state.rehearsals is not None else None
+    return st.model_dump(include={"state", "legs_done", "legs_total", "error"}) if st else None
 
 
 def _on_map(msg: Telemetry, projector: Projector | None) -> dict[str, Any]:
@@ -122,6 +129,7 @@ async def job_events(
 
         try:
             last: tuple[str, int, tuple[str, ...]] | None = None
+            last_rehearsal: dict[str, Any] | None = None
             heard, lost = loop.time(), False  # the stream's start counts as heard
             row_at = loop.time() + STATUS_PERIOD_S
             # the alerts so far, then each as it comes
@@ -134,6 +142,10 @@ async def job_events(
                     if fresh is None:
                         return
                     row, row_at = fresh, loop.time() + STATUS_PERIOD_S
+                    rehearsal = _rehearsal(state, job_id)
+                    if rehearsal is not None and rehearsal != last_rehearsal:
+                        last_rehearsal = rehearsal
+                        yield _sse("rehearsal", rehearsal)
                 status, done = _live(row, state.bridge)
                 stops = tuple(job_stops(status, vehicle, state.bridge))
                 if (status, done, stops) != last:

@@ -4,6 +4,7 @@ when full, 404 and 409 where they belong; on SQLite and PostgreSQL."""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from typing import Any
@@ -44,6 +45,21 @@ def _wait(c: TestClient, h: dict[str, str], job_id: str, limit_s: float = 240.0)
     raise AssertionError(f"the rehearsal of {job_id} did not end in {limit_s} s")
 
 
+def _rehearsal_events(c: TestClient, h: dict[str, str], job_id: str) -> list[dict[str, Any]]:
+    """The job's event stream's `rehearsal` events until the rehearsal ends."""
+    seen: list[dict[str, Any]] = []
+    with c.stream("GET", f"/api/v1/jobs/{job_id}/events", headers=h) as r:
+        kind = ""
+        for line in r.iter_lines():
+            if line.startswith("event: "):
+                kind = line[7:]
+            elif line.startswith("data: ") and kind == "rehearsal":
+                seen.append(json.loads(line[6:]))
+                if seen[-1]["state"] in ("done", "failed"):
+                    break
+    return seen
+
+
 def test_a_planned_job_is_rehearsed_and_a_full_queue_answers_503(
     settings_for: Callable[..., Settings],
 ) -> None:
@@ -63,6 +79,9 @@ def test_a_planned_job_is_rehearsed_and_a_full_queue_answers_503(
         assert busy.status_code == 503 and int(busy.headers["Retry-After"]) > 0
         again = c.post(f"/api/v1/jobs/{job['id']}/rehearsal", headers=h)
         assert again.status_code in (409, 503)
+        seen = _rehearsal_events(c, h, job["id"])
+        assert seen[-1]["state"] == "done" and seen[-1]["legs_done"] == job["legs_total"]
+        assert [e["legs_done"] for e in seen] == sorted(e["legs_done"] for e in seen)
         done = _wait(c, h, job["id"])
         assert done["state"] == "done", done
         s = done["summary"]

@@ -1,0 +1,135 @@
+"""Mission rehearsal (vehicle_agent/sim/rehearsal.py): legs that cannot be driven are failed
+with their reason; the energy is the motor model's; the segments cut where the vehicle
+stops; a mission rehearsed on two workers agrees with one."""
+
+from __future__ import annotations
+
+import math
+from functools import cache
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from shapely.geometry import box
+
+from planner.field import local_polygon
+from planner.mission import Plan, plan_mission
+from protocol.mission import AtRest, Mission
+from protocol.plan import CropSpec, SamplingSpec
+from protocol.potentials import LinePotential, PointPotential
+from protocol.vehicle import VehicleParams
+from vehicle_agent.model.energy import propulsion_power_w
+from vehicle_agent.sim.rehearsal import (
+    RehearsalConfig,
+    planned_start,
+    rehearse,
+    segments,
+    top_speed,
+)
+
+
+@cache
+def _plan() -> Plan:
+    return plan_mission(
+        local_polygon([(0, 0), (40, 0), (40, 30), (0, 30)]),
+        CropSpec(row_spacing=0.5, sowing_direction_deg=0.0, headland_m=4.0),
+        sampling=SamplingSpec(spacing_m=10.0, every_lanes=5),
+    )
+
+
+def _first(k: int) -> Mission:
+    m = _plan().mission
+    return m.model_copy(update={"legs": m.legs[:k]})
+
+
+def test_a_point_inside_a_hole_fails_its_leg_with_the_reason() -> None:
+    m = _first(2)
+    target = m.legs[0].potential
+    assert isinstance(target, PointPotential)
+    hole = box(target.target.x - 1, target.target.y - 1, target.target.x + 1, target.target.y + 1)
+    r = rehearse(m, RehearsalConfig(row_spacing=0.5, keep_out=(hole,)))
+    assert not r.legs[0].converged and "keep-out" in (r.legs[0].reason or "")
+    assert r.summary()["legs_failed"][0]["seq"] == 0
+    # the lane that begins at that point begins in the hole too
+    assert [f["seq"] for f in r.summary()["legs_failed"]] == [0, 1]
+
+
+def test_a_speed_above_the_vehicles_limit_fails_with_the_reason() -> None:
+    m = _first(3)
+    fast = m.legs[2].model_copy(
+        update={"controller": m.legs[2].controller.model_copy(update={"v_ref": 3.0})}
+    )
+    m = m.model_copy(update={"legs": [*m.legs[:2], fast]})
+    r = rehearse(m, RehearsalConfig(row_spacing=0.5))
+    assert [leg.converged for leg in r.legs] == [True, True, False]
+    reason = r.legs[2].reason or ""
+    assert "speed above the vehicle's limit" in reason and "v_ref 3 m/s" in reason
+    assert r.summary()["samples_reached"] == r.summary()["samples_total"] - 1
+
+
+def test_a_slope_beyond_the_motors_torque_fails_the_leg_up_it() -> None:
+    m = _first(2)
+    lane = m.legs[1].potential
+    assert isinstance(lane, LinePotential)
+    cfg = RehearsalConfig(row_spacing=0.5, slope_deg=30.0, downhill_heading=lane.heading + math.pi)
+    r = rehearse(m, cfg)
+    assert not r.legs[1].converged
+    assert "the motors push at most" in (r.legs[1].reason or ""), r.legs[1].reason
+    p = VehicleParams()
+    assert top_speed(p, slope_deg=30.0) == 0.0 < top_speed(p, slope_deg=0.0)
+
+
+def test_legs_driven_well_converge_and_the_figures_are_sane() -> None:
+    m = _first(6)
+    r = rehearse(m, RehearsalConfig(row_spacing=0.5))
+    s = r.summary()
+    assert s["legs_failed"] == [] and s["legs"] == 6
+    assert s["samples_reached"] == s["samples_total"] == sum(len(leg.actions) for leg in m.legs)
+    # the legs follow one another on one clock
+    for a, b in zip(r.legs, r.legs[1:], strict=False):
+        assert a.start_s < a.end_s <= b.start_s + 1e-9
+    assert s["lane_error_rms_m"] < 0.05 and s["wheel_crossings"] >= 0
+    # at least the always-on load over the time, at most the motors at full power
+    p = VehicleParams()
+    hotel_wh = p.hotel_power_w * s["duration_s"] / 3600
+    full_wh = 4 * p.voltage_max**2 / p.propulsion_motor.r_a * s["duration_s"] / 3600
+    assert hotel_wh < s["energy_wh"] < hotel_wh + full_wh
+
+
+def test_segments_cut_at_stops_cover_every_leg_once() -> None:
+    m = _plan().mission
+    for parts in (1, 2, 3, 8):
+        segs = segments(m, parts=parts)
+        assert [k for seg in segs for k in seg] == list(range(len(m.legs)))
+        for seg in segs[1:]:
+            assert planned_start(m, seg.start) is not None
+            # a few parts find a stop (a turn's) near each cut; many may not
+            assert parts > 3 or isinstance(m.legs[seg.start - 1].done_when, AtRest)
+
+
+@pytest.mark.slow
+def test_two_workers_agree_with_one() -> None:
+    m = _plan().mission
+    one = rehearse(m, RehearsalConfig(row_spacing=0.5), workers=1).summary()
+    two = rehearse(m, RehearsalConfig(row_spacing=0.5), workers=2).summary()
+    assert two["legs_failed"] == one["legs_failed"] == []
+    assert two["samples_reached"] == one["samples_reached"]
+    assert abs(two["duration_s"] / one["duration_s"] - 1) < 0.03
+    assert abs(two["energy_wh"] / one["energy_wh"] - 1) < 0.05
+
+
+@given(
+    v=st.floats(-5.0, 5.0),
+    w=st.floats(-20.0, 20.0),
+)
+def test_a_motor_draws_the_armature_current_times_the_voltage(v: float, w: float) -> None:
+    """P = V (V - K_e phidot) / R_a (5.10, 7.8), never below zero (no regeneration)."""
+    p = VehicleParams()
+    m = p.propulsion_motor
+    one = propulsion_power_w([v, 0, 0, 0], [w, 0, 0, 0], p)
+    assert one == pytest.approx(max(v * (v - m.k_t * w) / m.r_a, 0.0))
+    # the torque D1 V - (D2 - b') phidot times phidot is the mechanical part: the power is
+    # at least that whenever the motor drives
+    torque = v * m.k_t / m.r_a - m.k_t**2 / m.r_a * w
+    if torque * w > 0:
+        assert one >= torque * w - 1e-9
