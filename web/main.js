@@ -9,6 +9,7 @@ import { setUpJobForm } from "./jobform.js";
 import { loadJobs, setUpJobs, stopPhotos } from "./jobs.js";
 import { followedTrail, loadVehicles, setUpVehicles, stopWatching, watches } from "./live.js";
 import { map, planLayer, samplePoints, setBaseMap, setUpMap, weedColour, weedLayer } from "./map.js";
+import { rehearsalLayer, setUpRehearsal } from "./rehearsal.js";
 import { showSample, setUpResults } from "./results.js";
 import { TOKEN_KEY, set, state, subscribe } from "./state.js";
 
@@ -85,6 +86,7 @@ setUpDirection();
 setUpJobForm();
 setUpJobs();
 setUpResults();
+setUpRehearsal();
 setUpVehicles();
 
 // the map, its layers and the vehicles' streams, for the browser tests and the console
@@ -92,6 +94,7 @@ Object.defineProperties(window, {
   map: { get: () => map },
   planLayer: { get: () => planLayer },
   weedLayer: { get: () => weedLayer },
+  rehearsalLayer: { get: () => rehearsalLayer },
   live: { get: () => watches },
   trail: { get: followedTrail },
   samplePoints: { get: () => samplePoints },

@@ -40,6 +40,7 @@ export const state = {
   currentJob: null, // the selected job
   progress: null, // its last progress: { status, legs_done, legs_total, commands, stops }
   photos: new Map(), // sample_id -> photo of the selected job
+  rehearsal: null, // its rehearsal as GET /jobs/{id}/rehearsal gives it (null: none)
   weedMap: null,
   showUncertainty: false,
   viewerShown: false, // the 3D view embedded

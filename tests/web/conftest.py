@@ -44,10 +44,12 @@ class Base:
 
 @pytest.fixture
 def base(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Base]:
-    """The base station; `{"viser": True}` as the fixture's parameter adds its 3D view, any
-    other key is a setting (`tiles`, `telemetry_lost_s`)."""
+    """The base station; `{"viser": True}` as the fixture's parameter adds its 3D view,
+    `{"rehearser": True}` the real rehearser (`agbot rehearse` processes), any other key is
+    a setting (`tiles`, `telemetry_lost_s`)."""
     port = free_port()
-    extra = {k: v for k, v in getattr(request, "param", {}).items() if k != "viser"}
+    param = getattr(request, "param", {})
+    extra = {k: v for k, v in param.items() if k not in ("viser", "rehearser")}
     settings = Settings(
         **extra,
         data_dir=tmp_path / "base",
@@ -58,7 +60,12 @@ def base(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Base]:
         viser_port=free_port() if getattr(request, "param", {}).get("viser") else None,
     )
     server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+        uvicorn.Config(
+            create_app(settings, rehearser=_rehearser() if param.get("rehearser") else None),
+            host="127.0.0.1",
+            port=port,
+            log_level="warning",
+        )
     )
     th = threading.Thread(target=server.run, daemon=True)
     th.start()
@@ -74,6 +81,12 @@ def base(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Base]:
     yield b
     server.should_exit = True
     th.join(10)
+
+
+def _rehearser() -> Any:
+    from agbot.rehearser import SubprocessRehearser
+
+    return SubprocessRehearser()
 
 
 class Console:
