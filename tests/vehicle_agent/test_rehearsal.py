@@ -19,6 +19,7 @@ from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential, PointPotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.energy import propulsion_power_w
+from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.sim.rehearsal import (
     RehearsalConfig,
     planned_start,
@@ -133,3 +134,25 @@ def test_a_motor_draws_the_armature_current_times_the_voltage(v: float, w: float
     torque = v * m.k_t / m.r_a - m.k_t**2 / m.r_a * w
     if torque * w > 0:
         assert one >= torque * w - 1e-9
+
+
+def test_the_simulated_telemetry_reports_the_batterys_charge() -> None:
+    """The state of charge falls from full by what the rehearsal counts as energy."""
+    m = _first(2)
+    p = VehicleParams(battery_wh=50.0)
+    start = planned_start(m, 0)
+    assert start is not None
+    pf = SimPlatform(m.legs[0], start=start, world=world_for(m.legs, row_spacing=0.5,
+                     track=p.track), params=p)  # fmt: skip
+    assert pf.state_of_charge == 1.0
+    for leg in m.legs:
+        assert pf.drive_leg(leg, budget_s=120.0) is not None
+    tel = pf.telemetry()
+    used_wh = pf.energy_j / 3600.0
+    assert tel.battery is not None and 0.0 < tel.battery < 1.0
+    assert tel.battery == pytest.approx(1.0 - used_wh / 50.0)
+    msg = tel.message(t=pf.time, mission_id=None, seq=1, mode="running", errors=[])
+    assert msg.battery == tel.battery
+    # the rehearsal's figure is the platform's meter
+    r = rehearse(m, RehearsalConfig(row_spacing=0.5, params=p))
+    assert sum(leg.energy_wh for leg in r.legs) == pytest.approx(used_wh, rel=0.02)

@@ -31,11 +31,9 @@ def test_a_planned_job_is_rehearsed_at_a_click(base: Base, browser: Any) -> None
     try:
         log_in(page, base.url)
         page.get_by_role("button", name="dress rehearsal").click()
+        page.locator("#job-name-title", has_text="dress rehearsal").wait_for()
         button = page.get_by_role("button", name="Rehearse in simulation")
-        button.wait_for()
-        box = button.bounding_box()
-        assert box is not None
-        page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+        button.click()  # a real mouse click at its centre, once it is there and enabled
         summary = page.locator("#rehearsal-summary")
         summary.get_by_text("Rehearsal:").wait_for(timeout=120_000)
         text = summary.inner_text()

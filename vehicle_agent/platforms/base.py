@@ -54,6 +54,7 @@ class PlatformTelemetry:
     radar_speed: float | None = None
     wheel_slip: bool = False
     loop_jitter_ms: float = 0.0
+    battery: float | None = None  # state of charge 0..1, where the platform knows it
 
     @classmethod
     def of(

@@ -7,6 +7,7 @@ vehicle runs one control tick on the finished leg's hold.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from typing import Any, Literal
@@ -20,6 +21,7 @@ from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
+from vehicle_agent.model.energy import battery_power_w, wheel_speeds
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
@@ -66,6 +68,8 @@ class SimPlatform:
             planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
             rows = (world, planned)
         self.sim = Simulation(scenario, params, stop_last=False, rows=rows)
+        self.params = self.sim.params
+        self.energy_j = 0.0  # drawn from the battery since the start (the motor model's)
         self.legs = LegFeed(self.sim, first.seq, lambda: self.time)
         self.world = world
         self.camera = camera or CameraModel()
@@ -99,10 +103,16 @@ class SimPlatform:
 
     def tick(self) -> None:
         """One control tick on whatever the vehicle is doing (holding, between legs)."""
-        if self._k >= self.sim.n:
+        sim = self.sim
+        if self._k >= sim.n:
             raise RuntimeError("the simulation ran out of time")
-        self.sim.step(self._k)
+        st = sim.state
+        sim.step(self._k)
         self._k += 1
+        if st.kin is not None:  # the tick's power: its voltages at its starting wheel speeds
+            k = st.kin
+            phidot = wheel_speeds(k.x, k.upsilon, st.p1, self.params.r_w)
+            self.energy_j += battery_power_w(sim.diag[-1][1:5], phidot, self.params) * sim.dt
         self._ticked(self.time)
 
     def on_tick(self, fn: Callable[[float], None]) -> Handle:
@@ -134,7 +144,15 @@ class SimPlatform:
         sim = self.sim
         last = sim.diag[-1] if sim.diag else None
         torque = last[5:9] if last is not None else (0.0,) * 4
-        return PlatformTelemetry.of(sim.est, sim.ctrl, torque, last[13:16] if last else None)
+        tel = PlatformTelemetry.of(sim.est, sim.ctrl, torque, last[13:16] if last else None)
+        return dataclasses.replace(tel, battery=self.state_of_charge)
+
+    @property
+    def state_of_charge(self) -> float:
+        """The battery's charge left, 0..1: full at the start, less what the motors and the
+        always-on load drew (`vehicle_agent.model.energy`)."""
+        used = self.energy_j / 3600.0 / self.params.battery_wh
+        return min(max(1.0 - used, 0.0), 1.0)
 
     def pose(self) -> tuple[float, float, float]:
         """The true pose (x, y, theta): where the camera really is."""

@@ -47,7 +47,6 @@ from protocol.mission import AtRest, Mission, MissionLeg
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, SumPotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent.control.potentials import leg_end
-from vehicle_agent.model.energy import battery_power_w, wheel_speeds
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.sim.analysis import wheel_lane_offsets, wheel_positions
 from vehicle_agent.sim.scenario import Disturbances
@@ -407,25 +406,19 @@ class _SegmentDriver:
         """The leg driven, and whether it ended (the autopilot can go on to the next)."""
         pf = self.platform
         sim = pf.sim
-        p = self.config.params
         budget = 60.0 + 3.0 * self.times[leg.seq]
         t0 = pf.time
         t_start = self.time
         pf.begin_leg(leg)
-        energy_j = 0.0
+        energy0 = pf.energy_j
         still_since: float | None = None
         reason: str | None = None
-        r_w, dt = p.r_w, sim.dt
+        dt = sim.dt
         while pf.leg_end() is None:
             if pf.time - t0 >= budget:
                 reason = f"timed out after {budget:.0f} s (planned {self.times[leg.seq]:.0f} s)"
                 break
-            st = sim.state
-            kin = st.kin
             pf.tick()
-            assert kin is not None
-            volts = sim.diag[-1][1:5]
-            energy_j += battery_power_w(volts, wheel_speeds(kin.x, kin.upsilon, st.p1, r_w), p)
             if abs(sim.tel[-1][4]) < _STALL_SPEED:
                 if still_since is None:
                     still_since = pf.time
@@ -441,7 +434,7 @@ class _SegmentDriver:
         sim.diag.clear()
         sim.est_us.clear()
         sim.ctrl_us.clear()
-        energy_j *= dt
+        energy_j = pf.energy_j - energy0
         lane_rms, max_off, reason = self._figures(leg, tel, reason)
         if reason is not None:
             reason += self._slope_note(leg)
