@@ -73,6 +73,7 @@ def server_settings(args: argparse.Namespace) -> Settings:
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from agbot.rehearser import SubprocessRehearser
     from server.app import create_app
 
     s = server_settings(args)
@@ -84,9 +85,8 @@ def run(args: argparse.Namespace) -> int:
         + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
         flush=True,
     )
+    app = create_app(s, rehearser=SubprocessRehearser())
     # SIGTERM: requests still running after 2 s are cancelled (a plan's worker killed with
     # them), so the server stops within seconds whatever it is doing
-    uvicorn.run(
-        create_app(s), host=s.host, port=s.port, log_level="warning", timeout_graceful_shutdown=2
-    )
+    uvicorn.run(app, host=s.host, port=s.port, log_level="warning", timeout_graceful_shutdown=2)
     return 0

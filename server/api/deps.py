@@ -24,6 +24,7 @@ from server.workers import PlanPool
 from server.zenoh_access import RouterHost
 
 if TYPE_CHECKING:  # the view loads viser, which a server without one must not import
+    from server.rehearsal import Rehearsals
     from server.viewer import BaseView
 
 
@@ -39,6 +40,7 @@ class AppState:
     router: RouterHost | None = None  # the embedded router, when it checks credentials
     tiles: MBTiles | None = None  # the offline base map, when given one
     plans: PlanPool | None = None  # the planning workers (server/workers.py)
+    rehearsals: Rehearsals | None = None  # when the composition root gave a rehearser
 
 
 @dataclass(frozen=True)
