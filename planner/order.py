@@ -417,14 +417,21 @@ def _route_time(
 
 
 def _moves_s(task: Task, moves: list[tuple[Point, Point]]) -> float:
+    if not moves:
+        return 0.0
     total = 0.0
     fr = task.layout.frame
-    for (a, b), way in zip(moves, task.ends.headland.routes(moves), strict=True):
+    headland = task.ends.headland
+    # which part of the headland each end opens onto, all at once (a point at a time is
+    # most of a big field's ordering time)
+    ends = np.array(moves, dtype=float).reshape(-1, 4)
+    joined = headland.zones(ends[:, :2]) == headland.zones(ends[:, 2:])
+    for (a, b), way, through in zip(moves, headland.routes(moves), joined, strict=True):
         for k in range(1, len(way)):
             last = k == len(way) - 1
             total += task.times.leg_s("turn", math.dist(way[k - 1], way[k]), stops=last,
                                       from_rest=False)  # fmt: skip
-        if not task.ends.joined(a, b):  # as `_costs` weighs it
+        if not through:  # as `_costs` weighs it
             total += ACROSS_THE_CROP_S * (1.0 + abs(fr.across(*a) - fr.across(*b)))
     return total
 
