@@ -1,11 +1,23 @@
 """Photos to weed map against the ground truth (issue 5): Pearson r of the map's cells with
-the seeded weed field, over several seeds; and the time per photo analysed."""
+the seeded weed field, over several seeds; and the time per photo analysed.
+
+At farm scale (issue 15): the map of a 10 ha field from 1213 photos and of a 50 ha field
+from 6065, 1 m cells, each in a fresh process: wall and CPU time of the map and of its
+GeoJSON, and the peak memory over the process's before (goals 10 ha <= 2 s and <= 300 MB,
+50 ha <= 10 s); and the KD-tree interpolation against the dense one it replaced, side by
+side on 2 ha (the dense one on 10 ha needs cells x samples x 8 bytes several times over).
+`python -m bench.weedmap [--scale-only]`."""
 
 from __future__ import annotations
 
+import multiprocessing
 import statistics
+import sys
 import time
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from agbot.weed_survey import survey
 
@@ -13,6 +25,10 @@ SEEDS = (1, 2, 3, 4, 5)
 
 
 def run() -> dict[str, Any]:
+    return {**accuracy(), "scale": scale()}
+
+
+def accuracy() -> dict[str, Any]:
     rows = []
     for seed in SEEDS:
         t0 = time.perf_counter()
@@ -34,8 +50,111 @@ def report(res: dict[str, Any]) -> str:
             f"{r['ms_per_photo']:.0f} ms per photo (render + analysis)"
         )
     lines.append(f"  Pearson r median {res['r_median']:.3f}, min {res['r_min']:.3f} (goal >= 0.8)")
+    if "scale" in res:
+        lines.append(report_scale(res["scale"]))
+    return "\n".join(lines)
+
+
+SCALE = {"10 ha": (400.0, 250.0, 1213), "50 ha": (1000.0, 500.0, 6065)}
+GOALS_S = {"10 ha": 2.0, "50 ha": 10.0}
+
+
+def _kib(key: str) -> float:
+    """A /proc/self/status figure [MB]."""
+    text = open("/proc/self/status").read()  # noqa: SIM115 (one read)
+    return int(text.split(f"{key}:")[1].split()[0]) / 1024
+
+
+def _map_case(w: float, h: float, photos: int) -> dict[str, float]:
+    """In a fresh process: the map and its GeoJSON of a w x h m field from `photos` photos."""
+    from planner import local_polygon
+    from server.weedmap import to_geojson, weed_map
+
+    fld = local_polygon([(0, 0), (w, 0), (w, h), (0, h)])
+    rng = np.random.default_rng(0)
+    x0, y0, x1, y1 = fld.boundary.bounds
+    pts = rng.uniform([x0, y0], [x1, y1], (photos, 2))
+    cover = rng.gamma(1.5, 2.0, photos)
+    before = _kib("VmRSS")
+    t0, c0 = time.perf_counter(), time.process_time()
+    m = weed_map(fld.boundary, pts, cover, cell_m=1.0)
+    t1, c1 = time.perf_counter(), time.process_time()
+    map_peak = _kib("VmHWM") - before
+    gj = to_geojson(m, fld.projector)
+    t2, c2 = time.perf_counter(), time.process_time()
+    return {"cells": len(m.cells), "features": len(gj["features"]), "map_s": t1 - t0,
+            "map_cpu_s": c1 - c0, "geojson_s": t2 - t1, "geojson_cpu_s": c2 - c1,
+            "map_peak_mb": map_peak, "peak_mb": _kib("VmHWM") - before}  # fmt: skip
+
+
+def dense_idw(
+    samples: NDArray[np.float64], values: NDArray[np.float64], at: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """The interpolation the map had before issue 15: every cell to every sample."""
+    d = np.linalg.norm(at[:, None, :] - samples[None, :, :], axis=2)
+    k = min(12, len(samples))
+    idx = np.argpartition(d, k - 1, axis=1)[:, :k]
+    dk = np.take_along_axis(d, idx, axis=1)
+    w = 1.0 / np.maximum(dk, 1e-6) ** 2
+    w /= w.sum(axis=1, keepdims=True)
+    out: NDArray[np.float64] = (w * values[idx]).sum(axis=1)
+    return out
+
+
+def _side_by_side(repeats: int = 5) -> dict[str, float]:
+    """Dense and KD-tree interpolation of 2 ha (20,000 cells, 243 photos), alternated."""
+    from server.weedmap import idw
+
+    rng = np.random.default_rng(1)
+    samples = rng.uniform(0, [200, 100], (243, 2))
+    values = rng.gamma(1.5, 2.0, 243)
+    gx, gy = np.meshgrid(np.arange(200) + 0.5, np.arange(100) + 0.5)
+    at = np.column_stack([gx.ravel(), gy.ravel()])
+    dense, tree = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a = dense_idw(samples, values, at)
+        t1 = time.perf_counter()
+        b = idw(samples, values, at)[0]
+        t2 = time.perf_counter()
+        dense.append(t1 - t0)
+        tree.append(t2 - t1)
+    assert np.allclose(a, b)
+    d, t = statistics.median(dense), statistics.median(tree)
+    return {"dense_ms": 1e3 * d, "kdtree_ms": 1e3 * t, "ratio": d / t}
+
+
+def scale() -> dict[str, Any]:
+    ctx = multiprocessing.get_context("spawn")
+    out: dict[str, Any] = {}
+    with ctx.Pool(1, maxtasksperchild=1) as pool:
+        for name, (w, h, n) in SCALE.items():
+            out[name] = pool.apply(_map_case, (w, h, n))
+    out["2 ha side by side"] = _side_by_side()
+    return out
+
+
+def report_scale(res: dict[str, Any]) -> str:
+    lines = ["weed map at farm scale (1 m cells, a fresh process each):"]
+    for name, (_w, _h, n) in SCALE.items():
+        r = res[name]
+        lines.append(
+            f"  {name}, {n} photos: {r['cells']:,} cells; map {r['map_s']:.2f} s wall "
+            f"({r['map_cpu_s']:.2f} s CPU), GeoJSON {r['geojson_s']:.2f} s wall "
+            f"({r['geojson_cpu_s']:.2f} s CPU); peak +{r['map_peak_mb']:.0f} MB for the map, "
+            f"+{r['peak_mb']:.0f} MB with its GeoJSON "
+            f"(goal map <= {GOALS_S[name]:g} s" + (", <= 300 MB)" if name == "10 ha" else ")")
+        )
+    s = res["2 ha side by side"]
+    lines.append(
+        f"  2 ha interpolation, medians: dense {s['dense_ms']:.0f} ms, KD-tree "
+        f"{s['kdtree_ms']:.0f} ms ({s['ratio']:.1f}x)"
+    )
     return "\n".join(lines)
 
 
 if __name__ == "__main__":
-    print(report(run()))
+    if "--scale-only" in sys.argv[1:]:
+        print(report_scale(scale()))
+    else:
+        print(report(run()))

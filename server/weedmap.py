@@ -126,7 +126,11 @@ def weed_map(
     cell_m: float = 1.0,
 ) -> WeedMap:
     cells, index, origin, shape = grid_cells(field_local, cell_m=cell_m)
-    centres = shapely.get_coordinates(shapely.centroid(cells)).reshape(-1, 2)
+    # a whole cell's centroid is its square's centre; only the clipped ones are computed
+    centres = np.asarray(origin) + (index[:, ::-1] + 0.5) * cell_m
+    cut = shapely.area(cells) < cell_m * cell_m * (1 - 1e-9)
+    if cut.any():
+        centres[cut] = shapely.get_coordinates(shapely.centroid(cells[cut])).reshape(-1, 2)
     est, spread, near = idw(samples, cover_pct, centres)
     return WeedMap(
         cell_m,
