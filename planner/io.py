@@ -20,6 +20,7 @@ from shapely.geometry.base import BaseGeometry
 from geo import Projector
 from planner.field import Field, FieldError, Hole, Loc, build_field, local_field
 from planner.taskdata import is_taskdata, taskdata_field
+from protocol.checks import check_json
 from protocol.plan import FieldInput
 
 
@@ -68,6 +69,10 @@ def parse_field(
         ) from None
     if not isinstance(obj, dict):
         raise FieldError(f"{source}: expected a GeoJSON object")
+    try:
+        check_json(obj)  # NaN, 10**400, NUL: what neither the planner nor a database takes
+    except ValueError as e:
+        raise FieldError(f"{source}: {e}") from None
     if obj.get("type") != "FeatureCollection":
         _only_in_a_collection(source, feature, holes)
         return build_field(geometry_of(obj, source), name=stem, max_area_m2=max_area_m2)
@@ -87,6 +92,8 @@ def _collection_field(
 ) -> Field:
     """The field of a FeatureCollection: the boundary `feature`, the `holes` cut out."""
     feats = obj.get("features") or []
+    if not isinstance(feats, list) or not all(isinstance(f, dict) for f in feats):
+        raise FieldError(f"{source}: `features` must be a list of GeoJSON Features")
     by_name = {str((f.get("properties") or {}).get("name")): f for f in feats}
     names = ", ".join(sorted(by_name))
     if feature is None:

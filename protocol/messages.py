@@ -23,6 +23,7 @@ from protocol.control import ControllerSettings
 from protocol.mission import Mission, MissionLeg
 
 PROTOCOL_VERSION: Literal[1] = 1
+MAX_EVENT_DETAIL = 2000  # [characters] an event's detail: a line an operator reads, not a log
 MAX_PHOTO_CHUNK = 256 * 1024  # [bytes] per chunk: large messages are dropped under congestion
 
 
@@ -246,7 +247,7 @@ class Event(_Msg):
     type: Literal["event"] = "event"
     t: float = Field(allow_inf_nan=False)
     kind: str = Field(min_length=1)
-    detail: str = ""
+    detail: str = Field(default="", description=f"the base keeps {MAX_EVENT_DETAIL} characters")
     seq: int | None = None
 
 
@@ -265,10 +266,10 @@ class PhotoChunk(_Msg):
     sample_id: str | None = None
     mission_id: str | None = None
     seq: int | None = None
-    x: float | None = None
-    y: float | None = None
-    theta: float | None = None
-    t: float | None = None
+    x: float | None = Field(default=None, allow_inf_nan=False)
+    y: float | None = Field(default=None, allow_inf_nan=False)
+    theta: float | None = Field(default=None, allow_inf_nan=False)
+    t: float | None = Field(default=None, allow_inf_nan=False)
     bytes: int | None = Field(default=None, ge=0)
     content_type: str = "image/png"
 

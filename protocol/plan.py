@@ -11,7 +11,7 @@ class AbLine(BaseModel):
     """An AB reference line in WGS84 (ISO 11783-10 guidance pattern): it fixes the sowing
     direction (A to B) and where the rows lie (a row passes through A)."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     lon_a: float = Field(ge=-180, le=180)
     lat_a: float = Field(ge=-90, le=90)
@@ -30,7 +30,7 @@ class CropSpec(BaseModel):
     direction (a true bearing: degrees clockwise from true north, not the map grid's) or an AB
     line; the headland width [m]."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     row_spacing: float = Field(gt=0, allow_inf_nan=False)
     sowing_direction_deg: float | None = Field(default=None, allow_inf_nan=False)
@@ -55,7 +55,7 @@ class SamplingSpec(BaseModel):
     with a prior weed map, `budget` samples placed where density or its uncertainty is
     high."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     spacing_m: float = Field(default=20.0, gt=0, allow_inf_nan=False)
     every_lanes: int = Field(default=4, ge=1)
@@ -84,7 +84,7 @@ class PlanOptions(BaseModel):
     "sampling" drives only the lanes that hold samples, "coverage" every lane (None: sampling
     when samples are asked for); max_samples: a sample design asking for more is refused."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     speed: float = Field(default=1.0, gt=0, le=3.0)
     max_area_ha: float = Field(default=1000.0, gt=0)
@@ -103,7 +103,7 @@ class FieldInput(BaseModel):
     east, y north, metres); `holes` and `exclusions` (areas not to drive on or crop) are
     subtracted alike."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid")
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
     geometry: dict[str, Any] | None = None
     wkt: str | None = None

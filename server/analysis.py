@@ -45,17 +45,48 @@ class Classifier(Protocol):
     def classify(self, image: NDArray[np.uint8], weeds: NDArray[np.bool_]) -> dict[str, float]: ...
 
 
-def decode_image(data: bytes) -> NDArray[np.uint8]:
-    """(h, w, 3) uint8 RGB from PNG or JPEG bytes (ValueError if they are neither)."""
+MAX_PIXELS = 40_000_000  # a photo's pixels: a 13000 x 13000 PNG is 4 GB of float64 ExG
+
+
+class TooManyPixelsError(ValueError):
+    """An image larger than the base station decodes (known from its header)."""
+
+
+def image_size(data: bytes) -> tuple[int, int]:
+    """(width, height) from a PNG's or JPEG's header, nothing decoded (ValueError if the
+    bytes are neither)."""
     from PIL import Image, UnidentifiedImageError
 
+    try:
+        with Image.open(io.BytesIO(data)) as img:  # reads the header only
+            if img.format not in ("PNG", "JPEG"):
+                raise ValueError(f"a {img.format} image: photos must be PNG or JPEG")
+            return img.size
+    except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
+        raise ValueError(f"not an image: {e}") from None
+
+
+def check_pixels(data: bytes, max_pixels: int = MAX_PIXELS) -> tuple[int, int]:
+    """The image's size, or TooManyPixelsError over `max_pixels` (before any decoding)."""
+    w, h = image_size(data)
+    if w * h > max_pixels:
+        raise TooManyPixelsError(
+            f"{w} x {h} pixels: at most {max_pixels / 1e6:g} million (a camera's photo)"
+        )
+    return w, h
+
+
+def decode_image(data: bytes, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.uint8]:
+    """(h, w, 3) uint8 RGB from PNG or JPEG bytes (ValueError if they are neither, or
+    TooManyPixelsError over `max_pixels`, checked from the header before decoding)."""
+    from PIL import Image, UnidentifiedImageError
+
+    check_pixels(data, max_pixels)
     try:
         img = Image.open(io.BytesIO(data))
         img.load()
     except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise ValueError(f"not an image: {e}") from None
-    if img.format not in ("PNG", "JPEG"):
-        raise ValueError(f"a {img.format} image: photos must be PNG or JPEG")
     out: NDArray[np.uint8] = np.asarray(img.convert("RGB"), dtype=np.uint8)
     return out
 

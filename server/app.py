@@ -13,9 +13,8 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from fastapi import APIRouter, FastAPI, Request
+from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -25,12 +24,15 @@ from protocol.vehicle import VehicleParams
 from server import crud
 from server.api.deps import AppState
 from server.api.errors import add_error_handlers
+from server.api.limits import RequestLimits
 from server.api.routes import auth, events, fields, health, jobs, photos, tiles, vehicles
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
 from server.core.db import make_engine, migrate, session_factory
 from server.core.security import LoginLimiter
+from server.files import create_private, private_dir
 from server.jobs import restore
+from server.photos import PhotoLimits
 from server.stored import mission_of, row_spacing_of
 from server.supervisor import JobSupervisor
 from server.tiles import MBTiles
@@ -83,7 +85,9 @@ def open_bridge(
         link = ZenohLink(router.client_endpoints())
     else:
         link = ZenohLink(zenoh_endpoints(settings))
-    bridge = Bridge(link, settings.farm, settings.data_dir / "bridge")
+    bridge = Bridge(
+        link, settings.farm, settings.data_dir / "bridge", photo_limits=photo_limits(settings)
+    )
     try:
         yield bridge, router
     finally:
@@ -91,6 +95,15 @@ def open_bridge(
         link.close()
         if router is not None:
             router.close()
+
+
+def photo_limits(settings: Settings) -> PhotoLimits:
+    return PhotoLimits(
+        partials=settings.photo_partials_max,
+        partial_bytes=int(settings.photo_partial_mb * 1024 * 1024),
+        partial_s=settings.photo_partial_s,
+        max_pixels=settings.max_photo_pixels,
+    )
 
 
 def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridge) -> BaseView:
@@ -143,7 +156,9 @@ def _record_photos(sessions: sessionmaker[Session], bridge: Bridge) -> None:
 def create_app(settings: Settings) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        settings.data_dir.mkdir(parents=True, exist_ok=True)
+        private_dir(settings.data_dir)
+        if settings.db_url is None:  # SQLite's own file, 0600 before SQLite creates it
+            create_private(settings.data_dir / "agbot.db")
         # closed in reverse: the view, the supervisor, the bridge, the database
         with ExitStack() as opened:
             engine = make_engine(settings.database_url)
@@ -156,7 +171,12 @@ def create_app(settings: Settings) -> FastAPI:
                 engine=engine,
                 sessions=sessions,
                 bridge=bridge,
-                limiter=LoginLimiter(settings.login_failures_max, settings.login_window_s),
+                limiter=LoginLimiter(
+                    settings.login_failures_max,
+                    settings.login_window_s,
+                    max_clients=settings.login_clients_max,
+                    max_hashes=settings.login_hashes_max,
+                ),
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
@@ -184,6 +204,8 @@ def create_app(settings: Settings) -> FastAPI:
         openapi_url=f"{API}/openapi.json",
         docs_url="/docs",
     )
+    # outermost but for CORS (added after: a 413 still carries its headers)
+    app.add_middleware(RequestLimits, max_bytes=settings.max_upload_bytes)
     if settings.cors_origins:
         app.add_middleware(
             CORSMiddleware,
@@ -191,16 +213,6 @@ def create_app(settings: Settings) -> FastAPI:
             allow_methods=["*"],
             allow_headers=["*"],
         )
-
-    @app.middleware("http")
-    async def upload_limit(request: Request, call_next: Any) -> Any:
-        length = request.headers.get("content-length")
-        if length is not None and length.isdigit() and int(length) > settings.max_upload_bytes:
-            return JSONResponse(
-                status_code=413,
-                content={"detail": f"the body is over the {settings.max_upload_mb:g} MB limit"},
-            )
-        return await call_next(request)
 
     add_error_handlers(app)
     api = APIRouter(prefix=API)

@@ -6,6 +6,11 @@ and events per vehicle. Operator commands are pushed on the vehicle's `command` 
 in a persisted outbox, answered with every heartbeat, until the agent confirms it has handled
 them. Anything undecodable is answered with a query error (or, on a
 subscription, dropped) and logged; the bridge carries on.
+
+A vehicle writes only into its own jobs: its key names it (the router lets it use no other),
+and a photo it sends must name a mission handed to it (`assign`); leg completions are checked
+against its own mission's progress. Messages over MAX_MESSAGE bytes are dropped, event
+details are cut to MAX_EVENT_DETAIL; every refusal is counted by its reason (`rejections`).
 """
 
 from __future__ import annotations
@@ -13,13 +18,14 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections import defaultdict, deque
+from collections import Counter, defaultdict, deque
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from protocol.keys import Topic, VehicleKeys, check_id
 from protocol.messages import (
+    MAX_EVENT_DETAIL,
     BaseHeartbeat,
     Command,
     CommandAck,
@@ -31,6 +37,7 @@ from protocol.messages import (
     MissionReply,
     MissionRequest,
     ParamUpdate,
+    PhotoAck,
     PhotoChunk,
     ProtocolError,
     Telemetry,
@@ -40,11 +47,12 @@ from protocol.messages import (
 )
 from protocol.mission import Mission
 from protocol.store import JsonRecord
-from server.photos import PhotoStore
+from server.photos import PhotoLimits, PhotoStore
 from server.progress import MissionProgress
 from transport import Callbacks, Congestion, Handle, Link, Priority, Query, Sample
 
 log = logging.getLogger(__name__)
+MAX_MESSAGE = 512 * 1024  # [bytes] any message: a photo chunk (256 kB as base64) fits
 
 
 class CommandOutbox:
@@ -86,9 +94,16 @@ class Bridge:
     """The base's end on `link` (which it does not close), serving `farm`'s vehicles from the
     missions assigned to them, its records kept under `data_dir`."""
 
-    def __init__(self, link: Link, farm: str, data_dir: str | Path) -> None:
+    def __init__(
+        self,
+        link: Link,
+        farm: str,
+        data_dir: str | Path,
+        *,
+        photo_limits: PhotoLimits | None = None,
+    ) -> None:
         self.link = link
-        self.photos = PhotoStore(Path(data_dir) / "photos")
+        self.photos = PhotoStore(Path(data_dir) / "photos", limits=photo_limits)
         self.farm = farm
         self.data_dir = Path(data_dir)
         self._lock = threading.Lock()
@@ -98,7 +113,8 @@ class Bridge:
         self.events: dict[str, deque[Event]] = defaultdict(lambda: deque(maxlen=1000))
         self.command_acks: dict[str, list[CommandAck]] = defaultdict(list)
         self.last_seen: dict[str, float] = {}  # vehicle -> wall time of its last heartbeat
-        self.rejected = 0
+        self.rejections: Counter[str] = Counter()  # refused messages by reason
+        self._handed: dict[str, set[str]] = defaultdict(set)  # vehicle -> its missions' ids
         self._listeners: Callbacks[[str, Telemetry | Event]] = Callbacks()
         self._update_id = 0
         self._outboxes: dict[str, CommandOutbox] = {}
@@ -127,7 +143,16 @@ class Bridge:
         with self._lock:
             p = MissionProgress.open(mission, path)
             self._progress[vehicle] = p
+            self._handed[vehicle].add(mission.mission_id)
             return p
+
+    @property
+    def rejected(self) -> int:
+        """Messages refused, of any reason."""
+        return sum(self.rejections.values())
+
+    def _reject(self, reason: str) -> None:
+        self.rejections[reason] += 1
 
     def progress(self, vehicle: str) -> MissionProgress | None:
         return self._progress.get(vehicle)
@@ -207,19 +232,39 @@ class Bridge:
 
     def _decode_query(self, query: Query, kind: type) -> Any | None:
         """The query's message, or None after answering an error (garbage is counted)."""
+        if len(query.payload) > MAX_MESSAGE:
+            self._reject("too_large")
+            query.reply_err(f"over {MAX_MESSAGE} bytes".encode())
+            return None
         try:
             return decode(query.payload, expect=kind)
         except ProtocolError as e:
-            self.rejected += 1
+            self._reject("undecodable")
             log.warning("rejected a query on %s: %s", query.key, e)
             query.reply_err(f"protocol error: {e}".encode())
             return None
 
     def _on_photo_query(self, query: Query) -> None:
         chunk = self._decode_query(query, PhotoChunk)
-        if chunk is not None:
-            ack = self.photos.on_chunk(chunk, vehicle=self._vehicle(query.key))
-            query.reply(encode(ack))
+        if chunk is None:
+            return
+        vehicle = self._vehicle(query.key)
+        with self._lock:
+            handed = vehicle is not None and chunk.mission_id in self._handed.get(vehicle, ())
+        if chunk.mission_id is not None and not handed:
+            self._reject("photo_foreign_mission")
+            log.warning("refused a photo of mission %s from %s", chunk.mission_id[:12], vehicle)
+            ack = PhotoAck(
+                sha256=chunk.sha256,
+                index=chunk.index,
+                complete=False,
+                error=f"mission {chunk.mission_id[:12]} was not handed to {vehicle}",
+            )
+        else:
+            ack = self.photos.on_chunk(chunk, vehicle=vehicle)
+            if ack.error is not None:
+                self._reject("photo")
+        query.reply(encode(ack))
 
     def _answer(self, query: Query, kind: type, handle: Any) -> None:
         key = query.key
@@ -256,10 +301,14 @@ class Bridge:
         vehicle = self._vehicle(sample.key)
         if vehicle is None:
             return
+        if len(sample.payload) > MAX_MESSAGE:
+            self._reject("too_large")
+            log.warning("dropped a message of %d bytes on %s", len(sample.payload), sample.key)
+            return
         try:
             store(vehicle, decode(sample.payload, expect=kind))
         except ProtocolError as e:
-            self.rejected += 1
+            self._reject("undecodable")
             log.warning("dropped a message on %s: %s", sample.key, e)
 
     def _tell(self, vehicle: str, msg: Telemetry | Event) -> None:
@@ -300,6 +349,9 @@ class Bridge:
 
     def _on_event(self, sample: Sample) -> None:
         def store(v: str, e: Event) -> None:
+            if len(e.detail) > MAX_EVENT_DETAIL:  # kept: its start says what happened
+                self._reject("event_detail_cut")
+                e = e.model_copy(update={"detail": e.detail[:MAX_EVENT_DETAIL] + "..."})
             self.events[v].append(e)
             self._tell(v, e)
 

@@ -246,6 +246,10 @@ def get_photo(s: Session, *, sha256: str) -> PhotoRow | None:
     return s.get(PhotoRow, sha256)
 
 
+def delete_photo(s: Session, *, row: PhotoRow) -> None:
+    s.delete(row)
+
+
 def photos_of_mission(s: Session, *, mission_id: str) -> list[PhotoRow]:
     q = select(PhotoRow).where(PhotoRow.mission_id == mission_id)
     return list(s.scalars(q.order_by(PhotoRow.seq, PhotoRow.sample_id, PhotoRow.sha256)))

@@ -3,11 +3,12 @@
 
 from __future__ import annotations
 
-from datetime import datetime
-from typing import Any, Literal, Self
+from datetime import UTC, datetime
+from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from protocol.checks import Text, check_json
 from protocol.plan import AbLine, MissionMode, SamplePattern
 
 JobStatus = Literal[
@@ -19,7 +20,52 @@ JobCommandName = Literal[
 
 
 class _In(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+START_YEARS = (2000, 2100)  # a start outside these is a typing error (or a year 9999 probe)
+
+
+def _longitudes(v: Any, out: list[float], depth: int = 0) -> list[float]:
+    """The first numbers of every position in GeoJSON coordinates (checked already)."""
+    if isinstance(v, list) and depth < 8:
+        if v and all(isinstance(c, int | float) for c in v):
+            out.append(float(v[0]))
+        else:
+            for item in v:
+                _longitudes(item, out, depth + 1)
+    return out
+
+
+def check_geometry(v: dict[str, Any]) -> dict[str, Any]:
+    """A GeoJSON object without bad text or numbers, on one side of the antimeridian (the
+    planner's local frame is one UTM zone, which a field across 180 degrees is not in)."""
+    check_json(v)
+    geom = v.get("geometry") if v.get("type") == "Feature" else v
+    coords = geom.get("coordinates") if isinstance(geom, dict) else None
+    lons = _longitudes(coords, [])
+    if lons and max(lons) - min(lons) > 180:
+        raise ValueError(
+            "the field crosses the antimeridian (180 degrees): give its parts on either side "
+            "as separate fields"
+        )
+    return v
+
+
+Geometry = Annotated[dict[str, Any], AfterValidator(check_geometry)]
+
+
+def check_start(v: datetime | None) -> datetime | None:
+    """A zoned time within START_YEARS, as UTC (SQLite keeps no offset: UTC reads back as the
+    same instant on both databases)."""
+    if v is None:
+        return v
+    if v.tzinfo is None:
+        raise ValueError("start_at needs a time zone (e.g. 2027-04-01T06:00:00+02:00)")
+    lo, hi = START_YEARS
+    if not lo < v.year < hi:  # checked before the shift to UTC, which could overflow
+        raise ValueError(f"start_at must lie between the years {lo} and {hi}")
+    return v.astimezone(UTC)
 
 
 class Token(BaseModel):
@@ -29,8 +75,8 @@ class Token(BaseModel):
 
 
 class UserCreate(_In):
-    username: str = Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
-    password: str = Field(min_length=8, max_length=256)
+    username: Text = Field(min_length=3, max_length=64, pattern=r"^[A-Za-z0-9_.@-]+$")
+    password: Text = Field(min_length=8, max_length=256)
     role: Literal["farmer", "admin"] = "farmer"
 
 
@@ -45,9 +91,9 @@ class FieldCreate(_In):
     """A boundary as a GeoJSON Polygon or MultiPolygon geometry (or a Feature of one) in WGS84,
     longitude first; `holes` (obstacles, ponds) are subtracted."""
 
-    name: str = Field(min_length=1, max_length=200)
-    boundary: dict[str, Any]
-    holes: list[dict[str, Any]] = Field(default_factory=list, max_length=200)
+    name: Text = Field(min_length=1, max_length=200)
+    boundary: Geometry
+    holes: list[Geometry] = Field(default_factory=list, max_length=200)
 
 
 class FieldUpdate(_In):
@@ -55,9 +101,9 @@ class FieldUpdate(_In):
     geometry of a field that jobs were planned on cannot change (409): their plans and weed
     maps are on the old one."""
 
-    name: str | None = Field(default=None, min_length=1, max_length=200)
-    boundary: dict[str, Any] | None = None
-    holes: list[dict[str, Any]] | None = Field(default=None, max_length=200)
+    name: Text | None = Field(default=None, min_length=1, max_length=200)
+    boundary: Geometry | None = None
+    holes: list[Geometry] | None = Field(default=None, max_length=200)
 
 
 class FieldPublic(BaseModel):
@@ -71,7 +117,7 @@ class FieldPublic(BaseModel):
 
 class VehicleCreate(_In):
     id: str = Field(pattern=r"^[a-z0-9][a-z0-9_-]{0,62}$", description="its Zenoh key id")
-    name: str = Field(default="", max_length=200)
+    name: Text = Field(default="", max_length=200)
 
     @field_validator("id")
     @classmethod
@@ -111,7 +157,7 @@ class VehiclePublic(BaseModel):
 
 
 class AdaptiveSampling(_In):
-    prior_job_id: str
+    prior_job_id: Text = Field(max_length=100)
     budget: int = Field(ge=1, le=10_000)
 
 
@@ -134,8 +180,8 @@ class SamplingCreate(_In):
 
 
 class JobCreate(_In):
-    field_id: str
-    name: str | None = Field(
+    field_id: Text = Field(max_length=100)
+    name: Text | None = Field(
         default=None, min_length=1, max_length=200, description="default: the field's, numbered"
     )
     row_spacing: float = Field(gt=0, le=5, allow_inf_nan=False)
@@ -154,20 +200,18 @@ class JobCreate(_In):
         description="sampling: drive only the lanes that hold samples; coverage: every lane",
     )
     speed: float = Field(default=1.0, gt=0, le=2.0, allow_inf_nan=False)
-    start_at: datetime | None = None
-    vehicle_id: str | None = None
+    start_at: Annotated[datetime | None, AfterValidator(check_start)] = None
+    vehicle_id: Text | None = Field(default=None, max_length=100)
 
     @model_validator(mode="after")
     def _direction(self) -> Self:
         if (self.sowing_direction_deg is None) == (self.ab_line is None):
             raise ValueError("give exactly one of sowing_direction_deg and ab_line")
-        if self.start_at is not None and self.start_at.tzinfo is None:
-            raise ValueError("start_at needs a time zone (e.g. 2027-04-01T06:00:00+02:00)")
         return self
 
 
 class JobUpdate(_In):
-    name: str = Field(min_length=1, max_length=200)
+    name: Text = Field(min_length=1, max_length=200)
 
 
 class JobPublic(BaseModel):
@@ -229,3 +273,14 @@ class Health(BaseModel):
     viewer_port: int | None = Field(
         default=None, description="the base station's viser 3D view, on this host"
     )
+
+
+class Metrics(BaseModel):
+    bridge_rejections: dict[str, int] = Field(
+        description="vehicle messages refused, by reason: undecodable, too_large, "
+        "photo_foreign_mission, photo, event_detail_cut"
+    )
+    photos_half_sent: dict[str, int] = Field(description="per vehicle")
+    photos_expired: int = Field(description="half-sent photos dropped after their timeout")
+    login_clients: int = Field(description="clients with recent failed logins")
+    login_refused_busy: int = Field(description="logins refused: too many hashes at once")

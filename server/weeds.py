@@ -24,7 +24,7 @@ from protocol.messages import image_kind
 from protocol.mission import Mission, Waypoint
 from protocol.potentials import LinePotential
 from server import crud
-from server.analysis import analyse, decode_image
+from server.analysis import MAX_PIXELS, TooManyPixelsError, analyse, decode_image
 from server.core.db import transaction
 from server.errors import (
     ConflictError,
@@ -176,16 +176,30 @@ def sample_point(s: Session, *, job_id: str, sample_id: str) -> SamplePoint:
     return SamplePoint(job.status, mission, point)
 
 
-def add_photo(s: Session, store: PhotoStore, *, at: SamplePoint, data: bytes) -> PhotoRow:
-    """A photo of sample point `at` taken by hand (a JPEG or PNG, photographed from above like
-    the vehicle's camera), stored and recorded; a sample that has a photo keeps it."""
+def check_photo(data: bytes, *, max_pixels: int) -> str:
+    """The photo's kind ("jpeg" or "png") once it decodes within `max_pixels` (checked from
+    its header first); UnsupportedMediaError or TooManyPixelsError otherwise. Slow (it decodes):
+    off the event loop."""
     kind = image_kind(data)
     if kind is None:
         raise UnsupportedMediaError("the photo is not a JPEG or PNG image")
     try:
-        decode_image(data)  # a JPEG's or PNG's first bytes are not a photo yet
+        decode_image(data, max_pixels=max_pixels)  # a JPEG's or PNG's first bytes are not one
+    except TooManyPixelsError:
+        raise
     except ValueError as e:
         raise UnsupportedMediaError(f"the photo does not decode: {e}") from None
+    return kind
+
+
+def add_photo(
+    s: Session, store: PhotoStore, *, at: SamplePoint, data: bytes, kind: str | None = None
+) -> PhotoRow:
+    """A photo of sample point `at` taken by hand (a JPEG or PNG, photographed from above like
+    the vehicle's camera, of `kind` as `check_photo` found), stored and recorded; a sample
+    that has a photo keeps it."""
+    if kind is None:
+        kind = check_photo(data, max_pixels=MAX_PIXELS)
     mission, point = at.mission, at.point
     if crud.photo_of_sample(s, mission_id=mission.mission_id, sample_id=point.id) is not None:
         raise ConflictError(f"sample {point.id} has a photo already", at.job_status)
@@ -205,6 +219,18 @@ def add_photo(s: Session, store: PhotoStore, *, at: SamplePoint, data: bytes) ->
     # recorded here, in the caller's transaction, not by the store's hook
     sha = store.store(data, meta, notify=False)
     return crud.record_photo(s, meta={**meta, "sha256": sha}, source="upload")
+
+
+def delete_photo(s: Session, store: PhotoStore, *, job_id: str, sha256: str) -> None:
+    """Remove a photo of the job (its row, then its bytes and sidecar unless another job's
+    row holds the same bytes); the weed map is made from the photos left at its next read."""
+    job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
+    row = crud.get_photo(s, sha256=sha256) if _SHA.match(sha256) else None
+    if row is None or job.mission is None or row.mission_id != mission_of(job).mission_id:
+        raise NotFoundError(f"job {job_id} has no photo {sha256}")
+    crud.delete_photo(s, row=row)
+    s.flush()
+    store.remove(sha256)
 
 
 def photo_bytes(s: Session, store: PhotoStore, *, sha256: str) -> bytes:

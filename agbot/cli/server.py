@@ -84,5 +84,13 @@ def run(args: argparse.Namespace) -> int:
         + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
         flush=True,
     )
-    uvicorn.run(create_app(s), host=s.host, port=s.port, log_level="warning")
+    uvicorn.run(
+        create_app(s),
+        host=s.host,
+        port=s.port,
+        log_level="warning",
+        # X-Forwarded-For only from a proxy the settings trust: the login limiter keys on it
+        proxy_headers=s.trust_proxy_headers,
+        forwarded_allow_ips=s.forwarded_allow_ips,
+    )
     return 0

@@ -80,9 +80,20 @@ def _unauthorized(detail: str) -> HTTPException:
     )
 
 
-def get_principal(request: Request, state: StateDep, s: SessionDep, token: TokenDep) -> Principal:
-    # a browser's EventSource cannot set headers: it may pass the token in the query
-    token = token or request.query_params.get("access_token")
+def get_principal(state: StateDep, s: SessionDep, token: TokenDep) -> Principal:
+    return _principal(state, s, token)
+
+
+def get_principal_or_query(
+    request: Request, state: StateDep, s: SessionDep, token: TokenDep
+) -> Principal:
+    """As `get_principal`, or the token in the `access_token` query: for the routes a
+    browser reads without headers (an EventSource, a map's tile images) only; elsewhere a
+    token in a URL would end up in logs and histories."""
+    return _principal(state, s, token or request.query_params.get("access_token"))
+
+
+def _principal(state: AppState, s: Session, token: str | None) -> Principal:
     if not token:
         raise _unauthorized("not authenticated: log in at /api/v1/auth/token")
     admin = state.settings.admin_token
@@ -98,6 +109,7 @@ def get_principal(request: Request, state: StateDep, s: SessionDep, token: Token
 
 
 CurrentUser = Annotated[Principal, Depends(get_principal)]
+QueryTokenUser = Annotated[Principal, Depends(get_principal_or_query)]
 
 
 def get_admin(who: CurrentUser) -> Principal:

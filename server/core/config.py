@@ -14,6 +14,9 @@ from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from protocol.keys import check_id
+from server.files import private_dir, write_private
+
+MIN_SECRET = 32  # characters of the admin token and the JWT key
 
 
 class Settings(BaseSettings):
@@ -42,14 +45,50 @@ class Settings(BaseSettings):
     viser_port: int | None = Field(default=None, ge=0, le=65535)
     web_dir: Path | None = Field(default=None, description="the UI's files; default web/")
     secret_key: str | None = Field(
-        default=None, description="signs the JWTs; default a random one kept in the data dir"
+        default=None,
+        repr=False,
+        description="signs the JWTs (at least 32 characters); default a random one kept in "
+        "the data dir",
     )
-    admin_token: str | None = Field(default=None, description="a bootstrap admin bearer token")
+    admin_token: str | None = Field(
+        default=None, repr=False, description="a bootstrap admin bearer token (32+ characters)"
+    )
     access_token_minutes: int = Field(default=8 * 60, ge=1, le=30 * 24 * 60)
     login_failures_max: int = Field(default=5, ge=1)
     login_window_s: float = Field(default=300.0, gt=0)
+    login_hashes_max: int = Field(
+        default=4, ge=1, le=64, description="password hashes at once (64 MiB each): more is a 503"
+    )
+    login_clients_max: int = Field(
+        default=10_000, ge=1, description="clients the failed-login limiter remembers"
+    )
+    trust_proxy_headers: bool = Field(
+        default=False,
+        description="take the client's address from X-Forwarded-For (behind a reverse proxy "
+        "on forwarded_allow_ips only); else the address the server sees",
+    )
+    forwarded_allow_ips: str = Field(
+        default="127.0.0.1", description="with trust_proxy_headers: the proxies' addresses"
+    )
     cors_origins: Annotated[list[str], NoDecode] = Field(default_factory=list)
-    max_upload_mb: float = Field(default=20.0, gt=0)
+    max_upload_mb: float = Field(default=20.0, gt=0, description="any request's body")
+    max_unzipped_mb: float = Field(default=200.0, gt=0, description="a zip's members together")
+    max_zip_members: int = Field(default=200, ge=1)
+    max_orthophoto_mpx: float = Field(
+        default=1000.0, gt=0, description="an orthophoto's pixels [millions] (read decimated)"
+    )
+    max_photo_mpx: float = Field(
+        default=40.0, gt=0, description="a photo's pixels [millions], checked before decoding"
+    )
+    photo_partials_max: int = Field(
+        default=8, ge=1, description="photos a vehicle may have half sent at once"
+    )
+    photo_partial_mb: float = Field(
+        default=32.0, gt=0, description="the bytes of a vehicle's half-sent photos together"
+    )
+    photo_partial_s: float = Field(
+        default=300.0, gt=0, description="a half-sent photo is dropped after this long"
+    )
     telemetry_lost_s: float = Field(
         default=5.0, gt=0, le=600, description="a job's vehicle silent this long is an alert"
     )
@@ -66,6 +105,16 @@ class Settings(BaseSettings):
     tile_attribution: str = Field(
         default="", max_length=500, description="what the online tiles' licence asks to show"
     )
+
+    @field_validator("secret_key", "admin_token")
+    @classmethod
+    def _long_enough(cls, v: str | None) -> str | None:
+        if v is not None and len(v) < MIN_SECRET:
+            raise ValueError(
+                f"at least {MIN_SECRET} characters (a guessable secret lets anyone in): "
+                "e.g. python -c 'import secrets; print(secrets.token_urlsafe(32))'"
+            )
+        return v
 
     @field_validator("farm")
     @classmethod
@@ -101,13 +150,25 @@ class Settings(BaseSettings):
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
 
+    @property
+    def max_unzipped_bytes(self) -> int:
+        return int(self.max_unzipped_mb * 1024 * 1024)
+
+    @property
+    def max_orthophoto_pixels(self) -> int:
+        return int(self.max_orthophoto_mpx * 1e6)
+
+    @property
+    def max_photo_pixels(self) -> int:
+        return int(self.max_photo_mpx * 1e6)
+
     def jwt_key(self) -> str:
-        """The signing key: the configured one, or one made once and kept in the data dir."""
+        """The signing key: the configured one, or one made once and kept in the data dir
+        (created 0600: it is never readable by others, not even for a moment)."""
         if self.secret_key:
             return self.secret_key
         path = self.data_dir / "secret_key"
         if not path.exists():
-            self.data_dir.mkdir(parents=True, exist_ok=True)
-            path.write_text(secrets.token_urlsafe(48))
-            path.chmod(0o600)
+            private_dir(self.data_dir)
+            write_private(path, secrets.token_urlsafe(48).encode(), exclusive=True)
         return path.read_text().strip()

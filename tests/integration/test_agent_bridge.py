@@ -136,11 +136,20 @@ def test_a_large_photo_arrives_whole_over_zenoh(zenoh_links, tmp_path):
     from protocol.messages import chunks_of
 
     bridge = Bridge(zenoh_links(), FARM, tmp_path / "base")
+    m = mission(30)
+    bridge.assign("av01", m)  # a photo must name a mission handed to its vehicle
     link = AgentLink(zenoh_links(), VehicleKeys(FARM, "av01"), timeout_s=2.0)
     photo = _noise_png(1450, 1450)  # over 6 MB: Zenoh would drop it as one message
     assert len(photo) > 6_000_000
     chunks = chunks_of(
-        photo, sample_id="s0003-00002", mission_id="m", seq=12, x=1.5, y=-2.0, theta=0.1, t=33.0
+        photo,
+        sample_id="s0003-00002",
+        mission_id=m.mission_id,
+        seq=12,
+        x=1.5,
+        y=-2.0,
+        theta=0.1,
+        t=33.0,
     )
     assert len(chunks) == 25
     assert link.upload_photo(chunks)

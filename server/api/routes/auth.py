@@ -3,15 +3,30 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, HTTPException, Request, status
+from fastapi.exceptions import RequestValidationError
 from fastapi.security import OAuth2PasswordRequestForm
 
+from protocol.checks import check_text
 from server import crud
 from server.api.deps import AdminUser, CurrentUser, SessionDep, StateDep
-from server.core.security import create_access_token
+from server.core.security import LoginBusyError, create_access_token
 from server.models import aware
 from server.schemas import Token, UserCreate, UserPublic
 
 router = APIRouter(tags=["auth"])
+
+
+def _check_form(form: OAuth2PasswordRequestForm) -> None:
+    """A username and password a database and argon2 take: 422 naming the one that is not."""
+    for name, value, most in (("username", form.username, 64), ("password", form.password, 256)):
+        try:
+            check_text(value, f"the {name}")
+            if len(value) > most:
+                raise ValueError(f"the {name} is longer than {most} characters")
+        except ValueError as e:
+            raise RequestValidationError(
+                [{"type": "value_error", "loc": ("body", name), "msg": str(e)}]
+            ) from None
 
 
 @router.post("/auth/token")
@@ -21,9 +36,11 @@ def login(
     state: StateDep,
     s: SessionDep,
 ) -> Token:
-    """OAuth2 password flow: a bearer token for the username and password."""
-    client = request.client.host if request.client else "?"
-    key = f"{form.username}@{client}"
+    """OAuth2 password flow: a bearer token for the username and password. Failed logins
+    are limited per client address (the one the server sees: a proxy's X-Forwarded-For only
+    where the settings trust it); password checks at once are limited too (503 when busy)."""
+    _check_form(form)
+    key = request.client.host if request.client else "?"
     wait = state.limiter.retry_after(key)
     if wait is not None:
         raise HTTPException(
@@ -31,7 +48,15 @@ def login(
             detail=f"too many failed logins: try again in {wait:.0f} s",
             headers={"Retry-After": str(int(wait) + 1)},
         )
-    user = crud.authenticate(s, username=form.username, password=form.password)
+    try:
+        with state.limiter.hashing():
+            user = crud.authenticate(s, username=form.username, password=form.password)
+    except LoginBusyError:
+        raise HTTPException(
+            status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
+            detail="too many logins at once: try again in a second",
+            headers={"Retry-After": "1"},
+        ) from None
     if user is None:
         state.limiter.failed(key)
         raise HTTPException(

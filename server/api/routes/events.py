@@ -25,7 +25,7 @@ from geo import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud
-from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.api.deps import QueryTokenUser, SessionDep, StateDep
 from server.bridge import Bridge
 from server.jobs import FINAL, commands_for, job_stops, legs_total, vehicle_progress
 
@@ -79,7 +79,7 @@ def _live(seen: _Seen, bridge: Bridge) -> tuple[str, int]:
 
 @router.get("/jobs/{job_id}/events", response_class=StreamingResponse)
 async def job_events(
-    job_id: str, request: Request, s: SessionDep, state: StateDep, _: CurrentUser
+    job_id: str, request: Request, s: SessionDep, state: StateDep, _: QueryTokenUser
 ) -> StreamingResponse:
     if crud.get_job(s, job_id=job_id) is None:
         raise HTTPException(status_code=404, detail=f"no job {job_id}")

@@ -1,6 +1,8 @@
 from __future__ import annotations
 
 import asyncio
+import io
+import zipfile
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
@@ -9,9 +11,11 @@ from sqlalchemy.orm import Session
 
 from planner import Field, FieldError, field_from_input, parse_field, to_geojson_geometry
 from planner.taskdata import is_taskdata, taskdata_field
+from protocol.checks import Text
 from protocol.plan import FieldInput
 from server import crud, orthophoto
 from server.api.deps import AppState, CurrentUser, Limit, Offset, SessionDep, StateDep
+from server.core.config import Settings
 from server.jobs import field_error_location
 from server.models import FieldRow, aware
 from server.schemas import FieldCreate, FieldPublic, FieldUpdate
@@ -49,6 +53,63 @@ def _geometry(obj: dict[str, Any]) -> dict[str, Any]:
     return geom if isinstance(geom, dict) else obj
 
 
+def _built(field_input: FieldInput) -> Field:
+    """The planner's field of the input, or a 422 where it points; an empty one (a hole that
+    covers the whole boundary) is refused at the holes."""
+    try:
+        fld = field_from_input(field_input)
+    except FieldError as e:
+        raise _invalid(field_error_location(e), str(e)) from None
+    if fld.boundary.is_empty or not fld.area_m2 > 0:
+        where: list[str | int] = ["body", "holes"] if field_input.holes else ["body", "boundary"]
+        raise _invalid(where, "nothing is left of the field: its holes cover all of it")
+    return fld
+
+
+def _check_zip(data: bytes, settings: Settings) -> None:
+    """A zip's members and their unpacked total within the settings' limits (413 otherwise),
+    read from its directory before anything is unpacked."""
+    if data[:4] != b"PK\x03\x04":
+        return
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as z:
+            infos = z.infolist()
+    except (zipfile.BadZipFile, ValueError) as e:
+        raise _invalid(["body", "file"], f"the file is not a zip we can read ({e})") from None
+    # a member's size is bounded by what its header says: zipfile reads no more than that
+    unpacked = sum(i.file_size for i in infos)
+    if len(infos) > settings.max_zip_members or unpacked > settings.max_unzipped_bytes:
+        raise HTTPException(
+            status_code=413,
+            detail=f"the file: a zip of {len(infos)} members, {unpacked / 2**20:.0f} MB "
+            f"unpacked; at most {settings.max_zip_members} members and "
+            f"{settings.max_unzipped_mb:g} MB",
+        )
+
+
+def _parse_upload(
+    data: bytes, *, label: str, feature: str | None, settings: Settings
+) -> tuple[Field, list[dict[str, Any]], str]:
+    """The field in an uploaded file, its AB lines and the file's kind (in a worker thread:
+    a 20 MB TASKDATA.XML takes seconds)."""
+    _check_zip(data, settings)
+    guidance: list[dict[str, Any]] = []
+    try:
+        if is_taskdata(data):
+            fld, part = taskdata_field(data, source=label, feature=feature)
+            guidance = [{"name": n, **line.model_dump()} for n, line in part.ab_lines]
+            kind = "isoxml"
+        else:
+            fld = parse_field(data, source=label, feature=feature)  # named by its stem
+            kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"
+    except FieldError as e:
+        msg = f"the form field `feature`: {e}" if e.loc == ("feature",) else str(e)
+        raise _invalid(["body", "file"], msg) from None
+    if fld.boundary.is_empty or not fld.area_m2 > 0:
+        raise _invalid(["body", "file"], "nothing is left of the field: its holes cover all of it")
+    return fld, guidance, kind
+
+
 def _name_free(s: Session, name: str, other_than: str | None = None) -> None:
     """409 if another field of the farm has this name (a farmer tells them apart by it)."""
     if crud.field_named(s, name=name, other_than=other_than) is not None:
@@ -71,10 +132,7 @@ def _free_name(s: Session, name: str) -> str:
 @router.post("", status_code=201)
 def create_field(body: FieldCreate, s: SessionDep, state: StateDep, _: CurrentUser) -> FieldPublic:
     _name_free(s, body.name)
-    try:
-        fld = field_from_input(FieldInput(geometry=body.boundary, holes=body.holes, name=body.name))
-    except FieldError as e:
-        raise _invalid(field_error_location(e), str(e)) from None
+    fld = _built(FieldInput(geometry=body.boundary, holes=body.holes, name=body.name))
     row = crud.create_field(
         s,
         name=body.name,
@@ -91,8 +149,10 @@ async def import_field(
     s: SessionDep,
     state: StateDep,
     _: CurrentUser,
-    name: Annotated[str | None, Form(max_length=200)] = None,
-    feature: Annotated[str | None, Form(description="the boundary's feature name")] = None,
+    name: Annotated[Text | None, Form(max_length=200)] = None,
+    feature: Annotated[
+        Text | None, Form(max_length=200, description="the boundary's feature name")
+    ] = None,
 ) -> FieldPublic:
     """A field from a file: GeoJSON (a geometry, Feature or FeatureCollection), WKT, or ISO
     11783-10 TaskData (TASKDATA.XML or a zip): the partfield's boundary with its inner rings
@@ -104,19 +164,13 @@ async def import_field(
     data = await file.read(state.settings.max_upload_bytes + 1)
     if len(data) > state.settings.max_upload_bytes:
         raise HTTPException(status_code=413, detail="the file is over the upload limit")
-    label = file.filename or "file"
-    guidance: list[dict[str, Any]] = []
-    try:
-        if is_taskdata(data):
-            fld, part = taskdata_field(data, source=label, feature=feature)
-            guidance = [{"name": n, **line.model_dump()} for n, line in part.ab_lines]
-            kind = "isoxml"
-        else:
-            fld = parse_field(data, source=label, feature=feature)  # named by its stem
-            kind = "wkt" if not data.lstrip().startswith(b"{") else "geojson"
-    except FieldError as e:
-        msg = f"the form field `feature`: {e}" if e.loc == ("feature",) else str(e)
-        raise _invalid(["body", "file"], msg) from None
+    fld, guidance, kind = await asyncio.to_thread(
+        _parse_upload,
+        data,
+        label=file.filename or "file",
+        feature=feature,
+        settings=state.settings,
+    )
     row = crud.create_field(
         s,
         name=name or _free_name(s, fld.name or "field"),
@@ -165,12 +219,7 @@ def update_field(
         return _public(row, state)
     boundary = body.boundary if body.boundary is not None else row.boundary
     holes = body.holes if body.holes is not None else row.holes
-    try:
-        fld = field_from_input(
-            FieldInput(geometry=boundary, holes=holes, name=body.name or row.name)
-        )
-    except FieldError as e:
-        raise _invalid(field_error_location(e), str(e)) from None
+    fld = _built(FieldInput(geometry=boundary, holes=holes, name=body.name or row.name))
     crud.update_field(
         s,
         row=row,
@@ -195,8 +244,14 @@ async def upload_orthophoto(
         raise HTTPException(status_code=413, detail="the file is over the upload limit")
     try:
         got = await asyncio.to_thread(
-            orthophoto.store, state.settings.data_dir, field_id=field_id, data=data
+            orthophoto.store,
+            state.settings.data_dir,
+            field_id=field_id,
+            data=data,
+            max_pixels=state.settings.max_orthophoto_pixels,
         )
+    except orthophoto.OrthophotoTooLargeError as e:
+        raise HTTPException(status_code=413, detail=f"the file: {e}") from None
     except orthophoto.OrthophotoError as e:
         raise _invalid(["body", "file"], str(e)) from None
     return got.public()

@@ -5,8 +5,8 @@ from importlib.metadata import PackageNotFoundError, version
 from fastapi import APIRouter
 from sqlalchemy import text
 
-from server.api.deps import StateDep
-from server.schemas import Health
+from server.api.deps import AdminUser, StateDep
+from server.schemas import Health, Metrics
 
 router = APIRouter(tags=["health"])
 
@@ -25,4 +25,18 @@ def health(state: StateDep) -> Health:
         database=state.engine.dialect.name,
         zenoh="client" if state.settings.zenoh_connect else "router",
         viewer_port=state.settings.viser_port,
+    )
+
+
+@router.get("/metrics")
+def metrics(state: StateDep, _: AdminUser) -> Metrics:
+    """What the base station has refused and holds (admins only): the bridge's refused
+    messages by reason, half-sent photos per vehicle, the login limiter's clients."""
+    bridge = state.bridge
+    return Metrics(
+        bridge_rejections=dict(bridge.rejections),
+        photos_half_sent=bridge.photos.partials(),
+        photos_expired=bridge.photos.expired,
+        login_clients=len(state.limiter),
+        login_refused_busy=state.limiter.refused_busy,
     )

@@ -3,12 +3,15 @@ a thumbnail. The bytes are on disk under their sha256, the metadata in the datab
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Form, HTTPException, Response, UploadFile
 
+from protocol.checks import Text
 from protocol.messages import image_kind
 from server import weeds
+from server.analysis import TooManyPixelsError
 from server.api.deps import CurrentUser, SessionDep, StateDep
 
 router = APIRouter(tags=["photos"])
@@ -29,20 +32,37 @@ def job_photos(job_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> l
 async def upload_photo(
     job_id: str,
     file: UploadFile,
-    sample_id: Annotated[str, Form(min_length=1, max_length=100)],
+    sample_id: Annotated[Text, Form(min_length=1, max_length=100)],
     s: SessionDep,
     state: StateDep,
     _: CurrentUser,
 ) -> dict[str, Any]:
     """A photo of one of the job's sample points taken by hand (a JPEG or PNG, photographed
     from above like the vehicle's camera), placed at the sample's planned position. A sample
-    that has a photo already keeps it: 409."""
+    that has a photo already keeps it: 409. A photo of more than `max_photo_mpx` million
+    pixels is refused (413) from its header, before it is decoded."""
     at = weeds.sample_point(s, job_id=job_id, sample_id=sample_id)  # before reading the file
     data = await file.read(state.settings.max_upload_bytes + 1)
     if len(data) > state.settings.max_upload_bytes:
         raise HTTPException(status_code=413, detail="the file is over the upload limit")
-    row = weeds.add_photo(s, state.bridge.photos, at=at, data=data)
+    try:  # decoding takes a while: not on the event loop
+        kind = await asyncio.to_thread(
+            weeds.check_photo, data, max_pixels=state.settings.max_photo_pixels
+        )
+    except TooManyPixelsError as e:
+        raise HTTPException(status_code=413, detail=f"the file: {e}") from None
+    row = weeds.add_photo(s, state.bridge.photos, at=at, data=data, kind=kind)
     return _with_urls(weeds.photo_meta(row))
+
+
+@router.delete("/jobs/{job_id}/photos/{sha256}", status_code=204)
+def delete_photo(
+    job_id: str, sha256: str, s: SessionDep, state: StateDep, _: CurrentUser
+) -> Response:
+    """Remove one of the job's photos (its bytes and its record): the weed map is made from
+    the photos left. A vehicle's photo sent again later is taken again."""
+    weeds.delete_photo(s, state.bridge.photos, job_id=job_id, sha256=sha256)
+    return Response(status_code=204)
 
 
 def _media_type(data: bytes) -> str:

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, HTTPException, Path, Response
 
-from server.api.deps import CurrentUser, StateDep
+from server.api.deps import CurrentUser, QueryTokenUser, StateDep
 from server.schemas import BaseMap
 
 router = APIRouter(tags=["base map"])
@@ -36,7 +36,7 @@ def base_map(state: StateDep, _: CurrentUser) -> BaseMap:
 
 
 @router.get("/tiles/{z}/{x}/{y}", response_class=Response)
-def get_tile(z: Zoom, x: Index, y: Index, state: StateDep, _: CurrentUser) -> Response:
+def get_tile(z: Zoom, x: Index, y: Index, state: StateDep, _: QueryTokenUser) -> Response:
     """A tile of the base station's MBTiles file (`agbot server --tiles`), XYZ numbering;
     the map passes the token as `access_token` (an image request sends no header)."""
     if state.tiles is None:

@@ -34,9 +34,10 @@ def _pg_admin() -> Any:
     return psycopg.connect(PG_URL.replace("postgresql+psycopg", "postgresql"), autocommit=True)
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
-def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
-    if request.param == "sqlite":
+def database_url(kind: str, tmp_path: Path) -> Iterator[str]:
+    """A URL of a fresh database of `kind` ("sqlite" or "postgresql"), dropped after (a
+    fixture's body: it skips where PostgreSQL does not answer)."""
+    if kind == "sqlite":
         yield f"sqlite:///{tmp_path / 'agbot.db'}"
         return
     try:
@@ -52,6 +53,11 @@ def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     finally:
         admin.execute(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)')
         admin.close()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def db_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    yield from database_url(request.param, tmp_path)
 
 
 @pytest.fixture

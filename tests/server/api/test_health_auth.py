@@ -45,8 +45,9 @@ def test_wrong_passwords_are_refused_and_then_rate_limited(client: TestClient) -
         "/api/v1/auth/token", data={"username": "anna", "password": "correct horse battery"}
     )
     assert r.status_code == 429
+    # the limit is the client's: trying other user names from it waits too
     r = client.post("/api/v1/auth/token", data={"username": "nobody", "password": "whatever1"})
-    assert r.status_code == 401
+    assert r.status_code == 429
 
 
 def _b64(obj: object) -> str:
