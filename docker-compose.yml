@@ -40,7 +40,7 @@ services:
       - --viser-port
       - "8082"
     environment:
-      AGBOT_ADMIN_TOKEN: ${AGBOT_ADMIN_TOKEN:-change-me}
+      AGBOT_ADMIN_TOKEN: ${AGBOT_ADMIN_TOKEN:?set AGBOT_ADMIN_TOKEN to 32 or more characters}
     ports:
       - "8000:8000"
       - "8082:8082"

@@ -75,7 +75,7 @@ def _server(db_url: str | None, tmp: Path) -> Iterator[tuple[httpx2.Client, Zeno
     """The server process; (an API client with a farmer's token, how vehicle v1 joins its
     router, the farm)."""
     port, zenoh = free_port(), f"tcp/127.0.0.1:{free_port()}"
-    admin = secrets.token_urlsafe(16)
+    admin = secrets.token_urlsafe(32)
     cmd = [AGBOT, "server", "--data-dir", str(tmp), "--port", str(port), "--zenoh-listen", zenoh]
     if db_url is not None:
         cmd += ["--db", db_url]

@@ -47,6 +47,7 @@ from protocol.messages import (
 )
 from protocol.mission import Mission
 from protocol.store import JsonRecord
+from server.files import private_dir
 from server.photos import PhotoLimits, PhotoStore
 from server.progress import MissionProgress
 from transport import Callbacks, Congestion, Handle, Link, Priority, Query, Sample
@@ -103,6 +104,7 @@ class Bridge:
         photo_limits: PhotoLimits | None = None,
     ) -> None:
         self.link = link
+        private_dir(Path(data_dir) / "photos")  # 0700, as the progress and outboxes in it
         self.photos = PhotoStore(Path(data_dir) / "photos", limits=photo_limits)
         self.farm = farm
         self.data_dir = Path(data_dir)

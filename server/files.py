@@ -15,8 +15,12 @@ FILE_MODE = 0o600
 
 
 def private_dir(path: Path) -> Path:
-    """`path` and its missing parents made 0700 (an existing one is left as it is)."""
-    path.mkdir(mode=DIR_MODE, parents=True, exist_ok=True)
+    """`path` and its missing parents made 0700 (existing ones are left as they are; mkdir's
+    own `parents` would make them with the default mode)."""
+    missing = [p for p in (path, *path.parents) if not p.exists()]
+    for p in reversed(missing):
+        with contextlib.suppress(FileExistsError):  # made meanwhile by another thread
+            p.mkdir(mode=DIR_MODE)
     return path
 
 

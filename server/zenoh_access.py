@@ -26,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from protocol.transport import ZenohEndpoints
+from server.files import private_dir
 from transport import ZenohLink
 
 log = logging.getLogger(__name__)
@@ -74,7 +75,7 @@ class Credentials:
         self._write(users)
 
     def _write(self, users: dict[str, str]) -> None:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        private_dir(self.path.parent)
         tmp = self.path.with_suffix(".tmp")
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         with os.fdopen(fd, "w", encoding="utf-8") as f:

@@ -59,7 +59,10 @@ def server_settings(args: argparse.Namespace) -> Settings:
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(x) for x in err["loc"])
-        raise CliError(f"--{where.replace('_', '-')}: {err['msg']}") from None
+        # an option given is named as one; the rest came from the environment
+        env = where in Settings.model_fields and given.get(where) is None
+        named = f"AGBOT_{where.upper()}" if env else f"--{where.replace('_', '-')}"
+        raise CliError(f"{named}: {err['msg']}") from None
     if s.tiles is not None:
         from server.tiles import MBTiles, TilesError
 

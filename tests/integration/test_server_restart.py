@@ -22,7 +22,7 @@ from vehicle_agent.sim.harness import free_port
 from ..server.api.conftest import rectangle
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
-TOKEN = "restart-test-token"
+TOKEN = "restart-test-token-0123456789abcdef"
 
 
 class Api:

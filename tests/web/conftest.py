@@ -22,7 +22,7 @@ from vehicle_agent.sim.harness import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = REPO / "artifacts" / "test-ui"
-ADMIN = "ui-test-admin-token-0123456789"
+ADMIN = "ui-test-admin-token-0123456789abcdef"
 USER, PASSWORD = "anna", "correct horse battery"
 
 
