@@ -10,7 +10,7 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from server.core.security import hash_password, verify_password
+from server.core.security import hash_password
 from server.models import FieldRow, JobRow, PhotoRow, User, VehicleRow
 
 
@@ -27,17 +27,6 @@ def get_user(s: Session, *, username: str) -> User | None:
 
 def get_user_by_id(s: Session, *, user_id: str) -> User | None:
     return s.get(User, user_id)
-
-
-def authenticate(s: Session, *, username: str, password: str) -> User | None:
-    user = get_user(s, username=username)
-    if user is None:
-        verify_password(password, _DUMMY_HASH)  # the same time whether or not the user exists
-        return None
-    return user if verify_password(password, user.hashed_password) else None
-
-
-_DUMMY_HASH = hash_password(secrets.token_urlsafe(16))
 
 
 def create_field(

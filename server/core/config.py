@@ -57,7 +57,7 @@ class Settings(BaseSettings):
     login_failures_max: int = Field(default=5, ge=1)
     login_window_s: float = Field(default=300.0, gt=0)
     login_hashes_max: int = Field(
-        default=4, ge=1, le=64, description="password hashes at once (64 MiB each): more is a 503"
+        default=2, ge=1, le=64, description="password hashes at once (64 MiB each): more is a 503"
     )
     login_clients_max: int = Field(
         default=10_000, ge=1, description="clients the failed-login limiter remembers"

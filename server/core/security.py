@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import secrets
 import threading
 import time
 from collections import OrderedDict, deque
@@ -27,6 +28,16 @@ def verify_password(password: str, hashed: str) -> bool:
         return _hasher.verify(hashed, password)
     except (VerificationError, InvalidHashError):
         return False
+
+
+_DUMMY_HASH = hash_password(secrets.token_urlsafe(16))
+
+
+def check_password(password: str, hashed: str | None) -> bool:
+    """Whether `password` matches `hashed`; with None (no such user) a hash all the same, so
+    the answer takes as long whether or not the user exists."""
+    ok = verify_password(password, hashed or _DUMMY_HASH)
+    return ok and hashed is not None
 
 
 def create_access_token(subject: str, *, key: str, minutes: int) -> str:
@@ -63,7 +74,7 @@ class LoginLimiter:
         window_s: float,
         *,
         max_clients: int = 10_000,
-        max_hashes: int = 4,
+        max_hashes: int = 2,
     ) -> None:
         self.max_failures = max_failures
         self.window_s = window_s

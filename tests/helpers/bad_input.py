@@ -322,7 +322,13 @@ def stored(c: TestClient, h: dict[str, str], w: World) -> Any:
     )  # fmt: skip
 
 
-def send(c: TestClient, case: Case, w: World, h: dict[str, str]) -> Any:
+def request_of(case: Case, w: World, h: dict[str, str]) -> tuple[str, str, dict[str, Any]]:
+    """The case's method, path and TestClient arguments (its files made now)."""
     kw = case.kwargs(w)
-    headers = {**h, **kw.pop("headers", {})}
-    return c.request(case.method, case.path(w), headers=headers, **kw)
+    kw["headers"] = {**h, **kw.pop("headers", {})}
+    return case.method, case.path(w), kw
+
+
+def send(c: TestClient, case: Case, w: World, h: dict[str, str]) -> Any:
+    method, path, kw = request_of(case, w, h)
+    return c.request(method, path, **kw)

@@ -9,7 +9,7 @@ from fastapi.security import OAuth2PasswordRequestForm
 from protocol.checks import check_text
 from server import crud
 from server.api.deps import AdminUser, CurrentUser, SessionDep, StateDep
-from server.core.security import LoginBusyError, create_access_token
+from server.core.security import LoginBusyError, check_password, create_access_token
 from server.models import aware
 from server.schemas import Token, UserCreate, UserPublic
 
@@ -34,7 +34,6 @@ def login(
     request: Request,
     form: Annotated[OAuth2PasswordRequestForm, Depends()],
     state: StateDep,
-    s: SessionDep,
 ) -> Token:
     """OAuth2 password flow: a bearer token for the username and password. Failed logins
     are limited per client address (the one the server sees: a proxy's X-Forwarded-For only
@@ -50,14 +49,19 @@ def login(
         )
     try:
         with state.limiter.hashing():
-            user = crud.authenticate(s, username=form.username, password=form.password)
+            # the user read, and the connection given back before the slow hash: logins
+            # must not hold the pool's connections that every other request needs
+            with state.sessions() as s:
+                user = crud.get_user(s, username=form.username)
+                user_id, hashed = (user.id, user.hashed_password) if user else (None, None)
+            ok = check_password(form.password, hashed)
     except LoginBusyError:
         raise HTTPException(
             status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
             detail="too many logins at once: try again in a second",
             headers={"Retry-After": "1"},
         ) from None
-    if user is None:
+    if not ok or user_id is None:
         state.limiter.failed(key)
         raise HTTPException(
             status_code=status.HTTP_401_UNAUTHORIZED,
@@ -66,7 +70,7 @@ def login(
         )
     state.limiter.succeeded(key)
     minutes = state.settings.access_token_minutes
-    token = create_access_token(user.id, key=state.jwt_key, minutes=minutes)
+    token = create_access_token(user_id, key=state.jwt_key, minutes=minutes)
     return Token(access_token=token, expires_in=minutes * 60)
 
 
