@@ -62,7 +62,11 @@ def _speed(name: str, mission: Mission, spacing: float, whole_s: float) -> dict[
             "wall_s": s["wall_s"],
             "steps": s["vehicle_steps"],
             "steps_per_s": s["vehicle_steps_per_s"],
+            "cpu_s": s["cpu_s"],
+            "steps_per_cpu_s": s["vehicle_steps_per_cpu_s"],
             "whole_wall_s": round(s["wall_s"] / share, 1) if whole_s > 0 else s["wall_s"],
+            # on an idle machine: the CPU time shared by the workers
+            "whole_idle_s": round(s["cpu_s"] / workers / share, 1),
             "legs_failed": len(s["legs_failed"]),
         }
     out["prefix"] = whole_s > 0
@@ -159,6 +163,10 @@ def report(r: dict[str, Any]) -> str:
                 f"    workers {w}: {f['simulated_s']:.0f} s simulated in {f['wall_s']:.1f} s wall,"
                 f" {f['steps']} steps = {f['steps_per_s']} steps/s{whole};"
                 f" legs failed {f['legs_failed']}"
+            )
+            lines.append(
+                f"      CPU {f['cpu_s']:.1f} s = {f['steps_per_cpu_s']} steps per CPU second;"
+                f" on an idle machine the whole mission would take about {f['whole_idle_s']:.0f} s"
             )
         w1, w2 = s["workers_1"]["wall_s"], s["workers_2"]["wall_s"]
         lines.append(f"    2 workers / 1 worker wall: {w2 / w1:.2f}")

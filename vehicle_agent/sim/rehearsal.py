@@ -27,6 +27,7 @@ import itertools
 import json
 import math
 import multiprocessing as mp
+import resource
 import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, wait
@@ -157,6 +158,8 @@ class Rehearsal(SegmentResult):
     mission: Mission = field(kw_only=True)
     config: RehearsalConfig = field(kw_only=True)
     wall_s: float = field(kw_only=True)
+    cpu_s: float = field(kw_only=True)  # this process's and its workers' (a loaded machine's
+    # wall time hides how fast the rehearsal itself is)
     workers: int = field(kw_only=True)
 
     @property
@@ -202,6 +205,8 @@ class Rehearsal(SegmentResult):
             "planned_duration_s": round(self.mission.stats.estimated_time_s, 2),
             "planned_distance_m": round(self.mission.stats.path_length_m, 2),
             "wall_s": round(self.wall_s, 2),
+            "cpu_s": round(self.cpu_s, 2),
+            "vehicle_steps_per_cpu_s": round(self.steps / self.cpu_s) if self.cpu_s > 0 else None,
             "vehicle_steps": self.steps,
             "vehicle_steps_per_s": round(self.steps / self.wall_s) if self.wall_s > 0 else None,
             "workers": self.workers,
@@ -577,7 +582,7 @@ def rehearse(
     """Rehearse `mission`: its segments on `workers` processes (1: in this one)."""
     if not mission.legs:
         raise ValueError("the mission has no legs")
-    wall0 = time.perf_counter()
+    wall0, cpu0 = time.perf_counter(), _cpu_s()
     n = len(mission.legs)
     report = progress or (lambda k, n, t: None)
     parts = segments(mission, parts=1 if workers <= 1 else 4 * workers)
@@ -612,7 +617,17 @@ def rehearse(
                 if drained:
                     done += drained
                     report(min(done, n), n, 0.0)
-    return _assemble(mission, config, parts, results, time.perf_counter() - wall0, workers)
+    wall, cpu = time.perf_counter() - wall0, _cpu_s() - cpu0
+    return _assemble(mission, config, parts, results, wall, cpu, workers)
+
+
+def _cpu_s() -> float:
+    """CPU seconds of this process and its finished children."""
+    me, kids = (
+        resource.getrusage(resource.RUSAGE_SELF),
+        resource.getrusage(resource.RUSAGE_CHILDREN),
+    )
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def _assemble(
@@ -621,6 +636,7 @@ def _assemble(
     parts: Sequence[range],
     results: dict[int, SegmentResult],
     wall_s: float,
+    cpu_s: float,
     workers: int,
 ) -> Rehearsal:
     """The segments put back in order on one clock."""
@@ -664,6 +680,7 @@ def _assemble(
         damage=damage[:_DAMAGE_MAX],
         wheel_crossings=crossings,
         wall_s=wall_s,
+        cpu_s=cpu_s,
         workers=workers,
         implementation=impl,
     )
