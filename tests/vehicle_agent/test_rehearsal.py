@@ -4,9 +4,11 @@ stops; a mission rehearsed on two workers agrees with one."""
 
 from __future__ import annotations
 
+import itertools
 import math
 from functools import cache
 
+import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -22,6 +24,8 @@ from vehicle_agent.model.energy import propulsion_power_w
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.sim.rehearsal import (
     RehearsalConfig,
+    _LaneStats,
+    _runs,
     planned_start,
     rehearse,
     segments,
@@ -87,7 +91,7 @@ def test_legs_driven_well_converge_and_the_figures_are_sane() -> None:
     assert s["legs_failed"] == [] and s["legs"] == 6
     assert s["samples_reached"] == s["samples_total"] == sum(len(leg.actions) for leg in m.legs)
     # the legs follow one another on one clock
-    for a, b in zip(r.legs, r.legs[1:], strict=False):
+    for a, b in itertools.pairwise(r.legs):
         assert a.start_s < a.end_s <= b.start_s + 1e-9
     assert s["lane_error_rms_m"] < 0.05 and s["wheel_crossings"] >= 0
     # at least the always-on load over the time, at most the motors at full power
@@ -156,3 +160,33 @@ def test_the_simulated_telemetry_reports_the_batterys_charge() -> None:
     # the rehearsal's figure is the platform's meter
     r = rehearse(m, RehearsalConfig(row_spacing=0.5, params=p))
     assert sum(leg.energy_wh for leg in r.legs) == pytest.approx(used_wh, rel=0.02)
+
+
+@given(st.lists(st.booleans(), max_size=60))
+def test_the_damage_runs_are_exactly_the_true_stretches(mask: list[bool]) -> None:
+    runs = list(_runs(np.array(mask, dtype=bool)))
+    covered = [i for a, b in runs for i in range(a, b)]
+    assert covered == [i for i, m in enumerate(mask) if m]
+    # maximal: a run neither touches another nor is followed by a True
+    for (_, b), (a2, _) in itertools.pairwise(runs):
+        assert a2 > b
+    for _, b in runs:
+        assert b == len(mask) or not mask[b]
+
+
+@given(st.lists(st.floats(-0.3, 0.3), min_size=1, max_size=200))
+def test_the_lane_statistics_are_those_of_the_offsets(values: list[float]) -> None:
+    """RMS exactly, p95 to within a histogram bin, whatever the legs' split."""
+    a = np.array(values)
+    whole, halves = _LaneStats(), _LaneStats()
+    whole.add(a)
+    one, two = _LaneStats(), _LaneStats()
+    one.add(a[: len(a) // 2])
+    two.add(a[len(a) // 2 :])
+    halves.merge(one)
+    halves.merge(two)
+    for s in (whole, halves):
+        assert s.rms == pytest.approx(float(np.sqrt(np.mean(a * a))), abs=1e-12)
+        ranked = np.sort(np.abs(a))
+        k = int(np.ceil(0.95 * len(a))) - 1  # the smallest value with 95 % at or below it
+        assert abs(s.p95 - ranked[max(k, 0)]) <= 2e-4

@@ -5,13 +5,11 @@ also comes on the job's event stream (`rehearsal` events)."""
 
 from __future__ import annotations
 
-from typing import Annotated
-
-from fastapi import APIRouter, Depends, HTTPException, status
+from fastapi import APIRouter, HTTPException, status
 from fastapi.responses import FileResponse, JSONResponse
 
 from server import crud
-from server.api.deps import CurrentUser, SessionDep, StateDep
+from server.api.deps import AppState, CurrentUser, SessionDep, StateDep
 from server.errors import found
 from server.rehearsal import BusyError, RehearsalPublic, RehearsalRequest, Rehearsals
 from server.stored import mission_of, row_spacing_of
@@ -19,7 +17,9 @@ from server.stored import mission_of, row_spacing_of
 router = APIRouter(prefix="/jobs", tags=["rehearsals"])
 
 
-def get_rehearsals(state: StateDep) -> Rehearsals:
+def rehearsals_of(state: AppState) -> Rehearsals:
+    """The base station's rehearsals (503 when it was started without a rehearser): asked
+    for after the job, so that no job is a 404 either way."""
     if state.rehearsals is None:
         raise HTTPException(
             status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
@@ -28,15 +28,13 @@ def get_rehearsals(state: StateDep) -> Rehearsals:
     return state.rehearsals
 
 
-RehearsalsDep = Annotated[Rehearsals, Depends(get_rehearsals)]
-
-
 @router.post("/{job_id}/rehearsal", status_code=202, response_model=RehearsalPublic)
 def start_rehearsal(
-    job_id: str, s: SessionDep, rehearsals: RehearsalsDep, _: CurrentUser
+    job_id: str, s: SessionDep, state: StateDep, _: CurrentUser
 ) -> RehearsalPublic | JSONResponse:
     job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
     mission = mission_of(job)  # 409 when not planned
+    rehearsals = rehearsals_of(state)
     fld = crud.get_field(s, field_id=job.field_id)
     holes = list(fld.holes) if fld is not None else []
     request = RehearsalRequest(mission=mission, row_spacing=row_spacing_of(job), holes=holes)
@@ -49,16 +47,12 @@ def start_rehearsal(
 
 
 @router.get("/{job_id}/rehearsal")
-def get_rehearsal(
-    job_id: str, s: SessionDep, rehearsals: RehearsalsDep, _: CurrentUser
-) -> RehearsalPublic:
+def get_rehearsal(job_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> RehearsalPublic:
     found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
-    return rehearsals.get(job_id)
+    return rehearsals_of(state).get(job_id)
 
 
 @router.get("/{job_id}/rehearsal.png", response_class=FileResponse)
-def get_rehearsal_png(
-    job_id: str, s: SessionDep, rehearsals: RehearsalsDep, _: CurrentUser
-) -> FileResponse:
+def get_rehearsal_png(job_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> FileResponse:
     found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
-    return FileResponse(rehearsals.png(job_id), media_type="image/png")
+    return FileResponse(rehearsals_of(state).png(job_id), media_type="image/png")
