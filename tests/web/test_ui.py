@@ -262,6 +262,10 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     page.get_by_label("Field", exact=True).select_option(label="drawn plot")
     page.get_by_role("button", name="Plan the job").click()
     page.locator("#job-stats").filter(has_text="samples").wait_for()
+    # the job's plan, which comes after its statistics
+    page.wait_for_function(
+        "() => planLayer.getLayers().some(l => l.feature.properties.kind === 'lane')"
+    )
     assert page.locator("#jobs li").count() == 1
     assert page.locator(".leaflet-overlay-pane svg path").count() >= 3  # the outlines
     kinds = page.evaluate("() => planLayer.getLayers().map(l => l.feature.properties.kind)")

@@ -150,7 +150,8 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.evaluate("() => map.setView([40.0, -3.7], 12)")  # looking at the other field
     entry.click()
     page.wait_for_function(
-        "() => map.getZoom() >= 18 && map.getBounds().contains(planLayer.getBounds().getCenter())"
+        "() => planLayer.getLayers().length > 0 && map.getZoom() >= 18"
+        " && map.getBounds().contains(planLayer.getBounds().getCenter())"
     )
     page.locator("#job-stats").filter(has_text="h:min").wait_for()
     stats = page.locator("#job-stats").inner_text()
