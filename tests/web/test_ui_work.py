@@ -141,6 +141,10 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     password = text.split()[0].split("=", 1)[1]
     creds = {"zenoh_user": "av01", "zenoh_password": password}
     page.locator("#vehicles li").filter(has_text="Robot one (av01): never connected").wait_for()
+    # its line reads across the list, its Find button beside it
+    line = page.locator("#vehicles li span").first.bounding_box()
+    find = page.get_by_role("button", name="Find Robot one on the map").bounding_box()
+    assert line is not None and find is not None and line["width"] > 2 * find["width"], (line, find)
 
     # a job planned elsewhere: selected, the map goes to it; its summary before Start
     job = _job(base, near["id"])
