@@ -184,12 +184,20 @@ function showBattery(w, text) {
   if (w === followed) $("job-battery").textContent = text ? `Vehicle ${text}` : "";
 }
 
+// an alert in words, its reason said once: a detail may start with it ("telemetry_lost: no
+// telemetry from av01 for 5 s"), a stop's or a clearing's with its reason ("emergency_stop:
+// ..." is said "emergency stop: ...", its clearing "emergency stop cleared: ...")
+function alertWords(ev) {
+  const m = /^([a-z_]+): (.*)$/s.exec(ev.detail || "");
+  const cleared = ev.kind === "clear";
+  const named = m && (m[1] === ev.kind || cleared || ev.kind === "stop"); // a stop says its reason
+  const [what, rest] = named ? [m[1], m[2]] : [cleared ? "stop" : ev.kind, ev.detail || ""];
+  return `${what.replaceAll("_", " ")}${cleared ? " cleared" : ""}: ${rest}`;
+}
+
 // the newest alert first, the oldest past ALERTS_MAX dropped
 function addAlert(w, ev) {
-  const alert = {
-    cleared: ev.kind === "clear",
-    text: `${new Date().toLocaleTimeString()} ${w.vehicle || ""} ${ev.kind.replace("_", " ")}: ${ev.detail || ""}`,
-  };
+  const alert = { cleared: ev.kind === "clear", text: `${new Date().toLocaleTimeString()} ${w.vehicle || ""} ${alertWords(ev)}` };
   const full = state.alerts.length >= ALERTS_MAX;
   set({ alerts: [alert, ...state.alerts].slice(0, ALERTS_MAX) });
   const ul = $("alerts");

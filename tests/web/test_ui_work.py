@@ -192,6 +192,10 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     banner = page.locator("#banner")
     banner.filter(has_text="No word from the vehicle").wait_for(timeout=15_000)
     assert "go and look" in banner.inner_text()
+    # and the alert says it once, in words
+    page.locator("#alerts li").filter(
+        has_text="av01 telemetry lost: no telemetry from av01 for 1 s"
+    ).wait_for()
     # a safety stop on the vehicle: said in plain words, Resume at once (no pause first)
     _heartbeat(base, creds, reasons=("loop_stall",))
     banner.filter(has_text="control computer fell behind").wait_for(timeout=15_000)
