@@ -233,7 +233,9 @@ def test_two_vehicles_on_the_map_at_once_and_one_stop_for_both(
     # one button stops both; each job waits, paused
     page.get_by_role("button", name="Emergency stop all vehicles").click()
     for vid in ("ui01", "ui02"):
-        page.locator("#alerts li").filter(has_text=f"{vid} emergency stop").first.wait_for(timeout=20_000)
+        page.locator("#alerts li").filter(has_text=f"{vid} emergency stop").first.wait_for(
+            timeout=20_000
+        )
     assert {j["status"] for j in base.call("/api/v1/jobs")} == {"paused"}
     for j in base.call("/api/v1/jobs"):
         base.call(f"/api/v1/jobs/{j['id']}/commands", {"command": "abort"})
