@@ -15,10 +15,10 @@ from typing import Any
 import httpx2
 import pytest
 
+from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from tests.helpers.photos import soil_photo
 from tests.helpers.rasters import checker_geotiff
 
-from .conftest import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from .test_ui import CONTRAST_JS
 
 LAT0, LON0 = 51.985, 5.665
@@ -41,7 +41,7 @@ def _rect(lat: float, lon: float, w: float, h: float) -> dict[str, Any]:
 
 
 def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ()) -> None:
-    from tests.server.api.conftest import heartbeat
+    from tests.helpers.api import heartbeat
 
     heartbeat(base.settings, creds, mode="stopped" if reasons else "idle", reasons=reasons)
 
@@ -55,7 +55,7 @@ def _telemetry(
 
     from protocol.keys import VehicleKeys
     from protocol.messages import Telemetry
-    from tests.server.api.conftest import vehicle_session
+    from tests.helpers.api import vehicle_session
     from vehicle_agent.link.agent_link import AgentLink
 
     session = vehicle_session(base.settings, creds)

@@ -12,8 +12,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from server import crud
 from server.core.db import transaction
 from server.models import JobRow
-
-from .conftest import rectangle
+from tests.helpers.api import rectangle
 
 
 def _at(day: int) -> datetime:
@@ -41,6 +40,7 @@ def _job(
     job.status = status
     if mission_id is not None:
         job.mission = {"mission_id": mission_id, "legs": []}
+        job.mission_id = mission_id  # the column jobs are found by (server.jobs.set_counts)
     if updated_at is not None:
         job.updated_at = updated_at
     s.flush()
