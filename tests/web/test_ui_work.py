@@ -141,6 +141,10 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     password = text.split()[0].split("=", 1)[1]
     creds = {"zenoh_user": "av01", "zenoh_password": password}
     page.locator("#vehicles li").filter(has_text="Robot one (av01): never connected").wait_for()
+    # its line reads across the list, its Find button beside it
+    line = page.locator("#vehicles li span").first.bounding_box()
+    find = page.get_by_role("button", name="Find Robot one on the map").bounding_box()
+    assert line is not None and find is not None and line["width"] > 2 * find["width"], (line, find)
 
     # a job planned elsewhere: selected, the map goes to it; its summary before Start
     job = _job(base, near["id"])
@@ -150,7 +154,8 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.evaluate("() => map.setView([40.0, -3.7], 12)")  # looking at the other field
     entry.click()
     page.wait_for_function(
-        "() => map.getZoom() >= 18 && map.getBounds().contains(planLayer.getBounds().getCenter())"
+        "() => planLayer.getLayers().length > 0 && map.getZoom() >= 18"
+        " && map.getBounds().contains(planLayer.getBounds().getCenter())"
     )
     page.locator("#job-stats").filter(has_text="h:min").wait_for()
     stats = page.locator("#job-stats").inner_text()
@@ -187,6 +192,10 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     banner = page.locator("#banner")
     banner.filter(has_text="No word from the vehicle").wait_for(timeout=15_000)
     assert "go and look" in banner.inner_text()
+    # and the alert says it once, in words
+    page.locator("#alerts li").filter(
+        has_text="av01 telemetry lost: no telemetry from av01 for 1 s"
+    ).wait_for()
     # a safety stop on the vehicle: said in plain words, Resume at once (no pause first)
     _heartbeat(base, creds, reasons=("loop_stall",))
     banner.filter(has_text="control computer fell behind").wait_for(timeout=15_000)
