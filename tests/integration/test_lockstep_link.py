@@ -8,6 +8,7 @@ from pathlib import Path
 
 from protocol.keys import VehicleKeys
 from server.bridge import Bridge
+from tests.helpers.missions import FARM, small_plan
 from transport import Link
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
@@ -15,8 +16,6 @@ from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.runner import MissionAgent
 from vehicle_agent.safety import SafetyConfig
 from vehicle_agent.sim.harness import start_pose
-
-from .conftest import FARM, small_plan
 
 
 def test_a_simulation_at_a_third_of_real_time_keeps_its_link(

@@ -14,10 +14,10 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.api import rectangle
 from tests.helpers.waiting import until
 from vehicle_agent.sim.harness import free_port
 
-from ..server.api.conftest import rectangle
 from .test_server_restart import AGBOT, TOKEN, Api
 
 # 3 km x 3 km (900 ha): a plan of many seconds, under every count limit

@@ -55,7 +55,7 @@ def _telemetry(
 
     from protocol.keys import VehicleKeys
     from protocol.messages import Telemetry
-    from tests.server.api.conftest import vehicle_session
+    from tests.helpers.api import vehicle_session
     from vehicle_agent.link.agent_link import AgentLink
 
     session = vehicle_session(base.settings, creds)

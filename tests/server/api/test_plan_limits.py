@@ -17,8 +17,7 @@ from server import supervisor
 from server.api.routes import events
 from server.app import create_app
 from server.core.config import Settings
-
-from .conftest import admin_headers, rectangle
+from tests.helpers.api import admin_headers, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
