@@ -13,7 +13,7 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from anyio import to_thread
+from anyio import CapacityLimiter, to_thread
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import JSONResponse
@@ -165,6 +165,7 @@ def create_app(settings: Settings) -> FastAPI:
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
+            state.health_threads = CapacityLimiter(2)
             state.plans = PlanPool(
                 workers=settings.plan_workers,
                 queue=settings.plan_queue,

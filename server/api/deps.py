@@ -9,10 +9,14 @@ from collections.abc import Coroutine, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
+from anyio import CapacityLimiter
 from fastapi import Depends, HTTPException, Query, Request, status
+from fastapi.responses import Response
 from fastapi.security import OAuth2PasswordBearer
+from pydantic import BaseModel
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
+from starlette.concurrency import run_in_threadpool
 
 from server.bridge import Bridge
 from server.core.config import Settings
@@ -39,6 +43,8 @@ class AppState:
     router: RouterHost | None = None  # the embedded router, when it checks credentials
     tiles: MBTiles | None = None  # the offline base map, when given one
     plans: PlanPool | None = None  # the planning workers (server/workers.py)
+    # /health's own threads (made on start: a limiter belongs to the event loop)
+    health_threads: CapacityLimiter | None = None
 
 
 @dataclass(frozen=True)
@@ -70,6 +76,14 @@ GONE_POLL_S = 0.1
 def plans(state: AppState) -> PlanPool:
     assert state.plans is not None, "the planning pool starts with the app"
     return state.plans
+
+
+async def as_json(model: BaseModel, *, status_code: int = 200) -> Response:
+    """`model` rendered on the thread pool: a large answer (a 50 ha plan's GeoJSON is
+    megabytes) must not hold the event loop, as FastAPI's rendering of an async route's
+    return value would."""
+    body = await run_in_threadpool(model.model_dump_json)
+    return Response(body, status_code=status_code, media_type="application/json")
 
 
 async def until_gone(request: Request, work: Coroutine[Any, Any, T]) -> T:

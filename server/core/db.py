@@ -17,11 +17,11 @@ MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"
 
 def pool_size_for(threads: int) -> int:
     """Connections enough for every thread that may hold one at once: the routes' thread pool
-    (`threads`), the event loop's default executor (the event streams' reads) and the
-    supervisor's and the bridge's own threads. Fewer, and a burst of requests waits on the
-    pool (30 s, then fails) while holding the threads everyone else needs."""
+    (`threads`), the event loop's default executor (the event streams' reads), and the
+    supervisor's, the bridge's and /health's own threads. Fewer, and a burst of requests
+    waits on the pool (30 s, then fails) holding the threads everyone else needs."""
     default_executor = min(32, (os.cpu_count() or 1) + 4)
-    return threads + default_executor + 4
+    return threads + default_executor + 6
 
 
 def make_engine(url: str, *, pool_size: int = 5) -> Engine:

@@ -2,8 +2,9 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+from anyio import to_thread
 from fastapi import APIRouter
-from sqlalchemy import text
+from sqlalchemy import Engine, text
 
 from server.api.deps import StateDep
 from server.schemas import Health
@@ -11,10 +12,16 @@ from server.schemas import Health
 router = APIRouter(tags=["health"])
 
 
-@router.get("/health")
-def health(state: StateDep) -> Health:
-    with state.engine.connect() as conn:
+def _ping(engine: Engine) -> None:
+    with engine.connect() as conn:
         conn.execute(text("SELECT 1"))
+
+
+@router.get("/health")
+async def health(state: StateDep) -> Health:
+    # on threads of its own: a burst of requests holding the routes' threads must not make
+    # the server look dead
+    await to_thread.run_sync(_ping, state.engine, limiter=state.health_threads)
     try:
         v = version("agbot")
     except PackageNotFoundError:

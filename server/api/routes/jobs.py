@@ -5,32 +5,41 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response
 
 from server import jobs, weeds
-from server.api.deps import CurrentUser, Limit, Offset, SessionDep, StateDep, plans, until_gone
+from server.api.deps import (
+    CurrentUser,
+    Limit,
+    Offset,
+    SessionDep,
+    StateDep,
+    as_json,
+    plans,
+    until_gone,
+)
 from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
 
-@router.post("/preview")
+@router.post("/preview", response_model=JobPreview)
 async def preview_job(
     body: JobCreate, request: Request, s: SessionDep, state: StateDep, _: CurrentUser
-) -> JobPreview:
+) -> Response:
     """The plan `POST /jobs` would make, not stored: for a form that re-plans as it changes.
     Planned by the planning pool (503 with Retry-After when it is full), stopped when the
     client goes away."""
     s.close()  # the request's session was for the login: planning holds no connection
     plan = jobs.preview_job(state.sessions, plans(state), body, photos=state.bridge.photos)
-    return await until_gone(request, plan)
+    return await as_json(await until_gone(request, plan))
 
 
-@router.post("", status_code=201)
+@router.post("", status_code=201, response_model=JobPublic)
 async def create_job(
     body: JobCreate, request: Request, s: SessionDep, state: StateDep, _: CurrentUser
-) -> JobPublic:
+) -> Response:
     """Plan a job at once; the answer carries the plan's statistics."""
     s.close()
     plan = jobs.create_job(state.sessions, plans(state), body, photos=state.bridge.photos)
-    return await until_gone(request, plan)
+    return await as_json(await until_gone(request, plan), status_code=201)
 
 
 @router.get("")
