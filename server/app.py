@@ -13,7 +13,7 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from anyio import to_thread
+from anyio import CapacityLimiter, to_thread
 from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
@@ -199,6 +199,7 @@ def create_app(settings: Settings, *, rehearser: Rehearser | None = None) -> Fas
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
+            state.health_threads = CapacityLimiter(2)
             state.plans = PlanPool(
                 workers=settings.plan_workers,
                 queue=settings.plan_queue,
