@@ -46,6 +46,7 @@ class Classifier(Protocol):
 
 
 MAX_PIXELS = 40_000_000  # a photo's pixels: a 13000 x 13000 PNG is 4 GB of float64 ExG
+WORK_PIXELS = 4_000_000  # the analysis's own: larger photos are scaled down to it first
 
 
 class TooManyPixelsError(ValueError):
@@ -76,14 +77,23 @@ def check_pixels(data: bytes, max_pixels: int = MAX_PIXELS) -> tuple[int, int]:
     return w, h
 
 
-def decode_image(data: bytes, *, max_pixels: int = MAX_PIXELS) -> NDArray[np.uint8]:
+def decode_image(
+    data: bytes, *, max_pixels: int = MAX_PIXELS, work_pixels: int | None = None
+) -> NDArray[np.uint8]:
     """(h, w, 3) uint8 RGB from PNG or JPEG bytes (ValueError if they are neither, or
-    TooManyPixelsError over `max_pixels`, checked from the header before decoding)."""
+    TooManyPixelsError over `max_pixels`, checked from the header before decoding), scaled
+    down to about `work_pixels` where given and larger (the analysis works in float64: a
+    40-megapixel photo would take gigabytes)."""
     from PIL import Image, UnidentifiedImageError
 
-    check_pixels(data, max_pixels)
+    w, h = check_pixels(data, max_pixels)
     try:
         img = Image.open(io.BytesIO(data))
+        if work_pixels is not None and w * h > work_pixels:
+            k = math.sqrt(work_pixels / (w * h))
+            size = (max(1, int(w * k)), max(1, int(h * k)))
+            img.draft("RGB", size)  # a JPEG decodes at 1/2, 1/4 or 1/8 directly
+            img = img.convert("RGB").resize(size, Image.Resampling.BOX)
         img.load()
     except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise ValueError(f"not an image: {e}") from None

@@ -24,7 +24,13 @@ from protocol.messages import image_kind
 from protocol.mission import Mission, Waypoint
 from protocol.potentials import LinePotential
 from server import crud
-from server.analysis import MAX_PIXELS, TooManyPixelsError, analyse, decode_image
+from server.analysis import (
+    MAX_PIXELS,
+    WORK_PIXELS,
+    TooManyPixelsError,
+    analyse,
+    decode_image,
+)
 from server.core.db import transaction
 from server.errors import (
     ConflictError,
@@ -78,7 +84,7 @@ def _analysis(
     """The photo's analysis, made now; None (logged) if its bytes do not read or decode."""
     heading = row_heading(mission, row.seq)
     try:
-        img = decode_image(store.path(row.sha256).read_bytes())
+        img = decode_image(store.path(row.sha256).read_bytes(), work_pixels=WORK_PIXELS)
     except (OSError, ValueError) as e:
         log.warning("photo %s cannot be analysed: %s", row.sha256[:12], e)
         return None

@@ -160,3 +160,26 @@ def test_short_secrets_are_refused_with_a_message(
          "viser_port", "tiles", "tile_url", "tile_attribution"]))  # fmt: skip
     with pytest.raises(CliError, match=f"AGBOT_{field.upper()}: .*at least 32 characters"):
         server_settings(args)
+
+
+def test_a_large_photo_is_analysed_at_a_bounded_size_with_the_same_cover() -> None:
+    import io
+
+    import numpy as np
+    from PIL import Image
+
+    from server.analysis import analyse, decode_image
+
+    rng = np.random.default_rng(3)
+    small = np.empty((150, 200, 3), np.uint8)
+    small[:] = (110, 80, 55)
+    small[rng.random((150, 200)) < 0.15] = (40, 150, 40)
+    big = np.kron(small, np.ones((16, 16, 1), np.uint8))  # 3200 x 2400: 7.7 megapixels
+    buf = io.BytesIO()
+    Image.fromarray(big).save(buf, "PNG")
+    full = decode_image(buf.getvalue())
+    work = decode_image(buf.getvalue(), work_pixels=1_000_000)
+    assert work.shape[0] * work.shape[1] <= 1_000_000
+    assert abs(work.shape[1] / work.shape[0] - 4 / 3) < 0.01
+    a, b = analyse(full, row_spacing=None), analyse(work, row_spacing=None)
+    assert abs(a.weed_cover_pct - b.weed_cover_pct) < 1.0
