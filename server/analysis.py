@@ -88,12 +88,13 @@ def decode_image(
 
     w, h = check_pixels(data, max_pixels)
     try:
-        img = Image.open(io.BytesIO(data))
+        opened = Image.open(io.BytesIO(data))
+        img: Image.Image = opened
         if work_pixels is not None and w * h > work_pixels:
             k = math.sqrt(work_pixels / (w * h))
             size = (max(1, int(w * k)), max(1, int(h * k)))
-            img.draft("RGB", size)  # a JPEG decodes at 1/2, 1/4 or 1/8 directly
-            img = img.convert("RGB").resize(size, Image.Resampling.BOX)
+            opened.draft("RGB", size)  # a JPEG decodes at 1/2, 1/4 or 1/8 directly
+            img = opened.convert("RGB").resize(size, Image.Resampling.BOX)
         img.load()
     except (UnidentifiedImageError, OSError, Image.DecompressionBombError) as e:
         raise ValueError(f"not an image: {e}") from None
