@@ -104,6 +104,7 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
         jobs = "/api/v1/jobs/{job_id}"
         return {
             "/api/v1/health": "/api/v1/health",
+            "/api/v1/metrics": "/api/v1/metrics",
             "/api/v1/users/me": "/api/v1/users/me",
             "/api/v1/fields": "/api/v1/fields",
             "/api/v1/fields/{field_id}": f"/api/v1/fields/{fid}",
@@ -132,7 +133,11 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
             r = client.get(url, headers=h)
             # the field has no orthophoto, the base no tiles: 404s (reading no database either)
             missing = route.endswith(("orthophoto", "{y}"))
-            assert r.status_code == (404 if missing else 200), (url, r.text)
+            admins_only = route == "/api/v1/metrics"  # a farmer's read refused, writing nothing
+            assert r.status_code == (404 if missing else 403 if admins_only else 200), (
+                url,
+                r.text,
+            )
         status, first = _first_event(client, f"/api/v1/jobs/{job['id']}/events", h)
         assert (status, first) == (200, "event: progress")
     got = client.get(f"/api/v1/jobs/{running['id']}", headers=h).json()
