@@ -13,6 +13,7 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from anyio import to_thread
 from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
@@ -25,18 +26,30 @@ from server import crud
 from server.api.deps import AppState
 from server.api.errors import add_error_handlers
 from server.api.limits import RequestLimits
-from server.api.routes import auth, events, fields, health, jobs, photos, tiles, vehicles
+from server.api.routes import (
+    auth,
+    events,
+    fields,
+    health,
+    jobs,
+    photos,
+    rehearsals,
+    tiles,
+    vehicles,
+)
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
-from server.core.db import make_engine, migrate, session_factory
+from server.core.db import make_engine, migrate, pool_size_for, session_factory
 from server.core.security import LoginLimiter
 from server.files import create_private, private_dir
 from server.jobs import restore
 from server.photos import PhotoLimits
+from server.rehearsal import Rehearsals, Rehearser
 from server.stored import mission_of, row_spacing_of
 from server.supervisor import JobSupervisor
 from server.tiles import MBTiles
 from server.weeds import record_photos, unrecorded_photos
+from server.workers import PlanPool
 from server.zenoh_access import RouterHost
 from transport import ZenohLink
 
@@ -117,10 +130,11 @@ def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridg
     def running() -> list[ViewedJob]:
         with sessions() as s:
             jobs = [job for job in crud.running_jobs(s) if job.vehicle_id is not None]
+            for job in jobs:
+                if job.id not in missions:  # loaded (deferred) only the first time
+                    missions[job.id] = mission_of(job)
         out = []
         for job in jobs:
-            if job.id not in missions:
-                missions[job.id] = mission_of(job)
             out.append(
                 ViewedJob(
                     job_id=job.id,
@@ -153,7 +167,10 @@ def _record_photos(sessions: sessionmaker[Session], bridge: Bridge) -> None:
         log.info("recorded %d photo(s) stored before the last stop", recorded)
 
 
-def create_app(settings: Settings) -> FastAPI:
+def create_app(settings: Settings, *, rehearser: Rehearser | None = None) -> FastAPI:
+    """`rehearser`: what rehearses a job's mission in simulation (agbot gives worker
+    processes running `agbot rehearse`); without one the rehearsal routes answer 503."""
+
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         private_dir(settings.data_dir)
@@ -161,7 +178,9 @@ def create_app(settings: Settings) -> FastAPI:
             create_private(settings.data_dir / "agbot.db")
         # closed in reverse: the view, the supervisor, the bridge, the database
         with ExitStack() as opened:
-            engine = make_engine(settings.database_url)
+            # every route thread may hold a connection at once: the pool is sized for them
+            to_thread.current_default_thread_limiter().total_tokens = settings.threads
+            engine = make_engine(settings.database_url, pool_size=pool_size_for(settings.threads))
             opened.callback(engine.dispose)
             migrate(engine)
             sessions = session_factory(engine)
@@ -180,6 +199,20 @@ def create_app(settings: Settings) -> FastAPI:
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
+            state.plans = PlanPool(
+                workers=settings.plan_workers,
+                queue=settings.plan_queue,
+                budget_s=settings.plan_budget_s,
+            )
+            opened.callback(state.plans.close)
+            if rehearser is not None:
+                state.rehearsals = Rehearsals(
+                    rehearser,
+                    settings.data_dir / "rehearsals",
+                    running=settings.rehearsals_running,
+                    queued=settings.rehearsals_queued,
+                )
+                opened.callback(state.rehearsals.close)
             if settings.tiles is not None:
                 state.tiles = MBTiles(settings.tiles)
                 opened.callback(state.tiles.close)
@@ -216,7 +249,7 @@ def create_app(settings: Settings) -> FastAPI:
 
     add_error_handlers(app)
     api = APIRouter(prefix=API)
-    routers = (health, auth, fields, vehicles, jobs, events, photos, tiles)
+    routers = (health, auth, fields, vehicles, rehearsals, jobs, events, photos, tiles)
     for r in (m.router for m in routers):
         api.include_router(r)
     app.include_router(api)

@@ -76,6 +76,7 @@ def server_settings(args: argparse.Namespace) -> Settings:
 def run(args: argparse.Namespace) -> int:
     import uvicorn
 
+    from agbot.rehearser import SubprocessRehearser
     from server.app import create_app
 
     s = server_settings(args)
@@ -88,10 +89,13 @@ def run(args: argparse.Namespace) -> int:
         flush=True,
     )
     uvicorn.run(
-        create_app(s),
+        create_app(s, rehearser=SubprocessRehearser()),
         host=s.host,
         port=s.port,
         log_level="warning",
+        # SIGTERM: requests still running after 2 s are cancelled (a plan's worker killed
+        # with them), so the server stops within seconds whatever it is doing
+        timeout_graceful_shutdown=2,
         # X-Forwarded-For only from a proxy the settings trust: the login limiter keys on it
         proxy_headers=s.trust_proxy_headers,
         forwarded_allow_ips=s.forwarded_allow_ips,

@@ -12,7 +12,13 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from server.errors import ConflictError, InvalidInputError, NotFoundError, UnsupportedMediaError
+from server.errors import (
+    BusyError,
+    ConflictError,
+    InvalidInputError,
+    NotFoundError,
+    UnsupportedMediaError,
+)
 
 MAX_ECHO = 200  # characters of an input echoed back: a 20 MB body is not repeated in full
 _DEPTH = 20
@@ -58,6 +64,12 @@ async def _unsupported(_: Request, e: Exception) -> JSONResponse:
     return JSONResponse({"detail": str(e)}, status_code=415)
 
 
+async def _busy(_: Request, e: Exception) -> JSONResponse:
+    assert isinstance(e, BusyError)
+    headers = {"Retry-After": str(e.retry_after_s)}
+    return JSONResponse({"detail": str(e)}, status_code=503, headers=headers)
+
+
 async def _invalid(request: Request, e: Exception) -> JSONResponse:
     assert isinstance(e, InvalidInputError)
     # FastAPI's own order of keys, as its validation errors have them
@@ -72,4 +84,5 @@ def add_error_handlers(app: FastAPI) -> None:
     app.add_exception_handler(ConflictError, _conflict)
     app.add_exception_handler(UnsupportedMediaError, _unsupported)
     app.add_exception_handler(InvalidInputError, _invalid)
+    app.add_exception_handler(BusyError, _busy)
     app.add_exception_handler(RequestValidationError, _validation)

@@ -15,16 +15,11 @@ from typing import Any
 import httpx2
 import pytest
 
+from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from tests.helpers.photos import soil_photo
 from tests.helpers.rasters import checker_geotiff
 
-from .conftest import ADMIN, SHOTS, Base, Console, log_in, offset, px
 from .test_ui import CONTRAST_JS
-
-# not yet passed: the run hung in a Playwright call at a step not localised in the session
-# that wrote it (faulthandler shows only Playwright's loop); skipped so as not to hang the
-# suite, until that step is found
-pytestmark = pytest.mark.skip(reason="hangs at a step not yet localised (see docs/ui.md)")
 
 LAT0, LON0 = 51.985, 5.665
 SIZES = [("laptop", (1366, 768)), ("tablet", (820, 1180))]
@@ -46,9 +41,36 @@ def _rect(lat: float, lon: float, w: float, h: float) -> dict[str, Any]:
 
 
 def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ()) -> None:
-    from tests.server.api.conftest import heartbeat
+    from tests.helpers.api import heartbeat
 
     heartbeat(base.settings, creds, mode="stopped" if reasons else "idle", reasons=reasons)
+
+
+def _telemetry(
+    base: Base, creds: dict[str, Any], *, battery: float, at: tuple[float, float] = (2.0, 2.0)
+) -> None:
+    """The vehicle's telemetry with its state of charge, over the app's router for a second
+    (the router may take its new credentials a moment later)."""
+    import time
+
+    from protocol.keys import VehicleKeys
+    from protocol.messages import Telemetry
+    from tests.helpers.api import vehicle_session
+    from vehicle_agent.link.agent_link import AgentLink
+
+    session = vehicle_session(base.settings, creds)
+    link = AgentLink(session, VehicleKeys(base.settings.farm, creds["zenoh_user"]))
+    try:
+        for k in range(10):
+            link.publish(Telemetry(
+                t=0.1 * k, mode="running", x=at[0], y=at[1], theta=0.0, speed=0.0,
+                beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
+                gps_ok=True, position_sigma=0.01, battery=battery,
+            ))  # fmt: skip
+            time.sleep(0.1)
+    finally:
+        link.close()
+        session.close()
 
 
 def _fields(base: Base) -> dict[str, Any]:
@@ -119,13 +141,22 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     password = text.split()[0].split("=", 1)[1]
     creds = {"zenoh_user": "av01", "zenoh_password": password}
     page.locator("#vehicles li").filter(has_text="Robot one (av01): never connected").wait_for()
+    # its line reads across the list, its Find button beside it
+    line = page.locator("#vehicles li span").first.bounding_box()
+    find = page.get_by_role("button", name="Find Robot one on the map").bounding_box()
+    assert line is not None and find is not None and line["width"] > 2 * find["width"], (line, find)
 
     # a job planned elsewhere: selected, the map goes to it; its summary before Start
     job = _job(base, near["id"])
     page.reload()
     page.get_by_text("boss").wait_for()
     entry = page.locator("#jobs button").filter(has_text="spring survey")
+    page.evaluate("() => map.setView([40.0, -3.7], 12)")  # looking at the other field
     entry.click()
+    page.wait_for_function(
+        "() => planLayer.getLayers().length > 0 && map.getZoom() >= 18"
+        " && map.getBounds().contains(planLayer.getBounds().getCenter())"
+    )
     page.locator("#job-stats").filter(has_text="h:min").wait_for()
     stats = page.locator("#job-stats").inner_text()
     assert " m to drive" in stats and " samples" in stats and "% of the battery" in stats
@@ -161,6 +192,10 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     banner = page.locator("#banner")
     banner.filter(has_text="No word from the vehicle").wait_for(timeout=15_000)
     assert "go and look" in banner.inner_text()
+    # and the alert says it once, in words
+    page.locator("#alerts li").filter(
+        has_text="av01 telemetry lost: no telemetry from av01 for 1 s"
+    ).wait_for()
     # a safety stop on the vehicle: said in plain words, Resume at once (no pause first)
     _heartbeat(base, creds, reasons=("loop_stall",))
     banner.filter(has_text="control computer fell behind").wait_for(timeout=15_000)
@@ -169,6 +204,24 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     resume.click()
     page.wait_for_timeout(300)
     assert page.locator("#command-error").inner_text() == ""
+    # its state of charge, as its telemetry reports it: by its name on the map, in the panel
+    _telemetry(base, creds, battery=0.734)
+    page.locator(".leaflet-tooltip").filter(has_text="av01 · battery 73 %").wait_for()
+    page.locator("#job-battery").filter(has_text="Vehicle battery 73 %").wait_for()
+    assert "h:min left" in page.locator("#job-progress").inner_text()  # the time remaining
+    # found with the mouse from the list, and followed as it drives out of view
+    page.evaluate("() => map.setView([40.0, -3.7], 12)")
+    page.get_by_role("button", name="Find Robot one on the map").click()
+    page.wait_for_function(
+        "() => map.getZoom() >= 19 && map.getBounds().contains(trail.marker.getLatLng())"
+    )
+    page.evaluate("() => map.setZoom(21)")
+    _telemetry(base, creds, battery=0.73, at=(38.0, 28.0))  # the field's far corner
+    page.wait_for_function(
+        "() => map.getBounds().contains(trail.marker.getLatLng())"
+        " && trail.marker.getLatLng().distanceTo(L.latLng(map.getCenter())) < 25"
+    )
+    page.get_by_role("button", name="Find Robot one on the map").click()  # "Following": off
     SHOTS.mkdir(parents=True, exist_ok=True)
     page.screenshot(path=str(SHOTS / f"work-{name}.png"))
 
@@ -196,7 +249,8 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
         "() => [0, 0.3, 0.5, 1].map(t => weedColour(2 + 4 * t, false, 2, 6))"
         ".concat([weedColour(0.4, true, 0, 1)])"
     )
-    want = [colormaps["YlOrRd"](t) for t in (0, 0.3, 0.5, 1)] + [colormaps["Greys"](0.4)]
+    # floats: a colormap called with an int takes it as an index into its 256 colours
+    want = [colormaps["YlOrRd"](t) for t in (0.0, 0.3, 0.5, 1.0)] + [colormaps["Greys"](0.4)]
     for g, w in zip(got, want, strict=True):
         rgb = [int(v) for v in g[4:-1].split(",")]
         assert max(abs(a - round(255 * b)) for a, b in zip(rgb, w[:3], strict=False)) <= 3, (g, w)

@@ -11,10 +11,9 @@ from fastapi.testclient import TestClient
 
 from server.app import create_app
 from server.core.config import Settings
+from tests.helpers.api import ADMIN_TOKEN, admin_headers, database_url
 from tests.helpers.bad_input import CASES, Case, World, make_world, send, stored
 from vehicle_agent.sim.harness import free_port
-
-from .conftest import ADMIN_TOKEN, admin_headers, database_url
 
 
 @pytest.fixture(scope="module", params=["sqlite", "postgresql"])
@@ -23,7 +22,7 @@ def world(
 ) -> Iterator[tuple[TestClient, World]]:
     """One base station per database for all the cases (each leaves it as it found it)."""
     tmp = tmp_path_factory.mktemp(f"bad-{request.param}")
-    for url in database_url(request.param, tmp):
+    with database_url(request.param, tmp) as url:
         settings = Settings(
             data_dir=tmp / "data", db_url=url, zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
             admin_token=ADMIN_TOKEN, secret_key="k" * 48, max_upload_mb=8,

@@ -22,9 +22,8 @@ from pydantic import ValidationError
 from server.app import create_app
 from server.core.config import Settings
 from server.core.security import LoginLimiter
+from tests.helpers.api import admin_headers, farmer, rectangle
 from tests.helpers.photos import soil_photo
-
-from .conftest import admin_headers, farmer, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip

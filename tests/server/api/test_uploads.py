@@ -14,9 +14,8 @@ import uvicorn
 
 from server.app import create_app
 from server.core.config import Settings
+from tests.helpers.api import ADMIN_TOKEN
 from vehicle_agent.sim.harness import free_port
-
-from .conftest import ADMIN_TOKEN
 
 LIMIT_MB = 4
 
