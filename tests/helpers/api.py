@@ -53,7 +53,7 @@ def database_url(kind: str, tmp_path: Path) -> Iterator[str]:
         admin.close()
 
 
-def base_settings(*, db_url: str, tmp_path: Path, **changes: Any) -> Settings:
+def base_settings(*, db_url: str | None, tmp_path: Path, **changes: Any) -> Settings:
     """The base station's settings for a test: its data under `tmp_path`, a free Zenoh port,
     the test's admin token; `changes` override any of them."""
     base: dict[str, Any] = {

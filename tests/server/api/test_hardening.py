@@ -22,7 +22,7 @@ from pydantic import ValidationError
 from server.app import create_app
 from server.core.config import Settings
 from server.core.security import LoginLimiter
-from tests.helpers.api import admin_headers, farmer, rectangle
+from tests.helpers.api import admin_headers, base_settings, farmer, rectangle
 from tests.helpers.photos import soil_photo
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0,
@@ -121,8 +121,9 @@ def test_the_login_limiter_forgets_the_oldest_clients_beyond_its_size(
         assert limiter.retry_after(clients[-1]) is not None
 
 
-def test_the_data_is_private_from_the_start(settings_for: Callable[..., Settings]) -> None:
-    s = settings_for(db_url=None, secret_key=None)
+def test_the_data_is_private_from_the_start(tmp_path: Path) -> None:
+    # SQLite in the data directory (its default) and the JWT key made there
+    s = base_settings(db_url=None, tmp_path=tmp_path, secret_key=None)
     with TestClient(create_app(s)) as c:
         h = admin_headers()
         job = _job(c, h)
