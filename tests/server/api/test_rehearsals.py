@@ -99,6 +99,10 @@ def test_a_planned_job_is_rehearsed_and_a_full_queue_answers_503(
         # the queue is free again
         assert c.post(f"/api/v1/jobs/{other['id']}/rehearsal", headers=h).status_code == 202
         assert _wait(c, h, other["id"])["state"] == "done"
+        # a deleted job's rehearsal goes with it
+        assert c.delete(f"/api/v1/jobs/{other['id']}", headers=h).status_code == 204
+        assert not (settings.data_dir / "rehearsals" / other["id"]).exists()
+        assert (settings.data_dir / "rehearsals" / job["id"] / "summary.json").is_file()
 
 
 def test_without_a_rehearser_the_routes_say_so(client: TestClient) -> None:
