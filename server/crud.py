@@ -7,10 +7,10 @@ from collections.abc import Collection, Sequence
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
-from sqlalchemy.orm import Session
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session, undefer
 
-from server.core.security import hash_password, verify_password
+from server.core.security import hash_password
 from server.models import FieldRow, JobRow, PhotoRow, User, VehicleRow
 
 
@@ -27,17 +27,6 @@ def get_user(s: Session, *, username: str) -> User | None:
 
 def get_user_by_id(s: Session, *, user_id: str) -> User | None:
     return s.get(User, user_id)
-
-
-def authenticate(s: Session, *, username: str, password: str) -> User | None:
-    user = get_user(s, username=username)
-    if user is None:
-        verify_password(password, _DUMMY_HASH)  # the same time whether or not the user exists
-        return None
-    return user if verify_password(password, user.hashed_password) else None
-
-
-_DUMMY_HASH = hash_password(secrets.token_urlsafe(16))
 
 
 def create_field(
@@ -115,6 +104,11 @@ def jobs_of_field(s: Session, *, field_id: str) -> list[JobRow]:
     return list(s.scalars(select(JobRow).where(JobRow.field_id == field_id)))
 
 
+def count_jobs_of_field(s: Session, *, field_id: str) -> int:
+    q = select(func.count()).select_from(JobRow).where(JobRow.field_id == field_id)
+    return int(s.scalar(q) or 0)
+
+
 def create_vehicle(s: Session, *, vehicle_id: str, name: str) -> tuple[VehicleRow, str]:
     """The new vehicle and its Zenoh password (returned once, stored hashed)."""
     password = secrets.token_urlsafe(24)
@@ -147,6 +141,7 @@ def get_vehicle(s: Session, *, vehicle_id: str) -> VehicleRow | None:
 def create_job(
     s: Session,
     *,
+    job_id: str | None = None,
     name: str,
     field_id: str,
     vehicle_id: str | None,
@@ -154,6 +149,7 @@ def create_job(
     start_at: datetime | None,
 ) -> JobRow:
     row = JobRow(
+        **({"id": job_id} if job_id is not None else {}),
         name=name,
         field_id=field_id,
         vehicle_id=vehicle_id,
@@ -193,9 +189,12 @@ def delete_job(s: Session, *, row: JobRow) -> None:
 ACTIVE = ("running", "paused")  # a job its vehicle is on
 
 
-def running_jobs(s: Session) -> list[JobRow]:
-    """The running and paused jobs, the last changed first."""
+def running_jobs(s: Session, *, missions: bool = False) -> list[JobRow]:
+    """The running and paused jobs, the last changed first; with their `missions` loaded
+    (for use after the session) or not (the supervisor's rounds need only the columns)."""
     q = select(JobRow).where(JobRow.status.in_(ACTIVE))
+    if missions:
+        q = q.options(undefer(JobRow.mission))
     return list(s.scalars(q.order_by(JobRow.updated_at.desc(), JobRow.id)))
 
 
@@ -246,6 +245,10 @@ def get_photo(s: Session, *, sha256: str) -> PhotoRow | None:
     return s.get(PhotoRow, sha256)
 
 
+def delete_photo(s: Session, *, row: PhotoRow) -> None:
+    s.delete(row)
+
+
 def photos_of_mission(s: Session, *, mission_id: str) -> list[PhotoRow]:
     q = select(PhotoRow).where(PhotoRow.mission_id == mission_id)
     return list(s.scalars(q.order_by(PhotoRow.seq, PhotoRow.sample_id, PhotoRow.sha256)))
@@ -265,8 +268,9 @@ def unanalysed_photos(
 ) -> list[tuple[PhotoRow, JobRow]]:
     """Photos of a job's mission with no analysis yet (but those in `skip`), each with its
     job, the oldest first."""
-    of_job = JobRow.mission["mission_id"].as_string() == PhotoRow.mission_id
+    of_job = JobRow.mission_id == PhotoRow.mission_id
     q = select(PhotoRow, JobRow).join(JobRow, of_job).where(PhotoRow.analysis.is_(None))
+    q = q.options(undefer(JobRow.mission))  # read after the session, to analyse
     if skip:
         q = q.where(PhotoRow.sha256.not_in(skip))
     q = q.order_by(PhotoRow.received_at, PhotoRow.sha256).limit(limit)

@@ -59,7 +59,10 @@ def server_settings(args: argparse.Namespace) -> Settings:
     except ValidationError as e:
         err = e.errors()[0]
         where = ".".join(str(x) for x in err["loc"])
-        raise CliError(f"--{where.replace('_', '-')}: {err['msg']}") from None
+        # an option given is named as one; the rest came from the environment
+        env = where in Settings.model_fields and given.get(where) is None
+        named = f"AGBOT_{where.upper()}" if env else f"--{where.replace('_', '-')}"
+        raise CliError(f"{named}: {err['msg']}") from None
     if s.tiles is not None:
         from server.tiles import MBTiles, TilesError
 
@@ -85,6 +88,16 @@ def run(args: argparse.Namespace) -> int:
         + (f"; 3D view http://{s.host}:{s.viser_port}/" if s.viser_port is not None else ""),
         flush=True,
     )
-    app = create_app(s, rehearser=SubprocessRehearser())
-    uvicorn.run(app, host=s.host, port=s.port, log_level="warning")
+    uvicorn.run(
+        create_app(s, rehearser=SubprocessRehearser()),
+        host=s.host,
+        port=s.port,
+        log_level="warning",
+        # SIGTERM: requests still running after 2 s are cancelled (a plan's worker killed
+        # with them), so the server stops within seconds whatever it is doing
+        timeout_graceful_shutdown=2,
+        # X-Forwarded-For only from a proxy the settings trust: the login limiter keys on it
+        proxy_headers=s.trust_proxy_headers,
+        forwarded_allow_ips=s.forwarded_allow_ips,
+    )
     return 0

@@ -16,10 +16,9 @@ import viser
 
 from protocol.messages import Event, Mode, Telemetry, Teleop
 from protocol.vehicle import VehicleParams
+from tests.helpers.missions import small_plan
 from vehicle_agent.sim.harness import free_port
 from viz import LiveView, lane_error
-
-from ..integration.conftest import small_plan
 
 if TYPE_CHECKING:
     from playwright.sync_api import Browser
@@ -90,6 +89,9 @@ def test_the_view_follows_telemetry_and_colours_photographed_samples(
             "pause", "resume", "abort", "emergency_stop", "clear_emergency_stop",
         }  # fmt: skip
         assert [r[0] for r in view.plots.rows] == [1.0]  # the plots got the telemetry
+        # room above each chart for its top tick's label and a curve at its top
+        for chart in (view.plots.speed, view.plots.lane, view.plots.kd):
+            assert chart.padding is not None and chart.padding[0] >= 10
         assert view.vehicle.arrow.points.shape == (1, 2, 3)  # the gradient drawn
     finally:
         view.close()
@@ -108,7 +110,7 @@ def test_lane_error_is_the_offset_from_the_lane_line() -> None:
     assert lane_error(m, _tel(0.0, x, y, leg.seq)) == pytest.approx(0.03, abs=1e-9)
 
 
-def _until(cond: Callable[[], bool], timeout: float = 10.0) -> bool:
+def _until(cond: Callable[[], bool], timeout: float = 60.0) -> bool:
     deadline = time.time() + timeout
     while not cond() and time.time() < deadline:
         time.sleep(0.02)
@@ -134,6 +136,9 @@ def test_the_joystick_drives_only_in_manual_mode_and_while_a_browser_is_connecte
         teleop_hz=20.0,
     )
     page = browser.new_page()
+    # viser's client is a large bundle drawing WebGL in software: on a loaded machine its first
+    # frames take tens of seconds, and the behaviour, not the speed, is what is under test
+    page.set_default_timeout(120_000)
     try:
         page.goto(f"http://localhost:{server.get_port()}")
         assert _until(lambda: len(server.get_clients()) == 1)

@@ -8,7 +8,7 @@ from typing import Any
 
 import pytest
 
-from .conftest import Base, Console, log_in, offset
+from tests.helpers.browser import Base, Console, log_in, offset
 
 LAT0, LON0 = 51.985, 5.665
 

@@ -22,7 +22,7 @@ from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
 from vehicle_agent.model.energy import battery_power_w, wheel_speeds
-from vehicle_agent.platforms.base import Photo, PlatformTelemetry
+from vehicle_agent.platforms.base import Photo, PlatformTelemetry, settled
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
 from vehicle_agent.sim.sensors import SensorConfig
@@ -34,7 +34,10 @@ _MAX_S = 24 * 3600.0
 
 class SimPlatform:
     """The simulator as a platform with every capability (`ManualDriving`, `LiveTuning`,
-    `SampleCamera`); `sim.tel` holds the true-state telemetry."""
+    `SampleCamera`); `sim.tel` holds the true-state telemetry. In lockstep: the plant steps
+    one control period per control tick, whatever the wall clock does."""
+
+    lockstep = True
 
     def __init__(
         self,
@@ -93,9 +96,12 @@ class SimPlatform:
         self.begin_leg(leg)
         end = self.time + budget_s
         self._interrupted = False
-        while self.leg_end() is None and self.time < end and not self._interrupted:
+        while not self._done(leg) and self.time < end and not self._interrupted:
             self.tick()
-        return self.leg_end()
+        return self.leg_end() if self._done(leg) else None
+
+    def _done(self, leg: MissionLeg) -> bool:
+        return self.leg_end() is not None and settled(leg, self.speed)
 
     @property
     def tick_late_s(self) -> float:

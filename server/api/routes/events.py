@@ -26,7 +26,7 @@ from geo import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud
-from server.api.deps import AppState, CurrentUser, SessionDep, StateDep
+from server.api.deps import AppState, QueryTokenUser, SessionDep, StateDep
 from server.bridge import Bridge
 from server.jobs import FINAL, commands_for, job_stops, legs_total, vehicle_progress
 
@@ -57,9 +57,10 @@ def _read(sessions: sessionmaker[Session], job_id: str) -> _Seen | None:
         job = crud.get_job(db, job_id=job_id)
         if job is None:
             return None
-        mid = job.mission.get("mission_id") if job.mission else None
-        frame = job.mission.get("frame") if job.mission else None
-        return _Seen(job.status, job.legs_done, legs_total(job), job.vehicle_id, mid, frame)
+        # the columns only: the mission itself is never loaded here
+        return _Seen(
+            job.status, job.legs_done, legs_total(job), job.vehicle_id, job.mission_id, job.frame
+        )
 
 
 def _rehearsal(state: AppState, job_id: str) -> dict[str, Any] | None:
@@ -86,7 +87,7 @@ def _live(seen: _Seen, bridge: Bridge) -> tuple[str, int]:
 
 @router.get("/jobs/{job_id}/events", response_class=StreamingResponse)
 async def job_events(
-    job_id: str, request: Request, s: SessionDep, state: StateDep, _: CurrentUser
+    job_id: str, request: Request, s: SessionDep, state: StateDep, _: QueryTokenUser
 ) -> StreamingResponse:
     if crud.get_job(s, job_id=job_id) is None:
         raise HTTPException(status_code=404, detail=f"no job {job_id}")

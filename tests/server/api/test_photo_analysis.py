@@ -13,9 +13,8 @@ from server.core.db import transaction
 from server.photos import PhotoStore
 from server.schemas import JobCreate
 from server.stored import mission_of
+from tests.helpers.api import rectangle
 from tests.helpers.photos import soil_photo
-
-from .conftest import rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
@@ -27,7 +26,9 @@ def test_a_photo_is_analysed_once_and_reads_keep_nothing(
     store = PhotoStore(tmp_path / "photos")
     with transaction(sessions) as s:
         fid = crud.create_field(s, name="f", boundary=rectangle(), holes=[], area_m2=2400.0).id
-        job = jobs.create_job(s, JobCreate.model_validate({**JOB, "field_id": fid}), photos=store)
+        job = jobs.create_job_here(
+            s, JobCreate.model_validate({**JOB, "field_id": fid}), photos=store
+        )
         row = crud.get_job(s, job_id=job.id)
         assert row is not None
         samples = [w.id for w in mission_of(row).waypoints if w.kind == "sample"][:3]

@@ -14,8 +14,7 @@ from fastapi.testclient import TestClient
 from agbot.rehearser import SubprocessRehearser
 from server.app import create_app
 from server.core.config import Settings
-
-from .conftest import farmer, rectangle
+from tests.helpers.api import farmer, rectangle
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 8.0, "every_lanes": 8}}  # fmt: skip
