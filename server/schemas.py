@@ -229,3 +229,6 @@ class Health(BaseModel):
     viewer_port: int | None = Field(
         default=None, description="the base station's viser 3D view, on this host"
     )
+    rehearser: bool = Field(
+        default=False, description="whether this base station rehearses jobs in simulation"
+    )

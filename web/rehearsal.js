@@ -46,13 +46,19 @@ let shownFor = null; // the job whose rehearsal is asked for or shown
 async function jobChanged() {
   const job = state.currentJob;
   if (job && job.id === shownFor) {
-    $("rehearse").disabled = !REHEARSABLE.includes(job.status) || busy();
+    $("rehearse").disabled = !REHEARSABLE.includes(job.status) || busy() || !(state.health && state.health.rehearser);
     return;
   }
   stopPolling();
   shownFor = job ? job.id : null;
   set({ rehearsal: null });
   if (!job) return;
+  // a base station without a rehearser: said at the button, nothing asked of it
+  if (!(state.health && state.health.rehearser)) {
+    $("rehearse").disabled = true;
+    $("rehearsal-summary").textContent = "Rehearsal: this base station has no rehearser (agbot server starts one).";
+    return;
+  }
   $("rehearse").disabled = !REHEARSABLE.includes(job.status);
   try {
     set({ rehearsal: await api(`/jobs/${job.id}/rehearsal`) });
@@ -98,7 +104,8 @@ function show() {
   const out = $("rehearsal-summary");
   out.classList.remove("over");
   if (rehearsalLayer) rehearsalLayer.clearLayers();
-  $("rehearse").disabled = Boolean(busy()) || !state.currentJob || !REHEARSABLE.includes(state.currentJob.status);
+  $("rehearse").disabled =
+    Boolean(busy()) || !state.currentJob || !REHEARSABLE.includes(state.currentJob.status) || !(state.health && state.health.rehearser);
   if (!r) {
     out.textContent = "";
     return;

@@ -160,6 +160,9 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.locator("#job-stats").filter(has_text="h:min").wait_for()
     stats = page.locator("#job-stats").inner_text()
     assert " m to drive" in stats and " samples" in stats and "% of the battery" in stats
+    # no rehearser on this base station: said at its button, which is off
+    page.locator("#rehearsal-summary").filter(has_text="has no rehearser").wait_for()
+    assert page.get_by_role("button", name="Rehearse in simulation").is_disabled()
     # the field clicked in the list: the job stays selected
     page.locator("#fields button").filter(has_text="home plot").click()
     page.wait_for_timeout(400)

@@ -25,4 +25,5 @@ def health(state: StateDep) -> Health:
         database=state.engine.dialect.name,
         zenoh="client" if state.settings.zenoh_connect else "router",
         viewer_port=state.settings.viser_port,
+        rehearser=state.rehearsals is not None,
     )

@@ -21,6 +21,7 @@ def test_health_names_the_database(client: TestClient, db_url: str) -> None:
     body = r.json()
     assert body["status"] == "ok" and body["zenoh"] == "router"  # embedded by default
     assert body["database"] == ("sqlite" if db_url.startswith("sqlite") else "postgresql")
+    assert body["rehearser"] is False  # create_app without one: the UI asks it nothing
 
 
 def test_login_gives_a_token_that_opens_the_api(client: TestClient) -> None:
