@@ -101,3 +101,19 @@ def test_cli_doc_names_every_command_and_option() -> None:
                 if o.startswith("--") and o != "--help" and f"`{o}`" not in section
             ]
     assert missing == []
+
+
+def test_architecture_quotes_the_contracts_as_they_are() -> None:
+    """docs/architecture.md quotes pyproject.toml's import-linter section word for word."""
+    lines = (REPO / "pyproject.toml").read_text().splitlines()
+    start = lines.index("[tool.importlinter]")
+    end = next(
+        (
+            k
+            for k in range(start + 1, len(lines))
+            if lines[k].startswith("[") and "tool.importlinter" not in lines[k]
+        ),
+        len(lines),
+    )
+    contracts = "\n".join(lines[start:end]).rstrip()
+    assert contracts in (REPO / "docs" / "architecture.md").read_text()
