@@ -22,7 +22,7 @@ from vehicle_agent.sim.harness import free_port
 
 REPO = Path(__file__).resolve().parents[2]
 SHOTS = REPO / "artifacts" / "test-ui"
-ADMIN = "ui-test-admin-token-0123456789"
+ADMIN = "ui-test-admin-token-0123456789abcdef"
 USER, PASSWORD = "anna", "correct horse battery"
 
 
@@ -45,9 +45,10 @@ class Base:
 @contextmanager
 def running_base(data_dir: Path, param: dict[str, Any]) -> Iterator[Base]:
     """The base station with the user USER; `{"viser": True}` in `param` adds its 3D view,
-    any other key is a setting (`tiles`, `telemetry_lost_s`)."""
+    `{"rehearser": True}` the real rehearser (`agbot rehearse` processes), any other key is
+    a setting (`tiles`, `telemetry_lost_s`)."""
     port = free_port()
-    extra = {k: v for k, v in param.items() if k != "viser"}
+    extra = {k: v for k, v in param.items() if k not in ("viser", "rehearser")}
     settings = Settings(
         **extra,
         data_dir=data_dir,
@@ -58,7 +59,12 @@ def running_base(data_dir: Path, param: dict[str, Any]) -> Iterator[Base]:
         viser_port=free_port() if param.get("viser") else None,
     )
     server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+        uvicorn.Config(
+            create_app(settings, rehearser=_rehearser() if param.get("rehearser") else None),
+            host="127.0.0.1",
+            port=port,
+            log_level="warning",
+        )
     )
     th = threading.Thread(target=server.run, daemon=True)
     th.start()
@@ -76,6 +82,12 @@ def running_base(data_dir: Path, param: dict[str, Any]) -> Iterator[Base]:
     finally:
         server.should_exit = True
         th.join(10)
+
+
+def _rehearser() -> Any:
+    from agbot.rehearser import SubprocessRehearser
+
+    return SubprocessRehearser()
 
 
 class Console:

@@ -21,7 +21,7 @@ from tests.helpers.api import rectangle
 from vehicle_agent.sim.harness import free_port
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
-TOKEN = "restart-test-token"
+TOKEN = "restart-test-token-0123456789abcdef"
 
 
 class Api:
