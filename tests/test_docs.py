@@ -14,8 +14,6 @@ from agbot.cli import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
-# pages other helpers are writing: linked from the index before they land
-PENDING = {"docs/limits.md", "docs/security.md", "docs/rehearsal.md"}
 README_MAX_LINES = 150
 
 _LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
@@ -62,8 +60,7 @@ def _broken(page: Path) -> list[str]:
         dest = (page.parent / path).resolve() if path else page
         rel = dest.relative_to(REPO).as_posix() if dest.is_relative_to(REPO) else str(dest)
         if not dest.exists():
-            if rel not in PENDING:
-                bad.append(f"{target}: no file {rel}")
+            bad.append(f"{target}: no file {rel}")
             continue
         if anchor and dest.suffix == ".md" and anchor not in _anchors(dest.read_text()):
             bad.append(f"{target}: no heading #{anchor} in {rel}")
