@@ -14,8 +14,6 @@ from agbot.cli import build_parser
 
 REPO = Path(__file__).resolve().parents[1]
 PAGES = [REPO / "README.md", *sorted((REPO / "docs").glob("*.md"))]
-# pages other helpers are writing: linked from the index before they land
-PENDING = {"docs/limits.md", "docs/security.md", "docs/rehearsal.md"}
 README_MAX_LINES = 150
 
 _LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
@@ -62,8 +60,7 @@ def _broken(page: Path) -> list[str]:
         dest = (page.parent / path).resolve() if path else page
         rel = dest.relative_to(REPO).as_posix() if dest.is_relative_to(REPO) else str(dest)
         if not dest.exists():
-            if rel not in PENDING:
-                bad.append(f"{target}: no file {rel}")
+            bad.append(f"{target}: no file {rel}")
             continue
         if anchor and dest.suffix == ".md" and anchor not in _anchors(dest.read_text()):
             bad.append(f"{target}: no heading #{anchor} in {rel}")
@@ -101,3 +98,19 @@ def test_cli_doc_names_every_command_and_option() -> None:
                 if o.startswith("--") and o != "--help" and f"`{o}`" not in section
             ]
     assert missing == []
+
+
+def test_architecture_quotes_the_contracts_as_they_are() -> None:
+    """docs/architecture.md quotes pyproject.toml's import-linter section word for word."""
+    lines = (REPO / "pyproject.toml").read_text().splitlines()
+    start = lines.index("[tool.importlinter]")
+    end = next(
+        (
+            k
+            for k in range(start + 1, len(lines))
+            if lines[k].startswith("[") and "tool.importlinter" not in lines[k]
+        ),
+        len(lines),
+    )
+    contracts = "\n".join(lines[start:end]).rstrip()
+    assert contracts in (REPO / "docs" / "architecture.md").read_text()
