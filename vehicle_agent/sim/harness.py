@@ -254,6 +254,13 @@ def _router(endpoint: str) -> Iterator[None]:
         router.close()
 
 
+# In lockstep the simulated world waits while the agent waits for the base: an answer's wall
+# time costs no simulated time, and a wall-clock timeout would make a busy machine's run differ
+# (a retry, a hold, every later leg shifted). The link's faults are decided in simulated time
+# (`MessageLoss`, a dropped query returns at once); the wall clock only bounds a base gone.
+LOCKSTEP_WAIT_S = 10.0
+
+
 def _agent_link(
     endpoints: ZenohEndpoints, loss: MessageLoss | None, clock: Callable[[], float]
 ) -> tuple[Link, AgentLink]:
@@ -261,7 +268,8 @@ def _agent_link(
     session: Link = ZenohLink(endpoints)
     if loss is not None:
         session = LossyLink(session, loss)
-    return session, AgentLink(session, VehicleKeys(FARM, VEHICLE), clock=clock)
+    keys = VehicleKeys(FARM, VEHICLE)
+    return session, AgentLink(session, keys, clock=clock, timeout_s=LOCKSTEP_WAIT_S)
 
 
 def _message_loss(faults: Faults, clock: Callable[[], float]) -> MessageLoss | None:
@@ -401,7 +409,7 @@ class FieldSim:
     def _wait_for_push(self) -> None:
         """The push lands in wall time: wait for it, so that a run stays repeatable in
         simulated time (if it was lost, a heartbeat brings it)."""
-        deadline = time.perf_counter() + 1.0
+        deadline = time.perf_counter() + LOCKSTEP_WAIT_S
         while self._link and not self._link.commands and time.perf_counter() < deadline:
             time.sleep(0.0005)
 
@@ -419,7 +427,7 @@ class FieldSim:
     def record(self, photos_to: Path) -> BaseRecord:
         """The base's record once the agent's last events have landed (they are reliable:
         give them a moment before counting)."""
-        deadline = time.perf_counter() + 2.0
+        deadline = time.perf_counter() + LOCKSTEP_WAIT_S
         while self.base.events_received() < len(self.events) and time.perf_counter() < deadline:
             time.sleep(0.01)
         if self._link is not None:
