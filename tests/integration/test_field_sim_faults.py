@@ -24,12 +24,13 @@ from vehicle_agent.sim.simulator import TELEMETRY_COLUMNS
 pytestmark = pytest.mark.slow  # one faulted mission, 16 s, shared by the module
 
 # Times on this mission's own timeline, which the sensors' noise decides (re-timed for the
-# EKF and the harsh sensors). Not lane 9 any more: the sideways turn before it now takes 13 s
-# (the wheel pair choosing opposite branches of a 90 degree crab, issue 14's steering) and
-# hands the lane over 3.8 cm off.
-CUT = (155.0, 165.0)  # mid-row of lane 11
-GPS_SHORT = (262.0, 265.0)  # mid-row of lane 20
-GPS_LONG = (292.0, 302.0)  # mid-row of lane 22
+# EKF and the harsh sensors, then for photos taken at rest: a sample leg now hands over once
+# the vehicle is below 0.05 m/s, which can be later than before and shifts what follows).
+# Not lane 9: the sideways turn before it takes 13 s (the wheel pair choosing opposite
+# branches of a 90 degree crab, issue 14's steering) and hands the lane over 3.8 cm off.
+CUT = (133.0, 143.0)  # mid-row: leg 13, a lane from 128 s to 145 s
+GPS_SHORT = (227.0, 230.0)  # mid-row: leg 22, at speed from 226 s to 232 s (after the cut)
+GPS_LONG = (284.0, 294.0)  # mid-row: leg 27, a lane from 282 s to 297 s
 KILL = 400.0
 LINK_TIMEOUT = 2.0
 GPS_LIMIT = 5.0
