@@ -109,8 +109,10 @@ def _password(out: Path) -> str:
     """The demo user's password: made once, kept beside the data (the user stays)."""
     path = out / "demo_password"
     if not path.exists():
-        path.write_text(secrets.token_urlsafe(12))
-        path.chmod(0o600)
+        # 0600 from the start: never readable by others, not even for a moment
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+        with os.fdopen(fd, "w") as f:
+            f.write(secrets.token_urlsafe(12))
     return path.read_text().strip()
 
 

@@ -65,7 +65,7 @@ def _pcts(xs: list[float]) -> dict[str, float]:
 def _server(db_url: str | None, tmp: Path) -> Iterator[tuple[str, str]]:
     """The server process: (its base URL, an admin token)."""
     port = free_port()
-    token = secrets.token_urlsafe(16)
+    token = secrets.token_urlsafe(32)  # the server refuses one under 32 characters
     cmd = [AGBOT, "server", "--data-dir", str(tmp), "--port", str(port),
            "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}"]  # fmt: skip
     if db_url is not None:

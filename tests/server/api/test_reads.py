@@ -120,6 +120,9 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
             "/api/v1/photos/{sha256}": f"/api/v1/photos/{sha}",
             "/api/v1/photos/{sha256}/thumbnail": f"/api/v1/photos/{sha}/thumbnail",
             "/api/v1/basemap": "/api/v1/basemap",
+            # no rehearser given to this base: a 503 that writes nothing
+            f"{jobs}/rehearsal": f"/api/v1/jobs/{job_id}/rehearsal",
+            f"{jobs}/rehearsal.png": f"/api/v1/jobs/{job_id}/rehearsal.png",
             # no tiles given: a 404 that reads nothing
             "/api/v1/tiles/{z}/{x}/{y}": "/api/v1/tiles/1/0/0",
         }
@@ -133,7 +136,9 @@ def test_no_get_route_writes(client: TestClient, writes: list[str]) -> None:
             # the field has no orthophoto, the base no tiles: 404s (reading no database either)
             missing = route.endswith(("orthophoto", "{y}"))
             admins_only = route == "/api/v1/metrics"  # a farmer's read refused, writing nothing
-            assert r.status_code == (404 if missing else 403 if admins_only else 200), (
+            unavailable = "/rehearsal" in route
+            expected = 404 if missing else 403 if admins_only else 503 if unavailable else 200
+            assert r.status_code == expected, (
                 url,
                 r.text,
             )
