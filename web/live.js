@@ -100,7 +100,8 @@ export function watch(job, onProgress) {
     vehicle: job.vehicle_id,
     marker: null,
     battery: null, // its charge in words, as last shown
-    line: L.polyline([], { color: "#d04000", weight: 2, pmIgnore: true }).addTo(vehicleLayer),
+    // the trail runs over the samples the vehicle stopped at: it takes no clicks, they do
+    line: L.polyline([], { color: "#d04000", weight: 2, pmIgnore: true, interactive: false }).addTo(vehicleLayer),
     events: jobEvents(job.id),
   };
   watches.set(job.id, w);

@@ -152,7 +152,7 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     # a sample clicked with the mouse where it is on the screen (over the weed map's cells):
     # its photo (decoded by the browser) and its analysis
     shot = page.evaluate("() => samplePoints().find(s => s.photographed)")
-    page.evaluate("([lat, lng]) => map.setView([lat, lng], 21)", [shot["lat"], shot["lng"]])
+    page.evaluate("([lat, lng]) => { map.setView([lat, lng], 21); }", [shot["lat"], shot["lng"]])
     page.wait_for_timeout(400)
     page.mouse.click(*px(page, shot["lat"], shot["lng"]))
     page.locator(".sample-popup img").wait_for()
@@ -162,7 +162,7 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     assert "weed cover" in page.locator("#sample dl").inner_text()
     assert "%" in page.locator("#sample dl").inner_text()
     with page.context.expect_page() as full:
-        page.get_by_role("button", name="Open the full photo").click()
+        page.locator(".sample-popup").get_by_role("button", name="Open the full photo").click()
     full.value.wait_for_load_state()
     assert full.value.evaluate("() => document.images[0].naturalWidth") > 256  # not the thumb
     full.value.close()

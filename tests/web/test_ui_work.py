@@ -151,7 +151,7 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.reload()
     page.get_by_text("boss").wait_for()
     entry = page.locator("#jobs button").filter(has_text="spring survey")
-    page.evaluate("() => map.setView([40.0, -3.7], 12)")  # looking at the other field
+    page.evaluate("() => { map.setView([40.0, -3.7], 12); }")  # looking at the other field
     entry.click()
     page.wait_for_function(
         "() => planLayer.getLayers().length > 0 && map.getZoom() >= 18"
@@ -178,7 +178,7 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     # photographed samples are filled, and a real mouse click opens the photo and analysis
     page.wait_for_function("() => samplePoints().filter(s => s.photographed).length === 2")
     shot = page.evaluate("() => samplePoints().find(s => s.photographed)")
-    page.evaluate("([lat, lng]) => map.setView([lat, lng], 21)", [shot["lat"], shot["lng"]])
+    page.evaluate("([lat, lng]) => { map.setView([lat, lng], 21); }", [shot["lat"], shot["lng"]])
     page.wait_for_timeout(400)
     x, y = px(page, shot["lat"], shot["lng"])
     page.mouse.click(x, y)
@@ -213,12 +213,12 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.locator("#job-battery").filter(has_text="Vehicle battery 73 %").wait_for()
     assert "h:min left" in page.locator("#job-progress").inner_text()  # the time remaining
     # found with the mouse from the list, and followed as it drives out of view
-    page.evaluate("() => map.setView([40.0, -3.7], 12)")
+    page.evaluate("() => { map.setView([40.0, -3.7], 12); }")
     page.get_by_role("button", name="Find Robot one on the map").click()
     page.wait_for_function(
         "() => map.getZoom() >= 19 && map.getBounds().contains(trail.marker.getLatLng())"
     )
-    page.evaluate("() => map.setZoom(21)")
+    page.evaluate("() => { map.setZoom(21); }")
     _telemetry(base, creds, battery=0.73, at=(38.0, 28.0))  # the field's far corner
     page.wait_for_function(
         "() => map.getBounds().contains(trail.marker.getLatLng())"
