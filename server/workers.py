@@ -38,6 +38,8 @@ def _work(out: Connection, fn: Callable[..., Any], args: tuple[Any, ...]) -> Non
         res = (False, e)
     try:
         out.send(res)
+    except BrokenPipeError:
+        pass  # the caller went away (its client left): no one is waiting for the answer
     finally:
         out.close()
 

@@ -15,7 +15,7 @@ from typing import Any
 import httpx2
 import pytest
 
-from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px
+from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px, running_base
 from tests.helpers.photos import soil_photo
 from tests.helpers.rasters import checker_geotiff
 
@@ -273,36 +273,9 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
 def test_the_base_map_tiles_and_a_phone_keeps_the_map(
     browser: Any, tiles: Path, tmp_path: Path
 ) -> None:
-    import threading
-    import time
-    import urllib.request
-
-    import uvicorn
-
-    from server.app import create_app
-    from server.core.config import Settings
-    from vehicle_agent.sim.harness import free_port
-
-    port = free_port()
-    settings = Settings(
-        data_dir=tmp_path / "base", port=port, zenoh_listen=[f"tcp/127.0.0.1:{free_port()}"],
-        admin_token=ADMIN, secret_key="k" * 48, tiles=tiles,
-    )  # fmt: skip
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
-    th = threading.Thread(target=server.run, daemon=True)
-    th.start()
-    url = f"http://127.0.0.1:{port}"
-    for _ in range(400):
-        try:
-            urllib.request.urlopen(url + "/api/v1/health", timeout=1)
-            break
-        except OSError:
-            time.sleep(0.05)
-    base = Base(url, settings)
-    try:
-        base.call("/api/v1/users", {"username": "anna", "password": "correct horse battery"})
+    # the base station with its tiles and the user (running_base, as the fixture starts it)
+    with running_base(tmp_path / "base", {"tiles": tiles}) as base:
+        url = base.url
         base.call("/api/v1/fields", {"name": "home plot", "boundary": _rect(LAT0, LON0, 40, 30)})
         page = browser.new_page(viewport={"width": 390, "height": 844}, has_touch=True)
         console = Console(page)
@@ -322,6 +295,3 @@ def test_the_base_map_tiles_and_a_phone_keeps_the_map(
         page.screenshot(path=str(SHOTS / "phone.png"))
         assert console.unexpected() == []
         page.close()
-    finally:
-        server.should_exit = True
-        th.join(10)
