@@ -20,9 +20,11 @@ from vehicle_agent.sim.harness import free_port
 
 from .test_server_restart import AGBOT, TOKEN, Api
 
-# 3 km x 3 km (900 ha): a plan of many seconds, under every count limit
+# 3 km x 3 km (900 ha): a plan of many seconds, under every count limit (samples sparse
+# enough: 20 m apart on every 4th lane, the default, would be over 100,000 and refused at once)
 BIG = rectangle(75.0, 50.0)
-JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 6.0, "mode": "coverage"}
+JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 6.0, "mode": "coverage",
+       "sampling": {"spacing_m": 500.0, "every_lanes": 50}}  # fmt: skip
 
 
 def _server(data: Path, port: int) -> subprocess.Popen[str]:
@@ -99,6 +101,9 @@ def test_a_plan_stops_when_its_client_leaves_and_sigterm_stops_the_server(
         sock = _start_plan(port, big)
         assert until(lambda: len(_descendants(server.pid) - before) > 0, 20.0)
         worker = _descendants(server.pid) - before
+        sock.settimeout(0.5)
+        with pytest.raises(TimeoutError):  # no answer yet: the big plan is being made
+            sock.recv(1)
         assert _preview_status(port, small) == 503  # the one slot is taken
         sock.close()
         assert until(lambda: not any(_alive(p) for p in worker), 5.0), "the plan ran on"
