@@ -90,7 +90,8 @@ def run() -> dict[str, Any]:
                 steps += us
     out: dict[str, Any] = {}
     for name, r in rows.items():
-        out[name] = {k: (statistics.median(x[k] for x in r), max(x[k] for x in r)) for k in GOALS}
+        out[name] = {k: statistics.median(x[k] for x in r) for k in GOALS}
+        out[name]["worst"] = {k: max(x[k] for x in r) for k in GOALS}
     out["point"] = _point_slope(POINT_VARIANTS["with gravity feed-forward"])
     out["step_us"] = float(np.median(steps))
     return out
