@@ -13,7 +13,7 @@ POINT_CONTROLLER: dict[str, Any] = {
     "kd": 12.0, "ki": 0.1, "integral_p1_bound": 1.0,
     "feasible_steering": True, "aligned_propulsion": True,
 }  # fmt: skip
-POINT_TOLERANCE: dict[str, float] = {"position": 0.01, "heading": 0.003, "speed": 0.02}
+POINT_TOLERANCE: dict[str, float] = {"position": 0.005, "heading": 0.003, "speed": 0.02}
 
 LINE_POTENTIAL: dict[str, Any] = {"kc": 1280.0, "lateral_pull_max": 1600.0}
 ARC_POTENTIAL: dict[str, Any] = {

@@ -31,6 +31,7 @@ from vehicle_agent.control.pbc import Command, ControllerState, Measured
 from vehicle_agent.control.potentials import leg_end, path_end, path_length, progress
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
+from vehicle_agent.model.kinematics import Kin
 
 _AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; faster, it drives on
 # Controlled stop: V_i = -BRAKE_GAIN * phidot_i adds D1 * BRAKE_GAIN to the motors' own D2
@@ -231,7 +232,8 @@ class Autopilot:
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
             if not self._switch(est, t):
-                self.finished = self.holding = True
+                self.finished = True
+                self._hold(est)
         elif self.holding and seq.outside_hold(est):
             # pushed away: the last leg's potential takes over again, and the wheels re-steer;
             # the integral learnt along the held direction does not hold along the new one
@@ -239,7 +241,7 @@ class Autopilot:
             if self.ctrl is not None:
                 self.ctrl = self.ctrl._replace(p_i=0.0, integral_on=False)
         elif self.finished and not self.holding and seq.reached(est):
-            self.holding = True
+            self._hold(est)
         self.est = est
         pot = seq.potential
         if self.rows is not None:
@@ -263,11 +265,24 @@ class Autopilot:
             # while the wheels turn to where the leg's potential points them
             cmd = cmd._replace(volts=(0.0, 0.0, 0.0, 0.0), tau=(0.0, 0.0, 0.0, 0.0))
             self.align_s += self.dt
+        elif self.holding:
+            # the integral's work is done at the end: integrating on at rest would wind it up
+            # against static friction until the vehicle breaks away and creeps off the target
+            self.ctrl = ctrl_next._replace(p_i=ctrl.p_i)
         else:
             self.ctrl = ctrl_next
         if self.holding and not halted:
             cmd = hold_command(cmd, beta_now, pair_now)  # stopped at the end (thesis 8.1)
         return cmd
+
+    def _hold(self, est: Estimate) -> None:
+        """Stop at the end: the steering held and the integral released from static friction."""
+        self.holding = True
+        ctrl = self.ctrl
+        if ctrl is not None and est.kin is not None:
+            settings = self.seq.leg.controller
+            p_i = released_integral(ctrl.p_i, ctrl.kd, settings.ki, est.kin, self.params)
+            self.ctrl = ctrl._replace(p_i=p_i)
 
     def _begin_first(self, est: Estimate) -> None:
         seq = self.seq
@@ -442,6 +457,26 @@ def _stops(pot: Potential) -> bool:
     if isinstance(pot, LinePotential | ArcPotential):
         return pot.stop_at_end
     return True
+
+
+def released_integral(p_i: float, kd: float, ki: float, kin: Kin, params: VehicleParams) -> float:
+    """The integral state (7.16) less the part that overcame static friction.
+
+    Integral action closes the last gap by winding up until its force along the motion,
+    kd kI Upsilon |X|^2 p_I / r_w^2, breaks the wheels' static friction, sum tau_s0 |X_i| / r_w
+    along the same motion: at rest on the target it pushes at the friction's edge, and the
+    smallest change of the pull (the estimate's noise, the tilt sensor's) makes the vehicle
+    creep off. What is left after taking the friction off is the disturbance it cancels (an
+    uncompensated slope), which the hold keeps; the friction holds the vehicle at rest against
+    what remains of the pull."""
+    xs = kin.x
+    xx = xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2] + xs[3] * xs[3]
+    gain = kd * ki * kin.upsilon * xx
+    if gain <= 0.0:
+        return p_i
+    friction = params.tau_s0 * (abs(xs[0]) + abs(xs[1]) + abs(xs[2]) + abs(xs[3])) / params.r_w
+    dp = friction * params.r_w * params.r_w / gain
+    return math.copysign(max(0.0, abs(p_i) - dp), p_i)
 
 
 def hold_command(cmd: Command, beta: Sequence[float], pair: tuple[int, int]) -> Command:
