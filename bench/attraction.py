@@ -296,26 +296,32 @@ def point_slope() -> dict[str, Any]:
     return {name: _point_slope(leg) for name, leg in POINT_VARIANTS.items()}
 
 
-def _point_slope(leg: dict[str, Any]) -> dict[str, Any]:
+POINT_CASES: tuple[tuple[int, int], ...] = tuple((d, h) for d in range(8) for h in range(3))
+
+
+def _point_slope(
+    leg: dict[str, Any], runs: tuple[tuple[int, int], ...] = POINT_CASES
+) -> dict[str, Any]:
+    """The worst of the (direction, heading) `runs` of `point_slope_case`, judged on the true
+    pose (the plant's, not the estimate) at the end of the 60 s."""
     rows = []
-    for direction in range(8):
-        for heading in range(3):
-            sc, (tx, ty, th) = point_slope_case(direction, heading, **leg)
-            res = Simulation(sc).run()
-            tel = res.telemetry
-            e = np.hypot(tel[:, 1] - tx, tel[:, 2] - ty)
-            eh = np.abs(np.remainder(tel[:, 3] - th + math.pi, 2 * math.pi) - math.pi)
-            # past the target: the distance travelled beyond it along the start-target line
-            u = np.array([tx, ty]) / math.hypot(tx, ty)
-            past = tel[:, 1] * u[0] + tel[:, 2] * u[1] - math.hypot(tx, ty)
-            rows.append(
-                {
-                    "final_cm": float(e[-1] * 100),
-                    "final_deg": float(np.degrees(eh[-1])),
-                    "overshoot_cm": float(max(0.0, past.max()) * 100),
-                    "max_p_i": float(np.abs(res.column("p_i")).max()),
-                }
-            )
+    for direction, heading in runs:
+        sc, (tx, ty, th) = point_slope_case(direction, heading, **leg)
+        res = Simulation(sc).run()
+        tel = res.telemetry
+        e = np.hypot(tel[:, 1] - tx, tel[:, 2] - ty)
+        eh = np.abs(np.remainder(tel[:, 3] - th + math.pi, 2 * math.pi) - math.pi)
+        # past the target: the distance travelled beyond it along the start-target line
+        u = np.array([tx, ty]) / math.hypot(tx, ty)
+        past = tel[:, 1] * u[0] + tel[:, 2] * u[1] - math.hypot(tx, ty)
+        rows.append(
+            {
+                "final_cm": float(e[-1] * 100),
+                "final_deg": float(np.degrees(eh[-1])),
+                "overshoot_cm": float(max(0.0, past.max()) * 100),
+                "max_p_i": float(np.abs(res.column("p_i")).max()),
+            }
+        )
     return {
         "runs": len(rows),
         "final_cm_max": max(r["final_cm"] for r in rows),

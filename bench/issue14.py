@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from bench.attraction import POINT_VARIANTS, _point_slope, circle_case
+from bench.attraction import POINT_CASES, POINT_VARIANTS, _point_slope, circle_case
 from bench.cases import DRAG_START_S, SEEDS, line
 from bench.estimation import goal_table
 from protocol.potentials import ArcPotential
@@ -77,10 +77,13 @@ def circle_figures(ctl: ControllerFn, off_deg: float, seed: int) -> dict[str, fl
     }
 
 
-def run() -> dict[str, Any]:
+def run(
+    seeds: tuple[int, ...] = SEEDS, point_runs: tuple[tuple[int, int], ...] = POINT_CASES
+) -> dict[str, Any]:
+    """Every figure; fewer `seeds` and (direction, heading) `point_runs` make a quick check."""
     rows: dict[str, list[dict[str, float]]] = {k: [] for k in CONTROLLERS}
     steps: list[float] = []
-    for seed in SEEDS:
+    for seed in seeds:
         for name, ctl in CONTROLLERS.items():  # interleaved: a busy spell hits both
             figs, us = line_figures(ctl, seed)
             for off in (0.0, 90.0):
@@ -92,7 +95,8 @@ def run() -> dict[str, Any]:
     for name, r in rows.items():
         out[name] = {k: statistics.median(x[k] for x in r) for k in GOALS}
         out[name]["worst"] = {k: max(x[k] for x in r) for k in GOALS}
-    out["point"] = _point_slope(POINT_VARIANTS["with gravity feed-forward"])
+    out["point"] = _point_slope(POINT_VARIANTS["with gravity feed-forward"], point_runs)
+    out["seeds"] = len(seeds)
     out["step_us"] = float(np.median(steps))
     return out
 
@@ -103,7 +107,7 @@ def _ok(worst: float, goal: float) -> str:
 
 def report(res: dict[str, Any]) -> str:
     lines = [
-        f"issue 14: median (worst) of {len(SEEDS)} seeds, harsh sensors, static friction, EKF",
+        f"issue 14: median (worst) of {res['seeds']} seeds, harsh sensors, static friction, EKF",
         *goal_table(res, list(CONTROLLERS), GOALS),
     ]
     p = res["point"]

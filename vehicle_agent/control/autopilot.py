@@ -186,6 +186,8 @@ class Autopilot:
         self.ctrl: ControllerState | None = None
         self.finished = False
         self.holding = False
+        # while holding with the integral released (`_hold`): the integral state before it
+        self._unreleased_p_i: float | None = None
         self.ctrl_us: list[float] = []
         self.est: Estimate
         self.align_until: float | None = None  # aligning the steering until this time at most
@@ -242,6 +244,16 @@ class Autopilot:
                 self.ctrl = self.ctrl._replace(p_i=0.0, integral_on=False)
         elif self.finished and not self.holding and seq.reached(est):
             self._hold(est)
+        elif (
+            self.holding
+            and self._unreleased_p_i is not None
+            and est.speed > seq.leg.tolerance.speed
+        ):
+            # moving off although released: no static friction held it (a plant without it),
+            # the integral was holding a disturbance: it takes it back and integrates again
+            if self.ctrl is not None:
+                self.ctrl = self.ctrl._replace(p_i=self._unreleased_p_i)
+            self._unreleased_p_i = None
         self.est = est
         pot = seq.potential
         if self.rows is not None:
@@ -265,7 +277,7 @@ class Autopilot:
             # while the wheels turn to where the leg's potential points them
             cmd = cmd._replace(volts=(0.0, 0.0, 0.0, 0.0), tau=(0.0, 0.0, 0.0, 0.0))
             self.align_s += self.dt
-        elif self.holding:
+        elif self.holding and self._unreleased_p_i is not None:
             # the integral's work is done at the end: integrating on at rest would wind it up
             # against static friction until the vehicle breaks away and creeps off the target
             self.ctrl = ctrl_next._replace(p_i=ctrl.p_i)
@@ -276,13 +288,16 @@ class Autopilot:
         return cmd
 
     def _hold(self, est: Estimate) -> None:
-        """Stop at the end: the steering held and the integral released from static friction."""
+        """Stop at the end: the steering held, and the integral released from the static
+        friction it was overcoming and frozen (given back if the vehicle then moves off)."""
         self.holding = True
+        self._unreleased_p_i = None
         ctrl = self.ctrl
-        if ctrl is not None and est.kin is not None:
+        if ctrl is not None and est.kin is not None and ctrl.integral_on:
             settings = self.seq.leg.controller
             p_i = released_integral(ctrl.p_i, ctrl.kd, settings.ki, est.kin, self.params)
             self.ctrl = ctrl._replace(p_i=p_i)
+            self._unreleased_p_i = ctrl.p_i
 
     def _begin_first(self, est: Estimate) -> None:
         seq = self.seq
