@@ -11,7 +11,9 @@ import pytest
 
 from bench.attraction import POINT_VARIANTS, point_slope_case
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.autopilot import released_integral
+from vehicle_agent.control.autopilot import LegSequencer, released_integral
+from vehicle_agent.control.legs import DriveLeg
+from vehicle_agent.estimation.simple import Estimate
 from vehicle_agent.model.kinematics import PAIR_12, geometry_of, kin_at
 from vehicle_agent.sim.simulator import run_scenario
 
@@ -52,3 +54,19 @@ def test_a_point_on_the_slope_stays_where_it_was_reached() -> None:
     assert abs(math.degrees(tel[-1, 3] - tel[k, 3])) < 0.01
     assert math.hypot(tel[-1, 1] - tx, tel[-1, 2] - ty) <= 0.01
     assert abs(math.degrees(math.remainder(tel[-1, 3] - th, 2 * math.pi))) <= 0.2
+
+
+def _at(x: float, sigma: float) -> Estimate:
+    """At rest at (x, 0) facing the target's heading, the position `sigma` [m] uncertain."""
+    z = (0.0, 0.0, 0.0, 0.0)
+    return Estimate(0.0, x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, z, z, True, 0.0, 0.0, sigma)
+
+
+def test_a_hold_is_left_for_a_push_not_for_the_estimates_noise() -> None:
+    """The default point tolerance is 5 mm: twice it is 1 cm, which a vehicle held 8 mm off
+    reads now and then with the RTK's noise (about 2 mm at rest)."""
+    seq = LegSequencer([DriveLeg.model_validate({"type": "point", "target": {"x": 0, "y": 0}})])
+    assert seq.leg.tolerance.position == 0.005
+    assert not seq.outside_hold(_at(0.012, 0.002))
+    assert seq.outside_hold(_at(0.02, 0.002))  # pushed 2 cm
+    assert seq.outside_hold(_at(0.012, 0.0))  # an exact estimate: twice the tolerance

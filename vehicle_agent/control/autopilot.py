@@ -38,6 +38,9 @@ _AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; fast
 # damping, about doubling it; with static friction 1 m/s comes to rest in well under a second.
 BRAKE_GAIN = 0.3  # [V s / rad]
 Halt = Literal["brake", "off"]
+# A hold is left once the estimate is this many of its standard deviations beyond twice the
+# tolerance: the noise of a vehicle at rest is not a push.
+_HOLD_SIGMAS = 3.0
 # (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
 ControllerFn = Callable[
     [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
@@ -133,7 +136,9 @@ class LegSequencer:
         return self.leg.controller
 
     def outside_hold(self, est: Estimate) -> bool:
-        """True once a holding vehicle is more than twice its tolerance away from the end."""
+        """True once a holding vehicle is more than twice its tolerance away from the end, and
+        further than the estimate's own noise explains (a vehicle at rest 8 mm from a target
+        with a 5 mm tolerance reads up to 1 cm off with the 15 mm RTK: that is no push)."""
         pot = self.potential
         tol = self.leg.tolerance
         target = leg_end(pot)
@@ -141,7 +146,7 @@ class LegSequencer:
             return False
         d = math.hypot(est.x - target[0], est.y - target[1])
         e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
-        return d > 2.0 * tol.position or e > 2.0 * tol.heading
+        return d > 2.0 * tol.position + _HOLD_SIGMAS * est.position_sigma or e > 2.0 * tol.heading
 
     def append(self, leg: DriveLeg) -> None:
         self.legs.append(leg)
