@@ -501,9 +501,9 @@ def released_integral(p_i: float, kd: float, ki: float, kin: Kin, params: Vehicl
 
 def hold_command(cmd: Command, beta: Sequence[float], pair: tuple[int, int]) -> Command:
     """`cmd` with the steering held where it is (`beta`, defined by `pair`): at the end the
-    wheels stop re-steering, so the potential and the integral act along one fixed direction
-    (the thesis's assumption for integral action, section 7.4) instead of hunting after every
-    small error."""
+    wheels stop re-steering, so the potential (and the integral, if it had to be given back:
+    `Autopilot._hold`) acts along one fixed direction (the thesis's assumption for integral
+    action, section 7.4) instead of hunting after every small error."""
     return cmd._replace(
         pair=pair,
         pair_refs=(beta[pair[0]], beta[pair[1]]),
