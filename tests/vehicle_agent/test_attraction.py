@@ -54,6 +54,18 @@ def test_a_far_start_converges_without_reversing_within_the_steering_rate(
     assert max_ref_rate(run) <= RATE
 
 
+def test_the_sweeps_line_started_3_m_off_facing_against_it_turns_round_and_converges() -> None:
+    """The sweep's own run (its seed): with each wheel's lane term capped on its own it drove
+    backwards along the line for the whole 40 s, 0.69 m off it, on a plateau of the potential
+    (docs/controller.md). It must reach the line, turn round on it and converge, never
+    reversing its motion after 5 s."""
+    case = next(c for c in cases() if (c.kind, c.offset_m, c.heading_deg) == ("line", 3.0, 180.0))
+    run = simulate(case)
+    assert converged_at(run, "line") is not None
+    assert reversals(run) == 0
+    assert max_ref_rate(run) <= RATE
+
+
 def test_the_thesis_steering_rocks_in_the_trap_the_feasible_steering_avoids() -> None:
     """The same start with (7.13) per wheel and the thesis's propulsion: it reverses again and
     again, and asks the steering loops for far more than they can do. (The issue's own trap:

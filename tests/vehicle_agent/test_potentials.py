@@ -312,3 +312,44 @@ def test_the_capped_heading_term_is_8_2_within_its_cap_and_bounded_beyond(err, c
     else:
         assert g[2] == pytest.approx(math.copysign(cap, err))
         assert u == pytest.approx(cap * (abs(err) - 0.5 * cap / kth))
+
+
+@given(st.floats(-5, 5), angle, st.floats(100, 3000))
+def test_the_capped_line_is_8_2_within_its_cap_and_bounded_beyond(x2, th, cap):
+    """lateral_pull_max caps the pull towards the line, n Kc times the wheels' mean offset from
+    their lanes; within it the line is (8.2) as it is, beyond it the pull is the cap and the
+    torque that aligns the body with the lanes is (8.2)'s."""
+    kw = {"origin": Point2D(x=0, y=0), "heading": 0.0, "length": 100, "kc": 1280, "ka": 1600}
+    capped = LinePotential(**kw, lateral_pull_max=cap)
+    u, g = evaluate(capped, (3.0, x2, th), SQUARE)
+    u0, g0 = evaluate(LinePotential(**kw), (3.0, x2, th), SQUARE)
+    p = VehicleParams()
+    delta = (0.5, 0.5, -0.5, -0.5)
+    e = [x2 + w.kappa * math.sin(w.gamma + th) - d for w, d in zip(p.wheels, delta, strict=True)]
+    e_m = sum(e) / 4
+    if 4 * 1280 * abs(e_m) <= cap:
+        assert u == pytest.approx(u0)
+        np.testing.assert_allclose(g, g0, rtol=1e-9, atol=1e-6)
+    else:
+        assert g[1] == pytest.approx(math.copysign(cap, e_m))
+        align = 1280 * sum(
+            (v - e_m) * w.kappa * math.cos(w.gamma + th) for v, w in zip(e, p.wheels, strict=True)
+        )
+        mean = math.copysign(cap, e_m) * sum(w.kappa * math.cos(w.gamma + th) for w in p.wheels)
+        assert g[2] == pytest.approx(align + mean / 4, abs=1e-6)
+    assert g[0] == pytest.approx(-1600)
+
+
+@pytest.mark.parametrize("x2", [-0.6, -0.3, 0.3, 0.6])
+def test_facing_against_the_capped_line_pulls_onto_it_and_turns_round(x2):
+    """Facing against the line, the left and right wheels are each more than the cap from their
+    lanes, on opposite sides (wheels 1, 2 over the right lane): capping each wheel's term left
+    neither a pull towards the line nor a torque (a plateau the vehicle drove along backwards,
+    issue 14's line started 3 m off at 180 deg). The capped line still has (8.2)'s: a pull
+    towards the line and a torque turning the body away from pi, towards the line's heading."""
+    spec = LinePotential(
+        origin=Point2D(x=0, y=0), heading=0.0, length=100, kc=1280, lateral_pull_max=1600
+    )
+    _u, g = evaluate(spec, (3.0, x2, math.pi + 0.1), SQUARE)
+    assert math.copysign(1.0, g[1]) == math.copysign(1.0, x2) and abs(g[1]) > 1000
+    assert g[2] < -100  # dU/dtheta < 0: U falls as theta goes on from pi + 0.1 towards 2 pi

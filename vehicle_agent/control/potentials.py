@@ -176,19 +176,29 @@ def _line(
     s = ch * dx + sh * dy
     lateral = -sh * dx + ch * dy
     kc = spec.kc
-    e0 = _cap(spec, kc, len(layout))
-    u = 0.0
-    fsum = 0.0
-    gth = 0.0
+    n = len(layout)
+    # (8.2)'s sum 1/2 Kc sum_i e_i^2 split exactly into the wheels' mean offset from their lanes
+    # and each wheel's offset from that mean: 1/2 n Kc e_m^2 + 1/2 Kc sum_i (e_i - e_m)^2.
+    # lateral_pull_max caps the first, the pull towards the path; the second, which aligns
+    # the body with the lanes, is bounded by the layout and stays (8.2)'s. (Capping each
+    # wheel's term instead left a plateau facing against the line: the left and right wheels,
+    # each more than the cap from its lane on opposite sides, cancel in both force and torque.)
+    se = se2 = sd = sed = 0.0  # sums of e_i, e_i^2, de_i/dtheta, e_i de_i/dtheta
     for (kappa, gamma), delta in zip(layout, spec.lane_offsets, strict=True):
         a = th + gamma - h
-        ui, fi = _huber(lateral + kappa * math.sin(a) - delta, kc, e0)
-        u += ui
-        fsum += fi
-        gth += fi * kappa * math.cos(a)
+        e = lateral + kappa * math.sin(a) - delta
+        de = kappa * math.cos(a)
+        se += e
+        se2 += e * e
+        sd += de
+        sed += e * de
+    e_m = se / n
+    u, f_m = _huber(e_m, n * kc, _cap(spec, kc, n))
+    u += 0.5 * kc * (se2 - n * e_m * e_m)
+    gth = f_m * sd / n + kc * (sed - e_m * sd)
     a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
-    gx = fsum * (-sh) + a_der * ch
-    gy = fsum * ch + a_der * sh
+    gx = f_m * (-sh) + a_der * ch
+    gy = f_m * ch + a_der * sh
     return u + a_val, (gx, gy, gth)
 
 
