@@ -353,3 +353,44 @@ def test_facing_against_the_capped_line_pulls_onto_it_and_turns_round(x2):
     _u, g = evaluate(spec, (3.0, x2, math.pi + 0.1), SQUARE)
     assert math.copysign(1.0, g[1]) == math.copysign(1.0, x2) and abs(g[1]) > 1000
     assert g[2] < -100  # dU/dtheta < 0: U falls as theta goes on from pi + 0.1 towards 2 pi
+
+
+@given(st.floats(-0.25, 0.25), angle, angle, st.floats(1600, 3000))
+def test_the_capped_inter_row_circle_is_7_19_within_its_cap(dr, psi, th, cap):
+    """As the line's: lateral_pull_max caps only the pull of the wheels' mean offset from their
+    rings, so while n Kc |mean offset| <= cap the circle is (7.19) as it is."""
+    kw = {"center": Point2D(x=0, y=0), "radius": 5.0, "form": "inter_row", "kc": 1280}
+    kw |= {"start_angle": 0.0, "ka": 0.0}
+    x1, x2 = (5.0 + dr) * math.cos(psi), (5.0 + dr) * math.sin(psi)
+    p = VehicleParams()
+    offsets = ArcPotential(**kw).offsets
+    e_m = 0.0
+    for w, d in zip(p.wheels, offsets, strict=True):
+        wx = x1 + w.kappa * math.cos(w.gamma + th)
+        wy = x2 + w.kappa * math.sin(w.gamma + th)
+        e_m += (math.hypot(wx, wy) - (5.0 + d)) / 4
+    assume(4 * 1280 * abs(e_m) <= cap)
+    u, g = evaluate(ArcPotential(**kw, lateral_pull_max=cap), (x1, x2, th), SQUARE)
+    u0, g0 = evaluate(ArcPotential(**kw), (x1, x2, th), SQUARE)
+    assert u == pytest.approx(u0, abs=1e-6)
+    np.testing.assert_allclose(g, g0, rtol=1e-9, atol=1e-6)
+
+
+@pytest.mark.parametrize(("r", "th"), [(4.6, 0.1), (4.6, -0.1), (5.4, 0.1), (5.4, -0.1)])
+def test_facing_against_the_capped_inter_row_circle_pulls_onto_it(r, th):
+    """At the bottom of a clockwise circle facing against its direction (+x, the left wheels
+    inside, on the right wheels' side): capping each wheel's term left almost no pull towards
+    the circle 0.4 m off it (2 N); the capped circle pulls with nearly the cap, and turns the
+    body round as well."""
+    spec = ArcPotential(
+        center=Point2D(x=0, y=0),
+        radius=5.0,
+        form="inter_row",
+        kc=1280,
+        start_angle=-math.pi / 2,
+        sweep=6.0,
+        lateral_pull_max=1600,
+    )
+    _u, g = evaluate(spec, (0.0, -r, th), SQUARE)
+    assert math.copysign(1.0, g[1]) == math.copysign(1.0, 5.0 - r) and abs(g[1]) > 1000
+    assert math.copysign(1.0, g[2]) == -math.copysign(1.0, th) and abs(g[2]) > 50

@@ -231,18 +231,34 @@ def _arc(
     gx = gy = gth = 0.0
     kc = spec.kc_value
     if spec.form == "inter_row":
-        e0 = _cap(spec, kc, len(layout))
+        # As the line's: the pull towards the path (the wheels' mean offset from their rings)
+        # capped, each wheel's offset from that mean (7.19)'s own.
+        n = len(layout)
+        se = se2 = 0.0
+        sx = sy = st = sex = sey = set_ = 0.0  # sums of grad e_i and of e_i grad e_i
         for (kappa, gamma), delta in zip(layout, spec.offsets, strict=True):
             a = th + gamma
             wx, wy = rx + kappa * math.cos(a), ry + kappa * math.sin(a)
             w = math.hypot(wx, wy)
+            e = w - (r0 + delta)
+            se += e
+            se2 += e * e
             if w < 1e-12:
-                continue
-            ui, fi = _huber(w - (r0 + delta), kc, e0)
-            u += ui
-            gx += fi * wx / w
-            gy += fi * wy / w
-            gth += fi * kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
+                continue  # a wheel on the centre: its ring's direction is undefined
+            ex, ey = wx / w, wy / w
+            et = kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
+            sx += ex
+            sy += ey
+            st += et
+            sex += e * ex
+            sey += e * ey
+            set_ += e * et
+        e_m = se / n
+        u, f_m = _huber(e_m, n * kc, _cap(spec, kc, n))
+        u += 0.5 * kc * (se2 - n * e_m * e_m)
+        gx = f_m * sx / n + kc * (sex - e_m * sx)
+        gy = f_m * sy / n + kc * (sey - e_m * sy)
+        gth = f_m * st / n + kc * (set_ - e_m * st)
     s = r0 * _arc_angle(spec, rx, ry)
     a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
     if spec.form == "heading":
