@@ -49,7 +49,9 @@ class _PathSpec(_Spec):
     ka: NonNegative = 1600.0
     # Caps the pull towards the path [N] (a Huber shape: quadratic near the path, linear far
     # from it), so a stiff Kc tracks tightly without the sharp turn onto the path the thesis
-    # warns of (figure 7.14). None keeps the thesis's quadratic.
+    # warns of (figure 7.14). It caps the pull of the wheels' mean offset from their lanes;
+    # each wheel's offset from that mean (what aligns the body) stays the thesis's. None
+    # keeps the thesis's quadratic.
     lateral_pull_max: Positive | None = None
     stop_at_end: bool = False
     # Over the last fade_length metres the pull fades linearly to zero at the end point and
