@@ -146,9 +146,28 @@ def base_view(settings: Settings, sessions: sessionmaker[Session], bridge: Bridg
             )
         return out
 
+    def latest() -> ViewedJob | None:
+        with sessions() as s:
+            job = crud.latest_run_job(s)
+            if job is None:
+                return None
+            photos = crud.photos_of_mission(s, mission_id=str(job.mission_id))
+            return ViewedJob(
+                job_id=job.id,
+                vehicle=str(job.vehicle_id),
+                mission=mission_of(job),
+                row_spacing=row_spacing_of(job),
+                label=f"{job.id[:8]} on {job.vehicle_id}",
+                photographed=tuple(p.sample_id for p in photos if p.sample_id is not None),
+            )
+
     server = viser.ViserServer(host=settings.host, port=settings.viser_port or 0, verbose=False)
     view = BaseView(
-        server, wheel_positions=[w.position for w in VehicleParams().wheels], jobs=running
+        server,
+        wheel_positions=[w.position for w in VehicleParams().wheels],
+        jobs=running,
+        latest=latest,
+        store=settings.data_dir / "view",
     )
     bridge.on_message(view.feed)  # for as long as the bridge lives
     return view

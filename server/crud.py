@@ -198,6 +198,20 @@ def running_jobs(s: Session, *, missions: bool = False) -> list[JobRow]:
     return list(s.scalars(q.order_by(JobRow.updated_at.desc(), JobRow.id)))
 
 
+def latest_run_job(s: Session) -> JobRow | None:
+    """The job a vehicle was last sent on (running, paused or ended), its mission loaded."""
+    q = (
+        select(JobRow)
+        .where(
+            JobRow.status.in_((*ACTIVE, "done", "aborted", "failed")),
+            JobRow.vehicle_id.is_not(None),
+            JobRow.mission_id.is_not(None),
+        )
+        .options(undefer(JobRow.mission))
+    )
+    return s.scalar(q.order_by(JobRow.updated_at.desc(), JobRow.id).limit(1))
+
+
 def any_running_job(s: Session) -> bool:
     q = select(JobRow.id).where(JobRow.status.in_(ACTIVE)).limit(1)
     return s.scalar(q) is not None

@@ -1,20 +1,33 @@
 """The base station's 3D view: the running job's field and vehicle from the bridge's messages,
 the newest job shown, a dropdown to pick among several, the last one kept (ended) once none
-runs; and the app serving it on its port."""
+runs; the path driven saved, so a restarted base shows the most recent job again; and the app
+serving it on its port."""
 
 from __future__ import annotations
 
+import threading
 import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 import viser
 
 from protocol.messages import Event
+from protocol.mission import Mission
 from protocol.vehicle import VehicleParams
 from server.viewer import ENDED, NONE, BaseView, ViewedJob
+from tests.helpers.api import (
+    admin_headers,
+    base_settings,
+    farmer,
+    heartbeat,
+    rectangle,
+    sim_vehicle,
+    wait_done,
+)
 from tests.helpers.missions import small_plan
 from vehicle_agent.sim.harness import free_port
 
@@ -114,3 +127,109 @@ def test_the_app_serves_the_view_on_its_port(tmp_path: Path) -> None:
         assert b"<html" in page.lower()
         state = c.app.state.agbot  # type: ignore[attr-defined]
         assert state.view.feed in state.bridge._listeners  # fed by the bridge
+
+
+def test_the_shown_path_is_saved_and_shown_again_by_a_new_view(
+    server: viser.ViserServer, tmp_path: Path
+) -> None:
+    m = small_plan(12).mission
+    a = ViewedJob("job-a", "av01", m, 1.0, "job-a on av01")
+    running = [a]
+    view = BaseView(
+        server, wheel_positions=WHEELS, jobs=lambda: list(running), store=tmp_path, period_s=3600
+    )
+    try:
+        view.refresh()
+        live = view.live
+        assert live is not None
+        for k in range(6):
+            view.feed("av01", _tel(0.1 * k, 1.0 + 0.5 * k, 2.0, seq=0))
+        sample = next(w for w in m.waypoints if w.kind == "sample")
+        view.feed("av01", Event(t=1.0, kind="photo", detail=f"{sample.id} 1000 bytes", seq=0))
+        assert _wait(lambda: len(live.vehicle.trail_points) == 6)
+        assert _wait(lambda: live.field.states[sample.id] == "photographed")
+        running.clear()
+        view.refresh()  # ended: saved as it was last
+        assert view.ended
+    finally:
+        view.close()
+    assert (tmp_path / "job-a.json").is_file()
+    # a new view (the base restarted) with no job running shows the latest, ended, as it was
+    other = viser.ViserServer(port=free_port(), verbose=False)
+    again = BaseView(
+        other, wheel_positions=WHEELS, jobs=list, latest=lambda: a, store=tmp_path, period_s=3600
+    )
+    try:
+        again.refresh()
+        assert again.current == a and again.ended and again.live is not None
+        assert again._picker is not None and again._picker.value == a.label + ENDED
+        trail = list(again.live.vehicle.trail_points)
+        assert len(trail) == 6 and trail[-1] == (3.5, 2.0)
+        assert again.live.vehicle.body.position == pytest.approx((3.5, 2.0, 0.45))
+        assert again.live.field.states[sample.id] == "photographed"
+        assert other.scene.get_handle_by_name("/field/boundary") is not None
+        again.refresh()  # stays: it looks back once only
+        assert again.current == a and again.ended
+    finally:
+        again.close()
+        other.stop()
+
+
+def test_a_restarted_base_shows_the_most_recent_job_from_what_it_stored(tmp_path: Path) -> None:
+    from fastapi.testclient import TestClient
+
+    from server.app import create_app
+
+    settings = base_settings(db_url=None, tmp_path=tmp_path, viser_port=free_port())
+    with TestClient(create_app(settings)) as c:
+        h = farmer(c)
+        fid = c.post(
+            "/api/v1/fields", json={"name": "small", "boundary": rectangle(0.4, 0.4)}, headers=h
+        ).json()["id"]
+        creds = c.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers()).json()
+        job = c.post(
+            "/api/v1/jobs",
+            json={"field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0,
+                  "headland_m": 3.0, "sampling": {"spacing_m": 6.0, "every_lanes": 2},
+                  "vehicle_id": "av01"},
+            headers=h,
+        ).json()  # fmt: skip
+        mission = Mission.model_validate(c.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json())
+        heartbeat(settings, creds)
+        r = c.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)
+        assert r.status_code == 200, r.text
+        view = c.app.state.agbot.view  # type: ignore[attr-defined]
+        assert _wait(lambda: view.current is not None and view.current.job_id == job["id"])
+        vehicle = sim_vehicle(settings, creds, mission, tmp_path / "agent.json")
+        result: dict[str, Any] = {}
+        th = threading.Thread(target=lambda: result.setdefault("done", vehicle.agent.run()))
+        th.start()
+        try:
+            th.join(120)
+            assert result.get("done") is True
+            wait_done(c, h, job["id"])
+        finally:
+            vehicle.close()
+        assert _wait(lambda: view.ended, timeout=10)
+        driven = list(view.live.vehicle.trail_points)
+        assert len(driven) > 20
+    # restarted (new ports, the same data): nothing runs, the job is shown again, ended
+    restarted = settings.model_copy(
+        update={"viser_port": free_port(), "zenoh_listen": [f"tcp/127.0.0.1:{free_port()}"]}
+    )
+    with TestClient(create_app(restarted)) as c:
+        view = c.app.state.agbot.view  # type: ignore[attr-defined]
+        assert _wait(lambda: view.current is not None and view.live is not None, timeout=10)
+        assert view.current.job_id == job["id"] and view.ended
+        assert view._picker.value == view.current.label + ENDED
+        assert view.server.scene.get_handle_by_name("/field/boundary") is not None
+        trail = list(view.live.vehicle.trail_points)
+        assert len(trail) > 20
+        assert trail[-1] == pytest.approx(driven[-1], abs=1e-3)  # its last pose
+        x, y, _ = view.live.vehicle.body.position
+        assert (x, y) == pytest.approx(driven[-1], abs=1e-3)
+        samples = {w.id for w in mission.waypoints if w.kind == "sample"}
+        states = view.live.field.states
+        assert samples and all(states[s] == "photographed" for s in samples)
+        page = urllib.request.urlopen(f"http://127.0.0.1:{restarted.viser_port}/", timeout=10)
+        assert b"<html" in page.read().lower()
