@@ -42,8 +42,9 @@ class PlanOutput:
 
 def with_energy(stats: dict[str, Any], params: VehicleParams | None = None) -> dict[str, Any]:
     """A plan's statistics with the battery energy it needs (`energy_wh`), that as a share of
-    the battery (`battery_pct`) and whether it fits in the usable charge (`battery_ok`), from
-    the vehicle parameters' energy figures (protocol.vehicle)."""
+    the battery (`battery_pct`), the usable charge (`usable_wh`: the battery less its reserve)
+    and whether it fits in that (`battery_ok`), from the vehicle parameters' energy figures
+    (protocol.vehicle)."""
     p = params or VehicleParams()
     wh = p.mission_energy_wh(
         float(stats.get("path_length_m") or 0.0), float(stats.get("estimated_time_s") or 0.0)
@@ -52,6 +53,7 @@ def with_energy(stats: dict[str, Any], params: VehicleParams | None = None) -> d
         **stats,
         "energy_wh": round(wh, 1),
         "battery_pct": round(100.0 * wh / p.battery_wh, 1),
+        "usable_wh": round(p.usable_wh, 1),
         "battery_ok": wh <= p.usable_wh,
     }
 

@@ -30,6 +30,17 @@ export function statsText(s) {
   return parts.join(", ");
 }
 
+// a plan that needs more than the battery's usable charge, said before it is started; ""
+// when it fits (or says nothing of its energy)
+export function batteryWarning(s) {
+  if (!s || s.battery_ok !== false) return "";
+  const usable = s.usable_wh === undefined ? "" : ` of ${Math.round(s.usable_wh)} Wh`;
+  return (
+    `Too much for one battery: this job needs ${Math.round(s.energy_wh)} Wh, more than the` +
+    ` usable charge${usable}. Split the field into smaller jobs, or it will run flat before the end.`
+  );
+}
+
 // a running job's time left, from its plan's estimate and the share of legs done
 export function remainingText(job, p) {
   const total = (job.stats && job.stats.estimated_time_s) || 0;

@@ -5,7 +5,7 @@
 import { api } from "./api.js";
 import { drawDirection } from "./direction.js";
 import { $, replaceOptions, safe } from "./dom.js";
-import { INPUT_WORDS, plainError, statsText } from "./format.js";
+import { INPUT_WORDS, batteryWarning, plainError, statsText } from "./format.js";
 import { deselectJob, loadJobs, selectJob } from "./jobs.js";
 import { drawPlan, showNote } from "./map.js";
 import { set, state, subscribe } from "./state.js";
@@ -166,6 +166,7 @@ async function preview(over) {
     drawDirection();
     const ms = Math.round(performance.now() - t0);
     $("preview-stats").textContent = `Preview: ${statsText(p.stats)} (planned in ${ms} ms)`;
+    $("preview-stats").classList.toggle("over", Boolean(batteryWarning(p.stats)));
   } catch (e) {
     if (seq !== previewSeq || selectedId() !== over) return;
     $("preview-stats").textContent = "";

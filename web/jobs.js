@@ -3,7 +3,7 @@
 import { api } from "./api.js";
 import { clearDirection } from "./direction.js";
 import { $, el, safe } from "./dom.js";
-import { jobLabel, progressText, remainingText, statsText, stopBanner } from "./format.js";
+import { batteryWarning, jobLabel, progressText, remainingText, statsText, stopBanner } from "./format.js";
 import { FINAL, follow as followWatch, selectWatch, watch } from "./live.js";
 import { drawPlan, fitTo, planLayer } from "./map.js";
 import { loadPhotos, showWeedMap } from "./results.js";
@@ -91,6 +91,7 @@ export async function selectJob(id) {
   $("job-name-title").textContent = job.name;
   $("job-rename-name").value = job.name;
   $("job-stats").textContent = `Plan: ${statsText(job.stats || {})}`;
+  $("job-stats").classList.toggle("over", Boolean(batteryWarning(job.stats)));
   set({ currentJob: job, progress: job, photos: new Map(), weedMap: null });
   drawPlan(null); // the preview's goes at once
   drawPlan(await api(`/jobs/${id}/plan.geojson`));
@@ -128,8 +129,11 @@ function showProgress() {
   if (p.commands.includes("start")) {
     if (!job.vehicle_id) hint = "No vehicle chosen for this job: plan it again with one.";
     else if (v && !v.connected) hint = `${v.name} (${v.id}) is not connected: start its agent, then Start.`;
+    const battery = batteryWarning(job.stats);
+    if (battery) hint = hint ? `${battery} ${hint}` : battery;
   }
   $("start-hint").textContent = hint;
+  $("start-hint").classList.toggle("over", p.commands.includes("start") && Boolean(batteryWarning(job.stats)));
   $("stop-all").classList.toggle("live", running);
   for (const b of document.querySelectorAll("[data-export]")) b.disabled = photographed === 0;
   showBanner();
@@ -181,6 +185,8 @@ async function send(command) {
   if (!state.currentJob) return;
   $("command-error").textContent = "";
   if (command === "abort" && !confirm(`Abort the job “${state.currentJob.name}”? It cannot be resumed after.`)) return;
+  const battery = command === "start" ? batteryWarning(state.currentJob.stats) : "";
+  if (battery && !confirm(`${battery} Start it anyway?`)) return;
   try {
     const j = await api(`/jobs/${state.currentJob.id}/commands`, { method: "POST", body: { command } });
     if (!state.currentJob) return; // deselected meanwhile

@@ -66,10 +66,34 @@ export async function showSample(sampleId, marker) {
         window.open(URL.createObjectURL(blob), "_blank", "noopener");
       }),
     );
-    return el("div", { className: "sample-card" }, title, im, dl, full);
+    const del = el("button", { type: "button", textContent: "Delete this photo" });
+    const error = el("p", { className: "error", role: "alert" });
+    del.addEventListener("click", () => deletePhoto(sampleId, p, marker, error));
+    return el("div", { className: "sample-card" }, title, im, dl, full, del, error);
   };
   $("sample").replaceChildren(card());
   if (marker) marker.bindPopup(card(), { maxWidth: 260, className: "sample-popup" }).openPopup();
+}
+
+// a photo deleted (asked first): the sample is un-photographed again and the weed map made
+// from the photos left; a refusal is said under the button
+async function deletePhoto(sampleId, photo, marker, error) {
+  const job = state.currentJob;
+  if (!job || !confirm(`Delete the photo of sample ${sampleId}? The weed map is made again without it.`)) return;
+  try {
+    await api(`/jobs/${job.id}/photos/${photo.sha256}`, { method: "DELETE" });
+  } catch (e) {
+    error.textContent = `The photo was not deleted: ${e.message}`;
+    return;
+  }
+  // its bound popup shows the photo: unbound, so the next click asks again
+  if (marker) marker.closePopup().unbindPopup();
+  await loadPhotos();
+  if (job.status === "done") {
+    if (state.photos.size) await showWeedMap(job.id);
+    else set({ weedMap: null });
+  }
+  await showSample(sampleId, null);
 }
 
 // an export of the selected job (its name in the API), as the browser saves a file

@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import pytest
 from fastapi.testclient import TestClient
 
 from server.app import create_app
@@ -258,6 +259,7 @@ def test_jobs_have_names_and_are_renamed_and_deleted(client: TestClient) -> None
     want = p.mission_energy_wh(st["path_length_m"], st["estimated_time_s"])
     assert abs(st["energy_wh"] - want) < 0.1
     assert abs(st["battery_pct"] - 100 * want / p.battery_wh) < 0.1
+    assert st["usable_wh"] == pytest.approx(p.usable_wh, abs=0.1)  # what the UI warns against
 
 
 def test_field_names_are_unique_in_the_farm(client: TestClient) -> None:

@@ -1,0 +1,143 @@
+"""What the UI checks before the farmer's click does harm, with a real mouse at a laptop's size:
+a job that needs more than the battery's usable charge is flagged in its preview, its plan
+and at Start, which asks before sending it; a sample's photo is deleted from its popup (asked
+first), the sample shown un-photographed again."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import httpx2
+
+from tests.helpers.api import heartbeat
+from tests.helpers.browser import ADMIN, Base, Console, log_in, offset, px
+from tests.helpers.photos import soil_photo
+
+LAT0, LON0 = 51.985, 5.665
+
+
+def _rect(w: float, h: float) -> dict[str, Any]:
+    ring = [offset(LAT0, LON0, e, n)[::-1] for e, n in [(0, 0), (w, 0), (w, h), (0, h), (0, 0)]]
+    return {"type": "Polygon", "coordinates": [ring]}
+
+
+def _click(page: Any, locator: Any) -> None:
+    """A real mouse click at the middle of what `locator` finds, as the farmer's hand does."""
+    locator.scroll_into_view_if_needed()
+    box = locator.bounding_box()
+    assert box is not None
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
+
+def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: Base) -> None:
+    # 400 x 420 m (17 ha): about 17 km to drive, more than the 1920 Wh usable of 2400 Wh
+    base.call("/api/v1/fields", {"name": "big field", "boundary": _rect(400, 420)})
+    creds = base.call("/api/v1/vehicles", {"id": "av01", "name": "Robot one"})
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    console = Console(page)
+    log_in(page, base.url)
+    _click(page, page.locator("#fields button").filter(has_text="big field"))
+    page.get_by_label("Sowing direction [deg, clockwise from true north]").fill("0")
+    page.get_by_label("Headland [m]").fill("3")
+    page.get_by_label("Sample every [m]").fill("30")
+    page.get_by_label("on every n-th lane").fill("10")
+    page.get_by_label("Vehicle", exact=True).select_option("av01")
+    preview = page.locator("#preview-stats")
+    preview.filter(has_text="more than it can give").wait_for(timeout=60_000)
+    assert "over" in (preview.get_attribute("class") or "")
+    _click(page, page.get_by_role("button", name="Plan the job"))
+    stats = page.locator("#job-stats")
+    stats.filter(has_text="more than it can give").wait_for(timeout=60_000)
+    assert "over" in (stats.get_attribute("class") or "")
+    job = base.call("/api/v1/jobs")[0]
+    need, usable = job["stats"]["energy_wh"], job["stats"]["usable_wh"]
+    assert need > usable == 1920.0 and job["stats"]["battery_ok"] is False
+    # said at Start before it is pressed, in Wh
+    hint = page.locator("#start-hint")
+    hint.filter(has_text="Too much for one battery").wait_for()
+    assert f"needs {round(need)} Wh" in hint.inner_text()
+    assert f"usable charge of {round(usable)} Wh" in hint.inner_text()
+    assert "over" in (hint.get_attribute("class") or "")
+    # pressed: it asks; dismissed, the job stays planned; confirmed, it starts
+    heartbeat(base.settings, creds)  # connected: only the battery stands in the way
+    asked: list[str] = []
+
+    def answer(accept: bool) -> Any:
+        def on(d: Any) -> None:
+            asked.append(d.message)
+            d.accept() if accept else d.dismiss()
+
+        return on
+
+    page.once("dialog", answer(False))
+    _click(page, page.get_by_role("button", name="Start", exact=True))
+    page.wait_for_timeout(500)
+    assert asked and "Start it anyway?" in asked[0] and f"{round(need)} Wh" in asked[0]
+    assert base.call(f"/api/v1/jobs/{job['id']}")["status"] == "planned"
+    heartbeat(base.settings, creds)
+    page.once("dialog", answer(True))
+    _click(page, page.get_by_role("button", name="Start", exact=True))
+    page.locator("#job-progress").filter(has_text="running").wait_for(timeout=30_000)
+    assert len(asked) == 2
+    assert console.unexpected("409 (Conflict)") == [], console.errors
+    page.close()
+
+
+def test_a_photo_is_deleted_from_its_popup(browser: Any, base: Base) -> None:
+    fid = base.call("/api/v1/fields", {"name": "plot", "boundary": _rect(40, 30)})["id"]
+    job = base.call("/api/v1/jobs", {
+        "field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
+        "sampling": {"spacing_m": 8.0, "every_lanes": 4}, "name": "survey"})  # fmt: skip
+    plan = base.call(f"/api/v1/jobs/{job['id']}/plan")
+    samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"][:2]
+    for k, sample in enumerate(samples):
+        r = httpx2.post(
+            f"{base.url}/api/v1/jobs/{job['id']}/photos",
+            data={"sample_id": sample},
+            files={"file": ("p.jpg", soil_photo(green=0.05 + 0.1 * k, seed=k), "image/jpeg")},
+            headers={"Authorization": f"Bearer {ADMIN}"},
+        )
+        assert r.status_code == 201, r.text
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    console = Console(page)
+    log_in(page, base.url)  # a farmer, not an admin: the route asks for any user
+    _click(page, page.locator("#jobs button").filter(has_text="survey"))
+    page.wait_for_function("() => samplePoints().filter(s => s.photographed).length === 2")
+    shot = page.evaluate(f"() => samplePoints().find(s => s.id === {samples[0]!r})")
+    page.evaluate("([lat, lng]) => { map.setView([lat, lng], 21); }", [shot["lat"], shot["lng"]])
+    page.wait_for_timeout(400)
+
+    def open_popup() -> Any:
+        page.mouse.click(*px(page, shot["lat"], shot["lng"]))
+        popup = page.locator(".sample-popup")
+        popup.locator("img").wait_for()
+        return popup
+
+    # asked first: dismissed, the photo stays
+    popup = open_popup()
+    page.once("dialog", lambda d: d.dismiss())
+    _click(page, popup.get_by_role("button", name="Delete this photo"))
+    page.wait_for_timeout(500)
+    assert len(base.call(f"/api/v1/jobs/{job['id']}/photos")) == 2
+    # confirmed: gone from the server, the sample un-photographed, its card says so
+    asked: list[str] = []
+    page.once("dialog", lambda d: (asked.append(d.message), d.accept()))
+    _click(page, popup.get_by_role("button", name="Delete this photo"))
+    page.wait_for_function(
+        f"() => !samplePoints().find(s => s.id === {samples[0]!r}).photographed"
+        " && samplePoints().filter(s => s.photographed).length === 1"
+    )
+    assert asked and f"sample {samples[0]}" in asked[0]
+    # the photo's popup closes (gone once its fade is over)
+    page.locator(".sample-popup").wait_for(state="detached")
+    page.locator("#sample").filter(has_text="no photo yet").wait_for()
+    left = base.call(f"/api/v1/jobs/{job['id']}/photos")
+    assert [p["sample_id"] for p in left] == [samples[1]]
+    # clicked again: no photo to show, nothing to delete
+    page.mouse.click(*px(page, shot["lat"], shot["lng"]))
+    page.locator(".sample-popup").filter(has_text="no photo yet").wait_for()
+    assert (
+        page.locator(".sample-popup").get_by_role("button", name="Delete this photo").count() == 0
+    )
+    assert console.unexpected() == [], console.errors
+    page.close()
