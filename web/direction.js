@@ -25,10 +25,11 @@ export function setUpDirection() {
   });
   $("pick-edge").addEventListener("click", () => setPick("edge"));
   $("draw-ab").addEventListener("click", () => setPick("ab"));
-  // a new field: its AB lines to choose from, none chosen
+  // a new field: its AB lines to choose from, none chosen (none when no field is selected,
+  // as after one is deleted)
   subscribe("fieldId", () => {
     const f = selectedField();
-    const lines = (f.properties.ab_lines || []).map((l, i) => [String(i), l.name || `AB line ${i + 1}`]);
+    const lines = ((f && f.properties.ab_lines) || []).map((l, i) => [String(i), l.name || `AB line ${i + 1}`]);
     replaceOptions($("job-ab_lines"), [["", "(none)"], ...lines]);
     setAbLine(null);
   });

@@ -8,7 +8,7 @@ import { loadFields, setUpFields } from "./fields.js";
 import { setUpJobForm } from "./jobform.js";
 import { loadJobs, setUpJobs, stopPhotos } from "./jobs.js";
 import { followedTrail, loadVehicles, setUpVehicles, stopWatching, watches } from "./live.js";
-import { map, planLayer, samplePoints, setBaseMap, setUpMap, weedColour, weedLayer } from "./map.js";
+import { fieldLayer, map, planLayer, samplePoints, setBaseMap, setUpMap, weedColour, weedLayer } from "./map.js";
 import { rehearsalLayer, setUpRehearsal } from "./rehearsal.js";
 import { showSample, setUpResults } from "./results.js";
 import { TOKEN_KEY, set, state, subscribe } from "./state.js";
@@ -92,6 +92,7 @@ setUpVehicles();
 // the map, its layers and the vehicles' streams, for the browser tests and the console
 Object.defineProperties(window, {
   map: { get: () => map },
+  fieldLayer: { get: () => fieldLayer },
   planLayer: { get: () => planLayer },
   weedLayer: { get: () => weedLayer },
   rehearsalLayer: { get: () => rehearsalLayer },

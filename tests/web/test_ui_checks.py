@@ -141,3 +141,34 @@ def test_a_photo_is_deleted_from_its_popup(browser: Any, base: Base) -> None:
     )
     assert console.unexpected() == [], console.errors
     page.close()
+
+
+def test_a_field_is_renamed_only_to_a_free_name_and_deleted(browser: Any, base: Base) -> None:
+    base.call("/api/v1/fields", {"name": "north", "boundary": _rect(40, 30)})
+    base.call("/api/v1/fields", {"name": "south", "boundary": _rect(30, 20)})
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    console = Console(page)
+    log_in(page, base.url)
+    _click(page, page.locator("#fields button").filter(has_text="south"))
+    # a name another field has: refused next to the name, in words
+    name = page.get_by_label("Name of the selected field")
+    _click(page, name)
+    name.fill("north")
+    page.keyboard.press("Enter")
+    page.locator("#field-edit-error").filter(has_text="a field named 'north' exists").wait_for()
+    name.fill("south plot")
+    page.keyboard.press("Enter")
+    page.locator("#fields button").filter(has_text="south plot").wait_for()
+    assert page.locator("#field-edit-error").inner_text() == ""
+    # deleted (asked first): gone from the server, the list and the map; the other selected
+    asked: list[str] = []
+    page.once("dialog", lambda d: (asked.append(d.message), d.accept()))
+    _click(page, page.get_by_role("button", name="Delete the field"))
+    page.wait_for_function("() => document.querySelectorAll('#fields button').length === 1")
+    assert asked == ["Delete the field “south plot”?"]
+    assert [f["properties"]["name"] for f in base.call("/api/v1/fields")] == ["north"]
+    assert page.locator("#field-edit-error").inner_text() == ""
+    assert page.locator("#fields button").first.get_attribute("aria-current") == "true"
+    assert page.evaluate("() => fieldLayer.getLayers().length") == 1
+    assert console.unexpected("409 (Conflict)") == [], console.errors
+    page.close()
