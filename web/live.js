@@ -35,6 +35,8 @@ async function register(ev) {
     );
     $("vehicle-form").reset();
     await loadVehicles();
+    // shown only now: brought into view (the list above has just grown)
+    $("vehicle-created").scrollIntoView({ block: "nearest" });
   } catch (e) {
     for (const d of Array.isArray(e.detail) ? e.detail : []) {
       const p = document.querySelector(`#vehicle-form .error[data-for="${d.loc[d.loc.length - 1]}"]`) || $("vehicle-error");

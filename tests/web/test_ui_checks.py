@@ -1,7 +1,9 @@
 """What the UI checks before the farmer's click does harm, with a real mouse at a laptop's size:
 a job that needs more than the battery's usable charge is flagged in its preview, its plan
-and at Start, which asks before sending it; a sample's photo is deleted from its popup (asked
-first), the sample shown un-photographed again."""
+and at Start, which asks before sending it (and once out, it is not deleted, and says why);
+a sample's photo is deleted from its popup (asked first), the sample shown un-photographed
+again; a field renamed only to a free name, and deleted; a registered vehicle's one-time
+command shown where the admin looks."""
 
 from __future__ import annotations
 
@@ -79,6 +81,13 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
     _click(page, page.get_by_role("button", name="Start", exact=True))
     page.locator("#job-progress").filter(has_text="running").wait_for(timeout=30_000)
     assert len(asked) == 2
+    # out on its vehicle: not deleted, and the reason is said
+    _click(page, page.get_by_text("Rename or delete the job"))
+    page.once("dialog", lambda d: d.accept())
+    _click(page, page.get_by_role("button", name="Delete the job"))
+    page.locator("#job-edit-error").filter(has_text="abort it before deleting it").wait_for()
+    assert "running on vehicle av01" in page.locator("#job-edit-error").inner_text()
+    assert base.call(f"/api/v1/jobs/{job['id']}")["status"] == "running"
     assert console.unexpected("409 (Conflict)") == [], console.errors
     page.close()
 
@@ -171,4 +180,37 @@ def test_a_field_is_renamed_only_to_a_free_name_and_deleted(browser: Any, base: 
     assert page.locator("#fields button").first.get_attribute("aria-current") == "true"
     assert page.evaluate("() => fieldLayer.getLayers().length") == 1
     assert console.unexpected("409 (Conflict)") == [], console.errors
+    page.close()
+
+
+def test_a_registered_vehicles_one_time_command_is_in_view(browser: Any, base: Base) -> None:
+    base.call("/api/v1/fields", {"name": "plot", "boundary": _rect(40, 30)})
+    base.call("/api/v1/users", {"username": "boss", "password": "correct horse battery",
+                                "role": "admin"})  # fmt: skip
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    console = Console(page)
+    page.goto(base.url + "/")
+    page.get_by_label("User name").fill("boss")
+    page.get_by_label("Password").fill("correct horse battery")
+    page.get_by_role("button", name="Log in").click()
+    page.get_by_text("boss").wait_for()
+    _click(page, page.get_by_text("Register a vehicle (admin)"))
+    _click(page, page.get_by_label("Vehicle id (lower case letters, digits, - and _)"))
+    page.keyboard.type("av02")
+    _click(page, page.get_by_label("Name", exact=True))
+    page.keyboard.type("Second robot")
+    _click(page, page.get_by_role("button", name="Register"))
+    command = page.locator("pre.command")
+    command.wait_for()
+    assert "--vehicle av02 --zenoh-user av02" in command.inner_text()
+    # shown once: it must be on the screen, not below the fold of the side panel
+    page.wait_for_timeout(500)  # a smooth scroll's end
+    box, side = command.bounding_box(), page.locator("#side").bounding_box()
+    assert box is not None and side is not None
+    assert side["y"] <= box["y"] and box["y"] + box["height"] <= side["y"] + side["height"], (
+        box,
+        side,
+    )
+    assert box["y"] + box["height"] <= 768
+    assert console.unexpected() == [], console.errors
     page.close()
