@@ -130,6 +130,14 @@ class BaseView:
             )
             self._saved, self._saved_at = tel, time.monotonic()
 
+    def forget(self, job_id: str) -> None:
+        """A deleted job: its saved path goes, and so does its view if it is the one shown."""
+        with self._lock:
+            if self.current is not None and self.current.job_id == job_id:
+                self._show(None)
+            if self._store is not None:
+                (self._store / f"{job_id}.json").unlink(missing_ok=True)
+
     def close(self) -> None:
         self._stop.set()
         self._thread.join(5.0)

@@ -170,6 +170,11 @@ def test_the_shown_path_is_saved_and_shown_again_by_a_new_view(
         assert other.scene.get_handle_by_name("/field/boundary") is not None
         again.refresh()  # stays: it looks back once only
         assert again.current == a and again.ended
+        # the job deleted: its saved path and its view go
+        again.forget("job-a")
+        assert again.current is None and again.live is None
+        assert not (tmp_path / "job-a.json").exists()
+        assert other.scene.get_handle_by_name("/field/boundary") is None
     finally:
         again.close()
         other.stop()
@@ -233,3 +238,8 @@ def test_a_restarted_base_shows_the_most_recent_job_from_what_it_stored(tmp_path
         assert samples and all(states[s] == "photographed" for s in samples)
         page = urllib.request.urlopen(f"http://127.0.0.1:{restarted.viser_port}/", timeout=10)
         assert b"<html" in page.read().lower()
+        # deleted: nothing of it is shown, nor shown after the next restart
+        r = c.delete(f"/api/v1/jobs/{job['id']}", headers=admin_headers())
+        assert r.status_code == 204, r.text
+        assert view.current is None
+        assert not (restarted.data_dir / "view" / f"{job['id']}.json").exists()

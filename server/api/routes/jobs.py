@@ -68,10 +68,13 @@ def rename_job(
 
 @router.delete("/{job_id}", status_code=204)
 def delete_job(job_id: str, s: SessionDep, state: StateDep, _: CurrentUser) -> Response:
-    """Delete a job (409 while it runs or is paused: abort it first), and its rehearsal."""
+    """Delete a job (409 while it runs or is paused: abort it first), its rehearsal and its
+    path saved by the 3D view."""
     jobs.delete_job(s, job_id=job_id)
     if state.rehearsals is not None:
         state.rehearsals.forget(job_id)
+    if state.view is not None:
+        state.view.forget(job_id)
     return Response(status_code=204)
 
 
