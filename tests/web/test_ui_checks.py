@@ -7,6 +7,7 @@ command shown where the admin looks."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import httpx2
@@ -29,6 +30,19 @@ def _click(page: Any, locator: Any) -> None:
     box = locator.bounding_box()
     assert box is not None
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+
+
+def _answer(asked: list[str], *, accept: bool) -> Callable[[Any], None]:
+    """A dialog's handler: its message noted in `asked`, then accepted or dismissed."""
+
+    def on(dialog: Any) -> None:
+        asked.append(dialog.message)
+        if accept:
+            dialog.accept()
+        else:
+            dialog.dismiss()
+
+    return on
 
 
 def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: Base) -> None:
@@ -63,21 +77,13 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
     # pressed: it asks; dismissed, the job stays planned; confirmed, it starts
     heartbeat(base.settings, creds)  # connected: only the battery stands in the way
     asked: list[str] = []
-
-    def answer(accept: bool) -> Any:
-        def on(d: Any) -> None:
-            asked.append(d.message)
-            d.accept() if accept else d.dismiss()
-
-        return on
-
-    page.once("dialog", answer(False))
+    page.once("dialog", _answer(asked, accept=False))
     _click(page, page.get_by_role("button", name="Start", exact=True))
     page.wait_for_timeout(500)
     assert asked and "Start it anyway?" in asked[0] and f"{round(need)} Wh" in asked[0]
     assert base.call(f"/api/v1/jobs/{job['id']}")["status"] == "planned"
     heartbeat(base.settings, creds)
-    page.once("dialog", answer(True))
+    page.once("dialog", _answer(asked, accept=True))
     _click(page, page.get_by_role("button", name="Start", exact=True))
     page.locator("#job-progress").filter(has_text="running").wait_for(timeout=30_000)
     assert len(asked) == 2
@@ -130,7 +136,7 @@ def test_a_photo_is_deleted_from_its_popup(browser: Any, base: Base) -> None:
     assert len(base.call(f"/api/v1/jobs/{job['id']}/photos")) == 2
     # confirmed: gone from the server, the sample un-photographed, its card says so
     asked: list[str] = []
-    page.once("dialog", lambda d: (asked.append(d.message), d.accept()))
+    page.once("dialog", _answer(asked, accept=True))
     _click(page, popup.get_by_role("button", name="Delete this photo"))
     page.wait_for_function(
         f"() => !samplePoints().find(s => s.id === {samples[0]!r}).photographed"
@@ -171,7 +177,7 @@ def test_a_field_is_renamed_only_to_a_free_name_and_deleted(browser: Any, base: 
     assert page.locator("#field-edit-error").inner_text() == ""
     # deleted (asked first): gone from the server, the list and the map; the other selected
     asked: list[str] = []
-    page.once("dialog", lambda d: (asked.append(d.message), d.accept()))
+    page.once("dialog", _answer(asked, accept=True))
     _click(page, page.get_by_role("button", name="Delete the field"))
     page.wait_for_function("() => document.querySelectorAll('#fields button').length === 1")
     assert asked == ["Delete the field “south plot”?"]
