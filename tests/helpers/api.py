@@ -103,6 +103,19 @@ def rectangle(w: float = 1.0, h: float = 1.0) -> dict[str, Any]:
     return {"type": "Polygon", "coordinates": [ring]}
 
 
+def small_job(field_id: str, vehicle_id: str) -> dict[str, Any]:
+    """A job's spec that plans quickly on a small field (`rectangle(0.4, 0.4)`): a few lanes,
+    a sample every 6 m on every second one."""
+    return {
+        "field_id": field_id,
+        "row_spacing": 0.5,
+        "sowing_direction_deg": 0.0,
+        "headland_m": 3.0,
+        "sampling": {"spacing_m": 6.0, "every_lanes": 2},
+        "vehicle_id": vehicle_id,
+    }
+
+
 @dataclass
 class SimVehicle:
     """A simulated vehicle on the app's embedded router, as its registered self."""

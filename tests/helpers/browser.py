@@ -31,6 +31,26 @@ class Base:
     url: str
     settings: Settings
 
+    def photographed_job(self, spec: dict[str, Any], photos: int = 2) -> dict[str, Any]:
+        """The job `spec` planned, with soil photos uploaded at its first `photos` samples
+        (each greener than the last); the job with `samples`, those samples' ids."""
+        import httpx2
+
+        from tests.helpers.photos import soil_photo
+
+        job = self.call("/api/v1/jobs", spec)
+        plan = self.call(f"/api/v1/jobs/{job['id']}/plan")
+        samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"][:photos]
+        for k, sample in enumerate(samples):
+            r = httpx2.post(
+                f"{self.url}/api/v1/jobs/{job['id']}/photos",
+                data={"sample_id": sample},
+                files={"file": ("p.jpg", soil_photo(green=0.05 + 0.1 * k, seed=k), "image/jpeg")},
+                headers={"Authorization": f"Bearer {ADMIN}"},
+            )
+            assert r.status_code == 201, r.text
+        return {**job, "samples": samples}
+
     def call(self, path: str, body: dict[str, Any] | None = None) -> Any:
         """An admin's call to the API (POST with a body, GET without)."""
         req = urllib.request.Request(

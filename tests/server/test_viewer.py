@@ -26,6 +26,7 @@ from tests.helpers.api import (
     heartbeat,
     rectangle,
     sim_vehicle,
+    small_job,
     wait_done,
 )
 from tests.helpers.missions import small_plan
@@ -192,13 +193,7 @@ def test_a_restarted_base_shows_the_most_recent_job_from_what_it_stored(tmp_path
             "/api/v1/fields", json={"name": "small", "boundary": rectangle(0.4, 0.4)}, headers=h
         ).json()["id"]
         creds = c.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers()).json()
-        job = c.post(
-            "/api/v1/jobs",
-            json={"field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0,
-                  "headland_m": 3.0, "sampling": {"spacing_m": 6.0, "every_lanes": 2},
-                  "vehicle_id": "av01"},
-            headers=h,
-        ).json()  # fmt: skip
+        job = c.post("/api/v1/jobs", json=small_job(fid, "av01"), headers=h).json()
         mission = Mission.model_validate(c.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json())
         heartbeat(settings, creds)
         r = c.post(f"/api/v1/jobs/{job['id']}/commands", json={"command": "start"}, headers=h)

@@ -10,11 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-import httpx2
-
 from tests.helpers.api import heartbeat
-from tests.helpers.browser import ADMIN, Base, Console, log_in, offset, px
-from tests.helpers.photos import soil_photo
+from tests.helpers.browser import Base, Console, log_in, offset, px
 
 LAT0, LON0 = 51.985, 5.665
 
@@ -100,19 +97,10 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
 
 def test_a_photo_is_deleted_from_its_popup(browser: Any, base: Base) -> None:
     fid = base.call("/api/v1/fields", {"name": "plot", "boundary": _rect(40, 30)})["id"]
-    job = base.call("/api/v1/jobs", {
+    job = base.photographed_job({
         "field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
         "sampling": {"spacing_m": 8.0, "every_lanes": 4}, "name": "survey"})  # fmt: skip
-    plan = base.call(f"/api/v1/jobs/{job['id']}/plan")
-    samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"][:2]
-    for k, sample in enumerate(samples):
-        r = httpx2.post(
-            f"{base.url}/api/v1/jobs/{job['id']}/photos",
-            data={"sample_id": sample},
-            files={"file": ("p.jpg", soil_photo(green=0.05 + 0.1 * k, seed=k), "image/jpeg")},
-            headers={"Authorization": f"Bearer {ADMIN}"},
-        )
-        assert r.status_code == 201, r.text
+    samples = job["samples"]
     page = browser.new_page(viewport={"width": 1366, "height": 768})
     console = Console(page)
     log_in(page, base.url)  # a farmer, not an admin: the route asks for any user

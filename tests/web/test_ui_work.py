@@ -12,11 +12,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import httpx2
 import pytest
 
-from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px, running_base
-from tests.helpers.photos import soil_photo
+from tests.helpers.browser import SHOTS, Base, Console, log_in, offset, px, running_base
 from tests.helpers.rasters import checker_geotiff
 
 from .test_ui import CONTRAST_JS
@@ -83,21 +81,10 @@ def _fields(base: Base) -> dict[str, Any]:
 
 def _job(base: Base, field_id: str) -> dict[str, Any]:
     """A job on the field for vehicle av01, with photos at its first two samples."""
-    job = base.call("/api/v1/jobs", {
+    return base.photographed_job({
         "field_id": field_id, "row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
         "sampling": {"spacing_m": 8.0, "every_lanes": 4}, "vehicle_id": "av01",
         "name": "spring survey"})  # fmt: skip
-    plan = base.call(f"/api/v1/jobs/{job['id']}/plan")
-    samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"][:2]
-    for k, sample in enumerate(samples):
-        r = httpx2.post(
-            f"{base.url}/api/v1/jobs/{job['id']}/photos",
-            data={"sample_id": sample},
-            files={"file": ("p.jpg", soil_photo(green=0.05 + 0.1 * k, seed=k), "image/jpeg")},
-            headers={"Authorization": f"Bearer {ADMIN}"},
-        )
-        assert r.status_code == 201, r.text
-    return dict(job)
 
 
 def _map_centre(page: Any) -> tuple[float, float, float]:

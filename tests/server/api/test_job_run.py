@@ -15,7 +15,15 @@ from fastapi.testclient import TestClient
 from PIL import Image
 
 from protocol.mission import Mission
-from tests.helpers.api import admin_headers, farmer, heartbeat, rectangle, sim_vehicle, wait_done
+from tests.helpers.api import (
+    admin_headers,
+    farmer,
+    heartbeat,
+    rectangle,
+    sim_vehicle,
+    small_job,
+    wait_done,
+)
 
 
 def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path: Any) -> None:
@@ -26,13 +34,7 @@ def test_a_started_job_is_driven_and_recorded_done(client: TestClient, tmp_path:
     ).json()["id"]
     creds = client.post("/api/v1/vehicles", json={"id": "av01"}, headers=admin_headers()).json()
     assert creds["zenoh_user"] == "av01" and creds["zenoh_active"]
-    job = client.post(
-        "/api/v1/jobs",
-        json={"field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0,
-              "headland_m": 3.0, "sampling": {"spacing_m": 6.0, "every_lanes": 2},
-              "vehicle_id": "av01"},
-        headers=h,
-    ).json()  # fmt: skip
+    job = client.post("/api/v1/jobs", json=small_job(fid, "av01"), headers=h).json()
     mission = Mission.model_validate(client.get(f"/api/v1/jobs/{job['id']}/plan", headers=h).json())
     early = client.get(f"/api/v1/jobs/{job['id']}/weedmap", headers=h)
     assert early.status_code == 409  # no photos yet
