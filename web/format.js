@@ -23,21 +23,24 @@ export function statsText(s) {
   if (s.energy_wh !== undefined) {
     parts.push(
       `${Math.round(s.energy_wh)} Wh (${s.battery_pct} % of the battery` +
-        (s.battery_ok === false ? ": more than it can give, split the field" : "") +
+        // the share alone reads as if it fits: what it is over is said, in Wh
+        (s.battery_ok === false ? `, over its usable ${usableWh(s)}: split the field` : "") +
         ")",
     );
   }
   return parts.join(", ");
 }
 
+// the battery's usable charge in Wh (jobs planned before the stats gave it: "charge")
+const usableWh = (s) => (s.usable_wh === undefined ? "charge" : `${Math.round(s.usable_wh)} Wh`);
+
 // a plan that needs more than the battery's usable charge, said before it is started; ""
 // when it fits (or says nothing of its energy)
 export function batteryWarning(s) {
   if (!s || s.battery_ok !== false) return "";
-  const usable = s.usable_wh === undefined ? "" : ` of ${Math.round(s.usable_wh)} Wh`;
   return (
-    `Too much for one battery: this job needs ${Math.round(s.energy_wh)} Wh, more than the` +
-    ` usable charge${usable}. Split the field into smaller jobs, or it will run flat before the end.`
+    `Too much for one battery: this job needs ${Math.round(s.energy_wh)} Wh, more than its` +
+    ` usable ${usableWh(s)}. Split the field into smaller jobs, or it will run flat before the end.`
   );
 }
 

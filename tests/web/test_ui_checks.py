@@ -11,7 +11,7 @@ from collections.abc import Callable
 from typing import Any
 
 from tests.helpers.api import heartbeat
-from tests.helpers.browser import Base, Console, log_in, offset, px
+from tests.helpers.browser import SHOTS, Base, Console, log_in, offset, px
 
 LAT0, LON0 = 51.985, 5.665
 
@@ -56,11 +56,11 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
     page.get_by_label("on every n-th lane").fill("10")
     page.get_by_label("Vehicle", exact=True).select_option("av01")
     preview = page.locator("#preview-stats")
-    preview.filter(has_text="more than it can give").wait_for(timeout=60_000)
+    preview.filter(has_text="over its usable 1920 Wh: split the field").wait_for(timeout=60_000)
     assert "over" in (preview.get_attribute("class") or "")
     _click(page, page.get_by_role("button", name="Plan the job"))
     stats = page.locator("#job-stats")
-    stats.filter(has_text="more than it can give").wait_for(timeout=60_000)
+    stats.filter(has_text="over its usable 1920 Wh: split the field").wait_for(timeout=60_000)
     assert "over" in (stats.get_attribute("class") or "")
     job = base.call("/api/v1/jobs")[0]
     need, usable = job["stats"]["energy_wh"], job["stats"]["usable_wh"]
@@ -69,8 +69,10 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
     hint = page.locator("#start-hint")
     hint.filter(has_text="Too much for one battery").wait_for()
     assert f"needs {round(need)} Wh" in hint.inner_text()
-    assert f"usable charge of {round(usable)} Wh" in hint.inner_text()
+    assert f"more than its usable {round(usable)} Wh" in hint.inner_text()
     assert "over" in (hint.get_attribute("class") or "")
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / "battery-over-laptop.png"))
     # pressed: it asks; dismissed, the job stays planned; confirmed, it starts
     heartbeat(base.settings, creds)  # connected: only the battery stands in the way
     asked: list[str] = []
