@@ -42,11 +42,20 @@ export async function showSample(sampleId, marker) {
   if (!state.currentJob) return;
   const p = state.photos.get(sampleId);
   const url = p ? URL.createObjectURL(await request(p.thumbnail_url)) : null;
+  // decoded first, so the popup opens at its full height and the map pans to show it all
+  // (an image sized only once loaded grew the popup past the map's top edge)
+  const probe = new Image();
+  if (url) {
+    probe.src = url;
+    await probe.decode().catch(() => {}); // one that does not decode is shown as the browser can
+  }
+  const height = probe.naturalWidth ? Math.round((200 * probe.naturalHeight) / probe.naturalWidth) : undefined;
   const card = () => {
     const title = el("h3", { textContent: `Sample ${sampleId}` });
     if (!p) return el("div", { className: "sample-card" }, title, el("p", { textContent: "no photo yet" }));
     const a = p.analysis || {};
     const im = el("img", { src: url, alt: `photo of sample ${sampleId}`, width: 200 });
+    if (height) im.height = height;
     const dl = el("dl");
     for (const [k, v] of [
       ["weed cover", pct(a.weed_cover_pct)],

@@ -120,6 +120,14 @@ def test_a_photo_is_deleted_from_its_popup(browser: Any, base: Base) -> None:
 
     # asked first: dismissed, the photo stays
     popup = open_popup()
+    # the whole card on the map (the map pans for it), its photo's top not under the header
+    page.wait_for_function("() => document.querySelector('.sample-popup img').naturalWidth > 0")
+    page.wait_for_timeout(600)  # the pan's animation
+    card, on = popup.bounding_box(), page.locator("#map").bounding_box()
+    assert card is not None and on is not None
+    assert on["y"] <= card["y"] and card["y"] + card["height"] <= on["y"] + on["height"], (card, on)
+    SHOTS.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(SHOTS / "photo-popup-laptop.png"))
     page.once("dialog", lambda d: d.dismiss())
     _click(page, popup.get_by_role("button", name="Delete this photo"))
     page.wait_for_timeout(500)
