@@ -93,7 +93,9 @@ export async function selectJob(id) {
   $("job-stats").textContent = `Plan: ${statsText(job.stats || {})}`;
   $("job-stats").classList.toggle("over", Boolean(batteryWarning(job.stats)));
   set({ currentJob: job, progress: job, photos: new Map(), weedMap: null });
-  drawPlan(null); // the preview's goes at once
+  drawPlan(null); // the preview's goes at once, and its summary with it (the job's is shown)
+  $("preview-stats").textContent = "";
+  $("preview-stats").classList.remove("over");
   drawPlan(await api(`/jobs/${id}/plan.geojson`));
   fitTo(planLayer, 20); // the map goes where the job is
   $("job-detail").scrollIntoView({ block: "nearest" });

@@ -62,6 +62,8 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
     stats = page.locator("#job-stats")
     stats.filter(has_text="over its usable 1920 Wh: split the field").wait_for(timeout=60_000)
     assert "over" in (stats.get_attribute("class") or "")
+    # the preview's plan is replaced by the job's: its summary goes too (not two at once)
+    assert preview.inner_text() == ""
     job = base.call("/api/v1/jobs")[0]
     need, usable = job["stats"]["energy_wh"], job["stats"]["usable_wh"]
     assert need > usable == 1920.0 and job["stats"]["battery_ok"] is False
