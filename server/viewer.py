@@ -41,7 +41,8 @@ class ViewedJob:
     mission: Mission
     row_spacing: float
     label: str
-    photographed: tuple[str, ...] = field(default=(), compare=False)  # its samples' ids
+    # its photographed samples' ids as stored (None: not looked up; the view's saved ones)
+    photographed: tuple[str, ...] | None = field(default=None, compare=False)
 
 
 class BaseView:
@@ -204,7 +205,13 @@ class BaseView:
                 saved = JsonRecord(self._store / f"{job.job_id}.json").load()
             except ValueError:  # a record this view did not write: shown without it
                 log.warning("the saved path of job %s is unreadable", job.job_id)
-        for sid in {*job.photographed, *(saved or {}).get("photographed", [])}:
+        # the stored photos are the truth (one may have been deleted since the view saw it)
+        shot = (
+            job.photographed
+            if job.photographed is not None
+            else (saved or {}).get("photographed", [])
+        )
+        for sid in shot:
             live.field.set_sample(sid, "photographed")
         if saved is None:
             return

@@ -231,6 +231,20 @@ def test_a_restarted_base_shows_the_most_recent_job_from_what_it_stored(tmp_path
         samples = {w.id for w in mission.waypoints if w.kind == "sample"}
         states = view.live.field.states
         assert samples and all(states[s] == "photographed" for s in samples)
+    # a photo deleted while the base is down: the next start shows its sample pending (the
+    # stored photos, not the view's saved record, say which were taken)
+    with TestClient(create_app(restarted)) as c:
+        photos = c.get(f"/api/v1/jobs/{job['id']}/photos", headers=admin_headers()).json()
+        gone = photos[0]
+        r = c.delete(f"/api/v1/jobs/{job['id']}/photos/{gone['sha256']}", headers=admin_headers())
+        assert r.status_code == 204, r.text
+    with TestClient(create_app(restarted)) as c:
+        view = c.app.state.agbot.view  # type: ignore[attr-defined]
+        assert _wait(lambda: view.current is not None and view.live is not None, timeout=10)
+        states = view.live.field.states
+        assert states[gone["sample_id"]] == "pending"
+        assert sum(st == "photographed" for st in states.values()) == len(samples) - 1
+        assert len(view.live.vehicle.trail_points) > 20
         page = urllib.request.urlopen(f"http://127.0.0.1:{restarted.viser_port}/", timeout=10)
         assert b"<html" in page.read().lower()
         # deleted: nothing of it is shown, nor shown after the next restart
