@@ -1,4 +1,5 @@
-"""What the UI checks before the farmer's click does harm, with a real mouse at a laptop's size:
+"""What the UI checks before the farmer's click does harm, with a real mouse at a laptop's size
+(and a phone's, for the battery):
 a job that needs more than the battery's usable charge is flagged in its preview, its plan
 and at Start, which asks before sending it (and once out, it is not deleted, and says why);
 a sample's photo is deleted from its popup (asked first), the sample shown un-photographed
@@ -9,6 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
+
+import pytest
 
 from tests.helpers.api import heartbeat
 from tests.helpers.browser import SHOTS, Base, Console, log_in, offset, px
@@ -42,11 +45,14 @@ def _answer(asked: list[str], *, accept: bool) -> Callable[[Any], None]:
     return on
 
 
-def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: Base) -> None:
+@pytest.mark.parametrize(("name", "size"), [("laptop", (1366, 768)), ("phone", (390, 844))])
+def test_a_job_over_the_battery_is_flagged_before_it_starts(
+    browser: Any, base: Base, name: str, size: tuple[int, int]
+) -> None:
     # 400 x 420 m (17 ha): about 17 km to drive, more than the 1920 Wh usable of 2400 Wh
     base.call("/api/v1/fields", {"name": "big field", "boundary": _rect(400, 420)})
     creds = base.call("/api/v1/vehicles", {"id": "av01", "name": "Robot one"})
-    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     console = Console(page)
     log_in(page, base.url)
     _click(page, page.locator("#fields button").filter(has_text="big field"))
@@ -74,7 +80,8 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(browser: Any, base: 
     assert f"more than its usable {round(usable)} Wh" in hint.inner_text()
     assert "over" in (hint.get_attribute("class") or "")
     SHOTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SHOTS / "battery-over-laptop.png"))
+    hint.scroll_into_view_if_needed()
+    page.screenshot(path=str(SHOTS / f"battery-over-{name}.png"))
     # pressed: it asks; dismissed, the job stays planned; confirmed, it starts
     heartbeat(base.settings, creds)  # connected: only the battery stands in the way
     asked: list[str] = []
