@@ -79,7 +79,20 @@ export function setUpMap(on) {
   });
   map.on("pm:cut", (e) => on.onCut(e.originalLayer, e.layer));
   map.on("click", on.onClick);
+  let radius = sampleRadius();
+  map.on("zoomend", () => {
+    if (sampleRadius() === radius) return;
+    radius = sampleRadius();
+    for (const l of samples()) l.setStyle(planStyle(l.feature));
+  });
 }
+
+// a sample's radius [px] at the map's zoom: 7 px close up (to be clicked), smaller further out,
+// where hundreds of them at 7 px merged into one band hiding the lanes and the field
+const sampleRadius = () => {
+  const z = map ? map.getZoom() : 20;
+  return z >= 19 ? 7 : z >= 17 ? 4 : 2;
+};
 
 // a plan feature's style: samples big, clickable and filled once photographed; lines thin
 function planStyle(f) {
@@ -87,7 +100,8 @@ function planStyle(f) {
   const colour = PLAN_COLOURS[kind] || "#8a5a00";
   if (kind === "sample") {
     const shot = Boolean(f.properties.photographed);
-    return { radius: 7, color: "#c00000", weight: 2, fillColor: shot ? "#ffd000" : "#ffffff", fillOpacity: 1, interactive: true };
+    const radius = sampleRadius();
+    return { radius, color: "#c00000", weight: radius > 2 ? 2 : 1, fillColor: shot ? "#ffd000" : "#ffffff", fillOpacity: 1, interactive: true };
   }
   if (f.geometry.type === "Point") return { radius: 2, color: colour, fillOpacity: 0.9, weight: 1, interactive: false };
   return { color: colour, weight: kind === "crop_row" ? 0.5 : 1.5, fillOpacity: 0.04, interactive: false };

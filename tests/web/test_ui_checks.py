@@ -82,6 +82,15 @@ def test_a_job_over_the_battery_is_flagged_before_it_starts(
     SHOTS.mkdir(parents=True, exist_ok=True)
     hint.scroll_into_view_if_needed()
     page.screenshot(path=str(SHOTS / f"battery-over-{name}.png"))
+    # 560 samples on the whole field in view: small dots, not one band over the lanes; close
+    # up, 7 px to be clicked
+    radius = (
+        "() => planLayer.getLayers().find(l => l.feature.properties.kind === 'sample').getRadius()"
+    )
+    page.wait_for_function("() => map.getZoom() < 17.5")  # fitted to the field
+    assert page.evaluate(radius) <= 4
+    page.evaluate("() => { map.setZoom(20, { animate: false }); }")
+    page.wait_for_function(f"() => ({radius})() === 7")
     # pressed: it asks; dismissed, the job stays planned; confirmed, it starts
     heartbeat(base.settings, creds)  # connected: only the battery stands in the way
     asked: list[str] = []
