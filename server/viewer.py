@@ -131,6 +131,13 @@ class BaseView:
             )
             self._saved, self._saved_at = tel, time.monotonic()
 
+    def unphotographed(self, job_id: str, sample_id: str) -> None:
+        """A photo deleted: its sample pending again, if its job is the one shown."""
+        with self._lock:
+            live, cur = self.live, self.current
+            if live is not None and cur is not None and cur.job_id == job_id:
+                live.field.set_sample(sample_id, "pending")
+
     def forget(self, job_id: str) -> None:
         """A deleted job: its saved path goes, and so does its view if it is the one shown."""
         with self._lock:

@@ -227,16 +227,19 @@ def add_photo(
     return crud.record_photo(s, meta={**meta, "sha256": sha}, source="upload")
 
 
-def delete_photo(s: Session, store: PhotoStore, *, job_id: str, sha256: str) -> None:
+def delete_photo(s: Session, store: PhotoStore, *, job_id: str, sha256: str) -> str | None:
     """Remove a photo of the job (its row, then its bytes and sidecar unless another job's
-    row holds the same bytes); the weed map is made from the photos left at its next read."""
+    row holds the same bytes); the weed map is made from the photos left at its next read.
+    The sample it was of (None: not a sample's)."""
     job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
     row = crud.get_photo(s, sha256=sha256) if _SHA.match(sha256) else None
     if row is None or job.mission is None or row.mission_id != mission_of(job).mission_id:
         raise NotFoundError(f"job {job_id} has no photo {sha256}")
+    sample = row.sample_id
     crud.delete_photo(s, row=row)
     s.flush()
     store.remove(sha256)
+    return sample
 
 
 def photo_bytes(s: Session, store: PhotoStore, *, sha256: str) -> bytes:

@@ -231,13 +231,17 @@ def test_a_restarted_base_shows_the_most_recent_job_from_what_it_stored(tmp_path
         samples = {w.id for w in mission.waypoints if w.kind == "sample"}
         states = view.live.field.states
         assert samples and all(states[s] == "photographed" for s in samples)
-    # a photo deleted while the base is down: the next start shows its sample pending (the
+    # a photo deleted: its sample pending at once in the view, and after the next start (the
     # stored photos, not the view's saved record, say which were taken)
     with TestClient(create_app(restarted)) as c:
+        view = c.app.state.agbot.view  # type: ignore[attr-defined]
+        assert _wait(lambda: view.current is not None and view.live is not None, timeout=10)
         photos = c.get(f"/api/v1/jobs/{job['id']}/photos", headers=admin_headers()).json()
         gone = photos[0]
+        assert view.live.field.states[gone["sample_id"]] == "photographed"
         r = c.delete(f"/api/v1/jobs/{job['id']}/photos/{gone['sha256']}", headers=admin_headers())
         assert r.status_code == 204, r.text
+        assert view.live.field.states[gone["sample_id"]] == "pending"
     with TestClient(create_app(restarted)) as c:
         view = c.app.state.agbot.view  # type: ignore[attr-defined]
         assert _wait(lambda: view.current is not None and view.live is not None, timeout=10)

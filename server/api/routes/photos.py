@@ -60,8 +60,11 @@ def delete_photo(
     job_id: str, sha256: str, s: SessionDep, state: StateDep, _: CurrentUser
 ) -> Response:
     """Remove one of the job's photos (its bytes and its record): the weed map is made from
-    the photos left. A vehicle's photo sent again later is taken again."""
-    weeds.delete_photo(s, state.bridge.photos, job_id=job_id, sha256=sha256)
+    the photos left, and the 3D view shows its sample pending again. A vehicle's photo sent
+    again later is taken again."""
+    sample = weeds.delete_photo(s, state.bridge.photos, job_id=job_id, sha256=sha256)
+    if state.view is not None and sample is not None:
+        state.view.unphotographed(job_id, sample)
     return Response(status_code=204)
 
 
