@@ -163,7 +163,8 @@ function moveVehicle(w, t) {
       alt: `vehicle ${w.vehicle}`,
       icon: L.divIcon({ className: "vehicle", html: "<span>&#10148;</span>", iconSize: [26, 26] }),
     }).addTo(vehicleLayer);
-    w.marker.bindTooltip(w.vehicle || "vehicle", { permanent: true, direction: "right", offset: [12, 0] });
+    // "auto": to its left once it is right of the map's centre (it ran off the map's edge)
+    w.marker.bindTooltip(w.vehicle || "vehicle", { permanent: true, direction: "auto", offset: [12, 0] });
     showVehicles(); // it can be found now
   }
   w.marker.setLatLng(at);

@@ -197,6 +197,37 @@ def heartbeat(
         session.close()
 
 
+def telemetry(
+    settings: Settings,
+    creds: dict[str, Any],
+    *,
+    battery: float,
+    at: tuple[float, float] = (2.0, 2.0),
+) -> None:
+    """The vehicle's telemetry at `at` (its mission's local frame [m]) with its state of
+    charge, over the app's router for a second (the router may take its new credentials a
+    moment later)."""
+    import time
+
+    from protocol.keys import VehicleKeys
+    from protocol.messages import Telemetry
+    from vehicle_agent.link.agent_link import AgentLink
+
+    session = vehicle_session(settings, creds)
+    link = AgentLink(session, VehicleKeys(settings.farm, creds["zenoh_user"]))
+    try:
+        for k in range(10):
+            link.publish(Telemetry(
+                t=0.1 * k, mode="running", x=at[0], y=at[1], theta=0.0, speed=0.0,
+                beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
+                gps_ok=True, position_sigma=0.01, battery=battery,
+            ))  # fmt: skip
+            time.sleep(0.1)
+    finally:
+        link.close()
+        session.close()
+
+
 def wait_done(c: TestClient, h: dict[str, str], job_id: str, timeout_s: float = 10.0) -> Any:
     """The job once the supervisor has recorded it done (it syncs about every second)."""
     import time

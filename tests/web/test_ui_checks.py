@@ -4,7 +4,7 @@ a job that needs more than the battery's usable charge is flagged in its preview
 and at Start, which asks before sending it (and once out, it is not deleted, and says why);
 a sample's photo is deleted from its popup (asked first), the sample shown un-photographed
 again; a field renamed only to a free name, and deleted; a registered vehicle's one-time
-command shown where the admin looks."""
+command shown where the admin looks; the vehicle's label kept on the map at its edge."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from typing import Any
 
 import pytest
 
-from tests.helpers.api import heartbeat
+from tests.helpers.api import heartbeat, telemetry
 from tests.helpers.browser import SHOTS, Base, Console, log_in, offset, px
 
 LAT0, LON0 = 51.985, 5.665
@@ -234,5 +234,38 @@ def test_a_registered_vehicles_one_time_command_is_in_view(browser: Any, base: B
         side,
     )
     assert box["y"] + box["height"] <= 768
+    assert console.unexpected() == [], console.errors
+    page.close()
+
+
+def test_the_vehicles_label_stays_on_the_map_at_its_right_edge(browser: Any, base: Base) -> None:
+    fid = base.call("/api/v1/fields", {"name": "plot", "boundary": _rect(40, 30)})["id"]
+    creds = base.call("/api/v1/vehicles", {"id": "av01", "name": "Robot one"})
+    job = base.call("/api/v1/jobs", {
+        "field_id": fid, "row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
+        "sampling": {"spacing_m": 8.0, "every_lanes": 4}, "vehicle_id": "av01",
+        "name": "survey"})  # fmt: skip
+    heartbeat(base.settings, creds)
+    base.call(f"/api/v1/jobs/{job['id']}/commands", {"command": "start"})
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    console = Console(page)
+    log_in(page, base.url)
+    _click(page, page.locator("#jobs button").filter(has_text="survey"))
+    telemetry(base.settings, creds, battery=0.5, at=(20.0, 15.0))
+    label = page.locator(".leaflet-tooltip").filter(has_text="av01 · battery 50 %")
+    label.wait_for(timeout=20_000)
+    # the map moved so the vehicle is 40 px from its right edge; it moves on a little: its
+    # label turns to its left rather than run off the map
+    page.evaluate(
+        "() => { const r = map.getContainer().getBoundingClientRect();"
+        " const v = document.querySelector('.vehicle').getBoundingClientRect();"
+        " map.panBy([v.left + v.width / 2 - (r.right - 40), 0], { animate: false }); }"
+    )
+    telemetry(base.settings, creds, battery=0.49, at=(20.2, 15.0))
+    label = page.locator(".leaflet-tooltip").filter(has_text="av01 · battery 49 %")
+    label.wait_for(timeout=20_000)
+    box, on = label.bounding_box(), page.locator("#map").bounding_box()
+    assert box is not None and on is not None
+    assert on["x"] <= box["x"] and box["x"] + box["width"] <= on["x"] + on["width"], (box, on)
     assert console.unexpected() == [], console.errors
     page.close()

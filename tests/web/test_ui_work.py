@@ -47,28 +47,9 @@ def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ())
 def _telemetry(
     base: Base, creds: dict[str, Any], *, battery: float, at: tuple[float, float] = (2.0, 2.0)
 ) -> None:
-    """The vehicle's telemetry with its state of charge, over the app's router for a second
-    (the router may take its new credentials a moment later)."""
-    import time
+    from tests.helpers.api import telemetry
 
-    from protocol.keys import VehicleKeys
-    from protocol.messages import Telemetry
-    from tests.helpers.api import vehicle_session
-    from vehicle_agent.link.agent_link import AgentLink
-
-    session = vehicle_session(base.settings, creds)
-    link = AgentLink(session, VehicleKeys(base.settings.farm, creds["zenoh_user"]))
-    try:
-        for k in range(10):
-            link.publish(Telemetry(
-                t=0.1 * k, mode="running", x=at[0], y=at[1], theta=0.0, speed=0.0,
-                beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
-                gps_ok=True, position_sigma=0.01, battery=battery,
-            ))  # fmt: skip
-            time.sleep(0.1)
-    finally:
-        link.close()
-        session.close()
+    telemetry(base.settings, creds, battery=battery, at=at)
 
 
 def _fields(base: Base) -> dict[str, Any]:
