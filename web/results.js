@@ -42,11 +42,20 @@ export async function showSample(sampleId, marker) {
   if (!state.currentJob) return;
   const p = state.photos.get(sampleId);
   const url = p ? URL.createObjectURL(await request(p.thumbnail_url)) : null;
+  // decoded first, so the popup opens at its full height and the map pans to show it all
+  // (an image sized only once loaded grew the popup past the map's top edge)
+  const probe = new Image();
+  if (url) {
+    probe.src = url;
+    await probe.decode().catch(() => {}); // one that does not decode is shown as the browser can
+  }
+  const height = probe.naturalWidth ? Math.round((200 * probe.naturalHeight) / probe.naturalWidth) : undefined;
   const card = () => {
     const title = el("h3", { textContent: `Sample ${sampleId}` });
     if (!p) return el("div", { className: "sample-card" }, title, el("p", { textContent: "no photo yet" }));
     const a = p.analysis || {};
     const im = el("img", { src: url, alt: `photo of sample ${sampleId}`, width: 200 });
+    if (height) im.height = height;
     const dl = el("dl");
     for (const [k, v] of [
       ["weed cover", pct(a.weed_cover_pct)],
@@ -66,10 +75,34 @@ export async function showSample(sampleId, marker) {
         window.open(URL.createObjectURL(blob), "_blank", "noopener");
       }),
     );
-    return el("div", { className: "sample-card" }, title, im, dl, full);
+    const del = el("button", { type: "button", textContent: "Delete this photo" });
+    const error = el("p", { className: "error", role: "alert" });
+    del.addEventListener("click", () => deletePhoto(sampleId, p, marker, error));
+    return el("div", { className: "sample-card" }, title, im, dl, full, del, error);
   };
   $("sample").replaceChildren(card());
   if (marker) marker.bindPopup(card(), { maxWidth: 260, className: "sample-popup" }).openPopup();
+}
+
+// a photo deleted (asked first): the sample is un-photographed again and the weed map made
+// from the photos left; a refusal is said under the button
+async function deletePhoto(sampleId, photo, marker, error) {
+  const job = state.currentJob;
+  if (!job || !confirm(`Delete the photo of sample ${sampleId}? The weed map is made again without it.`)) return;
+  try {
+    await api(`/jobs/${job.id}/photos/${photo.sha256}`, { method: "DELETE" });
+  } catch (e) {
+    error.textContent = `The photo was not deleted: ${e.message}`;
+    return;
+  }
+  // its bound popup shows the photo: unbound, so the next click asks again
+  if (marker) marker.closePopup().unbindPopup();
+  await loadPhotos();
+  if (job.status === "done") {
+    if (state.photos.size) await showWeedMap(job.id);
+    else set({ weedMap: null });
+  }
+  await showSample(sampleId, null);
 }
 
 // an export of the selected job (its name in the API), as the browser saves a file

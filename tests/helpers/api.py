@@ -103,6 +103,19 @@ def rectangle(w: float = 1.0, h: float = 1.0) -> dict[str, Any]:
     return {"type": "Polygon", "coordinates": [ring]}
 
 
+def small_job(field_id: str, vehicle_id: str) -> dict[str, Any]:
+    """A job's spec that plans quickly on a small field (`rectangle(0.4, 0.4)`): a few lanes,
+    a sample every 6 m on every second one."""
+    return {
+        "field_id": field_id,
+        "row_spacing": 0.5,
+        "sowing_direction_deg": 0.0,
+        "headland_m": 3.0,
+        "sampling": {"spacing_m": 6.0, "every_lanes": 2},
+        "vehicle_id": vehicle_id,
+    }
+
+
 @dataclass
 class SimVehicle:
     """A simulated vehicle on the app's embedded router, as its registered self."""
@@ -179,6 +192,37 @@ def heartbeat(
             if link.heartbeat(hb) is not None:
                 return
         raise AssertionError("the base did not answer the vehicle's heartbeat")
+    finally:
+        link.close()
+        session.close()
+
+
+def telemetry(
+    settings: Settings,
+    creds: dict[str, Any],
+    *,
+    battery: float,
+    at: tuple[float, float] = (2.0, 2.0),
+) -> None:
+    """The vehicle's telemetry at `at` (its mission's local frame [m]) with its state of
+    charge, over the app's router for a second (the router may take its new credentials a
+    moment later)."""
+    import time
+
+    from protocol.keys import VehicleKeys
+    from protocol.messages import Telemetry
+    from vehicle_agent.link.agent_link import AgentLink
+
+    session = vehicle_session(settings, creds)
+    link = AgentLink(session, VehicleKeys(settings.farm, creds["zenoh_user"]))
+    try:
+        for k in range(10):
+            link.publish(Telemetry(
+                t=0.1 * k, mode="running", x=at[0], y=at[1], theta=0.0, speed=0.0,
+                beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
+                gps_ok=True, position_sigma=0.01, battery=battery,
+            ))  # fmt: skip
+            time.sleep(0.1)
     finally:
         link.close()
         session.close()
