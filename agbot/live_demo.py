@@ -116,7 +116,13 @@ def _password(out: Path) -> str:
     return path.read_text().strip()
 
 
+def _stop_on_sigterm(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt  # SIGTERM stops the demo as Ctrl-C does: its children with it
+
+
 def run_demo(opts: DemoOptions, *, report: Callable[[str], None] = print) -> int:
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _stop_on_sigterm)
     out = opts.out
     out.mkdir(parents=True, exist_ok=True)
     http_port, viz_port = _free(opts.http_port), _free(opts.viz_port)

@@ -4,6 +4,7 @@ from the farmer's API calls to the weed map in its three formats."""
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import zipfile
@@ -11,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.helpers.procs import alive, descendants
+from tests.helpers.waiting import until
 from vehicle_agent.sim.harness import free_port
 
 AGBOT = str(Path(sys.executable).with_name("agbot"))
@@ -43,3 +46,26 @@ def test_the_demo_runs_the_whole_system_to_a_weed_map(tmp_path: Path) -> None:
     # the vehicle drove every leg once, on its real-time loop
     loop = json.loads((out / "vehicle" / "loop.json").read_text())
     assert loop["completed"] and loop["photos"] == 36
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_demo_and_everything_it_started(tmp_path: Path) -> None:
+    demo = subprocess.Popen(
+        [AGBOT, "demo", "--out", str(tmp_path / "demo"), "--speed", "20",
+         "--port", str(free_port()), "--viz-port", str(free_port())],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )  # fmt: skip
+    try:
+        assert demo.stdout is not None
+        for line in demo.stdout:  # up to the vehicle started: the server and the agent run
+            if "simulated vehicle" in line:
+                break
+        started = descendants(demo.pid)
+        assert len(started) >= 2, started
+        demo.send_signal(signal.SIGTERM)
+        assert demo.wait(timeout=30) == 0
+        assert until(lambda: not any(alive(p) for p in started), 15.0), "children left running"
+    finally:
+        if demo.poll() is None:
+            demo.kill()
+            demo.wait()

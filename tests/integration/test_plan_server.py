@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.helpers.api import rectangle
+from tests.helpers.procs import alive, descendants
 from tests.helpers.waiting import until
 from vehicle_agent.sim.harness import free_port
 
@@ -35,32 +36,6 @@ def _server(data: Path, port: int) -> subprocess.Popen[str]:
          "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}"],
         env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-
-
-def _descendants(pid: int) -> set[int]:
-    """The processes under `pid` (from /proc)."""
-    parents: dict[int, int] = {}
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                parents[int(d.name)] = int((d / "stat").read_text().rsplit(") ", 1)[1].split()[1])
-            except (OSError, IndexError, ValueError):
-                continue
-    out, todo = set(), [pid]
-    while todo:
-        p = todo.pop()
-        kids = [c for c, pp in parents.items() if pp == p]
-        out.update(kids)
-        todo.extend(kids)
-    return out
-
-
-def _alive(pid: int) -> bool:
-    try:
-        state = Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1][0]
-    except (OSError, IndexError):
-        return False
-    return state != "Z"
 
 
 def _start_plan(port: int, fid: str) -> socket.socket:
@@ -97,30 +72,30 @@ def test_a_plan_stops_when_its_client_leaves_and_sigterm_stops_the_server(
         assert _preview_status(port, small) == 200  # the forkserver warm
 
         # the client leaves mid-plan: the worker is killed and its slot free again
-        before = _descendants(server.pid)
+        before = descendants(server.pid)
         sock = _start_plan(port, big)
-        assert until(lambda: len(_descendants(server.pid) - before) > 0, 20.0)
-        worker = _descendants(server.pid) - before
+        assert until(lambda: len(descendants(server.pid) - before) > 0, 20.0)
+        worker = descendants(server.pid) - before
         sock.settimeout(0.5)
         with pytest.raises(TimeoutError):  # no answer yet: the big plan is being made
             sock.recv(1)
         assert _preview_status(port, small) == 503  # the one slot is taken
         sock.close()
-        assert until(lambda: not any(_alive(p) for p in worker), 5.0), "the plan ran on"
+        assert until(lambda: not any(alive(p) for p in worker), 5.0), "the plan ran on"
         assert until(lambda: _preview_status(port, small) == 200, 5.0)
 
         # SIGTERM with a plan in flight: down within 5 s, the plan's worker with it
         sock = _start_plan(port, big)
-        before_term = _descendants(server.pid)
-        assert until(lambda: len(_descendants(server.pid) - before_term) > 0, 20.0)
-        everything = _descendants(server.pid)
+        before_term = descendants(server.pid)
+        assert until(lambda: len(descendants(server.pid) - before_term) > 0, 20.0)
+        everything = descendants(server.pid)
         t0 = time.monotonic()
         server.send_signal(signal.SIGTERM)
         server.wait(timeout=10)
         took = time.monotonic() - t0
         sock.close()
         assert took <= 5.0, f"SIGTERM took {took:.1f} s"
-        assert until(lambda: not any(_alive(p) for p in everything), 5.0)
+        assert until(lambda: not any(alive(p) for p in everything), 5.0)
     finally:
         if server.poll() is None:
             server.kill()
