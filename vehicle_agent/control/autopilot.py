@@ -25,10 +25,11 @@ from protocol.control import ControllerSettings
 from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
+from vehicle_agent import accel
 from vehicle_agent.control.legs import DriveLeg
 from vehicle_agent.control.manual import ManualInput, ManualState, manual_step
 from vehicle_agent.control.pbc import Command, ControllerState, Measured
-from vehicle_agent.control.potentials import leg_end, path_end, path_length, progress
+from vehicle_agent.control.potentials import leg_end, path_end
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
 
@@ -53,9 +54,14 @@ class LegRecord:
 
 
 class LegSequencer:
-    """Which leg is active; resolves arcs that start where the vehicle is."""
+    """Which leg is active; resolves arcs that start where the vehicle is. `potentials`: the
+    module whose `progress` and `path_length` it calls every tick (the compiled one beside a
+    compiled PBC, `vehicle_agent.accel`)."""
 
-    def __init__(self, legs: list[DriveLeg]) -> None:
+    def __init__(self, legs: list[DriveLeg], potentials: ModuleType | None = None) -> None:
+        mod = potentials or accel.load("potentials", accelerated=False)
+        self._progress: Callable[[Potential, Sequence[float]], float] = mod.progress
+        self._path_length: Callable[[Potential], float] = mod.path_length
         self.legs = legs
         self.index = 0
         self.potential: Potential = legs[0].potential
@@ -103,7 +109,7 @@ class LegSequencer:
             self._arc_prev = psi
             return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
         if isinstance(pot, LinePotential):
-            return progress(pot, (est.x, est.y, est.theta)) >= path_length(
+            return self._progress(pot, (est.x, est.y, est.theta)) >= self._path_length(
                 pot
             ) or self._stopped_near_end(est)
         return False
@@ -119,7 +125,7 @@ class LegSequencer:
         """Path left to travel on a line or arc leg [m]."""
         pot = self.potential
         if isinstance(pot, LinePotential):
-            return path_length(pot) - progress(pot, (est.x, est.y, est.theta))
+            return self._path_length(pot) - self._progress(pot, (est.x, est.y, est.theta))
         if isinstance(pot, ArcPotential):
             return pot.radius * (pot.sweep - self._arc_travel)
         return 0.0
@@ -180,7 +186,8 @@ class Autopilot:
         self.legs = legs
         self.align_steering_rad = align_steering_rad
         self.align_timeout_s = align_timeout_s
-        self.seq = LegSequencer(self.legs)
+        self._potentials = accel.load("potentials", accelerated=accel.is_compiled(pbc))
+        self.seq = LegSequencer(self.legs, self._potentials)
         self.records = [LegRecord(0, self.legs[0].potential.type, 0.0)]
         self.ctrl: ControllerState | None = None
         self.finished = False
@@ -423,7 +430,7 @@ class Autopilot:
         if len(self.records) > 1 or self.records[0].end_s is not None:
             raise ValueError("legs have been driven already")
         self.legs[0] = leg
-        self.seq = LegSequencer(self.legs)
+        self.seq = LegSequencer(self.legs, self._potentials)
         self.records = [LegRecord(0, leg.potential.type, t)]
         self.ctrl = None
         self.finished = self.holding = False

@@ -17,11 +17,11 @@ from protocol.mission import Mission, MissionLeg
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from transport import Callbacks, Handle
+from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
-from vehicle_agent.model.energy import battery_power_w, wheel_speeds
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry, settled
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
@@ -73,6 +73,8 @@ class SimPlatform:
         self.sim = Simulation(scenario, params, stop_last=False, rows=rows)
         self.params = self.sim.params
         self.energy_j = 0.0  # drawn from the battery since the start (the motor model's)
+        # compiled with the simulator when it is (a per-tick sum)
+        self._energy = accel.load("energy", accelerated=self.sim.implementation == "compiled")
         self.legs = LegFeed(self.sim, first.seq, lambda: self.time)
         self.world = world
         self.camera = camera or CameraModel()
@@ -117,9 +119,11 @@ class SimPlatform:
         self._k += 1
         if st.kin is not None:  # the tick's power: its voltages at its starting wheel speeds
             k = st.kin
-            phidot = wheel_speeds(k.x, k.upsilon, st.p1, self.params.r_w)
-            self.energy_j += battery_power_w(sim.diag[-1][1:5], phidot, self.params) * sim.dt
-        self._ticked(self.time)
+            en = self._energy
+            phidot = en.wheel_speeds(k.x, k.upsilon, st.p1, self.params.r_w)
+            self.energy_j += en.battery_power_w(sim.diag[-1][1:5], phidot, self.params) * sim.dt
+        if len(self._ticked):  # the rehearsal listens to none
+            self._ticked(self.time)
 
     def on_tick(self, fn: Callable[[float], None]) -> Handle:
         """Call `fn` with the time [s] after every control tick (the agent publishes from it)."""

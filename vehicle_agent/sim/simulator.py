@@ -40,7 +40,8 @@ from vehicle_agent.sim.plant import (
     motor_masters,
 )
 from vehicle_agent.sim.scenario import Scenario
-from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
+from vehicle_agent.sim.sensor_config import SensorConfig
+from vehicle_agent.sim.sensor_suite import Noise, SensorSuite
 
 TELEMETRY_COLUMNS = (
     *STATE_COLUMNS, "kd", "p1", "p_i", "leg", "x_est", "y_est", "theta_est",
@@ -137,6 +138,7 @@ class Simulation(Autopilot):
         self.scenario = scenario
         plant_mod = accel.load("plant", accelerated=accelerated)
         pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
+        suite: ModuleType = accel.load("sensor_suite", accelerated=accelerated)
         self.implementation = (
             "compiled" if accel.is_compiled(plant_mod) and accel.is_compiled(pbc) else "python"
         )
@@ -174,7 +176,7 @@ class Simulation(Autopilot):
         # the still phase before t = 0 (its end left a few ticks to spare)
         pre = round(ekf_cfg.calibration_s * scenario.control_hz)
         pre = pre + 5 if pre > 0 else 0
-        self.sensors = SensorSuite(
+        self.sensors: SensorSuite = suite.SensorSuite(
             sens_cfg,
             params,
             seed=scenario.seed,
@@ -203,7 +205,7 @@ class Simulation(Autopilot):
         self.tel: list[tuple[float, ...]] = []
         self.diag: list[tuple[float, ...]] = []
         self._row_every = max(1, round(scenario.control_hz / row_camera_hz))
-        self._row_rng = np.random.default_rng(scenario.seed + 0xC0FFEE)
+        self._row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
         self._row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
 
     def step(self, k: int) -> None:
@@ -254,8 +256,10 @@ class Simulation(Autopilot):
         s = self.state
         meas = world.row_offset(s.x, s.y, s.theta)
         if meas is not None and self._row_noise[0] > 0.0:
-            e = self._row_rng.normal(0.0, 1.0, 2)
-            meas = (meas[0] + self._row_noise[0] * e[0], meas[1] + self._row_noise[1] * e[1])
+            n = self._row_rng
+            e0 = n()
+            e1 = n()
+            meas = (meas[0] + self._row_noise[0] * e0, meas[1] + self._row_noise[1] * e1)
         return meas, self._row_every * self.dt
 
     def run(self) -> SimResult:
