@@ -108,11 +108,12 @@ def _advance_xy(p: list[float], e: list[float]) -> None:
     columns _SRC (theta, p, s, b): the position step."""
     ax = [0.0] * N
     ay = [0.0] * N
+    srcs = list(_SRC)  # once: compiled, each use of the Final tuple builds it afresh
     for c in range(N):
         vx = 0.0
         vy = 0.0
         for q in range(_NSRC):
-            pk = p[_ix(_SRC[q], c)]
+            pk = p[_ix(srcs[q], c)]
             vx += e[q] * pk
             vy += e[_NSRC + q] * pk
         ax[c] = vx
@@ -121,7 +122,7 @@ def _advance_xy(p: list[float], e: list[float]) -> None:
     exy = 0.0
     eyy = 0.0
     for q in range(_NSRC):
-        src = _SRC[q]
+        src = srcs[q]
         exx += e[q] * ax[src]
         exy += e[_NSRC + q] * ax[src]
         eyy += e[_NSRC + q] * ay[src]
