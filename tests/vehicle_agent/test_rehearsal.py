@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 from functools import cache
 
 import numpy as np
@@ -20,6 +21,7 @@ from protocol.mission import AtRest, Mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential, PointPotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent import accel
 from vehicle_agent.model.energy import propulsion_power_w
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.sim.rehearsal import (
@@ -121,6 +123,41 @@ def test_two_workers_agree_with_one() -> None:
     assert two["samples_reached"] == one["samples_reached"]
     assert abs(two["duration_s"] / one["duration_s"] - 1) < 0.03
     assert abs(two["energy_wh"] / one["energy_wh"] - 1) < 0.05
+
+
+COMPILED = all(accel.is_compiled(accel.load(name)) for name in accel.MODULES)
+
+
+@pytest.mark.skipif(
+    not COMPILED and os.environ.get("AGBOT_REQUIRE_ACCEL") != "1", reason="not compiled"
+)
+def test_the_compiled_chain_drives_the_legs_as_the_pure_python_one() -> None:
+    """The rehearsal's chain (sensors, row camera, EKF, autopilot, plant, energy) compiled
+    gives the telemetry, the energy and the leg figures of the pure-Python modules."""
+    assert COMPILED, "make builds the compiled modules: they should be here and fresh"
+    m = _first(3)
+    start = planned_start(m, 0)
+    assert start is not None
+    runs = []
+    for fast in (False, True):
+        world = world_for(m.legs, row_spacing=0.5, track=VehicleParams().track)
+        pf = SimPlatform(m.legs[0], start=start, world=world, accelerated=fast)
+        assert pf.sim.implementation == ("compiled" if fast else "python")
+        ends = [pf.drive_leg(leg, budget_s=120.0) for leg in m.legs]
+        runs.append((np.array(pf.sim.tel), np.array(pf.sim.diag), pf.energy_j, ends))
+    (tel_a, diag_a, e_a, ends_a), (tel_b, diag_b, e_b, ends_b) = runs
+    assert None not in ends_a and ends_a == ends_b and len(tel_a) > 1000
+    np.testing.assert_allclose(tel_a, tel_b, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(diag_a, diag_b, rtol=0, atol=1e-9)
+    assert e_b == pytest.approx(e_a, rel=1e-12)
+    pure = rehearse(m, RehearsalConfig(row_spacing=0.5, accelerated=False))
+    fast = rehearse(m, RehearsalConfig(row_spacing=0.5))
+    assert (pure.implementation, fast.implementation) == ("python", "compiled")
+    for a, b in zip(pure.legs, fast.legs, strict=True):
+        assert (a.seq, a.converged, a.reason) == (b.seq, b.converged, b.reason)
+        assert b.end_s == pytest.approx(a.end_s, abs=1e-9)
+        assert b.energy_wh == pytest.approx(a.energy_wh, rel=1e-12)
+    np.testing.assert_allclose(pure.path, fast.path, rtol=0, atol=1e-9)
 
 
 @given(

@@ -52,11 +52,13 @@ class SimPlatform:
         camera: CameraModel | None = None,
         align_steering_rad: float | None = 0.05,
         row_camera: bool = True,
+        accelerated: bool = True,
     ) -> None:
         """`align_steering_rad`: a leg begun at rest first steers to within this of its
         references (None: drive at once); see `Scenario.align_steering_rad`. `row_camera`:
         lane legs follow the rows of `world` as sown, seen by the crop-row camera (the
-        world's rows without drift are taken as the plan's)."""
+        world's rows without drift are taken as the plan's). `accelerated`: False runs the
+        pure-Python modules even where the compiled ones are built (`vehicle_agent.accel`)."""
         scenario = Scenario(
             duration_s=_MAX_S,
             seed=seed,
@@ -70,7 +72,7 @@ class SimPlatform:
         if row_camera and world.row_spacing is not None and world.row_offsets:
             planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
             rows = (world, planned)
-        self.sim = Simulation(scenario, params, stop_last=False, rows=rows)
+        self.sim = Simulation(scenario, params, stop_last=False, rows=rows, accelerated=accelerated)
         self.params = self.sim.params
         self.energy_j = 0.0  # drawn from the battery since the start (the motor model's)
         # compiled with the simulator when it is (a per-tick sum)

@@ -82,6 +82,7 @@ class RehearsalConfig:
     keep_out: tuple[Polygon, ...] = ()
     off_path_limit_m: float = 0.5
     row_camera: bool = True
+    accelerated: bool = True  # False: the pure-Python modules (vehicle_agent.accel)
 
 
 @dataclass(frozen=True)
@@ -371,6 +372,7 @@ class _SegmentDriver:
             seed=c.seed + seq,
             disturbances=Disturbances(slope_deg=c.slope_deg, downhill_heading=c.downhill_heading),
             row_camera=c.row_camera,
+            accelerated=c.accelerated,
         )
 
     @property
