@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
@@ -63,15 +63,15 @@ Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
 # Below this |p1| [sqrt(J)] the friction compensation acts along the pull, not the motion.
-_P1_MOVING = 0.05
-_GRAD_EPS = 1e-9
+_P1_MOVING: Final = 0.05
+_GRAD_EPS: Final = 1e-9
 # A wheel this close to the ICR (squared speed per unit twist) rolls at any angle.
-_AT_ICR = 1e-9
+_AT_ICR: Final = 1e-9
 # Feasible steering: the branch of the configuration flips only once the other one is nearer
 # by this (cosine of the angle from the present twist: about 12 degrees past the perpendicular).
-_BRANCH_HYSTERESIS = 0.2
+_BRANCH_HYSTERESIS: Final = 0.2
 # Bisection steps for the furthest feasible configuration (the angle to go / 2^n).
-_BISECTIONS = 8
+_BISECTIONS: Final = 8
 
 
 class Measured(NamedTuple):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Final
 
 from protocol.geometry import wrap_angle
 from protocol.potentials import (
@@ -25,7 +26,7 @@ from protocol.vehicle import VehicleParams
 Gradient = tuple[float, float, float]
 Layout = tuple[tuple[float, float], ...]
 
-TWO_PI = 2.0 * math.pi
+TWO_PI: Final = 2.0 * math.pi
 
 
 _LAYOUTS: dict[int, tuple[VehicleParams, Layout]] = {}

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,7 +35,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.model.kinematics import PAIR_12, Kin, geometry_of, kinematics
 
 Array = NDArray[np.float64]
-GRAVITY = 9.81
+GRAVITY: Final = 9.81
 
 
 @dataclass(frozen=True)

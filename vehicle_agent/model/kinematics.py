@@ -27,7 +27,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -40,10 +40,10 @@ _PAIRS = (PAIR_12, PAIR_14)
 
 # Conditioning (sine of the angle between the pair's C1 rows) below which a pair is switched
 # away from, and the margin the other pair must beat it by (hysteresis).
-SWITCH_BELOW = 0.35
-SWITCH_MARGIN = 0.15
-_PARALLEL_TOL = 1e-12
-_ICR_AT_WHEEL_TOL = 1e-9
+SWITCH_BELOW: Final = 0.35
+SWITCH_MARGIN: Final = 0.15
+_PARALLEL_TOL: Final = 1e-12
+_ICR_AT_WHEEL_TOL: Final = 1e-9
 
 Vec3 = tuple[float, float, float]
 Array = NDArray[np.float64]
@@ -148,8 +148,8 @@ def _pair_trig(
 
 def _pair_sigma(beta: Sequence[float], pair: tuple[int, int], g: Geometry) -> tuple[Vec3, float]:
     """Raw twist direction of `pair` and its conditioning."""
-    s, cond, *_ = _pair_trig(beta, pair, g)
-    return s, cond
+    trig = _pair_trig(beta, pair, g)  # no star-unpacking: compiled, it builds a list
+    return trig[0], trig[1]
 
 
 def unit_sigma(

@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.dynamics import MotorConsts, drive_at_rest, motor_consts, plant_rates
@@ -26,8 +26,8 @@ MasterPath = Callable[[float], tuple[float, float]]
 STATE_COLUMNS = (
     "t", "x", "y", "theta", "v", "omega", "beta1", "beta2", "beta3", "beta4",
 )  # fmt: skip
-_MAX_EVENTS = 6
-_SMALL_STEER = 2e-3  # [rad] of master-wheel motion in one step
+_MAX_EVENTS: Final = 6
+_SMALL_STEER: Final = 2e-3  # [rad] of master-wheel motion in one step
 
 
 def _mean_kin(a: Kin, b: Kin) -> Kin:
