@@ -32,9 +32,8 @@ from vehicle_agent.model.kinematics import choose_pair
 from vehicle_agent.platforms import can_frames as cf
 from vehicle_agent.platforms.gps_time import DAY_S
 from vehicle_agent.platforms.nmea import sentences
-from vehicle_agent.sim.plant import Loads, PlantState
+from vehicle_agent.sim.plant import Loads, PlantState, steering_path
 from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
-from vehicle_agent.sim.simulator import steering_path
 
 
 class FakeVehicle:

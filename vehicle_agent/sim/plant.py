@@ -271,3 +271,62 @@ def linear_masters(b0: tuple[float, float], b1: tuple[float, float], h: float) -
         return (b0[0] + f * (b1[0] - b0[0]), b0[1] + f * (b1[1] - b0[1]))
 
     return at
+
+
+def steering_path(
+    plant: Plant,
+    state: PlantState,
+    pair: tuple[int, int],
+    refs: tuple[float, float],
+    dt: float,
+    masters: Callable[..., MasterPath] = motor_masters,
+) -> MasterPath:
+    """The pair's motors tracking `refs`, slowed as a whole if a following wheel would have to
+    turn faster than the steering rate limit."""
+    p = plant.params
+    b0 = (state.beta[pair[0]], state.beta[pair[1]])
+    path = masters(b0, refs, p.steer_gain, p.steer_rate_max)
+    limit = p.steer_rate_max * dt
+    m1 = path(dt)
+    if abs(m1[0] - b0[0]) + abs(m1[1] - b0[1]) < 0.05 * limit:
+        return path  # the wheels barely move: the followers cannot outrun the limit
+    end = list(state.beta)
+    end[pair[0]], end[pair[1]] = m1
+    end = plant.icr(end, pair, state.sigma)
+    worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
+    if worst > limit * 1.001:
+        return masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
+    return path
+
+
+def advance_held(
+    plant: Plant,
+    state: PlantState,
+    pair: tuple[int, int],
+    refs: tuple[float, float],
+    volts: Sequence[float],
+    dt: float,
+    loads: Loads,
+    substeps: int = 1,
+) -> PlantState:
+    """One control period under a zero-order hold: the voltages held, the steering motors of
+    `pair` tracking `refs` (`steering_path`), in `substeps` equal plant steps."""
+    if pair != state.pair:
+        state = state.copy()
+        state.pair = pair
+    path = steering_path(plant, state, pair, refs, dt)
+    if substeps == 1:
+        return plant.advance(state, dt, volts, loads, path)
+    h = dt / substeps
+    for j in range(substeps):
+        state = plant.advance(state, h, volts, loads, _from(path, j * h))
+    return state
+
+
+def _from(path: MasterPath, t0: float) -> MasterPath:
+    """`path` from time `t0` on."""
+
+    def at(t: float) -> tuple[float, float]:
+        return path(t0 + t)
+
+    return at

@@ -12,7 +12,6 @@ from __future__ import annotations
 import gc
 import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import ModuleType
 
@@ -23,9 +22,6 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, ControllerFn, LegRecord
 from vehicle_agent.control.legs import DriveLeg, final_leg_stops
-from vehicle_agent.control.pbc import (
-    Command,
-)
 from vehicle_agent.estimation.choose import Estimator, make_estimator
 from vehicle_agent.estimation.rows import RowFollower, RowPattern
 from vehicle_agent.estimation.simple import EstimatorConfig
@@ -34,10 +30,8 @@ from vehicle_agent.sim.camera import World
 from vehicle_agent.sim.plant import (
     STATE_COLUMNS,
     Loads,
-    MasterPath,
     Plant,
     PlantState,
-    motor_masters,
 )
 from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.sensor_config import SensorConfig
@@ -87,32 +81,6 @@ class SimResult:
 
     def column(self, name: str) -> Array:
         return self.telemetry[:, TELEMETRY_COLUMNS.index(name)]
-
-
-def steering_path(
-    plant: Plant,
-    state: PlantState,
-    pair: tuple[int, int],
-    refs: tuple[float, float],
-    dt: float,
-    masters: Callable[..., MasterPath] = motor_masters,
-) -> MasterPath:
-    """The pair's motors tracking `refs`, slowed as a whole if a following wheel would have to
-    turn faster than the steering rate limit."""
-    p = plant.params
-    b0 = (state.beta[pair[0]], state.beta[pair[1]])
-    path = masters(b0, refs, p.steer_gain, p.steer_rate_max)
-    limit = p.steer_rate_max * dt
-    m1 = path(dt)
-    if abs(m1[0] - b0[0]) + abs(m1[1] - b0[1]) < 0.05 * limit:
-        return path  # the wheels barely move: the followers cannot outrun the limit
-    end = list(state.beta)
-    end[pair[0]], end[pair[1]] = m1
-    end = plant.icr(end, pair, state.sigma)
-    worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
-    if worst > limit * 1.001:
-        return masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
-    return path
 
 
 class Simulation(Autopilot):
@@ -199,7 +167,7 @@ class Simulation(Autopilot):
         f = slope_force(math.radians(dist.slope_deg), dist.downhill_heading, params)
         self.loads: Loads = impl.Loads(float(f[0]), float(f[1]), 0.0)
         self.loads_dragged: Loads = impl.Loads(float(f[0]), float(f[1]), dist.drag_n)
-        self._masters = impl.motor_masters
+        self._advance_held = impl.advance_held
         self._drag_from = dist.drag_start_s if dist.drag_n > 0.0 else math.inf
         self._substeps = scenario.plant_substeps
         self.tel: list[tuple[float, ...]] = []
@@ -244,8 +212,15 @@ class Simulation(Autopilot):
         self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         if k < self.n - 1:
             loads = self.loads_dragged if t >= self._drag_from else self.loads
-            self.state = _apply(
-                self.plant, state, cmd, self.dt, loads, self._substeps, self._masters
+            self.state = self._advance_held(
+                self.plant,
+                state,
+                cmd.pair,
+                cmd.pair_refs,
+                cmd.volts,
+                self.dt,
+                loads,
+                self._substeps,
             )
 
     def _row_camera(self, k: int) -> tuple[tuple[float, float] | None, float] | None:
@@ -299,29 +274,3 @@ def run_scenario(
 ) -> SimResult:
     """Run `scenario` to its duration and return the logs."""
     return Simulation(scenario, params, controller=controller, accelerated=accelerated).run()
-
-
-def _apply(
-    plant: Plant,
-    state: PlantState,
-    cmd: Command,
-    dt: float,
-    loads: Loads,
-    substeps: int = 1,
-    masters: Callable[..., MasterPath] = motor_masters,
-) -> PlantState:
-    if cmd.pair != state.pair:
-        state = state.copy()
-        state.pair = cmd.pair
-    path = steering_path(plant, state, cmd.pair, cmd.pair_refs, dt, masters)
-    if substeps == 1:
-        return plant.advance(state, dt, cmd.volts, loads, path)
-    h = dt / substeps
-    for j in range(substeps):
-        t0 = j * h
-
-        def sub_path(t: float, t0: float = t0) -> tuple[float, float]:
-            return path(t0 + t)
-
-        state = plant.advance(state, h, cmd.volts, loads, sub_path)
-    return state
