@@ -22,13 +22,14 @@ from types import ModuleType
 from typing import Any, Literal
 
 from protocol.control import ControllerSettings
-from protocol.potentials import ArcPotential, LinePotential, Potential
+from protocol.geometry import wrap_angle
+from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.legs import DriveLeg
 from vehicle_agent.control.manual import ManualInput, ManualState, manual_step
 from vehicle_agent.control.pbc import Command, ControllerState, Measured
-from vehicle_agent.control.sequencer import LegSequencer
+from vehicle_agent.control.potentials import leg_end, path_end
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
 
@@ -50,6 +51,112 @@ class LegRecord:
     kind: str
     start_s: float
     end_s: float | None = None
+
+
+class LegSequencer:
+    """Which leg is active; resolves arcs that start where the vehicle is. `potentials`: the
+    module whose `progress` and `path_length` it calls every tick (the compiled one beside a
+    compiled PBC, `vehicle_agent.accel`)."""
+
+    def __init__(self, legs: list[DriveLeg], potentials: ModuleType | None = None) -> None:
+        mod = potentials or accel.load("potentials", accelerated=False)
+        self._progress: Callable[[Potential, Sequence[float]], float] = mod.progress
+        self._path_length: Callable[[Potential], float] = mod.path_length
+        self.legs = legs
+        self.index = 0
+        self.potential: Potential = legs[0].potential
+        self._fading = [leg.controller.model_copy(update={"v_ref": None}) for leg in legs]
+        self._arc_travel = 0.0
+        self._arc_prev: float | None = None
+        self._can_fade = False
+        self._stop_end: tuple[float, float, float] | None = None
+        self._fade = 0.0
+
+    @property
+    def leg(self) -> DriveLeg:
+        return self.legs[self.index]
+
+    def begin(self, est: Estimate) -> None:
+        pot = self.leg.potential
+        if isinstance(pot, ArcPotential) and pot.start_angle is None:
+            pot = pot.model_copy(
+                update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)}
+            )
+        self.potential = pot
+        self._arc_travel = 0.0
+        self._arc_prev = None
+        # resolved once per leg, not per tick
+        stops = isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
+        self._stop_end = path_end(pot) if stops else None
+        self._fade = pot.fade_length if isinstance(pot, LinePotential | ArcPotential) else 0.0
+        self._can_fade = (
+            isinstance(pot, LinePotential | ArcPotential)
+            and pot.stop_at_end
+            and self.leg.controller.v_ref is not None
+        )
+
+    def reached(self, est: Estimate) -> bool:
+        pot = self.potential
+        if isinstance(pot, PointPotential):
+            tol = self.leg.tolerance
+            d = math.hypot(est.x - pot.target.x, est.y - pot.target.y)
+            e = abs(wrap_angle(est.theta - pot.target.theta))
+            return d <= tol.position and e <= tol.heading and est.speed <= tol.speed
+        if isinstance(pot, ArcPotential):
+            psi = math.atan2(est.y - pot.center.y, est.x - pot.center.x)
+            if self._arc_prev is not None:
+                self._arc_travel += pot.direction * wrap_angle(psi - self._arc_prev)
+            self._arc_prev = psi
+            return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
+        if isinstance(pot, LinePotential):
+            return self._progress(pot, (est.x, est.y, est.theta)) >= self._path_length(
+                pot
+            ) or self._stopped_near_end(est)
+        return False
+
+    def _stopped_near_end(self, est: Estimate) -> bool:
+        end = self._stop_end
+        if end is None or self._remaining(est) > self._fade:
+            return False  # not in the fading pull yet (a closed arc begins at its end)
+        tol = self.leg.tolerance
+        return est.speed <= tol.speed and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
+
+    def _remaining(self, est: Estimate) -> float:
+        """Path left to travel on a line or arc leg [m]."""
+        pot = self.potential
+        if isinstance(pot, LinePotential):
+            return self._path_length(pot) - self._progress(pot, (est.x, est.y, est.theta))
+        if isinstance(pot, ArcPotential):
+            return pot.radius * (pot.sweep - self._arc_travel)
+        return 0.0
+
+    def settings(self, est: Estimate) -> ControllerSettings:
+        """The leg's controller settings; inside the fading pull of a leg that stops, the
+        adaptive damping is frozen (holding v_ref there would fight the fade)."""
+        if self._can_fade and self._remaining(est) <= self._fade:
+            return self._fading[self.index]
+        return self.leg.controller
+
+    def outside_hold(self, est: Estimate) -> bool:
+        """True once a holding vehicle is more than twice its tolerance away from the end."""
+        pot = self.potential
+        tol = self.leg.tolerance
+        target = leg_end(pot)
+        if target is None:
+            return False
+        d = math.hypot(est.x - target[0], est.y - target[1])
+        e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
+        return d > 2.0 * tol.position or e > 2.0 * tol.heading
+
+    def append(self, leg: DriveLeg) -> None:
+        self.legs.append(leg)
+        self._fading.append(leg.controller.model_copy(update={"v_ref": None}))
+
+    def advance(self) -> bool:
+        if self.index + 1 >= len(self.legs):
+            return False
+        self.index += 1
+        return True
 
 
 class Autopilot:
@@ -79,11 +186,8 @@ class Autopilot:
         self.legs = legs
         self.align_steering_rad = align_steering_rad
         self.align_timeout_s = align_timeout_s
-        # compiled beside a compiled PBC (every tick runs it)
-        self._sequencer: type[LegSequencer] = accel.load(
-            "sequencer", accelerated=accel.is_compiled(pbc)
-        ).LegSequencer
-        self.seq = self._sequencer(self.legs)
+        self._potentials = accel.load("potentials", accelerated=accel.is_compiled(pbc))
+        self.seq = LegSequencer(self.legs, self._potentials)
         self.records = [LegRecord(0, self.legs[0].potential.type, 0.0)]
         self.ctrl: ControllerState | None = None
         self.finished = False
@@ -326,7 +430,7 @@ class Autopilot:
         if len(self.records) > 1 or self.records[0].end_s is not None:
             raise ValueError("legs have been driven already")
         self.legs[0] = leg
-        self.seq = self._sequencer(self.legs)
+        self.seq = LegSequencer(self.legs, self._potentials)
         self.records = [LegRecord(0, leg.potential.type, t)]
         self.ctrl = None
         self.finished = self.holding = False
