@@ -178,7 +178,8 @@ def torques_to_volts(
     """The voltage trick (5.10 inverted): V = (tau + D2_est phidot) / D1, saturated."""
     d2 = params.d2 if d2_estimate is None else d2_estimate
     vmax, d1 = params.voltage_max, params.d1
-    v = [(t + d2 * w) / d1 for t, w in zip(tau, phidot, strict=True)]
+    # indices, not zip(strict=True): compiled, that zip is a microsecond a call
+    v = [(tau[i] + d2 * phidot[i]) / d1 for i in range(4)]
     v = [vmax if x > vmax else (-vmax if x < -vmax else x) for x in v]
     return (v[0], v[1], v[2], v[3])
 
@@ -345,7 +346,7 @@ def _add_gravity(
 ) -> list[float]:
     fx, fy = gravity_body_force(tilt, params)
     g = -fraction * params.r_w * (sx * fx + sy * fy) / xx
-    return [t + g * xi for t, xi in zip(tau, xs, strict=True)]
+    return [tau[i] + g * xs[i] for i in range(4)]
 
 
 def pbc_step(
@@ -412,7 +413,7 @@ def pbc_step(
         p_max = settings.integral_force_bound * r_w * r_w / (kd * settings.ki * ups * xx)
         p_i = max(-p_max, min(p_max, p_i))
         k = -kd * settings.ki * ups / r_w * (p1 - p_i)
-        tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
+        tau = [tau[i] + k * xs[i] for i in range(4)]
 
     if settings.friction_compensation > 0.0:
         ts0 = params.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
@@ -426,8 +427,7 @@ def pbc_step(
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
         f = settings.friction_compensation * ts0 * direction
         tau = [
-            t + f * math.copysign(1.0, xi) * min(1.0, abs(xi) * 1e3)
-            for t, xi in zip(tau, xs, strict=True)
+            tau[i] + f * math.copysign(1.0, xs[i]) * min(1.0, abs(xs[i]) * 1e3) for i in range(4)
         ]
 
     if settings.gravity_compensation > 0.0 and m.tilt is not None:

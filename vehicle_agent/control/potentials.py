@@ -181,7 +181,10 @@ def _line(
     u = 0.0
     fsum = 0.0
     gth = 0.0
-    for (kappa, gamma), delta in zip(layout, spec.lane_offsets, strict=True):
+    offs = spec.lane_offsets
+    for i in range(len(layout)):  # indices, not zip(strict=True): compiled, that zip is slow
+        kappa, gamma = layout[i]
+        delta = offs[i]
         a = th + gamma - h
         ui, fi = _huber(lateral + kappa * math.sin(a) - delta, kc, e0)
         u += ui
@@ -223,7 +226,10 @@ def _arc(
     kc = spec.kc_value
     if spec.form == "inter_row":
         e0 = _cap(spec, kc, len(layout))
-        for (kappa, gamma), delta in zip(layout, spec.offsets, strict=True):
+        offs = spec.offsets
+        for i in range(len(layout)):  # indices, not zip(strict=True), as in _line
+            kappa, gamma = layout[i]
+            delta = offs[i]
             a = th + gamma
             wx, wy = rx + kappa * math.cos(a), ry + kappa * math.sin(a)
             w = math.hypot(wx, wy)

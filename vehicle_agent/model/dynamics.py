@@ -220,7 +220,9 @@ def drive_at_rest(
     vm = mc.v_max
     xv = 0.0
     xabs = 0.0
-    for xi, v in zip(kin.x, volts, strict=True):
+    xs = kin.x
+    for i in range(4):  # indices, not zip(strict=True): compiled, that zip is slow
+        xi, v = xs[i], volts[i]
         xv += xi * (vm if v > vm else (-vm if v < -vm else v))
         xabs += abs(xi)
     drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
