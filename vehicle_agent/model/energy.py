@@ -31,8 +31,12 @@ def propulsion_power_w(
     brushed-motor H-bridge without regeneration), so each motor counts at least zero."""
     m = params.propulsion_motor
     total = 0.0
-    for v, w in zip(volts, phidot, strict=True):
-        total += max(v * (v - m.k_t * w) / m.r_a, 0.0)
+    if len(volts) != len(phidot):
+        raise ValueError(f"{len(volts)} voltages for {len(phidot)} wheel speeds")
+    k_t, r_a = m.k_t, m.r_a
+    for i in range(len(volts)):  # indices, not zip(strict=True): compiled, that zip is slow
+        v = volts[i]
+        total += max(v * (v - k_t * phidot[i]) / r_a, 0.0)
     return total
 
 
