@@ -197,12 +197,15 @@ def _steering_references(
 ) -> Vec4:
     gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
     c, s = math.cos(theta), math.sin(theta)
+    # boxed once (compiled, indexing a fixed-length tuple attribute re-boxes it every time)
+    px: tuple[float, ...] = g.px
+    py: tuple[float, ...] = g.py
     out = []
     for i in range(4):
         # kappa_i e_i = kappa_i (-sin(theta + gamma_i), cos(theta + gamma_i)) from the wheel's
         # body position (px, py) rotated by theta.
-        ex = -(s * g.px[i] + c * g.py[i])
-        ey = c * g.px[i] - s * g.py[i]
+        ex = -(s * px[i] + c * py[i])
+        ey = c * px[i] - s * py[i]
         vx = gx + ex * gt
         vy = gy + ey * gt
         if vx * vx + vy * vy < _GRAD_EPS:
@@ -219,9 +222,11 @@ def _config_angles(
     `beta`, and the largest change from `beta`. A wheel at the ICR keeps its angle."""
     out = [0.0, 0.0, 0.0, 0.0]
     worst = 0.0
+    px: tuple[float, ...] = g.px  # boxed once, as in _steering_references
+    py: tuple[float, ...] = g.py
     for i in range(4):
-        vx = sx - g.py[i] * st
-        vy = sy + g.px[i] * st
+        vx = sx - py[i] * st
+        vy = sy + px[i] * st
         b = float(beta[i])
         a = b if vx * vx + vy * vy < _AT_ICR else nearest_mod_pi(math.atan2(vy, vx), b)
         out[i] = a

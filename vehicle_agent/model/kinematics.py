@@ -138,8 +138,11 @@ def _pair_trig(
     i, j = pair
     ci, si = math.cos(beta[i]), math.sin(beta[i])
     cj, sj = math.cos(beta[j]), math.sin(beta[j])
-    ai = g.px[i] * ci + g.py[i] * si
-    aj = g.px[j] * cj + g.py[j] * sj
+    # boxed once (compiled, indexing a fixed-length tuple attribute re-boxes it every time)
+    px: tuple[float, ...] = g.px
+    py: tuple[float, ...] = g.py
+    ai = px[i] * ci + py[i] * si
+    aj = px[j] * cj + py[j] * sj
     # row_i = (-si, ci, ai), row_j = (-sj, cj, aj); both have |(-s, c)| = 1
     s = (cj * ai - aj * ci, sj * ai - aj * si, cj * si - sj * ci)
     n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
@@ -202,8 +205,10 @@ def nearest_mod_pi(angle: float, current: float) -> float:
 
 
 def _wheel_angle(sig: Vec3, i: int, current: float, g: Geometry) -> float:
-    vx = sig[0] - g.py[i] * sig[2]
-    vy = sig[1] + g.px[i] * sig[2]
+    px: tuple[float, ...] = g.px  # boxed once, as in _pair_trig
+    py: tuple[float, ...] = g.py
+    vx = sig[0] - py[i] * sig[2]
+    vy = sig[1] + px[i] * sig[2]
     if vx * vx + vy * vy < _ICR_AT_WHEEL_TOL:
         return current  # the ICR is at this wheel: any angle rolls freely
     return nearest_mod_pi(math.atan2(vy, vx), current)
@@ -228,7 +233,8 @@ def icr_config(
     The followers' cosines and sines come from their velocity directions, not from trig.
     """
     i, j = pair
-    px, py = g.px, g.py
+    px: tuple[float, ...] = g.px  # boxed once, as in _pair_trig
+    py: tuple[float, ...] = g.py
     (sx, sy, st), cond, ci, si, cj, sj = _pair_trig(beta, pair, g)
     if cond < _PARALLEL_TOL:
         sx, sy, st = ci, si, 0.0  # parallel pair on its singular set: the crab
