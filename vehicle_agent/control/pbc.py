@@ -382,7 +382,7 @@ def pbc_step(
         kin = kin_at(m.beta, pair, geom, state.sigma)
     sx, sy, st = kin.sigma
     ups = kin.upsilon
-    xs = kin.x
+    xs: tuple[float, ...] = kin.x  # indexed by a variable below: boxed once, not each time
     r_w = params.r_w
     c, s = math.cos(m.theta), math.sin(m.theta)
     # Sigma^T R g: the gradient's component along the allowed motion.

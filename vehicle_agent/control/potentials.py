@@ -181,7 +181,7 @@ def _line(
     u = 0.0
     fsum = 0.0
     gth = 0.0
-    offs = spec.lane_offsets
+    offs: tuple[float, ...] = spec.lane_offsets  # boxed once: indexed by a variable
     for i in range(len(layout)):  # indices, not zip(strict=True): compiled, that zip is slow
         kappa, gamma = layout[i]
         delta = offs[i]
@@ -226,7 +226,7 @@ def _arc(
     kc = spec.kc_value
     if spec.form == "inter_row":
         e0 = _cap(spec, kc, len(layout))
-        offs = spec.offsets
+        offs: tuple[float, ...] = spec.offsets
         for i in range(len(layout)):  # indices, not zip(strict=True), as in _line
             kappa, gamma = layout[i]
             delta = offs[i]

@@ -220,7 +220,7 @@ def drive_at_rest(
     vm = mc.v_max
     xv = 0.0
     xabs = 0.0
-    xs = kin.x
+    xs: tuple[float, ...] = kin.x  # boxed once (compiled, a fixed-length one re-boxes)
     for i in range(4):  # indices, not zip(strict=True): compiled, that zip is slow
         xi, v = xs[i], volts[i]
         xv += xi * (vm if v > vm else (-vm if v < -vm else v))
