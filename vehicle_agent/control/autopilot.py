@@ -32,12 +32,16 @@ from vehicle_agent.control.pbc import Command, ControllerState, Measured
 from vehicle_agent.control.potentials import leg_end, path_end
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
+from vehicle_agent.model.kinematics import Kin
 
 _AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; faster, it drives on
 # Controlled stop: V_i = -BRAKE_GAIN * phidot_i adds D1 * BRAKE_GAIN to the motors' own D2
 # damping, about doubling it; with static friction 1 m/s comes to rest in well under a second.
 BRAKE_GAIN = 0.3  # [V s / rad]
 Halt = Literal["brake", "off"]
+# A hold is left once the estimate is this many of its standard deviations beyond twice the
+# tolerance: the noise of a vehicle at rest is not a push.
+_HOLD_SIGMAS = 3.0
 # (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
 ControllerFn = Callable[
     [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
@@ -138,7 +142,9 @@ class LegSequencer:
         return self.leg.controller
 
     def outside_hold(self, est: Estimate) -> bool:
-        """True once a holding vehicle is more than twice its tolerance away from the end."""
+        """True once a holding vehicle is more than twice its tolerance away from the end, and
+        further than the estimate's own noise explains (a vehicle at rest 8 mm from a target
+        with a 5 mm tolerance reads up to 1 cm off with the 15 mm RTK: that is no push)."""
         pot = self.potential
         tol = self.leg.tolerance
         target = leg_end(pot)
@@ -146,7 +152,7 @@ class LegSequencer:
             return False
         d = math.hypot(est.x - target[0], est.y - target[1])
         e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
-        return d > 2.0 * tol.position or e > 2.0 * tol.heading
+        return d > 2.0 * tol.position + _HOLD_SIGMAS * est.position_sigma or e > 2.0 * tol.heading
 
     def append(self, leg: DriveLeg) -> None:
         self.legs.append(leg)
@@ -192,6 +198,8 @@ class Autopilot:
         self.ctrl: ControllerState | None = None
         self.finished = False
         self.holding = False
+        # while holding with the integral released (`_hold`): the integral state before it
+        self._unreleased_p_i: float | None = None
         self.ctrl_us: list[float] = []
         self.est: Estimate
         self.align_until: float | None = None  # aligning the steering until this time at most
@@ -238,7 +246,8 @@ class Autopilot:
         elif not self.finished and seq.reached(est):
             self.records[-1].end_s = t
             if not self._switch(est, t):
-                self.finished = self.holding = True
+                self.finished = True
+                self._hold(est)
         elif self.holding and seq.outside_hold(est):
             # pushed away: the last leg's potential takes over again, and the wheels re-steer;
             # the integral learnt along the held direction does not hold along the new one
@@ -246,7 +255,17 @@ class Autopilot:
             if self.ctrl is not None:
                 self.ctrl = self.ctrl._replace(p_i=0.0, integral_on=False)
         elif self.finished and not self.holding and seq.reached(est):
-            self.holding = True
+            self._hold(est)
+        elif (
+            self.holding
+            and self._unreleased_p_i is not None
+            and est.speed > seq.leg.tolerance.speed
+        ):
+            # moving off although released: no static friction held it (a plant without it),
+            # the integral was holding a disturbance: it takes it back and integrates again
+            if self.ctrl is not None:
+                self.ctrl = self.ctrl._replace(p_i=self._unreleased_p_i)
+            self._unreleased_p_i = None
         self.est = est
         pot = seq.potential
         if self.rows is not None:
@@ -270,11 +289,27 @@ class Autopilot:
             # while the wheels turn to where the leg's potential points them
             cmd = cmd._replace(volts=(0.0, 0.0, 0.0, 0.0), tau=(0.0, 0.0, 0.0, 0.0))
             self.align_s += self.dt
+        elif self.holding and self._unreleased_p_i is not None:
+            # the integral's work is done at the end: integrating on at rest would wind it up
+            # against static friction until the vehicle breaks away and creeps off the target
+            self.ctrl = ctrl_next._replace(p_i=ctrl.p_i)
         else:
             self.ctrl = ctrl_next
         if self.holding and not halted:
             cmd = hold_command(cmd, beta_now, pair_now)  # stopped at the end (thesis 8.1)
         return cmd
+
+    def _hold(self, est: Estimate) -> None:
+        """Stop at the end: the steering held, and the integral released from the static
+        friction it was overcoming and frozen (given back if the vehicle then moves off)."""
+        self.holding = True
+        self._unreleased_p_i = None
+        ctrl = self.ctrl
+        if ctrl is not None and est.kin is not None and ctrl.integral_on:
+            settings = self.seq.leg.controller
+            p_i = released_integral(ctrl.p_i, ctrl.kd, settings.ki, est.kin, self.params)
+            self.ctrl = ctrl._replace(p_i=p_i)
+            self._unreleased_p_i = ctrl.p_i
 
     def _begin_first(self, est: Estimate) -> None:
         seq = self.seq
@@ -451,11 +486,31 @@ def _stops(pot: Potential) -> bool:
     return True
 
 
+def released_integral(p_i: float, kd: float, ki: float, kin: Kin, params: VehicleParams) -> float:
+    """The integral state (7.16) less the part that overcame static friction.
+
+    Integral action closes the last gap by winding up until its force along the motion,
+    kd kI Upsilon |X|^2 p_I / r_w^2, breaks the wheels' static friction, sum tau_s0 |X_i| / r_w
+    along the same motion: at rest on the target it pushes at the friction's edge, and the
+    smallest change of the pull (the estimate's noise, the tilt sensor's) makes the vehicle
+    creep off. What is left after taking the friction off is the disturbance it cancels (an
+    uncompensated slope), which the hold keeps; the friction holds the vehicle at rest against
+    what remains of the pull."""
+    xs = kin.x
+    xx = xs[0] * xs[0] + xs[1] * xs[1] + xs[2] * xs[2] + xs[3] * xs[3]
+    gain = kd * ki * kin.upsilon * xx
+    if gain <= 0.0:
+        return p_i
+    friction = params.tau_s0 * (abs(xs[0]) + abs(xs[1]) + abs(xs[2]) + abs(xs[3])) / params.r_w
+    dp = friction * params.r_w * params.r_w / gain
+    return math.copysign(max(0.0, abs(p_i) - dp), p_i)
+
+
 def hold_command(cmd: Command, beta: Sequence[float], pair: tuple[int, int]) -> Command:
     """`cmd` with the steering held where it is (`beta`, defined by `pair`): at the end the
-    wheels stop re-steering, so the potential and the integral act along one fixed direction
-    (the thesis's assumption for integral action, section 7.4) instead of hunting after every
-    small error."""
+    wheels stop re-steering, so the potential (and the integral, if it had to be given back:
+    `Autopilot._hold`) acts along one fixed direction (the thesis's assumption for integral
+    action, section 7.4) instead of hunting after every small error."""
     return cmd._replace(
         pair=pair,
         pair_refs=(beta[pair[0]], beta[pair[1]]),
