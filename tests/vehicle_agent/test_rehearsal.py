@@ -139,10 +139,10 @@ def test_the_compiled_chain_drives_the_legs_as_the_pure_python_one() -> None:
     start = planned_start(m, 0)
     assert start is not None
     runs = []
-    for fast in (False, True):
+    for compiled in (False, True):
         world = world_for(m.legs, row_spacing=0.5, track=VehicleParams().track)
-        pf = SimPlatform(m.legs[0], start=start, world=world, accelerated=fast)
-        assert pf.sim.implementation == ("compiled" if fast else "python")
+        pf = SimPlatform(m.legs[0], start=start, world=world, accelerated=compiled)
+        assert pf.sim.implementation == ("compiled" if compiled else "python")
         ends = [pf.drive_leg(leg, budget_s=120.0) for leg in m.legs]
         runs.append((np.array(pf.sim.tel), np.array(pf.sim.diag), pf.energy_j, ends))
     (tel_a, diag_a, e_a, ends_a), (tel_b, diag_b, e_b, ends_b) = runs
