@@ -41,7 +41,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
@@ -63,15 +63,15 @@ Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
 
 # Below this |p1| [sqrt(J)] the friction compensation acts along the pull, not the motion.
-_P1_MOVING = 0.05
-_GRAD_EPS = 1e-9
+_P1_MOVING: Final = 0.05
+_GRAD_EPS: Final = 1e-9
 # A wheel this close to the ICR (squared speed per unit twist) rolls at any angle.
-_AT_ICR = 1e-9
+_AT_ICR: Final = 1e-9
 # Feasible steering: the branch of the configuration flips only once the other one is nearer
 # by this (cosine of the angle from the present twist: about 12 degrees past the perpendicular).
-_BRANCH_HYSTERESIS = 0.2
+_BRANCH_HYSTERESIS: Final = 0.2
 # Bisection steps for the furthest feasible configuration (the angle to go / 2^n).
-_BISECTIONS = 8
+_BISECTIONS: Final = 8
 
 
 class Measured(NamedTuple):
@@ -178,7 +178,8 @@ def torques_to_volts(
     """The voltage trick (5.10 inverted): V = (tau + D2_est phidot) / D1, saturated."""
     d2 = params.d2 if d2_estimate is None else d2_estimate
     vmax, d1 = params.voltage_max, params.d1
-    v = [(t + d2 * w) / d1 for t, w in zip(tau, phidot, strict=True)]
+    # indices, not zip(strict=True): compiled, that zip is a microsecond a call
+    v = [(tau[i] + d2 * phidot[i]) / d1 for i in range(4)]
     v = [vmax if x > vmax else (-vmax if x < -vmax else x) for x in v]
     return (v[0], v[1], v[2], v[3])
 
@@ -196,12 +197,15 @@ def _steering_references(
 ) -> Vec4:
     gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
     c, s = math.cos(theta), math.sin(theta)
+    # boxed once (compiled, indexing a fixed-length tuple attribute re-boxes it every time)
+    px: tuple[float, ...] = g.px
+    py: tuple[float, ...] = g.py
     out = []
     for i in range(4):
         # kappa_i e_i = kappa_i (-sin(theta + gamma_i), cos(theta + gamma_i)) from the wheel's
         # body position (px, py) rotated by theta.
-        ex = -(s * g.px[i] + c * g.py[i])
-        ey = c * g.px[i] - s * g.py[i]
+        ex = -(s * px[i] + c * py[i])
+        ey = c * px[i] - s * py[i]
         vx = gx + ex * gt
         vy = gy + ey * gt
         if vx * vx + vy * vy < _GRAD_EPS:
@@ -218,9 +222,11 @@ def _config_angles(
     `beta`, and the largest change from `beta`. A wheel at the ICR keeps its angle."""
     out = [0.0, 0.0, 0.0, 0.0]
     worst = 0.0
+    px: tuple[float, ...] = g.px  # boxed once, as in _steering_references
+    py: tuple[float, ...] = g.py
     for i in range(4):
-        vx = sx - g.py[i] * st
-        vy = sy + g.px[i] * st
+        vx = sx - py[i] * st
+        vy = sy + px[i] * st
         b = float(beta[i])
         a = b if vx * vx + vy * vy < _AT_ICR else nearest_mod_pi(math.atan2(vy, vx), b)
         out[i] = a
@@ -345,7 +351,7 @@ def _add_gravity(
 ) -> list[float]:
     fx, fy = gravity_body_force(tilt, params)
     g = -fraction * params.r_w * (sx * fx + sy * fy) / xx
-    return [t + g * xi for t, xi in zip(tau, xs, strict=True)]
+    return [tau[i] + g * xs[i] for i in range(4)]
 
 
 def pbc_step(
@@ -376,7 +382,7 @@ def pbc_step(
         kin = kin_at(m.beta, pair, geom, state.sigma)
     sx, sy, st = kin.sigma
     ups = kin.upsilon
-    xs = kin.x
+    xs: tuple[float, ...] = kin.x  # indexed by a variable below: boxed once, not each time
     r_w = params.r_w
     c, s = math.cos(m.theta), math.sin(m.theta)
     # Sigma^T R g: the gradient's component along the allowed motion.
@@ -412,7 +418,7 @@ def pbc_step(
         p_max = settings.integral_force_bound * r_w * r_w / (kd * settings.ki * ups * xx)
         p_i = max(-p_max, min(p_max, p_i))
         k = -kd * settings.ki * ups / r_w * (p1 - p_i)
-        tau = [t + k * xi for t, xi in zip(tau, xs, strict=True)]
+        tau = [tau[i] + k * xs[i] for i in range(4)]
 
     if settings.friction_compensation > 0.0:
         ts0 = params.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
@@ -426,8 +432,7 @@ def pbc_step(
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
         f = settings.friction_compensation * ts0 * direction
         tau = [
-            t + f * math.copysign(1.0, xi) * min(1.0, abs(xi) * 1e3)
-            for t, xi in zip(tau, xs, strict=True)
+            tau[i] + f * math.copysign(1.0, xs[i]) * min(1.0, abs(xs[i]) * 1e3) for i in range(4)
         ]
 
     if settings.gravity_compensation > 0.0 and m.tilt is not None:

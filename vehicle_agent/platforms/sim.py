@@ -17,11 +17,11 @@ from protocol.mission import Mission, MissionLeg
 from protocol.potentials import LinePotential
 from protocol.vehicle import VehicleParams
 from transport import Callbacks, Handle
+from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Halt
 from vehicle_agent.control.legs import LegFeed, drive_leg
 from vehicle_agent.control.manual import ManualInput
 from vehicle_agent.estimation.rows import RowPattern
-from vehicle_agent.model.energy import battery_power_w, wheel_speeds
 from vehicle_agent.platforms.base import Photo, PlatformTelemetry, settled
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
@@ -52,11 +52,13 @@ class SimPlatform:
         camera: CameraModel | None = None,
         align_steering_rad: float | None = 0.05,
         row_camera: bool = True,
+        accelerated: bool = True,
     ) -> None:
         """`align_steering_rad`: a leg begun at rest first steers to within this of its
         references (None: drive at once); see `Scenario.align_steering_rad`. `row_camera`:
         lane legs follow the rows of `world` as sown, seen by the crop-row camera (the
-        world's rows without drift are taken as the plan's)."""
+        world's rows without drift are taken as the plan's). `accelerated`: False runs the
+        pure-Python modules even where the compiled ones are built (`vehicle_agent.accel`)."""
         scenario = Scenario(
             duration_s=_MAX_S,
             seed=seed,
@@ -70,9 +72,11 @@ class SimPlatform:
         if row_camera and world.row_spacing is not None and world.row_offsets:
             planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
             rows = (world, planned)
-        self.sim = Simulation(scenario, params, stop_last=False, rows=rows)
+        self.sim = Simulation(scenario, params, stop_last=False, rows=rows, accelerated=accelerated)
         self.params = self.sim.params
         self.energy_j = 0.0  # drawn from the battery since the start (the motor model's)
+        # compiled with the simulator when it is (a per-tick sum)
+        self._energy = accel.load("energy", accelerated=self.sim.implementation == "compiled")
         self.legs = LegFeed(self.sim, first.seq, lambda: self.time)
         self.world = world
         self.camera = camera or CameraModel()
@@ -117,9 +121,11 @@ class SimPlatform:
         self._k += 1
         if st.kin is not None:  # the tick's power: its voltages at its starting wheel speeds
             k = st.kin
-            phidot = wheel_speeds(k.x, k.upsilon, st.p1, self.params.r_w)
-            self.energy_j += battery_power_w(sim.diag[-1][1:5], phidot, self.params) * sim.dt
-        self._ticked(self.time)
+            en = self._energy
+            phidot = en.wheel_speeds(k.x, k.upsilon, st.p1, self.params.r_w)
+            self.energy_j += en.battery_power_w(sim.diag[-1][1:5], phidot, self.params) * sim.dt
+        if len(self._ticked):  # the rehearsal listens to none
+            self._ticked(self.time)
 
     def on_tick(self, fn: Callable[[float], None]) -> Handle:
         """Call `fn` with the time [s] after every control tick (the agent publishes from it)."""
