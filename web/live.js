@@ -35,6 +35,8 @@ async function register(ev) {
     );
     $("vehicle-form").reset();
     await loadVehicles();
+    // shown only now: brought into view (the list above has just grown)
+    $("vehicle-created").scrollIntoView({ block: "nearest" });
   } catch (e) {
     for (const d of Array.isArray(e.detail) ? e.detail : []) {
       const p = document.querySelector(`#vehicle-form .error[data-for="${d.loc[d.loc.length - 1]}"]`) || $("vehicle-error");
@@ -161,7 +163,8 @@ function moveVehicle(w, t) {
       alt: `vehicle ${w.vehicle}`,
       icon: L.divIcon({ className: "vehicle", html: "<span>&#10148;</span>", iconSize: [26, 26] }),
     }).addTo(vehicleLayer);
-    w.marker.bindTooltip(w.vehicle || "vehicle", { permanent: true, direction: "right", offset: [12, 0] });
+    // "auto": to its left once it is right of the map's centre (it ran off the map's edge)
+    w.marker.bindTooltip(w.vehicle || "vehicle", { permanent: true, direction: "auto", offset: [12, 0] });
     showVehicles(); // it can be found now
   }
   w.marker.setLatLng(at);

@@ -12,11 +12,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import httpx2
 import pytest
 
-from tests.helpers.browser import ADMIN, SHOTS, Base, Console, log_in, offset, px, running_base
-from tests.helpers.photos import soil_photo
+from tests.helpers.browser import SHOTS, Base, Console, log_in, offset, px, running_base
 from tests.helpers.rasters import checker_geotiff
 
 from .test_ui import CONTRAST_JS
@@ -49,28 +47,9 @@ def _heartbeat(base: Base, creds: dict[str, Any], reasons: tuple[str, ...] = ())
 def _telemetry(
     base: Base, creds: dict[str, Any], *, battery: float, at: tuple[float, float] = (2.0, 2.0)
 ) -> None:
-    """The vehicle's telemetry with its state of charge, over the app's router for a second
-    (the router may take its new credentials a moment later)."""
-    import time
+    from tests.helpers.api import telemetry
 
-    from protocol.keys import VehicleKeys
-    from protocol.messages import Telemetry
-    from tests.helpers.api import vehicle_session
-    from vehicle_agent.link.agent_link import AgentLink
-
-    session = vehicle_session(base.settings, creds)
-    link = AgentLink(session, VehicleKeys(base.settings.farm, creds["zenoh_user"]))
-    try:
-        for k in range(10):
-            link.publish(Telemetry(
-                t=0.1 * k, mode="running", x=at[0], y=at[1], theta=0.0, speed=0.0,
-                beta=(0.0,) * 4, phidot=(0.0,) * 4, torque=(0.0,) * 4, kd=20.0, p_i=0.0,
-                gps_ok=True, position_sigma=0.01, battery=battery,
-            ))  # fmt: skip
-            time.sleep(0.1)
-    finally:
-        link.close()
-        session.close()
+    telemetry(base.settings, creds, battery=battery, at=at)
 
 
 def _fields(base: Base) -> dict[str, Any]:
@@ -83,21 +62,10 @@ def _fields(base: Base) -> dict[str, Any]:
 
 def _job(base: Base, field_id: str) -> dict[str, Any]:
     """A job on the field for vehicle av01, with photos at its first two samples."""
-    job = base.call("/api/v1/jobs", {
+    return base.photographed_job({
         "field_id": field_id, "row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
         "sampling": {"spacing_m": 8.0, "every_lanes": 4}, "vehicle_id": "av01",
         "name": "spring survey"})  # fmt: skip
-    plan = base.call(f"/api/v1/jobs/{job['id']}/plan")
-    samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"][:2]
-    for k, sample in enumerate(samples):
-        r = httpx2.post(
-            f"{base.url}/api/v1/jobs/{job['id']}/photos",
-            data={"sample_id": sample},
-            files={"file": ("p.jpg", soil_photo(green=0.05 + 0.1 * k, seed=k), "image/jpeg")},
-            headers={"Authorization": f"Bearer {ADMIN}"},
-        )
-        assert r.status_code == 201, r.text
-    return dict(job)
 
 
 def _map_centre(page: Any) -> tuple[float, float, float]:

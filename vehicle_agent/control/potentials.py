@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Final
 
 from protocol.geometry import wrap_angle
 from protocol.potentials import (
@@ -25,7 +26,7 @@ from protocol.vehicle import VehicleParams
 Gradient = tuple[float, float, float]
 Layout = tuple[tuple[float, float], ...]
 
-TWO_PI = 2.0 * math.pi
+TWO_PI: Final = 2.0 * math.pi
 
 
 _LAYOUTS: dict[int, tuple[VehicleParams, Layout]] = {}
@@ -184,7 +185,10 @@ def _line(
     # wheel's term instead left a plateau facing against the line: the left and right wheels,
     # each more than the cap from its lane on opposite sides, cancel in both force and torque.)
     se = se2 = sd = sed = 0.0  # sums of e_i, e_i^2, de_i/dtheta, e_i de_i/dtheta
-    for (kappa, gamma), delta in zip(layout, spec.lane_offsets, strict=True):
+    offs: tuple[float, ...] = spec.lane_offsets  # boxed once: indexed by a variable
+    for i in range(n):  # indices, not zip(strict=True): compiled, that zip is slow
+        kappa, gamma = layout[i]
+        delta = offs[i]
         a = th + gamma - h
         e = lateral + kappa * math.sin(a) - delta
         de = kappa * math.cos(a)
@@ -236,7 +240,10 @@ def _arc(
         n = len(layout)
         se = se2 = 0.0
         sx = sy = st = sex = sey = set_ = 0.0  # sums of grad e_i and of e_i grad e_i
-        for (kappa, gamma), delta in zip(layout, spec.offsets, strict=True):
+        offs: tuple[float, ...] = spec.offsets
+        for i in range(n):  # indices, not zip(strict=True), as in _line
+            kappa, gamma = layout[i]
+            delta = offs[i]
             a = th + gamma
             wx, wy = rx + kappa * math.cos(a), ry + kappa * math.sin(a)
             w = math.hypot(wx, wy)

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -34,7 +35,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent.model.kinematics import PAIR_12, Kin, geometry_of, kinematics
 
 Array = NDArray[np.float64]
-GRAVITY = 9.81
+GRAVITY: Final = 9.81
 
 
 @dataclass(frozen=True)
@@ -219,7 +220,9 @@ def drive_at_rest(
     vm = mc.v_max
     xv = 0.0
     xabs = 0.0
-    for xi, v in zip(kin.x, volts, strict=True):
+    xs: tuple[float, ...] = kin.x  # boxed once (compiled, a fixed-length one re-boxes)
+    for i in range(4):  # indices, not zip(strict=True): compiled, that zip is slow
+        xi, v = xs[i], volts[i]
         xv += xi * (vm if v > vm else (-vm if v < -vm else v))
         xabs += abs(xi)
     drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
