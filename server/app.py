@@ -13,7 +13,7 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from anyio import CapacityLimiter, to_thread
+from anyio import to_thread
 from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
@@ -39,7 +39,7 @@ from server.api.routes import (
 )
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
-from server.core.db import make_engine, migrate, pool_size_for, session_factory
+from server.core.db import DatabasePing, make_engine, migrate, pool_size_for, session_factory
 from server.core.security import LoginLimiter
 from server.files import create_private, private_dir
 from server.jobs import restore
@@ -199,7 +199,7 @@ def create_app(settings: Settings, *, rehearser: Rehearser | None = None) -> Fas
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
-            state.health_threads = CapacityLimiter(2)
+            state.db_ping = DatabasePing(engine)
             state.plans = PlanPool(
                 workers=settings.plan_workers,
                 queue=settings.plan_queue,

@@ -72,11 +72,7 @@ class JobRow(Base):
     name: Mapped[str] = mapped_column(String(200), default="")
     status: Mapped[str] = mapped_column(String(16), default="draft", index=True)
     spec: Mapped[dict[str, Any]] = mapped_column()  # the JobCreate as given
-    # the mission and its GeoJSON are megabytes on a large field: loaded only by what returns
-    # or drives them; listings and event streams read the counts and ids below
-    mission: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
     stats: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
-    plan_geojson: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
     mission_id: Mapped[str | None] = mapped_column(String(64), nullable=True, index=True)
     frame: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)  # its LocalFrame
     legs_total: Mapped[int] = mapped_column(Integer, default=0)
@@ -90,6 +86,11 @@ class JobRow(Base):
     updated_at: Mapped[datetime] = mapped_column(
         DateTime(timezone=True), default=_now, onupdate=_now
     )
+    # the mission and its GeoJSON are megabytes on a large field: loaded only by what returns
+    # or drives them; listings and event streams read the counts and ids above. Last (on
+    # SQLite, migration 0005): a column after them would be read through their pages
+    mission: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
+    plan_geojson: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True, deferred=True)
 
 
 class PhotoRow(Base):

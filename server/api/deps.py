@@ -5,21 +5,23 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import secrets
-from collections.abc import Coroutine, Iterator
-from dataclasses import dataclass
+import time
+from collections.abc import AsyncIterator, Coroutine
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
-from anyio import CapacityLimiter
+from anyio import CancelScope
 from fastapi import Depends, HTTPException, Query, Request, status
 from fastapi.responses import Response
 from fastapi.security import OAuth2PasswordBearer
 from pydantic import BaseModel
 from sqlalchemy import Engine
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy.orm import Session, SessionTransaction, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
 from server.bridge import Bridge
 from server.core.config import Settings
+from server.core.db import DatabasePing
 from server.core.security import LoginLimiter, decode_access_token
 from server.crud import get_user_by_id
 from server.models import User
@@ -30,6 +32,27 @@ from server.zenoh_access import RouterHost
 if TYPE_CHECKING:  # the view loads viser, which a server without one must not import
     from server.rehearsal import Rehearsals
     from server.viewer import BaseView
+
+
+class UserCache:
+    """Users by id for `ttl_s`: a burst of requests with one token looks its user up once; a
+    user deleted or changed in the database is seen within `ttl_s`. Used from the event loop
+    only (the auth dependencies), so it needs no lock."""
+
+    def __init__(self, *, ttl_s: float = 1.0, max_users: int = 1000) -> None:
+        self.ttl_s, self.max_users = ttl_s, max_users
+        self._users: dict[str, tuple[float, User]] = {}
+
+    def get(self, user_id: str) -> User | None:
+        hit = self._users.get(user_id)
+        if hit is None or time.monotonic() >= hit[0]:
+            return None
+        return hit[1]
+
+    def put(self, user_id: str, user: User) -> None:
+        if len(self._users) >= self.max_users:  # many tokens at once: start again
+            self._users.clear()
+        self._users[user_id] = (time.monotonic() + self.ttl_s, user)
 
 
 @dataclass
@@ -45,8 +68,9 @@ class AppState:
     tiles: MBTiles | None = None  # the offline base map, when given one
     plans: PlanPool | None = None  # the planning workers (server/workers.py)
     rehearsals: Rehearsals | None = None  # when the composition root gave a rehearser
-    # /health's own threads (made on start: a limiter belongs to the event loop)
-    health_threads: CapacityLimiter | None = None
+    # /health's check of the database (made on start: its limiter belongs to the event loop)
+    db_ping: DatabasePing | None = None
+    users: UserCache = field(default_factory=UserCache)
 
 
 @dataclass(frozen=True)
@@ -65,7 +89,8 @@ class Principal:
 oauth2 = OAuth2PasswordBearer(tokenUrl="/api/v1/auth/token", auto_error=False)
 
 
-def get_state(request: Request) -> AppState:
+async def get_state(request: Request) -> AppState:
+    # async: a sync dependency is a trip to the thread pool for each request
     state: AppState = request.app.state.agbot
     return state
 
@@ -106,9 +131,32 @@ async def until_gone(request: Request, work: Coroutine[Any, Any, T]) -> T:
             task.cancel()
 
 
-def get_session(state: StateDep) -> Iterator[Session]:
-    with state.sessions() as s, s.begin():
+async def get_session(state: StateDep) -> AsyncIterator[Session]:
+    """A session in a transaction, committed when the endpoint returns (rolled back if it
+    raises). Made on the event loop (it connects only at its first query) and ended in one
+    trip to the thread pool, shielded: a cancelled request still gives its connection back.
+    A sync generator would cost two trips, one to enter it and one to leave it."""
+    s = state.sessions()
+    tx = s.begin()
+    try:
         yield s
+    except BaseException:
+        with CancelScope(shield=True):
+            await run_in_threadpool(_end_session, s, tx, commit=False)
+        raise
+    with CancelScope(shield=True):
+        await run_in_threadpool(_end_session, s, tx, commit=True)
+
+
+def _end_session(s: Session, tx: SessionTransaction, *, commit: bool) -> None:
+    try:
+        if tx.is_active:  # a route may have closed its session early (the plan routes)
+            if commit:
+                tx.commit()
+            else:
+                tx.rollback()
+    finally:
+        s.close()
 
 
 # closed (committed) when the endpoint returns, not when the response is sent: a streamed
@@ -125,20 +173,20 @@ def _unauthorized(detail: str) -> HTTPException:
     )
 
 
-def get_principal(state: StateDep, s: SessionDep, token: TokenDep) -> Principal:
-    return _principal(state, s, token)
+async def get_principal(state: StateDep, token: TokenDep) -> Principal:
+    return await _principal(state, token)
 
 
-def get_principal_or_query(
-    request: Request, state: StateDep, s: SessionDep, token: TokenDep
-) -> Principal:
+async def get_principal_or_query(request: Request, state: StateDep, token: TokenDep) -> Principal:
     """As `get_principal`, or the token in the `access_token` query: for the routes a
     browser reads without headers (an EventSource, a map's tile images) only; elsewhere a
     token in a URL would end up in logs and histories."""
-    return _principal(state, s, token or request.query_params.get("access_token"))
+    return await _principal(state, token or request.query_params.get("access_token"))
 
 
-def _principal(state: AppState, s: Session, token: str | None) -> Principal:
+async def _principal(state: AppState, token: str | None) -> Principal:
+    # on the event loop: the admin token and a JWT are checked without a thread; the user
+    # is looked up on the thread pool, or found in the cache of the last second
     if not token:
         raise _unauthorized("not authenticated: log in at /api/v1/auth/token")
     admin = state.settings.admin_token
@@ -147,10 +195,19 @@ def _principal(state: AppState, s: Session, token: str | None) -> Principal:
     claims = decode_access_token(token, key=state.jwt_key)
     if claims is None:
         raise _unauthorized("the token is invalid or has expired")
-    user = get_user_by_id(s, user_id=str(claims["sub"]))
+    user_id = str(claims["sub"])
+    user = state.users.get(user_id)
     if user is None:
-        raise _unauthorized("the token's user no longer exists")
+        user = await run_in_threadpool(_user, state.sessions, user_id)
+        if user is None:
+            raise _unauthorized("the token's user no longer exists")
+        state.users.put(user_id, user)
     return Principal(user.username, user.role, user)
+
+
+def _user(sessions: sessionmaker[Session], user_id: str) -> User | None:
+    with sessions() as s:
+        return get_user_by_id(s, user_id=user_id)
 
 
 CurrentUser = Annotated[Principal, Depends(get_principal)]

@@ -3,13 +3,16 @@ the schema by Alembic migrations (`server/migrations`), applied on start."""
 
 from __future__ import annotations
 
+import asyncio
 import os
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from anyio import CapacityLimiter, to_thread
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.orm import Session, sessionmaker
 
 MIGRATIONS = Path(__file__).resolve().parents[1] / "migrations"
@@ -67,3 +70,36 @@ def session_factory(engine: Engine) -> sessionmaker[Session]:
 def transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
     with factory() as s, s.begin():
         yield s
+
+
+class DatabasePing:
+    """Whether the database answers (`SELECT 1`), for /health: on threads of its own (a
+    burst of requests holding the routes' threads must not make the server look dead), one
+    ping in flight shared by the requests that wait on it, and an answer good for `fresh_s`:
+    a monitor polling at 20 Hz costs a query every `fresh_s`, not one a request."""
+
+    def __init__(self, engine: Engine, *, threads: int = 2, fresh_s: float = 0.25) -> None:
+        self.engine, self.fresh_s = engine, fresh_s
+        self._threads = CapacityLimiter(threads)  # made on the event loop it is used from
+        self._ok_at: float | None = None
+        self._flight: asyncio.Future[None] | None = None
+
+    async def check(self) -> None:
+        """Returns when the database has answered within `fresh_s`; raises what it raised."""
+        if self._ok_at is not None and time.monotonic() - self._ok_at < self.fresh_s:
+            return
+        if self._flight is None:
+            self._flight = asyncio.ensure_future(self._ping())
+        # shielded: a request that goes away does not cancel the others' ping
+        await asyncio.shield(self._flight)
+
+    async def _ping(self) -> None:
+        try:
+            await to_thread.run_sync(self._select_1, limiter=self._threads)
+            self._ok_at = time.monotonic()
+        finally:
+            self._flight = None
+
+    def _select_1(self) -> None:
+        with self.engine.connect() as conn:
+            conn.execute(text("SELECT 1"))

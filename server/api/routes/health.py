@@ -1,10 +1,9 @@
 from __future__ import annotations
 
+import functools
 from importlib.metadata import PackageNotFoundError, version
 
-from anyio import to_thread
 from fastapi import APIRouter
-from sqlalchemy import Engine, text
 
 from server.api.deps import AdminUser, StateDep
 from server.schemas import Health, Metrics
@@ -12,23 +11,23 @@ from server.schemas import Health, Metrics
 router = APIRouter(tags=["health"])
 
 
-def _ping(engine: Engine) -> None:
-    with engine.connect() as conn:
-        conn.execute(text("SELECT 1"))
+@functools.cache
+def _version() -> str:
+    # once: reading the package's metadata is a scan of site-packages, a millisecond or more
+    try:
+        return version("agbot")
+    except PackageNotFoundError:
+        return "unknown"
 
 
 @router.get("/health")
 async def health(state: StateDep) -> Health:
-    # on threads of its own: a burst of requests holding the routes' threads must not make
-    # the server look dead
-    await to_thread.run_sync(_ping, state.engine, limiter=state.health_threads)
-    try:
-        v = version("agbot")
-    except PackageNotFoundError:
-        v = "unknown"
+    # async and no thread of the routes' pool: /health answers while they are all busy
+    assert state.db_ping is not None, "the database ping starts with the app"
+    await state.db_ping.check()
     return Health(
         status="ok",
-        version=v,
+        version=_version(),
         database=state.engine.dialect.name,
         zenoh="client" if state.settings.zenoh_connect else "router",
         viewer_port=state.settings.viser_port,

@@ -3,6 +3,8 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response
+from pydantic import TypeAdapter
+from starlette.concurrency import run_in_threadpool
 
 from server import jobs, weeds
 from server.api.deps import (
@@ -15,9 +17,11 @@ from server.api.deps import (
     plans,
     until_gone,
 )
+from server.core.db import transaction
 from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+JOB_LIST = TypeAdapter(list[JobPublic])
 
 
 @router.post("/preview", response_model=JobPreview)
@@ -42,16 +46,23 @@ async def create_job(
     return await as_json(await until_gone(request, plan), status_code=201)
 
 
-@router.get("")
-def list_jobs(
-    s: SessionDep,
+@router.get("", response_model=list[JobPublic])
+async def list_jobs(
     state: StateDep,
     _: CurrentUser,
     status: JobStatus | None = None,
     offset: Offset = 0,
     limit: Limit = 100,
-) -> list[JobPublic]:
-    return jobs.read_jobs(s, bridge=state.bridge, status=status, offset=offset, limit=limit)
+) -> Response:
+    """The jobs, oldest first. Read and rendered in one trip to the thread pool: what a UI
+    polls, so a sync route's three (its session in and out, the route) add up under load."""
+
+    def read() -> bytes:
+        with transaction(state.sessions) as s:
+            rows = jobs.read_jobs(s, bridge=state.bridge, status=status, offset=offset, limit=limit)
+            return JOB_LIST.dump_json(rows)
+
+    return Response(await run_in_threadpool(read), media_type="application/json")
 
 
 @router.get("/{job_id}")
