@@ -19,6 +19,7 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session, SessionTransaction, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
+from server.api.watch import RowWatch
 from server.bridge import Bridge
 from server.core.config import Settings
 from server.core.db import DatabasePing
@@ -71,6 +72,8 @@ class AppState:
     # /health's check of the database (made on start: its limiter belongs to the event loop)
     db_ping: DatabasePing | None = None
     users: UserCache = field(default_factory=UserCache)
+    # the job rows the event streams follow, one poll a job (made with the first stream)
+    job_rows: RowWatch[Any] | None = None
 
 
 @dataclass(frozen=True)

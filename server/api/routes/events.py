@@ -26,7 +26,8 @@ from geo import Projector
 from protocol.messages import Event, Telemetry
 from protocol.mission import LocalFrame
 from server import crud
-from server.api.deps import AppState, QueryTokenUser, SessionDep, StateDep
+from server.api.deps import AppState, QueryTokenUser, StateDep
+from server.api.watch import RowWatch
 from server.bridge import Bridge
 from server.jobs import FINAL, commands_for, job_stops, legs_total, vehicle_progress
 
@@ -85,22 +86,32 @@ def _live(seen: _Seen, bridge: Bridge) -> tuple[str, int]:
     return live if live is not None else (seen.status, seen.legs_done)
 
 
+def _watch(state: AppState) -> RowWatch[_Seen]:
+    """The app's watch of the rows its streams follow (made with the first stream)."""
+    if state.job_rows is None:
+        sessions = state.sessions
+        state.job_rows = RowWatch(lambda job_id: _read(sessions, job_id), period_s=STATUS_PERIOD_S)
+    watch: RowWatch[_Seen] = state.job_rows
+    return watch
+
+
 @router.get("/jobs/{job_id}/events", response_class=StreamingResponse)
 async def job_events(
-    job_id: str, request: Request, s: SessionDep, state: StateDep, _: QueryTokenUser
+    job_id: str, request: Request, state: StateDep, _: QueryTokenUser
 ) -> StreamingResponse:
-    if crud.get_job(s, job_id=job_id) is None:
+    # the first read is the stream's own (a 404 before any stream), off the event loop
+    first = await asyncio.to_thread(_read, state.sessions, job_id)
+    if first is None:
         raise HTTPException(status_code=404, detail=f"no job {job_id}")
+    watch = _watch(state)
 
     async def stream() -> AsyncIterator[str]:
         # telemetry and alerts are pushed by the bridge as they arrive (a queue per stream);
-        # progress comes from the bridge's memory; the row from the database only every
-        # STATUS_PERIOD_S, off the event loop
+        # progress comes from the bridge's memory; the row from the database every
+        # STATUS_PERIOD_S, one read for all the streams of the job (RowWatch)
         loop = asyncio.get_running_loop()
         pushed: asyncio.Queue[Telemetry | Event] = asyncio.Queue(maxsize=QUEUE)
-        row = await asyncio.to_thread(_read, state.sessions, job_id)
-        if row is None:
-            return
+        row = first
         vehicle = row.vehicle
         projector = (
             Projector.from_frame(LocalFrame.model_validate(row.frame)) if row.frame else None
@@ -128,21 +139,24 @@ async def job_events(
             kind = "telemetry_lost" if on else "clear"
             return _sse("alert", {"t": 0.0, "kind": kind, "detail": detail, "seq": None})
 
+        watched = watch.join(job_id)
         try:
+            seen_reads = watched.reads  # only reads newer than the stream's own
             last: tuple[str, int, tuple[str, ...]] | None = None
             last_rehearsal: dict[str, Any] | None = None
             heard, lost = loop.time(), False  # the stream's start counts as heard
-            row_at = loop.time() + STATUS_PERIOD_S
             # the alerts so far, then each as it comes
             backlog = [e for e in state.bridge.events.get(vehicle or "", ()) if e.kind in ALERTS]
             for ev in backlog if row.status in ("running", "paused") else []:
                 yield _sse("alert", ev.model_dump(mode="json"))
             while not await request.is_disconnected():
-                if loop.time() >= row_at:
-                    fresh = await asyncio.to_thread(_read, state.sessions, job_id)
-                    if fresh is None:
+                if watched.reads != seen_reads:
+                    seen_reads = watched.reads
+                    if watched.error is not None:
+                        raise watched.error
+                    if watched.row is None:
                         return
-                    row, row_at = fresh, loop.time() + STATUS_PERIOD_S
+                    row = watched.row
                     rehearsal = _rehearsal(state, job_id)
                     if rehearsal is not None and rehearsal != last_rehearsal:
                         last_rehearsal = rehearsal
@@ -180,6 +194,7 @@ async def job_events(
                 elif msg.kind in ALERTS:
                     yield _sse("alert", msg.model_dump(mode="json"))
         finally:
+            watch.leave(watched)
             listening.remove()
 
     return StreamingResponse(
