@@ -14,8 +14,8 @@ two rounds of the supervisor shows the vehicle's progress without storing it.
 from __future__ import annotations
 
 import logging
-from collections.abc import Collection
-from typing import Any
+from collections.abc import Callable, Collection
+from typing import Any, TypeVar
 
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
@@ -29,13 +29,14 @@ from server.core.db import transaction
 from server.errors import ConflictError, InvalidInputError, found
 from server.models import JobRow, aware, new_id
 from server.photos import PhotoStore
-from server.planning import PlanInput, PlanOutput, make_plan
-from server.schemas import JobCommandName, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
+from server.planning import PlanInput, PlanOutput, make_plan, make_preview
+from server.schemas import JobCommandName, JobCreate, JobPublic, JobStatus, JobUpdate
 from server.stored import mission_of, planned
 from server.weeds import prior_of_job
 from server.workers import PlanPool
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 # command -> (the states it may be given in, the state it leads to)
 TRANSITIONS: dict[JobCommandName, tuple[frozenset[str], str]] = {
@@ -117,9 +118,10 @@ async def make_plan_off_loop(
     *,
     photos: PhotoStore,
     run: str | None = None,
-) -> tuple[PlanInput, PlanOutput]:
-    """The plan of `body`, made by the planning pool: the database read in a short session
-    first, none held while it plans (BusyError when the pool is full)."""
+    task: Callable[[PlanInput], T],
+) -> tuple[PlanInput, T]:
+    """`task` (make_plan, or make_preview) of `body` done by the planning pool: the database read
+    in a short session first, none held while it plans (BusyError when the pool is full)."""
 
     # the planner's own deadline a little before the pool's kill: its error names the stage
     limits = PlanLimits(time_budget_s=0.9 * pool.budget_s)
@@ -130,17 +132,18 @@ async def make_plan_off_loop(
 
     inp = await run_in_threadpool(read)
     try:
-        return inp, await pool.run(make_plan, inp)
+        return inp, await pool.run(task, inp)
     except FieldError as e:
         raise input_error(e) from None
 
 
 async def preview_job(
     sessions: sessionmaker[Session], pool: PlanPool, body: JobCreate, *, photos: PhotoStore
-) -> JobPreview:
-    """The plan `create_job` would make, not stored."""
-    _, out = await make_plan_off_loop(sessions, pool, body, photos=photos)
-    return JobPreview(stats=out.stats, plan=out.geojson)
+) -> bytes:
+    """The plan `create_job` would make, not stored: its JobPreview as JSON, rendered by the
+    worker (server.planning.make_preview)."""
+    _, answer = await make_plan_off_loop(sessions, pool, body, photos=photos, task=make_preview)
+    return answer
 
 
 async def create_job(
@@ -149,7 +152,9 @@ async def create_job(
     """A job planned at once (its answer carries the plan's statistics); the row is written
     once the plan is made, in a transaction of its own."""
     job_id = new_id()
-    inp, out = await make_plan_off_loop(sessions, pool, body, photos=photos, run=job_id)
+    inp, out = await make_plan_off_loop(
+        sessions, pool, body, photos=photos, run=job_id, task=make_plan
+    )
 
     def store() -> JobPublic:
         with transaction(sessions) as s:

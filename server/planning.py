@@ -13,7 +13,7 @@ from planner.sampling import Prior
 from protocol.mission import Mission
 from protocol.plan import CropSpec, FieldInput, PlanOptions, SamplingSpec
 from protocol.vehicle import VehicleParams
-from server.schemas import JobCreate
+from server.schemas import JobCreate, JobPreview
 
 
 @dataclass(frozen=True)
@@ -103,3 +103,11 @@ def make_plan(inp: PlanInput) -> PlanOutput:
         stats=with_energy(mission.stats.model_dump(mode="json")),
         geojson=plan_geojson(made),
     )
+
+
+def make_preview(inp: PlanInput) -> bytes:
+    """The worker's task for a preview: the answer itself, JobPreview's JSON. It is megabytes
+    on a large field: rendered (and then sent as bytes) here, not by the server, where a dump
+    or an unpickling of that size holds the GIL and stalls its event loop for as long."""
+    out = make_plan(inp)
+    return JobPreview(stats=out.stats, plan=out.geojson).model_dump_json().encode()

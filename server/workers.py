@@ -113,8 +113,11 @@ class PlanPool:
         finally:
             loop.remove_reader(recv.fileno())
             recv.close()
-            _stop(proc)
+            # waiting for the worker's exit (a 50 ha plan's process takes a while to tear
+            # down) is not the event loop's work: /health would wait as long. It is no
+            # longer close()'s to stop from here on
             self._procs.discard(proc)
+            await asyncio.to_thread(_stop, proc)
 
     def close(self) -> None:
         """Kill whatever still runs (the server is stopping)."""

@@ -33,7 +33,7 @@ async def preview_job(
     client goes away."""
     s.close()  # the request's session was for the login: planning holds no connection
     plan = jobs.preview_job(state.sessions, plans(state), body, photos=state.bridge.photos)
-    return await as_json(await until_gone(request, plan))
+    return Response(await until_gone(request, plan), media_type="application/json")
 
 
 @router.post("", status_code=201, response_model=JobPublic)
