@@ -228,8 +228,12 @@ def legs_total(job: JobRow) -> int:
 def read_jobs(
     s: Session, *, bridge: Bridge, status: JobStatus | None, offset: int, limit: int
 ) -> list[JobPublic]:
-    jobs = crud.list_jobs(s, status=status, offset=offset, limit=limit)
-    return [public(j, progress=live_progress(j, bridge), bridge=bridge) for j in jobs]
+    return publish(crud.list_jobs(s, status=status, offset=offset, limit=limit), bridge=bridge)
+
+
+def publish(rows: list[JobRow], *, bridge: Bridge) -> list[JobPublic]:
+    """The jobs as the API shows them, with their vehicles' progress and stops now."""
+    return [public(j, progress=live_progress(j, bridge), bridge=bridge) for j in rows]
 
 
 def read_job(s: Session, *, job_id: str, bridge: Bridge) -> JobPublic:

@@ -21,11 +21,12 @@ from starlette.concurrency import run_in_threadpool
 
 from server.api.watch import RowWatch
 from server.bridge import Bridge
+from server.changes import ReadCache
 from server.core.config import Settings
 from server.core.db import DatabasePing
 from server.core.security import LoginLimiter, decode_access_token
 from server.crud import get_user_by_id
-from server.models import User
+from server.models import JobRow, User
 from server.tiles import MBTiles
 from server.workers import PlanPool
 from server.zenoh_access import RouterHost
@@ -74,6 +75,8 @@ class AppState:
     users: UserCache = field(default_factory=UserCache)
     # the job rows the event streams follow, one poll a job (made with the first stream)
     job_rows: RowWatch[Any] | None = None
+    # GET /jobs's rows, read again once a write is committed (server/changes.py)
+    job_lists: ReadCache[list[JobRow]] = field(default_factory=ReadCache)
 
 
 @dataclass(frozen=True)

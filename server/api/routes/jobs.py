@@ -6,7 +6,7 @@ from fastapi import APIRouter, Query, Request, Response
 from pydantic import TypeAdapter
 from starlette.concurrency import run_in_threadpool
 
-from server import jobs, weeds
+from server import crud, jobs, weeds
 from server.api.deps import (
     CurrentUser,
     Limit,
@@ -55,12 +55,19 @@ async def list_jobs(
     limit: Limit = 100,
 ) -> Response:
     """The jobs, oldest first. Read and rendered in one trip to the thread pool: what a UI
-    polls, so a sync route's three (its session in and out, the route) add up under load."""
+    polls, so a sync route's three (its session in and out, the route) add up under load.
+    The rows are read again only once something was written (server.changes); the
+    vehicles' progress is looked up for each answer."""
 
     def read() -> bytes:
-        with transaction(state.sessions) as s:
-            rows = jobs.read_jobs(s, bridge=state.bridge, status=status, offset=offset, limit=limit)
-            return JOB_LIST.dump_json(rows)
+        key = (status, offset, limit)
+        rows = state.job_lists.get(key)
+        if rows is None:
+            begun = state.job_lists.begin()
+            with transaction(state.sessions) as s:
+                rows = crud.list_jobs(s, status=status, offset=offset, limit=limit)
+            state.job_lists.put(key, begun, rows)
+        return JOB_LIST.dump_json(jobs.publish(rows, bridge=state.bridge))
 
     return Response(await run_in_threadpool(read), media_type="application/json")
 
