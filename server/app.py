@@ -13,7 +13,7 @@ from contextlib import ExitStack, asynccontextmanager, contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from anyio import to_thread
+from anyio import CapacityLimiter, to_thread
 from fastapi import APIRouter, FastAPI
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.staticfiles import StaticFiles
@@ -57,6 +57,10 @@ if TYPE_CHECKING:
     from server.viewer import BaseView
 
 API = "/api/v1"
+# GET /jobs's threads: under bench.load's 50 clients (SQLite, one run each, load average 3.7
+# to 5.7) 4 gave /health p99 22 ms and GET /jobs p99 84 ms, 8 gave 119 and 183 ms, the
+# routes' 40 threads 124 and 132 ms; 2 and 1 gave fewer answers a second
+LIST_THREADS = 4
 WEB = Path(__file__).resolve().parents[1] / "web"
 log = logging.getLogger(__name__)
 
@@ -200,6 +204,7 @@ def create_app(settings: Settings, *, rehearser: Rehearser | None = None) -> Fas
                 router=router,
             )
             state.db_ping = DatabasePing(engine)
+            state.list_threads = CapacityLimiter(LIST_THREADS)
             state.plans = PlanPool(
                 workers=settings.plan_workers,
                 queue=settings.plan_queue,

@@ -10,7 +10,7 @@ from collections.abc import AsyncIterator, Coroutine
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Annotated, Any, TypeVar
 
-from anyio import CancelScope
+from anyio import CancelScope, CapacityLimiter
 from fastapi import Depends, HTTPException, Query, Request, status
 from fastapi.responses import Response
 from fastapi.security import OAuth2PasswordBearer
@@ -77,6 +77,9 @@ class AppState:
     job_rows: RowWatch[Any] | None = None
     # GET /jobs's rows, read again once a write is committed (server/changes.py)
     job_lists: ReadCache[list[JobRow]] = field(default_factory=ReadCache)
+    # GET /jobs's threads (made on start): few, its work is mostly the GIL's; with the 40 of
+    # the routes taking turns at it every answer waited longer, /health's with them
+    list_threads: CapacityLimiter | None = None
 
 
 @dataclass(frozen=True)

@@ -73,23 +73,32 @@ def transaction(factory: sessionmaker[Session]) -> Iterator[Session]:
 
 
 class DatabasePing:
-    """Whether the database answers (`SELECT 1`), for /health: on threads of its own (a
-    burst of requests holding the routes' threads must not make the server look dead), one
-    ping in flight shared by the requests that wait on it, and an answer good for `fresh_s`:
-    a monitor polling at 20 Hz costs a query every `fresh_s`, not one a request."""
+    """Whether the database answers (`SELECT 1`), for /health, on threads of its own (a burst
+    of requests holding the routes' threads must not make the server look dead). A request
+    is answered from the last ping if it succeeded within `stale_s`, and starts a new one
+    (one at a time, in the background) once that is over `fresh_s` old: a monitor polling
+    at 20 Hz costs a query every `fresh_s`, and waits on none while the database answers. A
+    request waits for a ping only when none succeeded within `stale_s`: the first, and any
+    after the database stopped answering (whose error it then gets)."""
 
-    def __init__(self, engine: Engine, *, threads: int = 2, fresh_s: float = 0.25) -> None:
-        self.engine, self.fresh_s = engine, fresh_s
+    def __init__(
+        self, engine: Engine, *, threads: int = 2, fresh_s: float = 0.25, stale_s: float = 1.0
+    ) -> None:
+        self.engine, self.fresh_s, self.stale_s = engine, fresh_s, stale_s
         self._threads = CapacityLimiter(threads)  # made on the event loop it is used from
         self._ok_at: float | None = None
         self._flight: asyncio.Future[None] | None = None
 
     async def check(self) -> None:
-        """Returns when the database has answered within `fresh_s`; raises what it raised."""
-        if self._ok_at is not None and time.monotonic() - self._ok_at < self.fresh_s:
-            return
-        if self._flight is None:
+        """Returns when the database has answered within `stale_s`; raises what it raised."""
+        age = time.monotonic() - self._ok_at if self._ok_at is not None else None
+        if self._flight is None and (age is None or age >= self.fresh_s):
             self._flight = asyncio.ensure_future(self._ping())
+            # a ping no request waits for still has its error retrieved (no warning)
+            self._flight.add_done_callback(lambda f: f.cancelled() or f.exception())
+        if age is not None and age < self.stale_s:
+            return
+        assert self._flight is not None
         # shielded: a request that goes away does not cancel the others' ping
         await asyncio.shield(self._flight)
 

@@ -2,9 +2,9 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+from anyio import to_thread
 from fastapi import APIRouter, Query, Request, Response
 from pydantic import TypeAdapter
-from starlette.concurrency import run_in_threadpool
 
 from server import crud, jobs, weeds
 from server.api.deps import (
@@ -54,8 +54,9 @@ async def list_jobs(
     offset: Offset = 0,
     limit: Limit = 100,
 ) -> Response:
-    """The jobs, oldest first. Read and rendered in one trip to the thread pool: what a UI
-    polls, so a sync route's three (its session in and out, the route) add up under load.
+    """The jobs, oldest first. Read and rendered in one trip to a thread (a sync route's
+    three, its session in and out and the route, add up under load), one of the few of
+    `AppState.list_threads`.
     The rows are read again only once something was written (server.changes); the
     vehicles' progress is looked up for each answer."""
 
@@ -69,7 +70,9 @@ async def list_jobs(
             state.job_lists.put(key, begun, rows)
         return JOB_LIST.dump_json(jobs.publish(rows, bridge=state.bridge))
 
-    return Response(await run_in_threadpool(read), media_type="application/json")
+    assert state.list_threads is not None, "made with the app"
+    body = await to_thread.run_sync(read, limiter=state.list_threads)
+    return Response(body, media_type="application/json")
 
 
 @router.get("/{job_id}")
