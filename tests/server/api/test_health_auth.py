@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import json
+import time
 from collections.abc import Callable
 from datetime import UTC, datetime, timedelta
 
@@ -115,3 +116,20 @@ def test_cors_answers_only_the_allowed_origins(settings_for: Callable[..., Setti
     with TestClient(create_app(settings_for())) as c:
         r = c.get("/api/v1/health", headers={"Origin": "https://farm.example"})
         assert "access-control-allow-origin" not in r.headers
+
+
+def test_a_deleted_users_token_is_refused_within_a_second(client: TestClient) -> None:
+    """Users are looked up once a second at most (server.api.deps.UserCache): a burst with
+    one token costs one query, and a user deleted is refused soon after."""
+    import sqlalchemy as sa
+
+    from server.core.db import transaction
+    from server.models import User
+
+    h = farmer(client)
+    assert client.get("/api/v1/users/me", headers=h).status_code == 200
+    with transaction(client.app.state.agbot.sessions) as s:  # type: ignore[attr-defined]
+        s.execute(sa.delete(User).where(User.username == "anna"))
+    time.sleep(1.1)
+    r = client.get("/api/v1/users/me", headers=h)
+    assert r.status_code == 401 and "no longer exists" in r.json()["detail"]
