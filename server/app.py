@@ -39,7 +39,7 @@ from server.api.routes import (
 )
 from server.bridge import Bridge, ping_key
 from server.core.config import Settings
-from server.core.db import make_engine, migrate, pool_size_for, session_factory
+from server.core.db import DatabasePing, make_engine, migrate, pool_size_for, session_factory
 from server.core.security import LoginLimiter
 from server.files import create_private, private_dir
 from server.jobs import restore
@@ -57,6 +57,10 @@ if TYPE_CHECKING:
     from server.viewer import BaseView
 
 API = "/api/v1"
+# GET /jobs's threads: under bench.load's 50 clients (SQLite, one run each, load average 3.7
+# to 5.7) 4 gave /health p99 22 ms and GET /jobs p99 84 ms, 8 gave 119 and 183 ms, the
+# routes' 40 threads 124 and 132 ms; 2 and 1 gave fewer answers a second
+LIST_THREADS = 4
 WEB = Path(__file__).resolve().parents[1] / "web"
 log = logging.getLogger(__name__)
 
@@ -218,7 +222,8 @@ def create_app(settings: Settings, *, rehearser: Rehearser | None = None) -> Fas
                 jwt_key=settings.jwt_key(),
                 router=router,
             )
-            state.health_threads = CapacityLimiter(2)
+            state.db_ping = DatabasePing(engine)
+            state.list_threads = CapacityLimiter(LIST_THREADS)
             state.plans = PlanPool(
                 workers=settings.plan_workers,
                 queue=settings.plan_queue,

@@ -2,9 +2,11 @@ from __future__ import annotations
 
 from typing import Annotated, Any
 
+from anyio import to_thread
 from fastapi import APIRouter, Query, Request, Response
+from pydantic import TypeAdapter
 
-from server import jobs, weeds
+from server import crud, jobs, weeds
 from server.api.deps import (
     CurrentUser,
     Limit,
@@ -15,9 +17,11 @@ from server.api.deps import (
     plans,
     until_gone,
 )
+from server.core.db import transaction
 from server.schemas import JobCommand, JobCreate, JobPreview, JobPublic, JobStatus, JobUpdate
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+JOB_LIST = TypeAdapter(list[JobPublic])
 
 
 @router.post("/preview", response_model=JobPreview)
@@ -29,7 +33,7 @@ async def preview_job(
     client goes away."""
     s.close()  # the request's session was for the login: planning holds no connection
     plan = jobs.preview_job(state.sessions, plans(state), body, photos=state.bridge.photos)
-    return await as_json(await until_gone(request, plan))
+    return Response(await until_gone(request, plan), media_type="application/json")
 
 
 @router.post("", status_code=201, response_model=JobPublic)
@@ -42,16 +46,33 @@ async def create_job(
     return await as_json(await until_gone(request, plan), status_code=201)
 
 
-@router.get("")
-def list_jobs(
-    s: SessionDep,
+@router.get("", response_model=list[JobPublic])
+async def list_jobs(
     state: StateDep,
     _: CurrentUser,
     status: JobStatus | None = None,
     offset: Offset = 0,
     limit: Limit = 100,
-) -> list[JobPublic]:
-    return jobs.read_jobs(s, bridge=state.bridge, status=status, offset=offset, limit=limit)
+) -> Response:
+    """The jobs, oldest first. Read and rendered in one trip to a thread (a sync route's
+    three, its session in and out and the route, add up under load), one of the few of
+    `AppState.list_threads`.
+    The rows are read again only once something was written (server.changes); the
+    vehicles' progress is looked up for each answer."""
+
+    def read() -> bytes:
+        key = (status, offset, limit)
+        rows = state.job_lists.get(key)
+        if rows is None:
+            begun = state.job_lists.begin()
+            with transaction(state.sessions) as s:
+                rows = crud.list_jobs(s, status=status, offset=offset, limit=limit)
+            state.job_lists.put(key, begun, rows)
+        return JOB_LIST.dump_json(jobs.publish(rows, bridge=state.bridge))
+
+    assert state.list_threads is not None, "made with the app"
+    body = await to_thread.run_sync(read, limiter=state.list_threads)
+    return Response(body, media_type="application/json")
 
 
 @router.get("/{job_id}")
