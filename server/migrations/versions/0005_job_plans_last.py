@@ -7,7 +7,7 @@ is found only by walking that chain, so listing three jobs read their missions' 
 
 Revision ID: 0005
 Revises: 0004
-Create Date: 2027-01-24
+Create Date: 2026-12-17
 """
 
 from __future__ import annotations
