@@ -75,6 +75,9 @@ class LegSequencer:
         self._can_fade = False
         self._stop_end: tuple[float, float, float] | None = None
         self._fade = 0.0
+        self._length = 0.0  # a line leg's path length, constant over the leg
+        self._progress_of: Estimate | None = None  # the estimate `_line_progress` last took
+        self._progress_at = 0.0
 
     @property
     def leg(self) -> DriveLeg:
@@ -93,6 +96,8 @@ class LegSequencer:
         stops = isinstance(pot, LinePotential | ArcPotential) and pot.stop_at_end
         self._stop_end = path_end(pot) if stops else None
         self._fade = pot.fade_length if isinstance(pot, LinePotential | ArcPotential) else 0.0
+        self._length = self._path_length(pot) if isinstance(pot, LinePotential) else 0.0
+        self._progress_of = None
         self._can_fade = (
             isinstance(pot, LinePotential | ArcPotential)
             and pot.stop_at_end
@@ -113,9 +118,7 @@ class LegSequencer:
             self._arc_prev = psi
             return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
         if isinstance(pot, LinePotential):
-            return self._progress(pot, (est.x, est.y, est.theta)) >= self._path_length(
-                pot
-            ) or self._stopped_near_end(est)
+            return self._line_progress(pot, est) >= self._length or self._stopped_near_end(est)
         return False
 
     def _stopped_near_end(self, est: Estimate) -> bool:
@@ -125,11 +128,19 @@ class LegSequencer:
         tol = self.leg.tolerance
         return est.speed <= tol.speed and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
 
+    def _line_progress(self, pot: LinePotential, est: Estimate) -> float:
+        """The progress along the leg's line at `est`, computed once per estimate (a tick
+        asks for it up to three times)."""
+        if est is not self._progress_of:
+            self._progress_at = self._progress(pot, (est.x, est.y, est.theta))
+            self._progress_of = est
+        return self._progress_at
+
     def _remaining(self, est: Estimate) -> float:
         """Path left to travel on a line or arc leg [m]."""
         pot = self.potential
         if isinstance(pot, LinePotential):
-            return self._path_length(pot) - self._progress(pot, (est.x, est.y, est.theta))
+            return self._length - self._line_progress(pot, est)
         if isinstance(pot, ArcPotential):
             return pot.radius * (pot.sweep - self._arc_travel)
         return 0.0

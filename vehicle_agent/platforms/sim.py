@@ -53,12 +53,15 @@ class SimPlatform:
         align_steering_rad: float | None = 0.05,
         row_camera: bool = True,
         accelerated: bool = True,
+        record: Literal["full", "path"] = "full",
     ) -> None:
         """`align_steering_rad`: a leg begun at rest first steers to within this of its
         references (None: drive at once); see `Scenario.align_steering_rad`. `row_camera`:
         lane legs follow the rows of `world` as sown, seen by the crop-row camera (the
         world's rows without drift are taken as the plan's). `accelerated`: False runs the
-        pure-Python modules even where the compiled ones are built (`vehicle_agent.accel`)."""
+        pure-Python modules even where the compiled ones are built (`vehicle_agent.accel`).
+        `record`: the simulator's logging (`Simulation`; "path": `sim.tel` only the pose and
+        speed, no diagnostics, so `telemetry()` reports no torques or gradient)."""
         scenario = Scenario(
             duration_s=_MAX_S,
             seed=seed,
@@ -72,8 +75,11 @@ class SimPlatform:
         if row_camera and world.row_spacing is not None and world.row_offsets:
             planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
             rows = (world, planned)
-        self.sim = Simulation(scenario, params, stop_last=False, rows=rows, accelerated=accelerated)
+        self.sim = Simulation(
+            scenario, params, stop_last=False, rows=rows, accelerated=accelerated, record=record
+        )
         self.params = self.sim.params
+        self._r_w = self.params.r_w
         self.energy_j = 0.0  # drawn from the battery since the start (the motor model's)
         # compiled with the simulator when it is (a per-tick sum)
         self._energy = accel.load("energy", accelerated=self.sim.implementation == "compiled")
@@ -119,11 +125,13 @@ class SimPlatform:
         st = sim.state
         sim.step(self._k)
         self._k += 1
-        if st.kin is not None:  # the tick's power: its voltages at its starting wheel speeds
+        cmd = sim.cmd
+        if st.kin is not None and cmd is not None:
+            # the tick's power: its voltages at its starting wheel speeds
             k = st.kin
             en = self._energy
-            phidot = en.wheel_speeds(k.x, k.upsilon, st.p1, self.params.r_w)
-            self.energy_j += en.battery_power_w(sim.diag[-1][1:5], phidot, self.params) * sim.dt
+            phidot = en.wheel_speeds(k.x, k.upsilon, st.p1, self._r_w)
+            self.energy_j += en.battery_power_w(cmd.volts, phidot, self.params) * sim.dt
         if len(self._ticked):  # the rehearsal listens to none
             self._ticked(self.time)
 

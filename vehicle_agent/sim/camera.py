@@ -10,6 +10,7 @@ x axis) is centred on the vehicle; PNG encoding uses zlib only.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import struct
@@ -89,8 +90,14 @@ class World:
         if not self.row_offsets:
             return None
         h = self.heading
-        along = math.cos(h) * x + math.sin(h) * y
-        across = -math.sin(h) * x + math.cos(h) * y - float(self.drift.at(along))
+        c, s = self._trig
+        along = c * x + s * y
+        if self._drift_free:  # the drift's terms all zero: at() is 0.0, angle_at() 0.0
+            across = -s * x + c * y - 0.0
+            drift_angle = 0.0
+        else:
+            across = -s * x + c * y - float(self.drift.at(along))
+            drift_angle = self.drift.angle_at(along)
         if self.row_spacing is not None:
             sp, ph = self.row_spacing, self.row_offsets[0]
             row = ph + round((across - ph) / sp) * sp
@@ -98,9 +105,19 @@ class World:
             row = min(self.row_offsets, key=lambda o: abs(o - across))
         # the row's left normal against the body's y axis: +1 driving with the rows, -1 against
         sign = 1.0 if math.cos(theta - h) >= 0.0 else -1.0
-        angle = h + self.drift.angle_at(along) - theta
+        angle = h + drift_angle - theta
         angle = (angle + math.pi / 2) % math.pi - math.pi / 2
         return sign * (row - across), angle
+
+    @functools.cached_property
+    def _trig(self) -> tuple[float, float]:
+        """cos and sin of `heading`, taken once (a row camera asks every sample)."""
+        return math.cos(self.heading), math.sin(self.heading)
+
+    @functools.cached_property
+    def _drift_free(self) -> bool:
+        d = self.drift
+        return d.offset == 0.0 and d.slope == 0.0 and d.amplitude == 0.0 and d.wavelength != 0.0
 
     def _cell_weeds(self, i: int, j: int) -> list[tuple[float, float, float]]:
         h = hashlib.blake2b(f"{self.seed}:{i}:{j}".encode(), digest_size=16).digest()

@@ -373,6 +373,7 @@ class _SegmentDriver:
             disturbances=Disturbances(slope_deg=c.slope_deg, downhill_heading=c.downhill_heading),
             row_camera=c.row_camera,
             accelerated=c.accelerated,
+            record="path",  # a leg is reduced to its pose and speed
         )
 
     @property

@@ -14,6 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from types import ModuleType
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +23,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, ControllerFn, LegRecord
 from vehicle_agent.control.legs import DriveLeg, final_leg_stops
+from vehicle_agent.control.pbc import Command
 from vehicle_agent.estimation.choose import Estimator, make_estimator
 from vehicle_agent.estimation.rows import RowFollower, RowPattern
 from vehicle_agent.estimation.simple import EstimatorConfig
@@ -40,6 +42,7 @@ from vehicle_agent.sim.sensor_suite import Noise, SensorSuite
 TELEMETRY_COLUMNS = (
     *STATE_COLUMNS, "kd", "p1", "p_i", "leg", "x_est", "y_est", "theta_est",
 )  # fmt: skip
+PATH_COLUMNS = TELEMETRY_COLUMNS[:5]  # t, x, y, theta, v: `Simulation(record="path")`'s
 DIAGNOSTIC_COLUMNS = (
     "t",
     "V1",
@@ -96,13 +99,17 @@ class Simulation(Autopilot):
         stop_last: bool = True,
         rows: tuple[World, RowPattern] | None = None,
         row_camera_hz: float = 25.0,
+        record: Literal["full", "path"] = "full",
     ) -> None:
         """`controller`: default the PBC. `accelerated`: use the compiled plant and PBC when
         they are built and fresh (`vehicle_agent.accel`); False forces pure Python.
         `stop_last`: the last leg stops at its end (False when legs are appended as they come,
         `append_leg`). `rows`: the world as sown and the rows as planned, for a crop-row camera
         (`row_camera_hz`, 1 mm and 0.1 degree noise with realistic sensors) whose measurement
-        moves `follow_rows` legs onto the real rows (`vehicle_agent.estimation.rows`)."""
+        moves `follow_rows` legs onto the real rows (`vehicle_agent.estimation.rows`).
+        `record`: "full" logs every tick's telemetry (`TELEMETRY_COLUMNS`), diagnostics and
+        the estimator's time; "path" only the telemetry's first `PATH_COLUMNS` (what the
+        rehearsal reduces a leg to), and no diagnostics (`cmd`: the last tick's command)."""
         self.scenario = scenario
         plant_mod = accel.load("plant", accelerated=accelerated)
         pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
@@ -172,6 +179,8 @@ class Simulation(Autopilot):
         self._substeps = scenario.plant_substeps
         self.tel: list[tuple[float, ...]] = []
         self.diag: list[tuple[float, ...]] = []
+        self._full = record == "full"
+        self.cmd: Command | None = None  # the last tick's
         self._row_every = max(1, round(scenario.control_hz / row_camera_hz))
         self._row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
         self._row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
@@ -181,35 +190,45 @@ class Simulation(Autopilot):
         t = k * self.dt
         state = self.state
         readings = self.sensors.sample(t, state)
-        c0 = time.perf_counter()
-        est = self.estimator.update(readings)
-        self.est_us.append((time.perf_counter() - c0) * 1e6)
+        full = self._full
+        if full:
+            c0 = time.perf_counter()
+            est = self.estimator.update(readings)
+            self.est_us.append((time.perf_counter() - c0) * 1e6)
+        else:
+            est = self.estimator.update(readings)
         cmd = self.control(t, est, state.beta, state.pair, self._row_camera(k))
-        seq = self.seq
+        self.cmd = cmd
         kin = state.kin
         assert kin is not None
         ups_p = kin.upsilon * state.p1
-        ctrl = self.ctrl
-        assert ctrl is not None
-        self.tel.append(
-            (
-                t,
-                state.x,
-                state.y,
-                state.theta,
-                abs(ups_p) * kin.sxy,
-                ups_p * kin.sigma[2],
-                *state.beta,
-                ctrl.kd,
-                state.p1,
-                ctrl.p_i,
-                seq.index,
-                est.x,
-                est.y,
-                est.theta,
+        if full:
+            seq = self.seq
+            ctrl = self.ctrl
+            assert ctrl is not None
+            self.tel.append(
+                (
+                    t,
+                    state.x,
+                    state.y,
+                    state.theta,
+                    abs(ups_p) * kin.sxy,
+                    ups_p * kin.sigma[2],
+                    *state.beta,
+                    ctrl.kd,
+                    state.p1,
+                    ctrl.p_i,
+                    seq.index,
+                    est.x,
+                    est.y,
+                    est.theta,
+                )
             )
-        )
-        self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
+            self.diag.append(
+                (t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed)
+            )
+        else:
+            self.tel.append((t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy))
         if k < self.n - 1:
             loads = self.loads_dragged if t >= self._drag_from else self.loads
             self.state = self._advance_held(
