@@ -224,9 +224,7 @@ class Simulation(Autopilot):
                     est.theta,
                 )
             )
-            self.diag.append(
-                (t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed)
-            )
+            self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         else:
             self.tel.append((t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy))
         if k < self.n - 1:
