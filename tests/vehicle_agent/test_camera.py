@@ -10,7 +10,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
-from vehicle_agent.sim.camera import CROP, WEED, CameraModel, World, png_bytes, render
+from vehicle_agent.sim.camera import (
+    CROP,
+    WEED,
+    CameraModel,
+    SowingDrift,
+    World,
+    png_bytes,
+    render,
+)
 
 
 def _green(img: np.ndarray, colour: np.ndarray) -> np.ndarray:
@@ -97,3 +105,28 @@ def test_periodic_rows_match_explicit_ones() -> None:
     periodic = World(heading=0.4, row_offsets=[0.1], row_spacing=0.25, **flat)  # type: ignore[arg-type]
     explicit = World(heading=0.4, row_offsets=[0.1 + 0.25 * k for k in range(-200, 200)], **flat)  # type: ignore[arg-type]
     assert np.array_equal(render(periodic, 30.0, -12.0, 1.0), render(explicit, 30.0, -12.0, 1.0))
+
+
+@given(
+    x=st.floats(-500.0, 500.0),
+    y=st.floats(-500.0, 500.0),
+    theta=st.floats(-7.0, 7.0),
+    heading=st.floats(-4.0, 4.0),
+)
+def test_the_row_camera_without_drift_sees_what_the_drifts_formula_gives(
+    x: float, y: float, theta: float, heading: float
+) -> None:
+    """Without drift the row camera skips the drift's terms: bit for bit what they give."""
+    world = World(heading=heading, row_offsets=[0.13], row_spacing=0.5)
+    d = SowingDrift()
+    h = heading
+    along = math.cos(h) * x + math.sin(h) * y
+    across = -math.sin(h) * x + math.cos(h) * y - float(d.at(along))
+    row = 0.13 + round((across - 0.13) / 0.5) * 0.5
+    sign = 1.0 if math.cos(theta - h) >= 0.0 else -1.0
+    angle = (h + d.angle_at(along) - theta + math.pi / 2) % math.pi - math.pi / 2
+    assert world.row_offset(x, y, theta) == (sign * (row - across), angle)
+    drifting = World(heading=heading, row_offsets=[0.13], row_spacing=0.5,
+                     drift=SowingDrift(offset=0.01))  # fmt: skip
+    seen = drifting.row_offset(x, y, theta)
+    assert seen is not None and seen[1] == angle

@@ -24,6 +24,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.model.energy import propulsion_power_w
 from vehicle_agent.platforms.sim import SimPlatform, world_for
+from vehicle_agent.sim.simulator import PATH_COLUMNS
 from vehicle_agent.sim.rehearsal import (
     RehearsalConfig,
     _LaneStats,
@@ -158,6 +159,25 @@ def test_the_compiled_chain_drives_the_legs_as_the_pure_python_one() -> None:
         assert b.end_s == pytest.approx(a.end_s, abs=1e-9)
         assert b.energy_wh == pytest.approx(a.energy_wh, rel=1e-12)
     np.testing.assert_allclose(pure.path, fast.path, rtol=0, atol=1e-9)
+
+
+def test_the_path_record_keeps_the_full_records_pose_speed_and_energy() -> None:
+    """The rehearsal's slim recording (`record="path"`) logs the full one's first columns,
+    tick for tick, and the same energy; no diagnostics."""
+    m = _first(2)
+    start = planned_start(m, 0)
+    assert start is not None
+    runs = []
+    for record in ("full", "path"):
+        world = world_for(m.legs, row_spacing=0.5, track=VehicleParams().track)
+        pf = SimPlatform(m.legs[0], start=start, world=world, record=record)
+        ends = [pf.drive_leg(leg, budget_s=120.0) for leg in m.legs]
+        runs.append((np.array(pf.sim.tel), len(pf.sim.diag), pf.energy_j, ends))
+    (full, n_diag, e_full, ends_full), (path, n_none, e_path, ends_path) = runs
+    assert None not in ends_full and ends_full == ends_path and len(full) > 500
+    assert path.shape == (len(full), len(PATH_COLUMNS)) and (n_diag, n_none) == (len(full), 0)
+    assert np.array_equal(full[:, : len(PATH_COLUMNS)], path)
+    assert e_path == e_full > 0.0
 
 
 @given(

@@ -593,28 +593,32 @@ class EkfEstimator:
         slip = self._slip
         # compiled, this is the compiled kinematics' Kin, which the compiled PBC expects
         kin_out: Any = kin
-        # positionally: a NamedTuple's keywords cost microseconds
-        return Estimate(
-            r.t,
-            x[IX],
-            x[IY],
-            x[ITH],
-            vx,
-            vy,
-            omega,
-            math.hypot(vx, vy),
-            x[IP],
-            r.beta,
-            r.phidot,
-            r.gps_available,
-            r.t - self._last_fix,
-            x[IB],
-            math.sqrt(max(0.0, big)),
-            kin_out,
-            self._pair,
-            self._tilt.value,
-            slip.slip,
-            slip.radar,
-            x[IS],
-            self._calibrating,
+        # positionally, by the tuple's own constructor: a NamedTuple's keywords cost
+        # microseconds, its interpreted __new__ most of the rest
+        return tuple.__new__(
+            Estimate,
+            (
+                r.t,
+                x[IX],
+                x[IY],
+                x[ITH],
+                vx,
+                vy,
+                omega,
+                math.hypot(vx, vy),
+                x[IP],
+                r.beta,
+                r.phidot,
+                r.gps_available,
+                r.t - self._last_fix,
+                x[IB],
+                math.sqrt(max(0.0, big)),
+                kin_out,
+                self._pair,
+                self._tilt.value,
+                slip.slip,
+                slip.radar,
+                x[IS],
+                self._calibrating,
+            ),
         )

@@ -125,6 +125,13 @@ class Kin(NamedTuple):
     sxy: float
 
 
+def new_kin(sigma: Vec3, upsilon: float, x: tuple[float, float, float, float], sxy: float) -> Kin:
+    """`Kin(sigma, upsilon, x, sxy)`, built by the tuple's own constructor: the same object,
+    without the NamedTuple's interpreted `__new__` (compiled, that call is most of its cost;
+    the hot path builds three a tick)."""
+    return tuple.__new__(Kin, (sigma, upsilon, x, sxy))
+
+
 def _c1_row(b: float, i: int, g: Geometry) -> Vec3:
     c, s = math.cos(b), math.sin(b)
     return (-s, c, g.px[i] * c + g.py[i] * s)
@@ -190,7 +197,7 @@ def kin_from_sigma(sig: Vec3, beta: Sequence[float], g: Geometry) -> Kin:
     xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
     sms = g.m * (sx * sx + sy * sy) + 2.0 * st * (g.m13 * sx + g.m23 * sy) + g.m33 * st * st
     ups = 1.0 / math.sqrt(sms + g.jr2 * xx)
-    return Kin(sig, ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
+    return new_kin(sig, ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
 
 
 def kin_at(
@@ -268,7 +275,7 @@ def icr_config(
     xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
     sms = g.m * (sx * sx + sy * sy) + 2.0 * st * (g.m13 * sx + g.m23 * sy) + g.m33 * st * st
     ups = 1.0 / math.sqrt(sms + g.jr2 * xx)
-    return out, Kin((sx, sy, st), ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
+    return out, new_kin((sx, sy, st), ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
 
 
 def choose_pair(

@@ -14,11 +14,18 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Final, NamedTuple
+from typing import Final
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.model.dynamics import MotorConsts, drive_at_rest, motor_consts, plant_rates
-from vehicle_agent.model.kinematics import PAIR_12, Geometry, Kin, geometry_of, icr_config
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    Geometry,
+    Kin,
+    geometry_of,
+    icr_config,
+    new_kin,
+)
 
 MasterPath = Callable[[float], tuple[float, float]]
 # The true state as logged by `agbot replay` and `agbot sim` (v: translational speed, omega:
@@ -32,7 +39,7 @@ _SMALL_STEER: Final = 2e-3  # [rad] of master-wheel motion in one step
 
 def _mean_kin(a: Kin, b: Kin) -> Kin:
     sa, sb, xa, xb = a.sigma, b.sigma, a.x, b.x
-    return Kin(
+    return new_kin(
         (0.5 * (sa[0] + sb[0]), 0.5 * (sa[1] + sb[1]), 0.5 * (sa[2] + sb[2])),
         0.5 * (a.upsilon + b.upsilon),
         (
@@ -78,10 +85,14 @@ class Loads:
     drag: float = 0.0
 
 
-class _Config(NamedTuple):
-    beta: list[float]
-    sigma: tuple[float, float, float]
-    kin: Kin
+class _Config:
+    """The steering configuration at a point of a plant step (a plain class: compiled, a
+    native one, built without the NamedTuple's interpreted constructor; internal)."""
+
+    def __init__(self, beta: list[float], sigma: tuple[float, float, float], kin: Kin) -> None:
+        self.beta = beta
+        self.sigma = sigma
+        self.kin = kin
 
 
 class Plant:

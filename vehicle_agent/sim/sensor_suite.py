@@ -163,7 +163,9 @@ class SensorSuite:
         if self._gps.due(t) and avail:
             tv, hx, hy, hvx, hvy, hth = self._delayed(t - self._latency)
             sg, sv = self._sg, self._sv
-            gps = GpsFix(tv, hx + sg * n(), hy + sg * n(), hvx + sv * n(), hvy + sv * n())
+            gps = tuple.__new__(
+                GpsFix, (tv, hx + sg * n(), hy + sg * n(), hvx + sv * n(), hvy + sv * n())
+            )
             dual = self._dual
             if dual is not None:
                 heading = GnssHeading(tv, hth + dual * n())
@@ -199,7 +201,10 @@ class SensorSuite:
             ts = self._ts
             pitch, roll = self.tilt_at(s.theta)
             tilt = (pitch + ts * n(), roll + ts * n())
-        return Readings(t, gps, avail, compass, gyro, beta, tach, radar, tilt, heading)
+        # the tuple's own constructor: the NamedTuple's interpreted __new__ costs more
+        return tuple.__new__(
+            Readings, (t, gps, avail, compass, gyro, beta, tach, radar, tilt, heading)
+        )
 
     def _delayed(self, t: float) -> tuple[float, float, float, float, float, float]:
         """The history interpolated at time `t` (its first entry before it begins)."""
