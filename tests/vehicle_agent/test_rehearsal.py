@@ -24,7 +24,6 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.model.energy import propulsion_power_w
 from vehicle_agent.platforms.sim import SimPlatform, world_for
-from vehicle_agent.sim.simulator import PATH_COLUMNS
 from vehicle_agent.sim.rehearsal import (
     RehearsalConfig,
     _LaneStats,
@@ -34,6 +33,7 @@ from vehicle_agent.sim.rehearsal import (
     segments,
     top_speed,
 )
+from vehicle_agent.sim.simulator import PATH_COLUMNS
 
 
 @cache

@@ -330,8 +330,10 @@ class Autopilot:
         )
 
     def _measured_of(self, est: Estimate) -> Measured:
-        return self._measured(  # type: ignore[no-any-return]
-            est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair, est.tilt
+        # the tuple's own constructor: the NamedTuple's interpreted __new__ costs more
+        return tuple.__new__(  # type: ignore[no-any-return]
+            self._measured,
+            (est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair, est.tilt),
         )
 
     def _halted(

@@ -456,15 +456,20 @@ def pbc_step(
         steer_err = 0.0
         for i in range(4):
             steer_err = max(steer_err, abs(refs[i] - float(m.beta[i])))
-    cmd = Command(
-        volts=volts,
-        pair=pair,
-        pair_refs=(refs[pair[0]], refs[pair[1]]),
-        beta_ref=refs,
-        tau=(tau[0], tau[1], tau[2], tau[3]),
-        p1=p1,
-        grad=grad,
-        steer_error=steer_err,
+    # positionally, by the tuple's own constructor (in the fields' order): compiled, the
+    # NamedTuples' keywords and interpreted __new__ cost more than the rest of this return
+    cmd: Command = tuple.__new__(
+        Command,
+        (
+            volts,  # volts
+            pair,  # pair
+            (refs[pair[0]], refs[pair[1]]),  # pair_refs
+            refs,  # beta_ref
+            (tau[0], tau[1], tau[2], tau[3]),  # tau
+            p1,  # p1
+            grad,  # grad
+            steer_err,  # steer_error
+        ),
     )
-    nxt = ControllerState(kd=kd, p_i=p_i, integral_on=on, sigma=kin.sigma, pair=pair, branch=branch)
+    nxt: ControllerState = tuple.__new__(ControllerState, (kd, p_i, on, kin.sigma, pair, branch))
     return cmd, nxt
