@@ -2,10 +2,11 @@
 
 `python -m vehicle_agent.accel build` copies the simulator's hot modules (kinematics,
 dynamics, plant, potentials, the PBC, the EKF, the simulated sensors, the motor model's
-power) into the generated package `vehicle_agent._accel` with their imports pointed at each
-other, records each source's sha256, and compiles the copies with mypyc. `load(name)`
-returns the compiled module if it exists and every recorded hash still matches its source,
-and the pure-Python module otherwise: an edited source is never shadowed by a stale build.
+power, the crop-row follower and camera) into the generated package `vehicle_agent._accel`
+with their imports pointed at each other, records each source's sha256, and compiles the
+copies with mypyc. `load(name)` returns the compiled module if it exists and every recorded
+hash still matches its source, and the pure-Python module otherwise: an edited source is
+never shadowed by a stale build.
 The copies are generated files (git ignores them).
 """
 
@@ -36,6 +37,8 @@ MODULES = {
     "ekf": "vehicle_agent.estimation.ekf",
     "sensor_suite": "vehicle_agent.sim.sensor_suite",
     "energy": "vehicle_agent.model.energy",
+    "rows": "vehicle_agent.estimation.rows",
+    "row_camera": "vehicle_agent.sim.row_camera",
 }
 # ... and its source, relative to the repository root
 SOURCES = {name: dotted.replace(".", "/") + ".py" for name, dotted in MODULES.items()}

@@ -22,6 +22,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vehicle_agent.sim.row_camera import nearest_row, seen_from
+
 SOIL = np.array([110, 82, 56], dtype=float)
 CROP = np.array([58, 140, 52], dtype=float)
 WEED = np.array([92, 170, 40], dtype=float)
@@ -92,22 +94,17 @@ class World:
         h = self.heading
         c, s = self._trig
         along = c * x + s * y
-        if self._drift_free:  # the drift's terms all zero: at() is 0.0, angle_at() 0.0
+        if self.drift_free:  # the drift's terms all zero: at() is 0.0, angle_at() 0.0
             across = -s * x + c * y - 0.0
             drift_angle = 0.0
         else:
             across = -s * x + c * y - float(self.drift.at(along))
             drift_angle = self.drift.angle_at(along)
         if self.row_spacing is not None:
-            sp, ph = self.row_spacing, self.row_offsets[0]
-            row = ph + round((across - ph) / sp) * sp
+            row = nearest_row(across, self.row_offsets[0], self.row_spacing)
         else:
             row = min(self.row_offsets, key=lambda o: abs(o - across))
-        # the row's left normal against the body's y axis: +1 driving with the rows, -1 against
-        sign = 1.0 if math.cos(theta - h) >= 0.0 else -1.0
-        angle = h + drift_angle - theta
-        angle = (angle + math.pi / 2) % math.pi - math.pi / 2
-        return sign * (row - across), angle
+        return seen_from(row, across, theta, h, drift_angle)
 
     @functools.cached_property
     def _trig(self) -> tuple[float, float]:
@@ -115,7 +112,8 @@ class World:
         return math.cos(self.heading), math.sin(self.heading)
 
     @functools.cached_property
-    def _drift_free(self) -> bool:
+    def drift_free(self) -> bool:
+        """Whether the rows lie exactly where planned (every term of `drift` zero)."""
         d = self.drift
         return d.offset == 0.0 and d.slope == 0.0 and d.amplitude == 0.0 and d.wavelength != 0.0
 

@@ -35,6 +35,7 @@ from vehicle_agent.sim.plant import (
     Plant,
     PlantState,
 )
+from vehicle_agent.sim.row_camera import RowCamera
 from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.sensor_config import SensorConfig
 from vehicle_agent.sim.sensor_suite import Noise, SensorSuite
@@ -121,7 +122,11 @@ class Simulation(Autopilot):
         self._world: World | None = None
         follower: RowFollower | None = None
         if rows is not None:
-            self._world, follower = rows[0], RowFollower(rows[1])
+            # the follower compiled with the rest when it is (each camera sample folds in)
+            rows_mod = accel.load("rows", accelerated=accelerated)
+            pat = rows[1]
+            planned = rows_mod.RowPattern(pat.heading, pat.phase, pat.spacing)
+            self._world, follower = rows[0], rows_mod.RowFollower(planned)
         super().__init__(
             final_leg_stops(list(scenario.legs)) if stop_last else list(scenario.legs),
             params,
@@ -181,9 +186,13 @@ class Simulation(Autopilot):
         self.diag: list[tuple[float, ...]] = []
         self._full = record == "full"
         self.cmd: Command | None = None  # the last tick's
-        self._row_every = max(1, round(scenario.control_hz / row_camera_hz))
-        self._row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
-        self._row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
+        row_every = max(1, round(scenario.control_hz / row_camera_hz))
+        row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
+        row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
+        self._row_camera: RowCamera | None = None
+        if self._world is not None:
+            cam = accel.load("row_camera", accelerated=accelerated)
+            self._row_camera = cam.RowCamera(self._world, row_every, self.dt, row_rng, row_noise)
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, control (the autopilot), log, then integrate."""
@@ -197,7 +206,9 @@ class Simulation(Autopilot):
             self.est_us.append((time.perf_counter() - c0) * 1e6)
         else:
             est = self.estimator.update(readings)
-        cmd = self.control(t, est, state.beta, state.pair, self._row_camera(k))
+        camera = self._row_camera  # the crop-row camera's sample of the real rows, if due
+        row = None if camera is None else camera.sample(k, state.x, state.y, state.theta)
+        cmd = self.control(t, est, state.beta, state.pair, row)
         self.cmd = cmd
         kin = state.kin
         assert kin is not None
@@ -239,20 +250,6 @@ class Simulation(Autopilot):
                 loads,
                 self._substeps,
             )
-
-    def _row_camera(self, k: int) -> tuple[tuple[float, float] | None, float] | None:
-        """The crop-row camera's sample of the real rows at this tick, if it takes one."""
-        world = self._world
-        if world is None or k % self._row_every != 0:
-            return None
-        s = self.state
-        meas = world.row_offset(s.x, s.y, s.theta)
-        if meas is not None and self._row_noise[0] > 0.0:
-            n = self._row_rng
-            e0 = n()
-            e1 = n()
-            meas = (meas[0] + self._row_noise[0] * e0, meas[1] + self._row_noise[1] * e1)
-        return meas, self._row_every * self.dt
 
     def run(self) -> SimResult:
         # The loop allocates many small acyclic objects, which refcounting frees; the cyclic
