@@ -14,6 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from types import ModuleType
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,6 +23,7 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.autopilot import Autopilot, ControllerFn, LegRecord
 from vehicle_agent.control.legs import DriveLeg, final_leg_stops
+from vehicle_agent.control.pbc import Command
 from vehicle_agent.estimation.choose import Estimator, make_estimator
 from vehicle_agent.estimation.rows import RowFollower, RowPattern
 from vehicle_agent.estimation.simple import EstimatorConfig
@@ -33,6 +35,7 @@ from vehicle_agent.sim.plant import (
     Plant,
     PlantState,
 )
+from vehicle_agent.sim.row_camera import RowCamera
 from vehicle_agent.sim.scenario import Scenario
 from vehicle_agent.sim.sensor_config import SensorConfig
 from vehicle_agent.sim.sensor_suite import Noise, SensorSuite
@@ -40,6 +43,7 @@ from vehicle_agent.sim.sensor_suite import Noise, SensorSuite
 TELEMETRY_COLUMNS = (
     *STATE_COLUMNS, "kd", "p1", "p_i", "leg", "x_est", "y_est", "theta_est",
 )  # fmt: skip
+PATH_COLUMNS = TELEMETRY_COLUMNS[:5]  # t, x, y, theta, v: `Simulation(record="path")`'s
 DIAGNOSTIC_COLUMNS = (
     "t",
     "V1",
@@ -96,13 +100,17 @@ class Simulation(Autopilot):
         stop_last: bool = True,
         rows: tuple[World, RowPattern] | None = None,
         row_camera_hz: float = 25.0,
+        record: Literal["full", "path"] = "full",
     ) -> None:
         """`controller`: default the PBC. `accelerated`: use the compiled plant and PBC when
         they are built and fresh (`vehicle_agent.accel`); False forces pure Python.
         `stop_last`: the last leg stops at its end (False when legs are appended as they come,
         `append_leg`). `rows`: the world as sown and the rows as planned, for a crop-row camera
         (`row_camera_hz`, 1 mm and 0.1 degree noise with realistic sensors) whose measurement
-        moves `follow_rows` legs onto the real rows (`vehicle_agent.estimation.rows`)."""
+        moves `follow_rows` legs onto the real rows (`vehicle_agent.estimation.rows`).
+        `record`: "full" logs every tick's telemetry (`TELEMETRY_COLUMNS`), diagnostics and
+        the estimator's time; "path" only the telemetry's first `PATH_COLUMNS` (what the
+        rehearsal reduces a leg to), and no diagnostics (`cmd`: the last tick's command)."""
         self.scenario = scenario
         plant_mod = accel.load("plant", accelerated=accelerated)
         pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
@@ -114,7 +122,11 @@ class Simulation(Autopilot):
         self._world: World | None = None
         follower: RowFollower | None = None
         if rows is not None:
-            self._world, follower = rows[0], RowFollower(rows[1])
+            # the follower compiled with the rest when it is (each camera sample folds in)
+            rows_mod = accel.load("rows", accelerated=accelerated)
+            pat = rows[1]
+            planned = rows_mod.RowPattern(pat.heading, pat.phase, pat.spacing)
+            self._world, follower = rows[0], rows_mod.RowFollower(planned)
         super().__init__(
             final_leg_stops(list(scenario.legs)) if stop_last else list(scenario.legs),
             params,
@@ -172,44 +184,60 @@ class Simulation(Autopilot):
         self._substeps = scenario.plant_substeps
         self.tel: list[tuple[float, ...]] = []
         self.diag: list[tuple[float, ...]] = []
-        self._row_every = max(1, round(scenario.control_hz / row_camera_hz))
-        self._row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
-        self._row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
+        self._full = record == "full"
+        self.cmd: Command | None = None  # the last tick's
+        row_every = max(1, round(scenario.control_hz / row_camera_hz))
+        row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
+        row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
+        self._row_camera: RowCamera | None = None
+        if self._world is not None:
+            cam = accel.load("row_camera", accelerated=accelerated)
+            self._row_camera = cam.RowCamera(self._world, row_every, self.dt, row_rng, row_noise)
 
     def step(self, k: int) -> None:
         """Control tick k: sense, estimate, control (the autopilot), log, then integrate."""
         t = k * self.dt
         state = self.state
         readings = self.sensors.sample(t, state)
-        c0 = time.perf_counter()
-        est = self.estimator.update(readings)
-        self.est_us.append((time.perf_counter() - c0) * 1e6)
-        cmd = self.control(t, est, state.beta, state.pair, self._row_camera(k))
-        seq = self.seq
+        full = self._full
+        if full:
+            c0 = time.perf_counter()
+            est = self.estimator.update(readings)
+            self.est_us.append((time.perf_counter() - c0) * 1e6)
+        else:
+            est = self.estimator.update(readings)
+        camera = self._row_camera  # the crop-row camera's sample of the real rows, if due
+        row = None if camera is None else camera.sample(k, state.x, state.y, state.theta)
+        cmd = self.control(t, est, state.beta, state.pair, row)
+        self.cmd = cmd
         kin = state.kin
         assert kin is not None
         ups_p = kin.upsilon * state.p1
-        ctrl = self.ctrl
-        assert ctrl is not None
-        self.tel.append(
-            (
-                t,
-                state.x,
-                state.y,
-                state.theta,
-                abs(ups_p) * kin.sxy,
-                ups_p * kin.sigma[2],
-                *state.beta,
-                ctrl.kd,
-                state.p1,
-                ctrl.p_i,
-                seq.index,
-                est.x,
-                est.y,
-                est.theta,
+        if full:
+            seq = self.seq
+            ctrl = self.ctrl
+            assert ctrl is not None
+            self.tel.append(
+                (
+                    t,
+                    state.x,
+                    state.y,
+                    state.theta,
+                    abs(ups_p) * kin.sxy,
+                    ups_p * kin.sigma[2],
+                    *state.beta,
+                    ctrl.kd,
+                    state.p1,
+                    ctrl.p_i,
+                    seq.index,
+                    est.x,
+                    est.y,
+                    est.theta,
+                )
             )
-        )
-        self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
+            self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
+        else:
+            self.tel.append((t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy))
         if k < self.n - 1:
             loads = self.loads_dragged if t >= self._drag_from else self.loads
             self.state = self._advance_held(
@@ -222,20 +250,6 @@ class Simulation(Autopilot):
                 loads,
                 self._substeps,
             )
-
-    def _row_camera(self, k: int) -> tuple[tuple[float, float] | None, float] | None:
-        """The crop-row camera's sample of the real rows at this tick, if it takes one."""
-        world = self._world
-        if world is None or k % self._row_every != 0:
-            return None
-        s = self.state
-        meas = world.row_offset(s.x, s.y, s.theta)
-        if meas is not None and self._row_noise[0] > 0.0:
-            n = self._row_rng
-            e0 = n()
-            e1 = n()
-            meas = (meas[0] + self._row_noise[0] * e0, meas[1] + self._row_noise[1] * e1)
-        return meas, self._row_every * self.dt
 
     def run(self) -> SimResult:
         # The loop allocates many small acyclic objects, which refcounting frees; the cyclic
