@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 from pyproj import Geod, Transformer
 from shapely.geometry.base import BaseGeometry
 
@@ -73,15 +74,19 @@ class Projector:
         return shapely.transform(geom, fn)
 
     def to_wgs84(self, geom: BaseGeometry) -> BaseGeometry:
-        f = self.frame
-
         def fn(coords: np.ndarray) -> np.ndarray:
-            lon, lat = self._inv.transform(
-                coords[:, 0] + f.origin_easting, coords[:, 1] + f.origin_northing
-            )
-            return np.column_stack([lon, lat])
+            return np.column_stack(self.xy_to_wgs84(coords[:, 0], coords[:, 1]))
 
         return shapely.transform(geom, fn)
+
+    def xy_to_wgs84(
+        self, x: NDArray[np.float64], y: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(lon, lat) of local-frame points (x, y), in one transformation: the numbers
+        `to_wgs84` gives a geometry with those coordinates."""
+        f = self.frame
+        lon, lat = self._inv.transform(x + f.origin_easting, y + f.origin_northing)
+        return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
     def true_bearing(self, x: float, y: float, theta: float) -> float:
         """The bearing [deg, clockwise from true north, in [0, 360)] of the local-frame

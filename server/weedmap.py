@@ -10,6 +10,8 @@ give a model-based variance instead.
 
 from __future__ import annotations
 
+import json
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +37,10 @@ class WeedMap:
     index: NDArray[np.int64]  # (n, 2): each cell's (row from the south, column from the west)
     samples: NDArray[np.float64]  # (k, 2) where the photos were taken
     values: NDArray[np.float64]  # (k,) their cover [%]
+
+
+class TooManyCellsError(ValueError):
+    """A grid of more than MAX_CELLS cells was asked for."""
 
 
 BLOCK = 65_536  # points interpolated at once: bounds the (block, neighbours) arrays
@@ -92,7 +98,7 @@ def grid_cells(
     ncols = max(1, int(np.ceil((x1 - x0) / cell_m - 1e-9)))
     nrows = max(1, int(np.ceil((y1 - y0) / cell_m - 1e-9)))
     if nrows * ncols > MAX_CELLS:
-        raise ValueError(
+        raise TooManyCellsError(
             f"a {cell_m:g} m grid over this field has {nrows * ncols:,} cells, over the limit "
             f"of {MAX_CELLS:,}: ask for larger cells"
         )
@@ -189,47 +195,95 @@ def to_geotiff(m: WeedMap, projector: Projector) -> bytes:
     return data
 
 
-def to_geojson(m: WeedMap, projector: Projector) -> dict[str, Any]:
-    """The map as a GeoJSON FeatureCollection of cells in WGS84 (all cells' coordinates
-    projected in one transformation)."""
-    geoms = _geojson_geometries(np.asarray(projector.to_wgs84_all(list(m.cells)), dtype=object))
-    cover = np.round(m.cover_pct, 3).tolist()
-    spread = np.round(m.spread_pct, 3).tolist()
-    near = np.round(m.nearest_m, 2).tolist()
-    feats = [
-        {
-            "type": "Feature",
-            "geometry": geom,
-            "properties": {
-                "cover_pct": {"weed": cover[i]},
-                "uncertainty_pct": spread[i],
-                "nearest_sample_m": near[i],
-            },
-        }
-        for i, geom in enumerate(geoms)
-    ]
-    return {
+GEOJSON_BLOCK = 4096  # cells a chunk of the GeoJSON text holds (about 1.4 MB of it)
+_FEATURE = (
+    '{"type":"Feature","geometry":%s,"properties":{"cover_pct":{"weed":%r},'
+    '"uncertainty_pct":%r,"nearest_sample_m":%r}}'
+)
+_SQUARE = '{"type":"Polygon","coordinates":[[%s,%s,%s,%s,%s]]}'
+_POLYGON = '{"type":"Polygon","coordinates":[[%s]]}'
+_COMPACT = (",", ":")
+
+
+def geojson_chunks(
+    m: WeedMap,
+    projector: Projector,
+    *,
+    properties: Mapping[str, Any] | None = None,
+    block: int = GEOJSON_BLOCK,
+) -> Iterator[bytes]:
+    """The map as a GeoJSON FeatureCollection of its cells in WGS84 (`properties` added to
+    the collection's), as compact JSON text in chunks of `block` cells: memory is that of a
+    block whatever the map's size. Joined, the chunks are `json.dumps` of the collection
+    built as Python objects (each float as its shortest repr), in the map's order of cells."""
+    head = {
         "type": "FeatureCollection",
-        "properties": {"cell_m": m.cell_m, "classes": ["weed"], "method": "idw"},
-        "features": feats,
+        "properties": {
+            "cell_m": m.cell_m,
+            "classes": ["weed"],
+            "method": "idw",
+            **(properties or {}),
+        },
     }
+    text = json.dumps(head, separators=_COMPACT, allow_nan=False)
+    yield (text[:-1] + ',"features":[').encode()
+    for i in range(0, len(m.cells), block):
+        sl = slice(i, i + block)
+        geoms = _geometry_texts(m, projector, sl)
+        cover = np.round(m.cover_pct[sl], 3).tolist()
+        spread = np.round(m.spread_pct[sl], 3).tolist()
+        near = np.round(m.nearest_m[sl], 2).tolist()
+        feats = map(_FEATURE.__mod__, zip(geoms, cover, spread, near, strict=True))
+        yield (("," if i else "") + ",".join(feats)).encode()
+    yield b"]}"
 
 
-def _geojson_geometries(geoms: NDArray[np.object_]) -> list[dict[str, Any]]:
-    """GeoJSON geometries of `geoms`: the plain polygons (nearly every cell) sliced out of
-    one array of all coordinates, the few others (a cell cut in two, or round a hole) one by
-    one. The same as shapely's `mapping` of each, with lists for tuples."""
-    coords, owner = shapely.get_coordinates(geoms, return_index=True)
-    starts = np.searchsorted(owner, np.arange(len(geoms) + 1)).tolist()
-    plain = (shapely.get_type_id(geoms) == shapely.GeometryType.POLYGON) & (
-        shapely.get_num_interior_rings(geoms) == 0
+def _geometry_texts(m: WeedMap, projector: Projector, sl: slice) -> list[str]:
+    """The GeoJSON geometries (WGS84, as text) of cells `sl`. A whole square (nearly every
+    cell: its five coordinates are its grid square's, exactly) is made of its corners, each
+    projected and formatted once for all the squares of the block that share it; a clipped
+    polygon of one ring from its own coordinates, all of the block's projected at once; the
+    few others (a cell cut in two, or round a hole) one by one, from shapely's `mapping`."""
+    cells = m.cells[sl]
+    rows, cols = m.index[sl, 0], m.index[sl, 1]
+    coords, owner = shapely.get_coordinates(cells, return_index=True)
+    starts = np.searchsorted(owner, np.arange(len(cells) + 1))
+    plain = (shapely.get_type_id(cells) == shapely.GeometryType.POLYGON) & (
+        shapely.get_num_interior_rings(cells) == 0
     )
-    xy = coords.tolist()
-    out: list[dict[str, Any]] = []
-    for i, simple in enumerate(plain.tolist()):
-        if simple:
-            ring = xy[starts[i] : starts[i + 1]]
-            out.append({"type": "Polygon", "coordinates": [ring]})
-        else:
-            out.append(dict(mapping(geoms[i])))
+    square = np.zeros(len(cells), dtype=bool)
+    five = np.flatnonzero(plain & (np.diff(starts) == 5))
+    # the ring shapely.box gives a grid square (grid_cells'), corner by corner: (row, column)
+    corners = np.array([[0, 1], [1, 1], [1, 0], [0, 0], [0, 1]])
+    x0, y0 = m.origin
+    r = rows[five, None] + corners[:, 0]
+    c = cols[five, None] + corners[:, 1]
+    ring = np.stack([x0 + c * m.cell_m, y0 + r * m.cell_m], axis=-1)
+    square[five] = (coords[starts[five, None] + np.arange(5)] == ring).all(axis=(1, 2))
+    out: list[str] = [""] * len(cells)
+    if square.any():
+        # each corner once: its id on the grid's lattice of (rows + 1) x (columns + 1) points
+        ids = r * (m.shape[1] + 1) + c
+        ids = ids[square[five]]
+        unique, back = np.unique(ids, return_inverse=True)
+        lr, lc = np.divmod(unique, m.shape[1] + 1)
+        pts = _points(*projector.xy_to_wgs84(x0 + lc * m.cell_m, y0 + lr * m.cell_m))
+        rings = np.asarray(pts, dtype=object)[back.reshape(-1, 5)].tolist()
+        for k, corner in zip(np.flatnonzero(square).tolist(), rings, strict=True):
+            out[k] = _SQUARE % tuple(corner)
+    cut = plain & ~square
+    if cut.any():
+        on = cut[owner]
+        pts = _points(*projector.xy_to_wgs84(coords[on, 0], coords[on, 1]))
+        ends = np.cumsum(np.diff(starts) * cut).tolist()
+        for k in np.flatnonzero(cut).tolist():
+            n = int(starts[k + 1] - starts[k])
+            out[k] = _POLYGON % ",".join(pts[ends[k] - n : ends[k]])
+    for k in np.flatnonzero(~plain).tolist():
+        out[k] = json.dumps(mapping(projector.to_wgs84(cells[k])), separators=_COMPACT)
     return out
+
+
+def _points(lon: NDArray[np.float64], lat: NDArray[np.float64]) -> list[str]:
+    """Each point as a GeoJSON position's text, "[lon,lat]", the numbers as JSON has them."""
+    return [f"[{a!r},{b!r}]" for a, b in zip(lon.tolist(), lat.tolist(), strict=True)]

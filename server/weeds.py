@@ -11,7 +11,7 @@ from __future__ import annotations
 import io
 import logging
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -43,7 +43,7 @@ from server.isoxml import prescription
 from server.models import PhotoRow, aware
 from server.photos import PhotoStore
 from server.stored import field_of, mission_of, row_spacing_of
-from server.weedmap import WeedMap, to_geojson, to_geotiff, weed_map
+from server.weedmap import TooManyCellsError, WeedMap, geojson_chunks, to_geotiff, weed_map
 
 log = logging.getLogger(__name__)
 THUMB_PX = 256
@@ -268,16 +268,29 @@ def photo_thumbnail(s: Session, store: PhotoStore, *, sha256: str) -> bytes:
 
 @dataclass(frozen=True)
 class JobWeedMap:
-    """A job's weed map on its field (`geojson` in WGS84, as `GET /jobs/{id}/weedmap`)."""
+    """A job's weed map on its field, from `samples` photos of `mean_cover_pct` cover."""
 
     field_name: str
     field: Field
     map: WeedMap
-    geojson: dict[str, Any]
+    samples: int
+    mean_cover_pct: float
+
+    def geojson(self) -> Iterator[bytes]:
+        """`GET /jobs/{id}/weedmap`'s answer: the map's cells in WGS84 as a GeoJSON
+        FeatureCollection, its text in chunks of a few thousand cells."""
+        extra = {"samples": self.samples, "mean_cover_pct": self.mean_cover_pct}
+        return geojson_chunks(self.map, self.field.projector, properties=extra)
 
 
-def job_weed_map(s: Session, store: PhotoStore, *, job_id: str, cell_m: float) -> JobWeedMap:
-    """The weed cover map from the job's photos so far, in cells of `cell_m` [m]."""
+CELL_M = ("query", "cell_m")
+
+
+def job_weed_map(
+    s: Session, store: PhotoStore, *, job_id: str, cell_m: float, loc: tuple[str, ...] = CELL_M
+) -> JobWeedMap:
+    """The weed cover map from the job's photos so far, in cells of `cell_m` [m]; an
+    InvalidInputError on `loc` if the field has too many of them."""
     job = found(crud.get_job(s, job_id=job_id), f"no job {job_id}")
     mission = mission_of(job)
     row = crud.get_field(s, field_id=job.field_id)
@@ -288,11 +301,11 @@ def job_weed_map(s: Session, store: PhotoStore, *, job_id: str, cell_m: float) -
     fld = field_of(row)
     pts = np.array([[float(p["x"]), float(p["y"])] for p in photos])
     cover = np.array([float(p["analysis"]["weed_cover_pct"]) for p in photos])
-    m = weed_map(fld.boundary, pts, cover, cell_m=cell_m)
-    gj = to_geojson(m, fld.projector)
-    gj["properties"]["samples"] = len(photos)
-    gj["properties"]["mean_cover_pct"] = round(float(np.mean(cover)), 3)
-    return JobWeedMap(row.name, fld, m, gj)
+    try:
+        m = weed_map(fld.boundary, pts, cover, cell_m=cell_m)
+    except TooManyCellsError as e:
+        raise InvalidInputError(loc, str(e), value=cell_m) from None
+    return JobWeedMap(row.name, fld, m, len(photos), round(float(np.mean(cover)), 3))
 
 
 def weed_map_geotiff(s: Session, store: PhotoStore, *, job_id: str, cell_m: float) -> bytes:
@@ -352,7 +365,7 @@ def prior_of_job(s: Session, store: PhotoStore, *, prior_job_id: str, field_id: 
             loc, f"job {prior_job_id} mapped another field ({prior_job.field_id})"
         )
     try:
-        got = job_weed_map(s, store, job_id=prior_job_id, cell_m=1.0)
+        got = job_weed_map(s, store, job_id=prior_job_id, cell_m=1.0, loc=loc)
     except ConflictError:
         raise InvalidInputError(
             loc, f"job {prior_job_id} has no weed map yet (no photos)"

@@ -4,6 +4,7 @@ from typing import Annotated, Any
 
 from anyio import to_thread
 from fastapi import APIRouter, Query, Request, Response
+from fastapi.responses import StreamingResponse
 from pydantic import TypeAdapter
 
 from server import crud, jobs, weeds
@@ -121,13 +122,23 @@ def command_job(
 CellM = Annotated[float, Query(ge=0.25, le=20.0, description="cell size [m]")]
 
 
-@router.get("/{job_id}/weedmap")
+class GeoJSONResponse(StreamingResponse):
+    media_type = "application/geo+json"
+
+
+GEOJSON = {200: {"content": {"application/geo+json": {"schema": {"type": "object"}}}}}
+
+
+@router.get("/{job_id}/weedmap", response_class=GeoJSONResponse, responses=GEOJSON)
 def get_weed_map(
     job_id: str, s: SessionDep, state: StateDep, _: CurrentUser, cell_m: CellM = 1.0
-) -> dict[str, Any]:
+) -> GeoJSONResponse:
     """The weed cover map from the job's photos so far: GeoJSON cells (WGS84) with cover %
-    per class and an uncertainty (see server/weedmap.py)."""
-    return weeds.job_weed_map(s, state.bridge.photos, job_id=job_id, cell_m=cell_m).geojson
+    per class and an uncertainty (see server/weedmap.py). Made here (its errors are the
+    answer's status); its text is streamed a few thousand cells at a time, after the
+    session has ended."""
+    got = weeds.job_weed_map(s, state.bridge.photos, job_id=job_id, cell_m=cell_m)
+    return GeoJSONResponse(got.geojson())
 
 
 def _attachment(data: bytes, media_type: str, filename: str) -> Response:

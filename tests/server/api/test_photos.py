@@ -15,22 +15,29 @@ from fastapi.testclient import TestClient
 from server.app import create_app
 from server.core.config import Settings
 from server.photos import PhotoStore
+from server.weedmap import GEOJSON_BLOCK
+from server.weeds import job_weed_map
 from tests.helpers.api import farmer, rectangle
 from tests.helpers.photos import soil_photo
+from tests.helpers.weedmap import reference_collection
 
 JOB = {"row_spacing": 0.5, "sowing_direction_deg": 0.0, "headland_m": 4.0,
        "sampling": {"spacing_m": 10.0, "every_lanes": 4}}  # fmt: skip
 
 
-def _job(c: TestClient, h: dict[str, str]) -> tuple[str, list[str]]:
-    r = c.post("/api/v1/fields", json={"name": "f", "boundary": rectangle()}, headers=h)
+def _job(
+    c: TestClient, h: dict[str, str], boundary: dict[str, Any] | None = None, **spec: Any
+) -> tuple[str, list[str]]:
+    """A job planned on a field of `boundary` (40 x 60 m by default), its sample points."""
+    field = {"name": "f", "boundary": boundary or rectangle()}
+    r = c.post("/api/v1/fields", json=field, headers=h)
     assert r.status_code == 201, r.text
-    r = c.post("/api/v1/jobs", json={**JOB, "field_id": r.json()["id"]}, headers=h)
+    r = c.post("/api/v1/jobs", json={**JOB, "field_id": r.json()["id"], **spec}, headers=h)
     assert r.status_code == 201, r.text
     job_id = r.json()["id"]
     plan = c.get(f"/api/v1/jobs/{job_id}/plan", headers=h).json()
     samples = [w["id"] for w in plan["waypoints"] if w["kind"] == "sample"]
-    assert len(samples) > 3
+    assert len(samples) >= (1 if spec else 4)
     return job_id, samples
 
 
@@ -190,3 +197,44 @@ def test_an_earlier_jobs_weed_map_places_the_samples_of_a_later_one(client: Test
         assert r.status_code == 422, r.text
         d = r.json()["detail"][0]
         assert d["loc"] == ["body", "sampling", "adaptive", "prior_job_id"] and msg in d["msg"]
+
+
+def test_the_weed_map_is_streamed_as_geojson_of_every_cell(client: TestClient) -> None:
+    """9,600 cells of 0.5 m (three chunks of text): GeoJSON by its media type, the cells the
+    map made from the photos has, in its order, projected and rounded as one by one; the
+    collection's properties count the photos and average their cover."""
+    h = farmer(client)
+    job_id, samples = _job(client, h)
+    for k, sid in enumerate(samples[:3]):
+        r = _upload(client, h, job_id, sid, soil_photo(green=0.1 * k, seed=k))
+        assert r.status_code == 201, r.text
+    r = client.get(f"/api/v1/jobs/{job_id}/weedmap?cell_m=0.5", headers=h)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "application/geo+json"
+    covers = [p["analysis"]["weed_cover_pct"]
+              for p in client.get(f"/api/v1/jobs/{job_id}/photos", headers=h).json()]  # fmt: skip
+    st = client.app.state.agbot  # type: ignore[attr-defined]
+    with st.sessions() as db:
+        got = job_weed_map(db, st.bridge.photos, job_id=job_id, cell_m=0.5)
+    assert len(got.map.cells) > 2 * GEOJSON_BLOCK
+    want = reference_collection(
+        got.map, got.field.projector, samples=3, mean_cover_pct=round(float(np.mean(covers)), 3)
+    )
+    assert r.json() == want
+
+
+def test_a_weed_map_of_too_many_cells_is_refused_naming_cell_m(client: TestClient) -> None:
+    """29 ha in cells of 0.25 m is 4.6 million of them, over the map's limit: a 422 on
+    `cell_m` before any is made (it was a 500), for the exports too."""
+    h = farmer(client)
+    sparse = {"sampling": {"spacing_m": 200.0, "every_lanes": 400}}
+    job_id, samples = _job(client, h, rectangle(15.0, 8.0), **sparse)
+    assert _upload(client, h, job_id, samples[0], soil_photo()).status_code == 201
+    url = f"/api/v1/jobs/{job_id}/weedmap"
+    r = client.get(f"{url}?cell_m=0.25", headers=h)
+    assert r.status_code == 422, r.text
+    (err,) = r.json()["detail"]
+    assert err["loc"] == ["query", "cell_m"] and "over the limit" in err["msg"]
+    for export in ("weedmap.tif", "weedmap.isoxml.zip"):
+        r = client.get(f"/api/v1/jobs/{job_id}/{export}?cell_m=0.25", headers=h)
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["query", "cell_m"]
