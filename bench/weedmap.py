@@ -3,9 +3,10 @@ the seeded weed field, over several seeds; and the time per photo analysed.
 
 At farm scale (issue 15): the map of a 10 ha field from 1213 photos and of a 50 ha field
 from 6065, 1 m cells, each in a fresh process: wall and CPU time of the map and of its
-GeoJSON, and the peak memory over the process's before (goals 10 ha <= 2 s and <= 300 MB,
-50 ha <= 10 s); and the KD-tree interpolation against the dense one it replaced, side by
-side on 2 ha (the dense one on 10 ha needs cells x samples x 8 bytes several times over).
+streamed GeoJSON, and each one's peak memory over what was resident before it (goals 10 ha
+<= 2 s and <= 300 MB, 50 ha <= 10 s); the GeoTIFF's and the ISOXML zip's likewise; and the
+KD-tree interpolation against the dense one it replaced, side by side on 2 ha (the dense one
+on 10 ha needs cells x samples x 8 bytes several times over).
 `python -m bench.weedmap [--scale-only]`."""
 
 from __future__ import annotations
@@ -65,26 +66,53 @@ def _kib(key: str) -> float:
     return int(text.split(f"{key}:")[1].split()[0]) / 1024
 
 
+def _peak_from_here() -> float:
+    """The resident memory now [MB], the peak (VmHWM) reset to it (Linux's clear_refs 5):
+    each step's peak is then its own, not the largest of the steps before."""
+    with open("/proc/self/clear_refs", "w") as f:
+        f.write("5")
+    return _kib("VmRSS")
+
+
 def _map_case(w: float, h: float, photos: int) -> dict[str, float]:
-    """In a fresh process: the map and its GeoJSON of a w x h m field from `photos` photos."""
+    """In a fresh process: the map of a w x h m field from `photos` photos, then its streamed
+    GeoJSON (read chunk by chunk, as the answer is sent), its GeoTIFF and its ISOXML
+    prescription, each step's CPU time and peak memory over what was resident before it."""
     from planner import local_polygon
-    from server.weedmap import to_geojson, weed_map
+    from server.isoxml import prescription
+    from server.weedmap import geojson_chunks, to_geotiff, weed_map
 
     fld = local_polygon([(0, 0), (w, 0), (w, h), (0, h)])
     rng = np.random.default_rng(0)
     x0, y0, x1, y1 = fld.boundary.bounds
     pts = rng.uniform([x0, y0], [x1, y1], (photos, 2))
     cover = rng.gamma(1.5, 2.0, photos)
-    before = _kib("VmRSS")
+    before = _peak_from_here()
     t0, c0 = time.perf_counter(), time.process_time()
     m = weed_map(fld.boundary, pts, cover, cell_m=1.0)
-    t1, c1 = time.perf_counter(), time.process_time()
-    map_peak = _kib("VmHWM") - before
-    gj = to_geojson(m, fld.projector)
-    t2, c2 = time.perf_counter(), time.process_time()
-    return {"cells": len(m.cells), "features": len(gj["features"]), "map_s": t1 - t0,
-            "map_cpu_s": c1 - c0, "geojson_s": t2 - t1, "geojson_cpu_s": c2 - c1,
-            "map_peak_mb": map_peak, "peak_mb": _kib("VmHWM") - before}  # fmt: skip
+    out = {"cells": len(m.cells), "map_s": time.perf_counter() - t0,
+           "map_cpu_s": time.process_time() - c0,
+           "map_peak_mb": _kib("VmHWM") - before}  # fmt: skip
+    base = _peak_from_here()
+    t0, c0 = time.perf_counter(), time.process_time()
+    size = chunks = largest = 0
+    for chunk in geojson_chunks(m, fld.projector):
+        size, chunks, largest = size + len(chunk), chunks + 1, max(largest, len(chunk))
+    out |= {"geojson_s": time.perf_counter() - t0, "geojson_cpu_s": time.process_time() - c0,
+            "geojson_peak_mb": _kib("VmHWM") - base, "geojson_mb": size / 1e6,
+            "chunks": chunks, "largest_mb": largest / 1e6}  # fmt: skip
+    exports = {
+        "geotiff": lambda: to_geotiff(m, fld.projector),
+        "isoxml": lambda: prescription(m, fld.boundary, fld.projector, name="bench")[0],
+    }
+    for name, make in exports.items():
+        base = _peak_from_here()
+        c0 = time.process_time()
+        data = make()
+        out |= {f"{name}_cpu_s": time.process_time() - c0,
+                f"{name}_peak_mb": _kib("VmHWM") - base, f"{name}_mb": len(data) / 1e6}  # fmt: skip
+        del data
+    return out
 
 
 def dense_idw(
@@ -135,15 +163,24 @@ def scale() -> dict[str, Any]:
 
 
 def report_scale(res: dict[str, Any]) -> str:
-    lines = ["weed map at farm scale (1 m cells, a fresh process each):"]
+    lines = ["weed map at farm scale (1 m cells, a fresh process each; peaks over the memory "
+             "resident before each step):"]  # fmt: skip
     for name, (_w, _h, n) in SCALE.items():
         r = res[name]
         lines.append(
             f"  {name}, {n} photos: {r['cells']:,} cells; map {r['map_s']:.2f} s wall "
-            f"({r['map_cpu_s']:.2f} s CPU), GeoJSON {r['geojson_s']:.2f} s wall "
-            f"({r['geojson_cpu_s']:.2f} s CPU); peak +{r['map_peak_mb']:.0f} MB for the map, "
-            f"+{r['peak_mb']:.0f} MB with its GeoJSON "
+            f"({r['map_cpu_s']:.2f} s CPU), peak +{r['map_peak_mb']:.0f} MB "
             f"(goal map <= {GOALS_S[name]:g} s" + (", <= 300 MB)" if name == "10 ha" else ")")
+        )
+        lines.append(
+            f"    GeoJSON streamed: {r['geojson_s']:.2f} s wall ({r['geojson_cpu_s']:.2f} s "
+            f"CPU), {r['geojson_mb']:.0f} MB of text in {r['chunks']} chunks (largest "
+            f"{r['largest_mb']:.1f} MB), peak +{r['geojson_peak_mb']:.0f} MB"
+        )
+        lines.append(
+            f"    GeoTIFF {r['geotiff_cpu_s']:.2f} s CPU, {r['geotiff_mb']:.1f} MB, peak "
+            f"+{r['geotiff_peak_mb']:.0f} MB; ISOXML zip {r['isoxml_cpu_s']:.2f} s CPU, "
+            f"{r['isoxml_mb']:.1f} MB, peak +{r['isoxml_peak_mb']:.0f} MB"
         )
     s = res["2 ha side by side"]
     lines.append(
