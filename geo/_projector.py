@@ -63,15 +63,19 @@ class Projector:
         return float(lon), float(lat)
 
     def to_local(self, geom: BaseGeometry) -> BaseGeometry:
-        f = self.frame
-
         def fn(coords: np.ndarray) -> np.ndarray:
-            e, n = self._fwd.transform(coords[:, 0], coords[:, 1])
-            return np.column_stack(
-                [np.asarray(e) - f.origin_easting, np.asarray(n) - f.origin_northing]
-            )
+            return np.column_stack(self.lonlat_to_local(coords[:, 0], coords[:, 1]))
 
         return shapely.transform(geom, fn)
+
+    def lonlat_to_local(
+        self, lon: NDArray[np.float64], lat: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Local-frame (x, y) of WGS84 points, in one transformation: `point_to_local` of
+        each, as arrays."""
+        f = self.frame
+        e, n = self._fwd.transform(lon, lat)
+        return np.asarray(e) - f.origin_easting, np.asarray(n) - f.origin_northing
 
     def to_wgs84(self, geom: BaseGeometry) -> BaseGeometry:
         def fn(coords: np.ndarray) -> np.ndarray:

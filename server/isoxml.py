@@ -62,8 +62,7 @@ def prescription(
     lon_c = lon0 + (np.arange(cols) + 0.5) * dlon
     lat_c = lat0 + (np.arange(rows) + 0.5) * dlat
     glon, glat = np.meshgrid(lon_c, lat_c)  # (rows, cols), row 0 in the south
-    pts = zip(glon.ravel(), glat.ravel(), strict=True)
-    local = np.array([projector.point_to_local(float(a), float(b)) for a, b in pts])
+    local = np.column_stack(projector.lonlat_to_local(glon.ravel(), glat.ravel()))
     inside = shapely.contains_xy(field_local, local[:, 0], local[:, 1])
     cover = np.zeros(len(local))
     if inside.any():
