@@ -126,7 +126,9 @@ class GeoJSONResponse(StreamingResponse):
     media_type = "application/geo+json"
 
 
-GEOJSON = {200: {"content": {"application/geo+json": {"schema": {"type": "object"}}}}}
+GEOJSON: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"application/geo+json": {"schema": {"type": "object"}}}}
+}
 
 
 @router.get("/{job_id}/weedmap", response_class=GeoJSONResponse, responses=GEOJSON)
