@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 import shapely
+from numpy.typing import NDArray
 from pyproj import Geod, Transformer
 from shapely.geometry.base import BaseGeometry
 
@@ -62,26 +63,34 @@ class Projector:
         return float(lon), float(lat)
 
     def to_local(self, geom: BaseGeometry) -> BaseGeometry:
-        f = self.frame
-
         def fn(coords: np.ndarray) -> np.ndarray:
-            e, n = self._fwd.transform(coords[:, 0], coords[:, 1])
-            return np.column_stack(
-                [np.asarray(e) - f.origin_easting, np.asarray(n) - f.origin_northing]
-            )
+            return np.column_stack(self.lonlat_to_local(coords[:, 0], coords[:, 1]))
 
         return shapely.transform(geom, fn)
+
+    def lonlat_to_local(
+        self, lon: NDArray[np.float64], lat: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Local-frame (x, y) of WGS84 points, in one transformation: `point_to_local` of
+        each, as arrays."""
+        f = self.frame
+        e, n = self._fwd.transform(lon, lat)
+        return np.asarray(e) - f.origin_easting, np.asarray(n) - f.origin_northing
 
     def to_wgs84(self, geom: BaseGeometry) -> BaseGeometry:
-        f = self.frame
-
         def fn(coords: np.ndarray) -> np.ndarray:
-            lon, lat = self._inv.transform(
-                coords[:, 0] + f.origin_easting, coords[:, 1] + f.origin_northing
-            )
-            return np.column_stack([lon, lat])
+            return np.column_stack(self.xy_to_wgs84(coords[:, 0], coords[:, 1]))
 
         return shapely.transform(geom, fn)
+
+    def xy_to_wgs84(
+        self, x: NDArray[np.float64], y: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """(lon, lat) of local-frame points (x, y), in one transformation: the numbers
+        `to_wgs84` gives a geometry with those coordinates."""
+        f = self.frame
+        lon, lat = self._inv.transform(x + f.origin_easting, y + f.origin_northing)
+        return np.asarray(lon, dtype=np.float64), np.asarray(lat, dtype=np.float64)
 
     def true_bearing(self, x: float, y: float, theta: float) -> float:
         """The bearing [deg, clockwise from true north, in [0, 360)] of the local-frame
