@@ -10,7 +10,7 @@ import { loadJobs, setUpJobs, stopPhotos } from "./jobs.js";
 import { followedTrail, loadVehicles, setUpVehicles, stopWatching, watches } from "./live.js";
 import { fieldLayer, map, planLayer, samplePoints, setBaseMap, setUpMap, weedColour, weedLayer } from "./map.js";
 import { rehearsalLayer, setUpRehearsal } from "./rehearsal.js";
-import { showSample, setUpResults } from "./results.js";
+import { drawnCellM, showSample, setUpResults } from "./results.js";
 import { TOKEN_KEY, set, state, subscribe } from "./state.js";
 
 const REFRESH_MS = 5000; // vehicles connect and jobs change from elsewhere (a schedule, another browser)
@@ -100,6 +100,7 @@ Object.defineProperties(window, {
   trail: { get: followedTrail },
   samplePoints: { get: () => samplePoints },
   weedColour: { get: () => weedColour },
+  drawnCellM: { get: () => drawnCellM },
 });
 
 if (state.token) safe(start)();

@@ -28,9 +28,20 @@ export async function loadPhotos() {
   markPhotographed(state.photos);
 }
 
+// the map's cells as drawn: 1 m, coarser on a large field so that at most about 25,000 are
+// drawn (the 1 m map of 50 ha is 500,000 polygons, 176 MB of GeoJSON: more than a browser
+// draws); the GeoJSON download keeps the 1 m cells
+export const DRAWN_CELLS_MAX = 25000;
+export function drawnCellM(areaM2) {
+  return Math.max(1, Math.ceil(2 * Math.sqrt((areaM2 || 0) / DRAWN_CELLS_MAX)) / 2);
+}
+
 export async function showWeedMap(id) {
+  const job = state.currentJob && state.currentJob.id === id ? state.currentJob : null;
+  // the map's grid covers the field, its headland too: the cropped area and a margin
+  const cell = drawnCellM(1.25 * ((job && job.stats && job.stats.cropped_area_m2) || 0));
   try {
-    set({ weedMap: await api(`/jobs/${id}/weedmap`) });
+    set({ weedMap: await api(`/jobs/${id}/weedmap?cell_m=${cell}`) });
   } catch (e) {
     $("detail-error").textContent = e.message;
   }

@@ -27,7 +27,14 @@ def _rect(w: float, h: float) -> dict[str, Any]:
 def _click(page: Any, locator: Any) -> None:
     """A real mouse click at the middle of what `locator` finds, as the farmer's hand does."""
     locator.scroll_into_view_if_needed()
-    box = locator.bounding_box()
+    # where it rests: a list above it that grows, or a scroll, moves it under the hand (a
+    # click that lands on the "Register a vehicle" summary instead closes the form)
+    box, prev = locator.bounding_box(), None
+    for _ in range(50):
+        if box is not None and box == prev:
+            break
+        page.wait_for_timeout(50)
+        prev, box = box, locator.bounding_box()
     assert box is not None
     page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
 
@@ -216,6 +223,9 @@ def test_a_registered_vehicles_one_time_command_is_in_view(browser: Any, base: B
     page.get_by_label("Password").fill("correct horse battery")
     page.get_by_role("button", name="Log in").click()
     page.get_by_text("boss").wait_for()
+    # the field's plan previewed first: its summary, shown above, moves the form down (a
+    # click aimed at the form as it arrives lands on the summary and closes the form)
+    page.locator("#preview-stats").filter(has_text="Preview:").wait_for()
     _click(page, page.get_by_text("Register a vehicle (admin)"))
     _click(page, page.get_by_label("Vehicle id (lower case letters, digits, - and _)"))
     page.keyboard.type("av02")

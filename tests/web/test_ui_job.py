@@ -144,6 +144,8 @@ def test_a_whole_job_from_drawing_to_the_weed_map(
     page.locator(".legend").filter(has_text="weed cover").wait_for()
     cells = page.evaluate("() => weedLayer.getLayers().length")
     assert cells > 100  # 1 m cells over 600 m2
+    # a large field's map is drawn in coarser cells: at most about 25,000 polygons
+    assert page.evaluate("() => [1e3, 1e5, 6.25e5].map(a => drawnCellM(a))") == [1, 2, 5]
     page.get_by_label("show the uncertainty").check()
     page.locator(".legend").filter(has_text="uncertainty").wait_for()
     page.get_by_label("show the uncertainty").uncheck()
