@@ -26,9 +26,11 @@ settings.register_profile(
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser() -> Iterator[Browser]:
-    """Debian's chromium under Playwright (the Makefile installs it; never downloaded)."""
+    """Debian's chromium under Playwright (the Makefile installs it; never downloaded). One
+    per test module: while Playwright's sync API is up, its event loop counts as running in
+    this thread, so a later module's `asyncio.run` on the same worker would be refused."""
     with headless_chromium() as b:
         yield b
 
