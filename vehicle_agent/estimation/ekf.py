@@ -28,14 +28,17 @@ samples are averaged; at its end b is their mean and its variance their spread s
 their number. `Estimate.calibrating` says the phase is on (a platform holds the vehicle still
 meanwhile). Later stops keep the bias learnt (step 4).
 
-Plain floats, the covariance packed (its upper triangle, 21 floats): the module is compiled
-with the simulator's hot path (`vehicle_agent.accel`).
+Plain floats, the covariance packed (its upper triangle, 21 floats), the state and covariance
+in `librt.vecs.vec[float]` (compiled, unboxed doubles: a list would box every float it
+stores): the module is compiled with the simulator's hot path (`vehicle_agent.accel`).
 """
 
 from __future__ import annotations
 
 import math
 from typing import Any, Final
+
+from librt.vecs import vec
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.estimation.common import SlipDetector, TiltFilter
@@ -86,12 +89,12 @@ def _ix(i: int, j: int) -> int:
     return i * (2 * N - 1 - i) // 2 + j
 
 
-def _full(p: list[float]) -> list[float]:
+def _full(p: vec[float]) -> list[float]:
     """The packed covariance as a flat row-major N x N."""
     return [p[_ix(i, j)] for i in range(N) for j in range(N)]
 
 
-def _shear(p: list[float], i: int, j: int, e: float) -> None:
+def _shear(p: vec[float], i: int, j: int, e: float) -> None:
     """P <- T P T^T with T = I + e E_ij (i != j): row i gains e times row j."""
     if e == 0.0:
         return
@@ -103,11 +106,11 @@ def _shear(p: list[float], i: int, j: int, e: float) -> None:
     p[_ix(i, i)] += e * (2.0 * pij + e * pjj)
 
 
-def _advance_xy(p: list[float], e: list[float]) -> None:
+def _advance_xy(p: vec[float], e: vec[float]) -> None:
     """P <- F P F^T for F = I + E whose only rows are x (e[:4]) and y (e[4:]), over the
     columns _SRC (theta, p, s, b): the position step."""
-    ax = [0.0] * N
-    ay = [0.0] * N
+    ax = vec[float]([0.0] * N)
+    ay = vec[float]([0.0] * N)
     srcs = list(_SRC)  # once: compiled, each use of the Final tuple builds it afresh
     for c in range(N):
         vx = 0.0
@@ -138,11 +141,11 @@ def _advance_xy(p: list[float], e: list[float]) -> None:
 
 
 def _update(
-    x: list[float], p: list[float], ia: int, a: float, ib: int, b: float, innov: float, r: float
+    x: vec[float], p: vec[float], ia: int, a: float, ib: int, b: float, innov: float, r: float
 ) -> None:
     """The scalar measurement update with H = a e_ia + b e_ib (ib < 0: none), the
     innovation and its variance r."""
-    ph = [0.0] * N
+    ph = vec[float]([0.0] * N)
     for c in range(N):
         v = a * p[_ix(c, ia)]
         if ib >= 0:
@@ -165,7 +168,7 @@ def _update(
             k += 1
 
 
-def _nis(p: list[float], i: int, r: float, innov: float) -> float:
+def _nis(p: vec[float], i: int, r: float, innov: float) -> float:
     """The innovation of a measurement of state i, in standard deviations."""
     s = r + p[_ix(i, i)]
     return abs(innov) / math.sqrt(s) if s > 0.0 else 0.0
@@ -215,8 +218,8 @@ class _Tick:
         self.slip = False
         self.calibration: tuple[float, float] | None = None  # (bias, variance) set here
         self.delayed: list[_Delayed] = []
-        self.x: list[float] = []
-        self.p: list[float] = []
+        self.x = vec[float]()
+        self.p = vec[float]()
 
 
 class EkfEstimator:
@@ -249,15 +252,15 @@ class EkfEstimator:
         self._history_s = config.history_s
         self._gate = config.gate_sigma
         self._gate_reset = config.gate_reset_count
-        self._x = [x, y, _wrap(theta), 0.0, 0.0, 1.0]
-        p = [0.0] * _NP
+        self._x = vec[float]([x, y, _wrap(theta), 0.0, 0.0, 1.0])
+        p = vec[float]([0.0] * _NP)
         p[_ix(IX, IX)] = p[_ix(IY, IY)] = config.initial_position_sigma_m**2
         p[_ix(ITH, ITH)] = (config.initial_heading_sigma_deg * _DEG) ** 2
         p[_ix(IP, IP)] = 1e-4
         p[_ix(IB, IB)] = (config.gyro_bias_sigma_dps * _DEG) ** 2
         p[_ix(IS, IS)] = config.odometry_scale_sigma**2
         self._p = p  # packed: the upper triangle
-        self._e = [0.0] * 8  # the position step's Jacobian rows
+        self._e = vec[float]([0.0] * 8)  # the position step's Jacobian rows
         self._hist: list[_Tick] = []
         self._pair = PAIR_12
         self._sigma: tuple[float, float, float] | None = None
@@ -491,8 +494,8 @@ class EkfEstimator:
             x[ITH] = _wrap(x[ITH])
 
     def _store(self, k: _Tick) -> None:
-        k.x = list(self._x)
-        k.p = list(self._p)
+        k.x = self._x[:]
+        k.p = self._p[:]
         hist = self._hist
         hist.append(k)
         horizon = k.t - self._history_s
@@ -524,18 +527,18 @@ class EkfEstimator:
             for m in late:
                 if m.accepted is None and m in tick.delayed:
                     self._apply(tick, m)
-            tick.x = list(self._x)
-            tick.p = list(self._p)
+            tick.x = self._x[:]
+            tick.p = self._p[:]
             return
-        self._x = list(hist[first - 1].x)
-        self._p = list(hist[first - 1].p)
+        self._x = hist[first - 1].x[:]
+        self._p = hist[first - 1].p[:]
         for i in range(first, last + 1):
             k = hist[i]
             self._process(k)
             for d in k.delayed:
                 self._apply(k, d)
-            k.x = list(self._x)
-            k.p = list(self._p)
+            k.x = self._x[:]
+            k.p = self._p[:]
 
     def _apply(self, k: _Tick, m: _Delayed) -> None:
         x, p = self._x, self._p
