@@ -39,6 +39,9 @@ MODULES = {
     "energy": "vehicle_agent.model.energy",
     "rows": "vehicle_agent.estimation.rows",
     "row_camera": "vehicle_agent.sim.row_camera",
+    # the per-tick glue around them: the leg sequence and the simulator's tick
+    "autopilot": "vehicle_agent.control.autopilot",
+    "simulator": "vehicle_agent.sim.simulator",
 }
 # ... and its source, relative to the repository root
 SOURCES = {name: dotted.replace(".", "/") + ".py" for name, dotted in MODULES.items()}

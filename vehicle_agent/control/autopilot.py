@@ -318,7 +318,9 @@ class Autopilot:
         ctrl = self.ctrl
         if ctrl is not None and est.kin is not None and ctrl.integral_on:
             settings = self.seq.leg.controller
-            p_i = released_integral(ctrl.p_i, ctrl.kd, settings.ki, est.kin, self.params)
+            # Any: compiled (vehicle_agent.accel), the estimate's Kin is the compiled one's
+            kin: Any = est.kin
+            p_i = released_integral(ctrl.p_i, ctrl.kd, settings.ki, kin, self.params)
             self.ctrl = ctrl._replace(p_i=p_i)
             self._unreleased_p_i = ctrl.p_i
 
@@ -360,7 +362,13 @@ class Autopilot:
         beta_now: Sequence[float],
         pair_now: tuple[int, int],
     ) -> Command:
-        cmd, nxt = manual_step(self._measured_of(est), inp, self._manual, self.params, self.dt)
+        # Any: compiled, this module's Measured and Command are the compiled PBC's and the
+        # manual drive's the interpreted one's (the same tuples)
+        step: Any = manual_step
+        out: tuple[Command, ManualState] = step(
+            self._measured_of(est), inp, self._manual, self.params, self.dt
+        )
+        cmd, nxt = out
         if self.halt is not None:
             self._manual = ManualState(pair=nxt.pair)  # from rest again after the stop
             return self._halted(cmd, self.halt, est, beta_now, pair_now)

@@ -75,7 +75,10 @@ class SimPlatform:
         if row_camera and world.row_spacing is not None and world.row_offsets:
             planned = RowPattern(world.heading, world.row_offsets[0], world.row_spacing)
             rows = (world, planned)
-        self.sim = Simulation(
+        # the simulator compiled with the modules it drives when they are (its per-tick glue;
+        # vehicle_agent.accel), else the pure one
+        simulation: type[Simulation] = accel.load("simulator", accelerated=accelerated).Simulation
+        self.sim = simulation(
             scenario, params, stop_last=False, rows=rows, accelerated=accelerated, record=record
         )
         self.params = self.sim.params

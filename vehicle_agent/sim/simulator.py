@@ -14,7 +14,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from types import ModuleType
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -98,7 +98,9 @@ class Simulation(Autopilot):
         controller: ControllerFn | None = None,
         accelerated: bool = True,
         stop_last: bool = True,
-        rows: tuple[World, RowPattern] | None = None,
+        # Any: compiled (vehicle_agent.accel), RowPattern is the compiled module's, and the
+        # caller's the pure one's: its fields are read
+        rows: tuple[World, RowPattern | Any] | None = None,
         row_camera_hz: float = 25.0,
         record: Literal["full", "path"] = "full",
     ) -> None:
