@@ -39,6 +39,7 @@ import math
 from typing import Any, Final
 
 from librt.vecs import vec
+from mypy_extensions import i64
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.estimation.common import SlipDetector, TiltFilter
@@ -82,8 +83,9 @@ def _wrap(a: float) -> float:
     return w - math.pi
 
 
-def _ix(i: int, j: int) -> int:
-    """Where P[i][j] is in the packed covariance (the upper triangle, row by row)."""
+def _ix(i: i64, j: i64) -> i64:
+    """Where P[i][j] is in the packed covariance (the upper triangle, row by row); i64:
+    compiled, native arithmetic (an int is tagged and checked at each step)."""
     if i > j:
         i, j = j, i
     return i * (2 * N - 1 - i) // 2 + j

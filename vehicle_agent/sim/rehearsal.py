@@ -114,7 +114,9 @@ class _LaneStats:
     def add(self, off: Array) -> None:
         a = np.abs(off).ravel()
         self.n += a.size
-        self.sq += float(np.dot(a, a))
+        # no BLAS (np.dot): OpenBLAS's threads spin on for milliseconds after each call,
+        # taking the core of the other rehearsal worker
+        self.sq += float(np.square(a).sum())
         idx = np.minimum((a / _P95_BIN_M).astype(np.int64), self.hist.size - 1)
         self.hist += np.bincount(idx, minlength=self.hist.size)
 
