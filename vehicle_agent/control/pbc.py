@@ -130,6 +130,47 @@ class Command(NamedTuple):
 DEFAULT_KD = 8.0
 
 
+class _Consts:
+    """A leg's settings and the vehicle's constants as plain attributes, read once per
+    settings object (compiled, a native class: each pydantic attribute is a Python look-up;
+    both models are frozen)."""
+
+    def __init__(self, settings: ControllerSettings, params: VehicleParams) -> None:
+        self.settings = settings
+        self.params = params
+        self.ki = settings.ki
+        self.p1_bound = settings.integral_p1_bound
+        self.force_bound = settings.integral_force_bound
+        self.aligned = settings.aligned_propulsion
+        self.align_angle = settings.align_angle
+        self.friction = settings.friction_compensation
+        self.gravity = settings.gravity_compensation
+        self.v_ref = settings.v_ref
+        self.td = settings.td
+        self.kd_min = settings.kd_min
+        self.kd_max = settings.kd_max
+        self.feasible = settings.feasible_steering
+        self.r_w = params.r_w
+        self.tau_s0 = params.tau_s0
+        self.lead = params.steer_rate_max / params.steer_gain
+        self.weight = params.mass * GRAVITY
+        self.d1 = params.d1
+        self.d2 = params.d2
+        self.v_max = params.voltage_max
+
+
+_CONSTS: dict[int, _Consts] = {}
+
+
+def _consts_of(settings: ControllerSettings, params: VehicleParams) -> _Consts:
+    c = _CONSTS.get(id(settings))
+    if c is None or c.settings is not settings or c.params is not params:
+        if len(_CONSTS) > 256:
+            _CONSTS.clear()
+        c = _CONSTS[id(settings)] = _Consts(settings, params)
+    return c
+
+
 def _pull_of(potential: Potential) -> float | None:
     if isinstance(potential, LinePotential | ArcPotential):
         return potential.ka
@@ -177,7 +218,12 @@ def torques_to_volts(
 ) -> Vec4:
     """The voltage trick (5.10 inverted): V = (tau + D2_est phidot) / D1, saturated."""
     d2 = params.d2 if d2_estimate is None else d2_estimate
-    vmax, d1 = params.voltage_max, params.d1
+    return _volts(tau, phidot, d2, params.voltage_max, params.d1)
+
+
+def _volts(
+    tau: Sequence[float], phidot: Sequence[float], d2: float, vmax: float, d1: float
+) -> Vec4:
     # indices, not zip(strict=True): compiled, that zip is a microsecond a call
     v = [(tau[i] + d2 * phidot[i]) / d1 for i in range(4)]
     v = [vmax if x > vmax else (-vmax if x < -vmax else x) for x in v]
@@ -335,7 +381,10 @@ def alignment(sig_rg: float, gx: float, gy: float, gt: float, angle: float) -> f
 
 def gravity_body_force(tilt: tuple[float, float], params: VehicleParams) -> tuple[float, float]:
     """Gravity's pull [N] in the body frame on a vehicle pitched and rolled by `tilt` [rad]."""
-    w = params.mass * GRAVITY
+    return _body_force(tilt, params.mass * GRAVITY)
+
+
+def _body_force(tilt: tuple[float, float], w: float) -> tuple[float, float]:
     return (-w * math.sin(tilt[0]), -w * math.sin(tilt[1]))
 
 
@@ -347,10 +396,11 @@ def _add_gravity(
     sy: float,
     tilt: tuple[float, float],
     fraction: float,
-    params: VehicleParams,
+    r_w: float,
+    weight: float,
 ) -> list[float]:
-    fx, fy = gravity_body_force(tilt, params)
-    g = -fraction * params.r_w * (sx * fx + sy * fy) / xx
+    fx, fy = _body_force(tilt, weight)
+    g = -fraction * r_w * (sx * fx + sy * fy) / xx
     return [tau[i] + g * xs[i] for i in range(4)]
 
 
@@ -366,6 +416,7 @@ def pbc_step(
     tau_s0_estimate: float | None = None,
 ) -> tuple[Command, ControllerState]:
     """One control tick. See the module docstring for the law."""
+    consts = _consts_of(settings, params)
     geom = geometry_of(params)
     grad = potential_gradient(potential, (m.x, m.y, m.theta), layout_of(params))
     gx, gy, gt = grad
@@ -383,7 +434,7 @@ def pbc_step(
     sx, sy, st = kin.sigma
     ups = kin.upsilon
     xs: tuple[float, ...] = kin.x  # indexed by a variable below: boxed once, not each time
-    r_w = params.r_w
+    r_w = consts.r_w
     c, s = math.cos(m.theta), math.sin(m.theta)
     # Sigma^T R g: the gradient's component along the allowed motion.
     sig_rg = sx * (c * gx + s * gy) + sy * (-s * gx + c * gy) + st * gt
@@ -396,18 +447,19 @@ def pbc_step(
 
     kd = state.kd
     p_i, on = state.p_i, state.integral_on
-    if settings.ki > 0.0 and not on:
+    ki = consts.ki
+    if ki > 0.0 and not on:
         # The whole pull, not its part along the present motion (Sigma^T R g): with the wheels
         # across the pull that part is small however far the target is. |g| is the most any
         # unit Sigma can see (7.12), what the pull along the motion becomes once the wheels
         # are on (7.13).
         pull = math.sqrt(gx * gx + gy * gy + gt * gt)
-        on = abs(p1) <= settings.integral_p1_bound and pull <= settings.integral_force_bound
+        on = abs(p1) <= consts.p1_bound and pull <= consts.force_bound
 
     es = -r_w * sig_rg / xx
     share = 1.0
-    if settings.aligned_propulsion:
-        share = alignment(sig_rg, gx, gy, gt, settings.align_angle)
+    if consts.aligned:
+        share = alignment(sig_rg, gx, gy, gt, consts.align_angle)
         es *= share
     tau = [es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3]
 
@@ -415,13 +467,13 @@ def pbc_step(
         p_i += dt * (-ups * sig_rg)
         # The integral's own force along the motion, kd kI Upsilon |X|^2 p_I / r_w^2, is held
         # within the largest disturbance it is meant to cancel.
-        p_max = settings.integral_force_bound * r_w * r_w / (kd * settings.ki * ups * xx)
+        p_max = consts.force_bound * r_w * r_w / (kd * ki * ups * xx)
         p_i = max(-p_max, min(p_max, p_i))
-        k = -kd * settings.ki * ups / r_w * (p1 - p_i)
+        k = -kd * ki * ups / r_w * (p1 - p_i)
         tau = [tau[i] + k * xs[i] for i in range(4)]
 
-    if settings.friction_compensation > 0.0:
-        ts0 = params.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
+    if consts.friction > 0.0:
+        ts0 = consts.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
         if abs(p1) > _P1_MOVING:
             direction = 1.0 if p1 > 0.0 else -1.0
         else:
@@ -430,26 +482,27 @@ def pbc_step(
             pull *= share
             breakaway = ups * ts0 * sum(abs(xi) for xi in xs) / r_w
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
-        f = settings.friction_compensation * ts0 * direction
+        f = consts.friction * ts0 * direction
         tau = [
             tau[i] + f * math.copysign(1.0, xs[i]) * min(1.0, abs(xs[i]) * 1e3) for i in range(4)
         ]
 
-    if settings.gravity_compensation > 0.0 and m.tilt is not None:
-        tau = _add_gravity(tau, xs, xx, sx, sy, m.tilt, settings.gravity_compensation, params)
+    if consts.gravity > 0.0 and m.tilt is not None:
+        tau = _add_gravity(tau, xs, xx, sx, sy, m.tilt, consts.gravity, r_w, consts.weight)
 
-    if settings.v_ref is not None:
+    v_ref = consts.v_ref
+    if v_ref is not None:
         # adapted only as far as the potential drives (a vehicle stopped to steer is not slow)
-        kd += share * dt * (m.speed - settings.v_ref) / settings.td
-        kd = min(settings.kd_max, max(settings.kd_min, kd))
+        kd += share * dt * (m.speed - v_ref) / consts.td
+        kd = min(consts.kd_max, max(consts.kd_min, kd))
 
-    volts = torques_to_volts(tau, m.phidot, params, d2_estimate)
+    d2 = consts.d2 if d2_estimate is None else d2_estimate
+    volts = _volts(tau, m.phidot, d2, consts.v_max, consts.d1)
 
     branch = state.branch
-    if settings.feasible_steering:
-        lead = params.steer_rate_max / params.steer_gain
+    if consts.feasible:
         refs, steer_err, branch = _feasible_references(
-            gx, gy, gt, m.theta, m.beta, kin.sigma, branch, geom, lead
+            gx, gy, gt, m.theta, m.beta, kin.sigma, branch, geom, consts.lead
         )
     else:
         refs = _steering_references(grad, m.theta, m.beta, geom)
