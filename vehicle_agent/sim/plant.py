@@ -102,6 +102,9 @@ class Plant:
         self.params = params
         self.geom: Geometry = geometry_of(params)
         self.mc: MotorConsts = motor_consts(params, static_friction=static_friction)
+        # plain floats for `steering_path`, every tick (a pydantic attribute is a look-up)
+        self.steer_gain: float = params.steer_gain
+        self.steer_rate: float = params.steer_rate_max
 
     def settle(self, state: PlantState) -> PlantState:
         """Make `state` consistent: wheels outside the pair on the ICR, Sigma and kin cached."""
@@ -294,10 +297,10 @@ def steering_path(
 ) -> MasterPath:
     """The pair's motors tracking `refs`, slowed as a whole if a following wheel would have to
     turn faster than the steering rate limit."""
-    p = plant.params
+    gain, rate = plant.steer_gain, plant.steer_rate
     b0 = (state.beta[pair[0]], state.beta[pair[1]])
-    path = masters(b0, refs, p.steer_gain, p.steer_rate_max)
-    limit = p.steer_rate_max * dt
+    path = masters(b0, refs, gain, rate)
+    limit = rate * dt
     m1 = path(dt)
     if abs(m1[0] - b0[0]) + abs(m1[1] - b0[1]) < 0.05 * limit:
         return path  # the wheels barely move: the followers cannot outrun the limit
@@ -306,7 +309,7 @@ def steering_path(
     end = plant.icr(end, pair, state.sigma)
     worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
     if worst > limit * 1.001:
-        return masters(b0, refs, p.steer_gain, p.steer_rate_max, time_scale=limit / worst)
+        return masters(b0, refs, gain, rate, time_scale=limit / worst)
     return path
 
 

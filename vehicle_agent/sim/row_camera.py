@@ -73,7 +73,7 @@ class RowCamera:
             meas = self._world.row_offset(x, y, theta)
         if meas is not None and self._sigma_off > 0.0:
             n = self._noise
-            e0 = n()
-            e1 = n()
+            e0 = n.draw()
+            e1 = n.draw()
             meas = (meas[0] + self._sigma_off * e0, meas[1] + self._sigma_ang * e1)
         return meas, self._period

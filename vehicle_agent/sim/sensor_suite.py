@@ -31,6 +31,11 @@ class Noise:
         self._i = 0
 
     def __call__(self) -> float:
+        return self.draw()
+
+    def draw(self) -> float:
+        """The next sample. Compiled callers use this: a native method call, where calling
+        the object itself is a generic Python call."""
         i = self._i
         if i == self._BLOCK:
             self._buf = self._rng.standard_normal(self._BLOCK).tolist()
@@ -157,24 +162,31 @@ class SensorSuite:
         dt = t - self._last_t
         self._last_t = t
         if dt > 0.0:
-            self.gyro_bias += self._walk * math.sqrt(dt) * n()
+            self.gyro_bias += self._walk * math.sqrt(dt) * n.draw()
         gps: GpsFix | None = None
         heading: GnssHeading | None = None
         if self._gps.due(t) and avail:
             tv, hx, hy, hvx, hvy, hth = self._delayed(t - self._latency)
             sg, sv = self._sg, self._sv
             gps = tuple.__new__(
-                GpsFix, (tv, hx + sg * n(), hy + sg * n(), hvx + sv * n(), hvy + sv * n())
+                GpsFix,
+                (
+                    tv,
+                    hx + sg * n.draw(),
+                    hy + sg * n.draw(),
+                    hvx + sv * n.draw(),
+                    hvy + sv * n.draw(),
+                ),
             )
             dual = self._dual
             if dual is not None:
-                heading = GnssHeading(tv, hth + dual * n())
+                heading = GnssHeading(tv, hth + dual * n.draw())
         compass: float | None = None
         if self._compass.due(t):
-            compass = s.theta + self._compass_sigma * n()
+            compass = s.theta + self._compass_sigma * n.draw()
         gyro: float | None = None
         if self._gyro.due(t):
-            gyro = omega + self.gyro_bias + self._gyro_sigma * n()
+            gyro = omega + self.gyro_bias + self._gyro_sigma * n.draw()
         q = self._q
         beta = (
             (round(b[0] / q) * q, round(b[1] / q) * q, round(b[2] / q) * q, round(b[3] / q) * q)
@@ -186,21 +198,21 @@ class SensorSuite:
         sc = self._scale
         w0, w1, w2, w3 = sc * p0, sc * p1, sc * p2, sc * p3
         tach = (
-            w0 * (1.0 + ks * n()) + ka * min(1.0, abs(w0)) * n(),
-            w1 * (1.0 + ks * n()) + ka * min(1.0, abs(w1)) * n(),
-            w2 * (1.0 + ks * n()) + ka * min(1.0, abs(w2)) * n(),
-            w3 * (1.0 + ks * n()) + ka * min(1.0, abs(w3)) * n(),
+            w0 * (1.0 + ks * n.draw()) + ka * min(1.0, abs(w0)) * n.draw(),
+            w1 * (1.0 + ks * n.draw()) + ka * min(1.0, abs(w1)) * n.draw(),
+            w2 * (1.0 + ks * n.draw()) + ka * min(1.0, abs(w2)) * n.draw(),
+            w3 * (1.0 + ks * n.draw()) + ka * min(1.0, abs(w3)) * n.draw(),
         )
         radar: float | None = None
         if self._radar.due(t):
             v_long = abs(ups_p * sx)
             rel = 0.05 if v_long < 0.9 else 0.03
-            radar = max(0.0, v_long * (1.0 + rel / 2.0 * n()))
+            radar = max(0.0, v_long * (1.0 + rel / 2.0 * n.draw()))
         tilt: tuple[float, float] | None = None
         if self._tilt.due(t):
             ts = self._ts
             pitch, roll = self.tilt_at(s.theta)
-            tilt = (pitch + ts * n(), roll + ts * n())
+            tilt = (pitch + ts * n.draw(), roll + ts * n.draw())
         # the tuple's own constructor: the NamedTuple's interpreted __new__ costs more
         return tuple.__new__(
             Readings, (t, gps, avail, compass, gyro, beta, tach, radar, tilt, heading)
