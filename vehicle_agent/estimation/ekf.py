@@ -113,7 +113,8 @@ def _advance_xy(p: vec[float], e: vec[float]) -> None:
     columns _SRC (theta, p, s, b): the position step."""
     ax = vec[float]([0.0] * N)
     ay = vec[float]([0.0] * N)
-    srcs = list(_SRC)  # once: compiled, each use of the Final tuple builds it afresh
+    # once, unboxed: compiled, each use of the Final tuple builds it afresh
+    srcs = vec[i64](_SRC)
     for c in range(N):
         vx = 0.0
         vy = 0.0

@@ -187,9 +187,11 @@ def unit_sigma(
 def kin_from_sigma(sig: Vec3, beta: Sequence[float], g: Geometry) -> Kin:
     sx, sy, st = sig
     px, py = g.px, g.py
-    cos, sin = math.cos, math.sin
-    c0, s0, c1, s1 = cos(beta[0]), sin(beta[0]), cos(beta[1]), sin(beta[1])
-    c2, s2, c3, s3 = cos(beta[2]), sin(beta[2]), cos(beta[3]), sin(beta[3])
+    # math.cos itself, not an alias: compiled, that is the C function, an alias a Python call
+    c0, s0 = math.cos(beta[0]), math.sin(beta[0])
+    c1, s1 = math.cos(beta[1]), math.sin(beta[1])
+    c2, s2 = math.cos(beta[2]), math.sin(beta[2])
+    c3, s3 = math.cos(beta[3]), math.sin(beta[3])
     x0 = c0 * sx + s0 * sy + (px[0] * s0 - py[0] * c0) * st
     x1 = c1 * sx + s1 * sy + (px[1] * s1 - py[1] * c1) * st
     x2 = c2 * sx + s2 * sy + (px[2] * s2 - py[2] * c2) * st
