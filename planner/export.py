@@ -2,7 +2,9 @@
 
 Every feature has `properties.kind` in {"boundary", "headland", "cropped_area", "crop_row",
 "lane", "turn", "transition", "sample", "waypoint"}; path pieces (lanes, turns, transitions)
-carry the `seq` of their leg, samples their `sample_id` and the `seq` of the leg that ends there.
+carry the `seq` of their leg, samples their `sample_id` and the `seq` of the leg that ends there;
+lanes say whether the mission drives them (`driven`: a sampling mission drives only the lanes
+that hold samples).
 """
 
 from __future__ import annotations
@@ -33,8 +35,10 @@ def plan_geojson(plan: Plan, *, rows: bool = True) -> dict[str, Any]:
         for r in plan.layout.rows:
             add(r, "crop_row")
     fr = plan.layout.frame
-    for lane in plan.layout.lanes:
-        add(fr.line(lane.across, lane.a0, lane.a1), "lane", lane=lane.index, cell=lane.cell)
+    driven = set(plan.driven)
+    for k, lane in enumerate(plan.layout.lanes):
+        line = fr.line(lane.across, lane.a0, lane.a1)
+        add(line, "lane", lane=lane.index, cell=lane.cell, driven=k in driven)
     for piece in plan.pieces:
         if piece.kind != "lane":
             add(LineString(piece.path), piece.kind, seq=piece.seq)

@@ -39,6 +39,7 @@ class Plan:
     pieces: list[PathPiece] = dataclasses.field(default_factory=list)
     headland: BaseGeometry | None = None
     start: tuple[float, float] = (0.0, 0.0)  # where the vehicle sets off (local frame)
+    driven: tuple[int, ...] = ()  # the positions in `layout.lanes` of the lanes driven
 
 
 def plan_mission(
@@ -111,7 +112,7 @@ def plan_mission(
     )
     mission = _mission(fld, legs, stats, start)
     strip = headland_strip(fld.boundary, crop.headland_m)
-    return Plan(mission, fld, lay, samples, legs.pieces, strip, start)
+    return Plan(mission, fld, lay, samples, legs.pieces, strip, start, tuple(route.driven(lay)))
 
 
 def _check_feasible(fld: Field, params: VehicleParams, options: PlanOptions) -> None:

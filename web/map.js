@@ -104,6 +104,8 @@ function planStyle(f) {
     return { radius, color: "#c00000", weight: radius > 2 ? 2 : 1, fillColor: shot ? "#ffd000" : "#ffffff", fillOpacity: 1, interactive: true };
   }
   if (f.geometry.type === "Point") return { radius: 2, color: colour, fillOpacity: 0.9, weight: 1, interactive: false };
+  // a sampling mission drives only the lanes that hold samples: the others faint
+  if (kind === "lane" && f.properties.driven === false) return { color: "#a9c4ec", weight: 0.7, interactive: false };
   return { color: colour, weight: kind === "crop_row" ? 0.5 : 1.5, fillOpacity: 0.04, interactive: false };
 }
 

@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
 # how each kind of the plan's GeoJSON is drawn: colour, line width, legend label
 _KINDS = {
     "crop_row": ("#3c8c3c", 0.4, "crop rows"),
-    "lane": ("#2f6fd0", 1.2, "lanes (wheels between the rows)"),
+    "lane": ("#2f6fd0", 1.2, "lanes driven (wheels between the rows)"),
     "turn": ("#d07000", 1.2, "turns"),
     "transition": ("#8a5a00", 1.0, "transits"),
 }
@@ -97,6 +97,8 @@ def plot_plan(plan: Plan, path: Path, *, title: str) -> None:
                                    label=label if k == 0 else None, zorder=1))  # fmt: skip
         elif g["type"] == "LineString" and kind in _KINDS:
             colour, lw, label = _KINDS[kind]
+            if kind == "lane" and not f["properties"].get("driven", True):
+                colour, lw, label = "#a9c4ec", 0.6, "lanes not driven"
             xs, ys = zip(*local(g["coordinates"]), strict=True)
             ax.plot(xs, ys, color=colour, lw=lw, zorder=2,
                     label=label if label not in labelled else None)  # fmt: skip

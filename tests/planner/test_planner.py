@@ -373,3 +373,28 @@ def test_the_sample_design_and_the_mode_from_the_command_line(tmp_path, capsys):
                  "--out", str(tmp_path / "x.json")])  # fmt: skip
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and "--sample-every-lanes and --sample-across" in err
+
+
+@pytest.mark.parametrize("mode", ["sampling", "coverage"])
+def test_the_geojson_says_which_lanes_are_driven(mode):
+    from planner.export import plan_geojson
+
+    plan = plan_mission(
+        local_polygon([(0, 0), (30, 0), (30, 25), (0, 25)]),
+        crop(ALONG_X, headland=4.0),
+        sampling=SamplingSpec(spacing_m=8.0, every_lanes=5),
+        options=PlanOptions(mode=mode),
+    )
+    lay = plan.layout
+    fr = lay.frame
+    lines = [fr.line(lane.across, lane.a0, lane.a1) for lane in lay.lanes]
+    holding = {
+        k for k, ln in enumerate(lines) for s in plan.samples if ln.distance(Point(s.x, s.y)) < 1e-6
+    }
+    want = holding if mode == "sampling" else set(range(len(lines)))
+    assert 0 < len(holding) < len(lines)
+    assert set(plan.driven) == want
+    assert len(set(plan.driven)) == plan.mission.stats.lanes_driven
+    flags = [f["properties"]["driven"] for f in plan_geojson(plan)["features"]
+             if f["properties"]["kind"] == "lane"]  # fmt: skip
+    assert flags == [k in want for k in range(len(lines))]

@@ -270,6 +270,13 @@ def test_draw_a_field_set_its_direction_and_plan_a_job(
     assert page.locator(".leaflet-overlay-pane svg path").count() >= 3  # the outlines
     kinds = page.evaluate("() => planLayer.getLayers().map(l => l.feature.properties.kind)")
     assert {"lane", "crop_row", "sample", "turn", "boundary"} <= set(kinds)
+    # a sampling job drives only the lanes with samples: those blue, the others faint
+    colours = page.evaluate(
+        """() => planLayer.getLayers().filter(l => l.feature.properties.kind === 'lane')
+        .map(l => [l.feature.properties.driven, l.options.color])"""
+    )
+    assert {c for d, c in colours if d} == {"#2f6fd0"}
+    assert {c for d, c in colours if not d} == {"#a9c4ec"}
     assert "planned: 0 of" in page.locator("#job-progress").inner_text()
     assert page.locator(".leaflet-control-scale").count() == 1
     assert page.locator(".north").count() == 1

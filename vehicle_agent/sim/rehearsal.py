@@ -788,6 +788,12 @@ def _length(track: Array) -> float:
     return float(np.hypot(*np.diff(track, axis=0).T).sum()) if len(track) > 1 else 0.0
 
 
+def _hmin(seconds: float) -> str:
+    """A duration as h:min."""
+    m = round(seconds / 60.0)
+    return f"{m // 60}:{m % 60:02d} h"
+
+
 def plot_rehearsal(r: Rehearsal, path: Path) -> None:
     """The field (its geofence ring and keep-out areas), the driven path coloured by the
     worst wheel's lane error (grey off lanes), the damage in red, missed samples and failed
@@ -798,7 +804,7 @@ def plot_rehearsal(r: Rehearsal, path: Path) -> None:
     import matplotlib.pyplot as plt
     from matplotlib.collections import LineCollection
 
-    fig, ax = plt.subplots(figsize=(9, 7))
+    fig, ax = plt.subplots(figsize=(9, 7), layout="constrained")
     g = r.mission.geofence
     if g is not None:
         ring = np.array([*g.boundary, g.boundary[0]])
@@ -812,18 +818,25 @@ def plot_rehearsal(r: Rehearsal, path: Path) -> None:
         segs = np.stack([p[:-1, 1:3], p[1:, 1:3]], axis=1)[same]
         err = p[:-1, 3][same]
         lanes = np.isfinite(err)
-        ax.add_collection(LineCollection(segs[~lanes], colors="0.6", linewidths=0.6))
+        ax.add_collection(LineCollection(segs[~lanes], colors="0.6", linewidths=0.6,
+                                         label="driven off the lanes"))  # fmt: skip
         if lanes.any():
-            lc = LineCollection(segs[lanes], cmap="viridis", linewidths=1.0)
+            lc = LineCollection(segs[lanes], cmap="viridis", linewidths=1.0,
+                                label="driven on the lanes (by lane error)")  # fmt: skip
             lc.set_array(err[lanes] * 100.0)
             lc.set_clim(0.0, max(2.0, float(np.percentile(err[lanes], 99)) * 100.0))
             ax.add_collection(lc)
-            fig.colorbar(lc, ax=ax, label="worst wheel's lane error [cm]")
+            fig.colorbar(lc, ax=ax, label="worst wheel's lane error [cm]",
+                         location="bottom", shrink=0.6, aspect=40)  # fmt: skip
     for k, track in enumerate(r.damage[:5000]):
         ax.plot(track[:, 0], track[:, 1], color="red", lw=1.5,
                 label="wheels outside their spaces" if k == 0 else None)  # fmt: skip
-    _, missed = r.samples()
-    gone = set(missed)
+    reached, missed = r.samples()
+    got, gone = set(reached), set(missed)
+    ok = [(w.x, w.y) for w in r.mission.waypoints if w.kind == "sample" and w.id in got]
+    if ok:
+        ax.plot(*zip(*ok, strict=True), "o", ms=4, mfc="white", mec="#c00000", mew=1,
+                label=f"samples reached ({len(ok)})")  # fmt: skip
     pts = [(w.x, w.y) for w in r.mission.waypoints if w.kind == "sample" and w.id in gone]
     if pts:
         ax.plot(*zip(*pts, strict=True), "x", color="red", ms=8, mew=2,
@@ -839,11 +852,13 @@ def plot_rehearsal(r: Rehearsal, path: Path) -> None:
     ax.set_ylabel("north [m]")
     s = r.summary()
     ax.set_title(
-        f"rehearsal: {s['duration_s'] / 60:.0f} min (planned {s['planned_duration_s'] / 60:.0f}),"
-        f" {s['energy_wh']:.0f} Wh ({s['battery_used_pct']:.0f} % of the battery),"
-        f" {len(r.failed)} legs failed"
+        f"rehearsal: {_hmin(s['duration_s'])} (planned {_hmin(s['planned_duration_s'])}),"
+        f" {s['energy_wh']:.0f} Wh ({s['battery_used_pct']:.0f} % of the battery)\n"
+        f"{len(r.failed)} of {len(r.legs)} legs failed, {s['samples_reached']} of"
+        f" {s['samples_total']} samples reached, lane error RMS"
+        f" {100.0 * (s['lane_error_rms_m'] or 0.0):.1f} cm",
+        fontsize=10,
     )
-    ax.legend(loc="upper left", bbox_to_anchor=(1.25, 1.0), fontsize=8)
-    fig.tight_layout()
+    ax.legend(loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
