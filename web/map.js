@@ -106,7 +106,8 @@ function planStyle(f) {
   if (f.geometry.type === "Point") return { radius: 2, color: colour, fillOpacity: 0.9, weight: 1, interactive: false };
   // a sampling mission drives only the lanes that hold samples: the others faint
   if (kind === "lane" && f.properties.driven === false) return { color: "#a9c4ec", weight: 0.7, interactive: false };
-  return { color: colour, weight: kind === "crop_row" ? 0.5 : 1.5, fillOpacity: 0.04, interactive: false };
+  const weight = kind === "crop_row" ? 0.5 : kind === "lane" ? 2.5 : 1.5;
+  return { color: colour, weight, fillOpacity: 0.04, interactive: false };
 }
 
 // the base map under everything: `bm` as GET /basemap gives it; `token` for the base
