@@ -31,7 +31,7 @@ from protocol.mission import Mission
 from protocol.transport import ZenohEndpoints
 from protocol.vehicle import VehicleParams
 from transport import Link, LinkError, ZenohLink
-from vehicle_agent.control.potentials import leg_end
+from vehicle_agent.control.legs import end_pose
 from vehicle_agent.link.agent_link import AgentLink
 from vehicle_agent.link.mission_client import MissionClient
 from vehicle_agent.loop import RealtimePlatform
@@ -156,15 +156,16 @@ def fetch_mission(
     raise AgentError("the base did not send the mission's plan (5 tries)")
 
 
-def resume_point(mission: Mission, client: MissionClient) -> tuple[int, Pose2D]:
+def resume_point(
+    mission: Mission, client: MissionClient, params: VehicleParams
+) -> tuple[int, Pose2D]:
     """The leg to drive next (after the last completed, its report pending or not) and
     where the vehicle stands then: the end of that leg, or the set-off point."""
     done = client.pending if client.pending is not None else client.acked
     start = mission.set_off or Pose2D(x=0.0, y=0.0, theta=0.0)
     if done >= 0:
-        end = leg_end(mission.legs[done].potential)
-        if end is not None:
-            start = Pose2D(x=end[0], y=end[1], theta=end[2])
+        # facing as it drove that leg: a lane driven backwards ends facing back along it
+        start = end_pose(mission.legs[done].potential, params) or start
     return min(max(done + 1, 0), len(mission.legs) - 1), start
 
 
@@ -181,7 +182,7 @@ def sim_platform(mission: Mission, client: MissionClient, opts: AgentOptions) ->
     """The simulated vehicle, set where the mission stands (`resume_point`)."""
     from vehicle_agent.platforms.sim import SimPlatform, world_for
 
-    nxt, start = resume_point(mission, client)
+    nxt, start = resume_point(mission, client, opts.params)
     return SimPlatform(
         mission.legs[nxt],
         start=start,
@@ -204,7 +205,7 @@ def hardware_platform(mission: Mission, client: MissionClient, opts: AgentOption
             f"--platform hardware: the mission has {mission.stats.samples} sample points to "
             "photograph: give the camera with --camera-url or --camera-command"
         )
-    nxt, start = resume_point(mission, client)  # the start is only the first estimate
+    nxt, start = resume_point(mission, client, opts.params)  # the start is only the first estimate
     try:
         bus = can.Bus(channel=opts.can_channel, interface=opts.can_interface)
     except (can.CanError, OSError, ValueError, ImportError) as e:

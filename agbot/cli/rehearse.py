@@ -5,6 +5,7 @@ wheels will damage the crop, which samples are missed and which legs cannot be d
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import time
@@ -57,7 +58,12 @@ def add_parser(sub: Subparsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from vehicle_agent.sim.rehearsal import RehearsalConfig, rehearse, write_outputs
+    from vehicle_agent.sim.rehearsal import (
+        RehearsalConfig,
+        planned_times,
+        rehearse,
+        write_outputs,
+    )
 
     mission = _mission(args.mission)
     config = RehearsalConfig(
@@ -79,11 +85,15 @@ def run(args: argparse.Namespace) -> int:
     )
     wall0 = time.perf_counter()
     step = max(1, n // 20)
+    # the share of the planned driving done, for the time left (legs differ a hundredfold)
+    planned = list(itertools.accumulate(planned_times(mission)))
 
     def progress(done: int, total: int, t: float) -> None:
         if done % step == 0 or done == total:
             wall = time.perf_counter() - wall0
-            print(f"  leg {done}/{total} rehearsed ({wall:.1f} s wall)", flush=True)
+            share = planned[done - 1] / planned[-1] if planned[-1] > 0 else done / total
+            left = f", about {wall * (1.0 / share - 1.0):.0f} s left" if 0 < share < 1 else ""
+            print(f"  leg {done}/{total} rehearsed ({wall:.1f} s wall{left})", flush=True)
 
     r = rehearse(mission, config, workers=args.workers, progress=progress)
     s = write_outputs(r, Path(args.out))

@@ -152,6 +152,7 @@ def sim_vehicle(
     """The stepped simulator (as fast as it computes) driving `mission` for the vehicle whose
     credentials `creds` POST /vehicles gave."""
     from protocol.keys import VehicleKeys
+    from protocol.vehicle import VehicleParams
     from vehicle_agent.bootstrap import resume_point
     from vehicle_agent.link.agent_link import AgentLink
     from vehicle_agent.link.mission_client import MissionClient
@@ -160,7 +161,7 @@ def sim_vehicle(
 
     session = vehicle_session(settings, creds)
     mc = MissionClient.open(mission.mission_id, state_file)
-    nxt, start = resume_point(mission, mc)
+    nxt, start = resume_point(mission, mc, VehicleParams())
     platform = SimPlatform(
         mission.legs[nxt], start=start, world=world_for(mission.legs, row_spacing=0.5, track=1.0)
     )

@@ -17,17 +17,20 @@ from shapely.geometry import box
 
 from planner.field import local_polygon
 from planner.mission import Plan, plan_mission
+from protocol.geometry import wrap_angle
 from protocol.mission import AtRest, Mission
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.potentials import LinePotential, PointPotential
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
+from vehicle_agent.control.potentials import leg_end
 from vehicle_agent.model.energy import propulsion_power_w
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.sim.rehearsal import (
     RehearsalConfig,
     _LaneStats,
     _runs,
+    _SegmentDriver,
     planned_start,
     rehearse,
     segments,
@@ -115,15 +118,51 @@ def test_segments_cut_at_stops_cover_every_leg_once() -> None:
             assert parts > 3 or isinstance(m.legs[seg.start - 1].done_when, AtRest)
 
 
+@cache
+def _every_lane() -> Mission:
+    """Every lane sampled every 5 m: the lanes are driven in turn forwards and backwards and
+    their legs end on the move (no stop to cut at)."""
+    return plan_mission(
+        local_polygon([(0, 0), (16, 0), (16, 22), (0, 22)]),
+        CropSpec(row_spacing=0.5, sowing_direction_deg=10.0, headland_m=4.0),
+        sampling=SamplingSpec(spacing_m=5.0, every_lanes=1),
+    ).mission
+
+
+def test_a_leg_starts_facing_as_the_vehicle_drove_the_leg_before() -> None:
+    # the chain's true heading at each leg's end against the planned start of the next
+    m = _every_lane()
+    cfg = RehearsalConfig(row_spacing=0.5)
+    driver = _SegmentDriver(m, range(len(m.legs)), cfg, planned_start(m, 0))
+    backwards = 0
+    for leg in m.legs[:-1]:
+        _, ended = driver._leg(leg)
+        assert ended
+        s = driver.platform.sim.state
+        start = planned_start(m, leg.seq + 1, cfg.params)
+        assert start is not None
+        assert math.dist((s.x, s.y), (start.x, start.y)) < 0.5  # within its tolerances
+        assert abs(math.degrees(wrap_angle(s.theta - start.theta))) < 10.0, leg.seq
+        end = leg_end(leg.potential)
+        assert end is not None
+        backwards += abs(wrap_angle(start.theta - end[2])) > 3.0
+    assert backwards >= 5  # lanes driven backwards: their starts face back along them
+
+
 @pytest.mark.slow
-def test_two_workers_agree_with_one() -> None:
-    m = _plan().mission
+@pytest.mark.parametrize("which", ["stops", "every lane"])
+def test_two_workers_agree_with_one(which: str) -> None:
+    m = _plan().mission if which == "stops" else _every_lane()
     one = rehearse(m, RehearsalConfig(row_spacing=0.5), workers=1).summary()
     two = rehearse(m, RehearsalConfig(row_spacing=0.5), workers=2).summary()
     assert two["legs_failed"] == one["legs_failed"] == []
     assert two["samples_reached"] == one["samples_reached"]
     assert abs(two["duration_s"] / one["duration_s"] - 1) < 0.03
     assert abs(two["energy_wh"] / one["energy_wh"] - 1) < 0.05
+    # a segment begun facing the wrong way along a lane spun round on the crop: 1 m RMS (the
+    # cuts' own effect is tens of %: a segment begins on its line, the chain from a turn)
+    assert 0.5 < two["lane_error_rms_m"] / one["lane_error_rms_m"] < 1.5
+    assert two["wheel_crossings"] == one["wheel_crossings"] == 0
 
 
 COMPILED = all(accel.is_compiled(accel.load(name)) for name in accel.MODULES)

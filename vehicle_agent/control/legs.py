@@ -4,6 +4,7 @@ mission legs the base serves (`drive_leg`) and handed over one at a time (`LegFe
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -11,8 +12,18 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from protocol import defaults as d
 from protocol.control import ControllerSettings
+from protocol.geometry import Pose2D, wrap_angle
 from protocol.mission import AtRest, MissionLeg, Travelled
-from protocol.potentials import ArcPotential, LinePotential, Potential, potential_adapter
+from protocol.potentials import (
+    ArcPotential,
+    LinePotential,
+    PointPotential,
+    Potential,
+    SumPotential,
+    potential_adapter,
+)
+from protocol.vehicle import VehicleParams
+from vehicle_agent.control.potentials import evaluate, layout_of, leg_end
 
 if TYPE_CHECKING:
     from vehicle_agent.control.autopilot import Autopilot
@@ -134,3 +145,22 @@ class LegFeed:
     def end(self) -> float | None:
         """When the leg being driven was completed, or None while it is not."""
         return self.autopilot.records[-1].end_s
+
+
+def end_pose(potential: Potential, params: VehicleParams) -> Pose2D | None:
+    """Where a vehicle that drove `potential` stands at its end: a point's target pose; a
+    line's or resolved arc's end point, the body along the travel heading or, where the
+    path's lane terms are least with the body turned round (a lane the 4WS vehicle drives
+    backwards, its wheels' lane offsets mirrored), facing back along it. None for an arc
+    whose start is resolved only when its leg begins."""
+    end = leg_end(potential)
+    if end is None:
+        return None
+    x, y, th = end
+    first = potential.terms[0] if isinstance(potential, SumPotential) else potential
+    if not isinstance(first, PointPotential):
+        lay = layout_of(params)
+        back = wrap_angle(th + math.pi)
+        if evaluate(potential, (x, y, back), lay)[0] < evaluate(potential, (x, y, th), lay)[0]:
+            th = back
+    return Pose2D(x=x, y=y, theta=th)

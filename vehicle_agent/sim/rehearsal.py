@@ -47,6 +47,7 @@ from protocol.geometry import Pose2D
 from protocol.mission import AtRest, Mission, MissionLeg
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, SumPotential
 from protocol.vehicle import VehicleParams
+from vehicle_agent.control.legs import end_pose
 from vehicle_agent.control.potentials import leg_end
 from vehicle_agent.platforms.sim import SimPlatform, world_for
 from vehicle_agent.sim.analysis import wheel_lane_offsets, wheel_positions
@@ -227,12 +228,12 @@ def top_speed(params: VehicleParams, *, slope_deg: float = 0.0) -> float:
     return max(push - pull, 0.0) * params.r_w**2 / (4.0 * params.d2)
 
 
-def planned_start(mission: Mission, seq: int) -> Pose2D | None:
-    """Where leg `seq` begins as planned: the set-off pose, or the previous leg's end."""
+def planned_start(mission: Mission, seq: int, params: VehicleParams | None = None) -> Pose2D | None:
+    """Where leg `seq` begins as planned: the set-off pose, or the previous leg's end with
+    the body as it drove that leg (`end_pose`: a lane driven backwards ends facing back)."""
     if seq == 0:
         return mission.set_off
-    end = leg_end(mission.legs[seq - 1].potential)
-    return None if end is None else Pose2D(x=end[0], y=end[1], theta=end[2])
+    return end_pose(mission.legs[seq - 1].potential, params or VehicleParams())
 
 
 def _leg_length(leg: MissionLeg, start: tuple[float, float]) -> float:
@@ -405,7 +406,9 @@ class _SegmentDriver:
         """After a leg that did not end, the vehicle is put at the next one's planned start
         (where it is, if that is not known), at rest: the autopilot would not go on."""
         s = self.platform.sim.state
-        start = planned_start(self.mission, seq) or Pose2D(x=s.x, y=s.y, theta=s.theta)
+        start = planned_start(self.mission, seq, self.config.params) or Pose2D(
+            x=s.x, y=s.y, theta=s.theta
+        )
         self.t_base += self.platform.time
         self.steps += self.platform._k
         self.platform = self._platform(seq, start)
@@ -557,7 +560,7 @@ def drive_segment(
     progress: Callable[[int, float], None] | None = None,
 ) -> SegmentResult:
     """Drive legs `seqs` of `mission` as one chain from the first one's planned start."""
-    start = planned_start(mission, seqs.start)
+    start = planned_start(mission, seqs.start, config.params)
     if start is None:
         start = Pose2D(x=0.0, y=0.0, theta=0.0)
     gc_was = gc.isenabled()
