@@ -133,7 +133,9 @@ def test_a_leg_starts_facing_as_the_vehicle_drove_the_leg_before() -> None:
     # the chain's true heading at each leg's end against the planned start of the next
     m = _every_lane()
     cfg = RehearsalConfig(row_spacing=0.5)
-    driver = _SegmentDriver(m, range(len(m.legs)), cfg, planned_start(m, 0))
+    first = planned_start(m, 0)
+    assert first is not None
+    driver = _SegmentDriver(m, range(len(m.legs)), cfg, first)
     backwards = 0
     for leg in m.legs[:-1]:
         _, ended = driver._leg(leg)
