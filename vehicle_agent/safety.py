@@ -11,7 +11,10 @@ active at once and the vehicle moves only when none is:
 - gps_lost: no fix for `gps_outage_limit_s`, or the position sigma above
   `position_sigma_max`; cleared by itself when the fix returns.
 - geofence: the estimate outside the fence; cleared by resume (refused while outside).
-- loop_stall: a control tick later than `loop_stall_s`; cleared by resume.
+- loop_stall: a control tick later than `loop_stall_s`; cleared by itself once the loop has
+  kept its rate for `loop_recover_s` (one slow tick on a busy computer must not end a job),
+  unless it is the `loop_stall_latch`-th stall within `loop_stall_window_s` (a computer too
+  busy to drive): then, and always, by resume.
 - emergency_stop: an emergency_stop command; cleared by clear_emergency_stop, which leaves
   the vehicle paused (a resume is still needed).
 - aborted: an abort command; never cleared, the mission is over.
@@ -59,6 +62,9 @@ class SafetyConfig:
     gps_outage_limit_s: float = 5.0
     position_sigma_max: float = 0.30  # [m] beyond this the estimate is not good enough to drive
     loop_stall_s: float = 0.2  # a control tick this late stops the vehicle
+    loop_recover_s: float = 1.0  # punctual ticks for this long clear a stall
+    loop_stall_latch: int = 3  # this many stalls within the window need the operator's resume
+    loop_stall_window_s: float = 60.0
     teleop_timeout_s: float = 0.5  # in manual mode, no joystick state for this long stops it
     manual_creep_mps: float = 0.3  # manual speed limit without link, GPS or inside the fence
     wait_for_start: bool = False  # idle until a start command (else start at once)
@@ -82,6 +88,9 @@ class Supervisor:
     _link_ok: bool = True
     _last_fix_t: float | None = None
     _inside: bool = True
+    _stalls: list[float] = field(default_factory=list)  # when each loop stall began
+    _stall_latched: bool = False
+    _punctual_since: float = 0.0
     _changes: list[Change] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -167,7 +176,13 @@ class Supervisor:
         if not inside_fence:
             self._set("geofence", "outside the geofence")
         if tick_late_s > cfg.loop_stall_s:
-            self._set("loop_stall", f"a control tick came {tick_late_s * 1e3:.0f} ms late")
+            self._stalled(t, tick_late_s)
+        elif (
+            "loop_stall" in self.reasons
+            and not self._stall_latched
+            and t - self._punctual_since >= cfg.loop_recover_s
+        ):
+            self._clear("loop_stall", f"the loop kept its rate for {cfg.loop_recover_s:g} s")
         if self.manual:
             if teleop_age_s > cfg.teleop_timeout_s:
                 self._set("teleop_lost", f"no joystick input for {teleop_age_s:.1f} s")
@@ -231,6 +246,19 @@ class Supervisor:
         return True, None
 
     # --- internals ----------------------------------------------------------------------------
+
+    def _stalled(self, t: float, late_s: float) -> None:
+        self._punctual_since = t  # a late tick while stopped puts the recovery off
+        if "loop_stall" in self.reasons:
+            return
+        cfg = self.config
+        self._stalls = [s for s in self._stalls if t - s < cfg.loop_stall_window_s] + [t]
+        self._stall_latched = len(self._stalls) >= cfg.loop_stall_latch
+        detail = f"a control tick came {late_s * 1e3:.0f} ms late"
+        if self._stall_latched:
+            n, window = len(self._stalls), cfg.loop_stall_window_s
+            detail += f"; {n} stalls in {window:g} s: waiting for resume"
+        self._set("loop_stall", detail)
 
     def _outside_ok(self) -> bool:
         return "geofence" not in self.reasons or self._inside

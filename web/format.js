@@ -65,7 +65,7 @@ export function jobLabel(job) {
 const STOPS = {
   emergency_stop: ["Emergency stop: the motors are off.", "When it is safe, press “Clear the emergency stop”, then Resume."],
   geofence: ["The vehicle left the field's boundary and stopped.", "Drive it back inside by hand (its 3D view's manual driving), then press Resume."],
-  loop_stall: ["The vehicle stopped: its control computer fell behind for a moment.", "Check nothing else is running on it, then press Resume."],
+  loop_stall: ["The vehicle stopped: its control computer fell behind for a moment.", "It drives on by itself after a second of keeping time; if it keeps stopping, check nothing else is running on it, then press Resume."],
   link_lost: ["The vehicle lost its radio link to the base station and holds where it is.", "Move closer or check the radio; once it shows connected, press Resume."],
   gps_lost: ["The vehicle lost its GPS fix and holds where it is.", "It drives on by itself when the fix returns; check the GPS antenna if it does not."],
   paused: ["The job is paused.", "Press Resume to go on."],

@@ -31,6 +31,11 @@ from vehicle_agent.sim.analysis import wheel_lane_offsets
 AGBOT = str(Path(sys.executable).with_name("agbot"))
 
 
+def _events(bridge: Bridge) -> str:
+    """The agent's events as the base got them, a line each."""
+    return "\n".join(f"{e.t:.2f} {e.kind} {e.detail}" for e in bridge.events["av01"])
+
+
 @pytest.mark.slow
 def test_the_hardware_agent_drives_the_fake_vehicle_across_processes(
     router: str, zenoh_links: Callable[[], Link], tmp_path: Path
@@ -64,7 +69,13 @@ def test_the_hardware_agent_drives_the_fake_vehicle_across_processes(
              "--can-channel", group, "--nmea-port", urls["nmea"], "--camera-url", urls["camera"]],
             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         )  # fmt: skip
-        out, _ = agent.communicate(timeout=300)
+        try:
+            out, _ = agent.communicate(timeout=300)
+        except subprocess.TimeoutExpired:
+            agent.kill()
+            out, _ = agent.communicate()
+            pytest.fail(f"the agent did not finish in 300 s:\n{out}\n{_events(bridge)}")
+        print(out, _events(bridge), sep="\n")  # what it lived through (pytest -rP shows it)
         assert agent.returncode == 0, out
         p = bridge.progress("av01")
         assert p is not None and p.finished

@@ -206,3 +206,40 @@ def test_nmea_over_a_network_adapter_is_read_whole_each_poll() -> None:
     port.close()
     conn.close()
     srv.close()
+
+
+def test_silent_wheels_are_a_fault_while_the_loop_listens_and_clear_when_they_report() -> None:
+    """Propulsion off while a wheel is silent; a gap of the loop's own (its computer busy,
+    the wheels' frames late with it) is no silence of theirs; the wheels back, it drives."""
+    channel = f"agbot-{uuid.uuid4().hex[:8]}"
+    wheels = can.Bus(channel=channel, interface="virtual")
+    agent_bus = can.Bus(channel=channel, interface="virtual")
+    now = [0.0]
+    nmea = NmeaReader(serial.serial_for_url("loop://", timeout=0), PROJ)
+    start = Pose2D(x=0.0, y=0.0, theta=0.0)
+    hw = CanPlatform(_lane_leg(), bus=agent_bus, nmea=nmea, start=start, clock=lambda: now[0])
+
+    def tick(at: float, *, report: bool) -> None:
+        now[0] = at
+        for i in range(4 if report else 0):
+            data = cf.encode_feedback(cf.WheelFeedback(0.0, 0.0, 0.0, 0, 1))
+            wheels.send(
+                can.Message(arbitration_id=cf.FB_BASE + i + 1, data=data, is_extended_id=False)
+            )
+        hw.tick()
+
+    try:
+        for k in range(10):
+            tick(0.02 * k, report=True)
+        assert not hw.faults
+        tick(0.9, report=False)  # the loop itself away for 0.7 s, the wheels with it
+        assert not hw.faults
+        tick(1.0, report=False)
+        assert not hw.faults
+        tick(1.12, report=False)  # 0.22 s of silence while it listened
+        assert hw.faults == ["no feedback from wheel(s) [1, 2, 3, 4]"]
+        tick(1.14, report=True)
+        assert not hw.faults
+    finally:
+        agent_bus.shutdown()
+        wheels.shutdown()

@@ -102,6 +102,37 @@ def test_a_stalled_loop_stops_until_resumed() -> None:
     assert sup.command("resume")[0] and halt(sup) is None
 
 
+def test_a_stall_clears_itself_once_the_loop_keeps_its_rate_again() -> None:
+    """One slow tick on a busy computer stops the vehicle, but does not end its job."""
+    sup = Supervisor(SafetyConfig(loop_stall_s=0.2, loop_recover_s=1.0))
+    _ok(sup, 10.0, tick_late_s=0.65)
+    assert sup.mode() == "stopped" and halt(sup) == "brake"
+    _ok(sup, 10.5, tick_late_s=0.01)
+    _ok(sup, 10.6, tick_late_s=0.3)  # late again while stopped: the recovery starts over
+    _ok(sup, 11.5, tick_late_s=0.01)
+    assert sup.mode() == "stopped"
+    sup.changes()
+    _ok(sup, 11.6, tick_late_s=0.01)  # 1 s of punctual ticks since the last late one
+    assert sup.mode() == "running" and halt(sup) is None
+    assert [(c.reason, c.on) for c in sup.changes()] == [("loop_stall", False)]
+
+
+def test_stalls_that_keep_coming_wait_for_the_operator() -> None:
+    sup = Supervisor(SafetyConfig(loop_stall_latch=3, loop_stall_window_s=60.0))
+    for t in (0.0, 20.0):  # two stalls within a minute: each clears itself
+        _ok(sup, t, tick_late_s=0.5)
+        _ok(sup, t + 2.0)
+        assert halt(sup) is None
+    _ok(sup, 50.0, tick_late_s=0.5)  # the third
+    assert "waiting for resume" in sup.reasons["loop_stall"]
+    _ok(sup, 200.0)
+    assert sup.mode() == "stopped"
+    assert sup.command("resume")[0] and halt(sup) is None
+    _ok(sup, 300.0, tick_late_s=0.5)  # the earlier ones a minute past: this one clears again
+    _ok(sup, 302.0)
+    assert halt(sup) is None
+
+
 def test_a_running_vehicle_stopped_by_a_stall_resumes_without_a_pause_first() -> None:
     # the base sends resume to a running job whose vehicle holds (server.jobs.RESUMABLE)
     sup = Supervisor(SafetyConfig(loop_stall_s=0.2, wait_for_start=True))

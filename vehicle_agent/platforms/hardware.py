@@ -10,7 +10,9 @@ valid, from the receiver's own UTC stamp (`gps_time`: the PPS edge where there i
 the system clock's filtered offset), so its latency is compensated. Until every wheel has
 reported once, the wheels are sent
 disabled commands. A wheel whose feedback stops for `feedback_timeout_s` is a fault: the
-platform stops (propulsion off) and says so in its telemetry. The sample camera is a
+platform stops (propulsion off) until every wheel reports again. The silence counts only
+while the loop listened: after a gap of the loop's own (a busy computer) the wheels get the
+timeout afresh. The sample camera is a
 `vehicle_agent.platforms.camera.Camera` (an HTTP snapshot or a capture command); with none
 configured `photograph` raises.
 """
@@ -87,6 +89,8 @@ class CanPlatform:
         )
         self.feedback: list[cf.WheelFeedback | None] = [None] * 4
         self._fb_t = [-math.inf] * 4
+        self._prev_tick_t = -math.inf
+        self._listening_since = -math.inf  # since the loop's last gap of its own
         self.feedback_timeout_s = feedback_timeout_s
         self.faults: list[str] = []
         self.rejected_frames = 0
@@ -113,14 +117,21 @@ class CanPlatform:
 
     def tick(self) -> None:
         t = self.time
+        if t - self._prev_tick_t > self.feedback_timeout_s:
+            self._listening_since = t
+        self._prev_tick_t = t
         self.gps_clock.sample()
         self._read_bus(t)
         taken = self.nmea.poll(t)
         ready = all(f is not None for f in self.feedback)
-        stale = [i + 1 for i in range(4) if ready and t - self._fb_t[i] > self.feedback_timeout_s]
+        heard = [max(f, self._listening_since) for f in self._fb_t]
+        stale = [i + 1 for i in range(4) if ready and t - heard[i] > self.feedback_timeout_s]
         if stale and not self.faults:
             self.faults.append(f"no feedback from wheel(s) {stale}")
             log.error("wheel controller feedback lost: %s", stale)
+        elif ready and not stale and self.faults:
+            self.faults.clear()
+            log.warning("wheel controller feedback back from every wheel")
         if ready:
             readings = self._readings(t, taken)
             self.est = self.estimator.update(readings)
