@@ -238,7 +238,9 @@ def test_silent_wheels_are_a_fault_while_the_loop_listens_and_clear_when_they_re
         assert not hw.faults
         tick(1.12, report=False)  # 0.22 s of silence while it listened
         assert hw.faults == ["no feedback from wheel(s) [1, 2, 3, 4]"]
-        tick(1.14, report=True)
+        tick(2.0, report=False)  # a gap of the loop's own clears nothing
+        assert hw.faults
+        tick(2.02, report=True)
         assert not hw.faults
     finally:
         agent_bus.shutdown()

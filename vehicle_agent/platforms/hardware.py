@@ -129,7 +129,8 @@ class CanPlatform:
         if stale and not self.faults:
             self.faults.append(f"no feedback from wheel(s) {stale}")
             log.error("wheel controller feedback lost: %s", stale)
-        elif ready and not stale and self.faults:
+        elif self.faults and all(t - f <= self.feedback_timeout_s for f in self._fb_t):
+            # only frames heard clear it (a gap of the loop's own excuses, never vouches)
             self.faults.clear()
             log.warning("wheel controller feedback back from every wheel")
         if ready:
