@@ -228,7 +228,7 @@ class JobPublic(BaseModel):
     stops: list[str] = Field(
         default_factory=list,
         description="why its vehicle holds, as the vehicle says (running or paused only): "
-        "paused, link_lost, gps_lost, geofence, loop_stall, emergency_stop, ...",
+        "paused, link_lost, gps_lost, geofence, loop_stall, wheel_fault, emergency_stop, ...",
     )
     error: str | None
     created_at: datetime

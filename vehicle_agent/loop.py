@@ -52,6 +52,8 @@ class Steppable(ManualDriving, LiveTuning, Protocol):
     def time(self) -> float: ...
     @property
     def speed(self) -> float: ...
+    @property
+    def faults(self) -> list[str]: ...
     def tick(self) -> None: ...
     def on_tick(self, fn: Callable[[float], None]) -> Handle: ...
     def begin_leg(self, leg: MissionLeg) -> None: ...
@@ -205,6 +207,10 @@ class RealtimePlatform:
         """How late the last tick came for the plant: never, in lockstep (a simulated plant
         waits for its tick); on hardware, the wall clock's lateness."""
         return 0.0 if self.inner.lockstep else self.loop.last_late_s
+
+    @property
+    def faults(self) -> list[str]:
+        return list(self.inner.faults)  # a copy: the loop's thread changes the platform's
 
     def _check(self) -> None:
         if self.loop.error is not None:

@@ -246,6 +246,7 @@ class MissionAgent:
             inside_fence=self._fence is None or self._fence.contains(tel.x, tel.y),
             tick_late_s=self.platform.tick_late_s,
             teleop_age_s=t - teleop[1] if teleop is not None else float("inf"),
+            faults=self.platform.faults,
         )
         self._apply()
         if bool(tel.wheel_slip) != self._slip:

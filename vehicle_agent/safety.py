@@ -15,6 +15,9 @@ active at once and the vehicle moves only when none is:
   kept its rate for `loop_recover_s` (one slow tick on a busy computer must not end a job),
   unless it is the `loop_stall_latch`-th stall within `loop_stall_window_s` (a computer too
   busy to drive): then, and always, by resume.
+- wheel_fault: the platform's own fault that keeps propulsion off (a wheel controller gone
+  silent on the CAN bus); cleared by itself when the platform clears it (every wheel answers
+  again).
 - emergency_stop: an emergency_stop command; cleared by clear_emergency_stop, which leaves
   the vehicle paused (a resume is still needed).
 - aborted: an abort command; never cleared, the mission is over.
@@ -33,6 +36,7 @@ A lost base link, GPS or geofence does not stop a driver who sees the vehicle, b
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -44,13 +48,14 @@ Reason = Literal[
     "gps_lost",
     "geofence",
     "loop_stall",
+    "wheel_fault",
     "emergency_stop",
     "aborted",
     "teleop_lost",
 ]
 _BY_RESUME: tuple[Reason, ...] = ("paused", "link_lost", "geofence", "loop_stall")
 # what stops a vehicle in manual mode (besides the emergency stop, which unpowers it)
-_MANUAL_STOPS: tuple[Reason, ...] = ("paused", "loop_stall", "teleop_lost")
+_MANUAL_STOPS: tuple[Reason, ...] = ("paused", "loop_stall", "teleop_lost", "wheel_fault")
 # what limits it to a creep there: the operator sees it, the autonomy does not
 _MANUAL_CREEP: tuple[Reason, ...] = ("link_lost", "gps_lost", "geofence")
 
@@ -127,7 +132,7 @@ class Supervisor:
             return "aborted"
         if self.manual:
             return "manual"
-        if "geofence" in r or "loop_stall" in r:
+        if "geofence" in r or "loop_stall" in r or "wheel_fault" in r:
             return "stopped"
         if "link_lost" in r or "gps_lost" in r:
             return "holding"
@@ -152,8 +157,10 @@ class Supervisor:
         inside_fence: bool = True,
         tick_late_s: float = 0.0,
         teleop_age_s: float = 0.0,
+        faults: Sequence[str] = (),
     ) -> None:
-        """`teleop_age_s`: in manual mode, how long since the joystick's last state."""
+        """`teleop_age_s`: in manual mode, how long since the joystick's last state.
+        `faults`: the platform's own, in words (`Platform.faults`)."""
         cfg = self.config
         link_ok = link_age_s <= cfg.link_timeout_s
         if not link_ok:
@@ -183,6 +190,10 @@ class Supervisor:
             and t - self._punctual_since >= cfg.loop_recover_s
         ):
             self._clear("loop_stall", f"the loop kept its rate for {cfg.loop_recover_s:g} s")
+        if faults:
+            self._set("wheel_fault", "; ".join(faults))
+        else:
+            self._clear("wheel_fault", "every wheel controller answers again")
         if self.manual:
             if teleop_age_s > cfg.teleop_timeout_s:
                 self._set("teleop_lost", f"no joystick input for {teleop_age_s:.1f} s")

@@ -64,6 +64,7 @@ export function jobLabel(job) {
 // what each of the vehicle's stops means and what to do, in plain words
 const STOPS = {
   emergency_stop: ["Emergency stop: the motors are off.", "When it is safe, press “Clear the emergency stop”, then Resume."],
+  wheel_fault: ["A wheel's motor controller stopped answering: the motors are off.", "It drives on by itself when every wheel answers again; if it does not, check that wheel's cable and controller."],
   geofence: ["The vehicle left the field's boundary and stopped.", "Drive it back inside by hand (its 3D view's manual driving), then press Resume."],
   loop_stall: ["The vehicle stopped: its control computer fell behind for a moment.", "It drives on by itself after a second of keeping time; if it keeps stopping, check nothing else is running on it, then press Resume."],
   link_lost: ["The vehicle lost its radio link to the base station and holds where it is.", "Move closer or check the radio; once it shows connected, press Resume."],

@@ -47,6 +47,10 @@ class DriveOnly:
     def tick_late_s(self) -> float:
         return self._sim.tick_late_s
 
+    @property
+    def faults(self) -> list[str]:
+        return self._sim.faults
+
     def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
         return self._sim.drive_leg(leg, budget_s=budget_s)
 

@@ -117,6 +117,25 @@ def test_a_stall_clears_itself_once_the_loop_keeps_its_rate_again() -> None:
     assert [(c.reason, c.on) for c in sup.changes()] == [("loop_stall", False)]
 
 
+def test_a_wheel_fault_stops_the_vehicle_until_the_platform_clears_it() -> None:
+    """The CAN platform's fault (a wheel controller silent) is said as a stop, not only logged:
+    the heartbeat carries it to the base and the farmer's banner; no resume is needed."""
+    sup = Supervisor()
+    _ok(sup, 1.0, faults=["no feedback from wheel(s) [2]"])
+    assert sup.mode() == "stopped" and halt(sup) == "brake"
+    assert sup.reasons["wheel_fault"] == "no feedback from wheel(s) [2]"
+    assert sup.command("resume")[0] and halt(sup) == "brake"  # resume cannot clear it
+    sup.command("manual")
+    _ok(sup, 1.1, faults=["no feedback from wheel(s) [2]"], teleop_age_s=0.0)
+    assert halt(sup) == "brake"  # nor can a driver drive on it
+    sup.command("auto")
+    sup.command("resume")
+    sup.changes()
+    _ok(sup, 2.0)
+    assert halt(sup) is None and sup.mode() == "running"
+    assert [(c.reason, c.on) for c in sup.changes()] == [("wheel_fault", False)]
+
+
 def test_stalls_that_keep_coming_wait_for_the_operator() -> None:
     sup = Supervisor(SafetyConfig(loop_stall_latch=3, loop_stall_window_s=60.0))
     for t in (0.0, 20.0):  # two stalls within a minute: each clears itself
@@ -211,6 +230,7 @@ inputs = st.fixed_dictionaries(
         "inside_fence": st.booleans(),
         "tick_late_s": st.floats(0, 0.5),
         "teleop_age_s": st.floats(0, 1),
+        "faults": st.lists(st.just("no feedback from wheel(s) [1]"), max_size=1),
     }
 )
 
@@ -238,7 +258,7 @@ def test_invariants_hold_for_any_sequence(steps: list[object]) -> None:
         assert ("emergency_stop" in sup.reasons) == estop
         assert (halt(sup) == "off") == estop
         if sup.manual:
-            stops = {"emergency_stop", "paused", "loop_stall", "teleop_lost"}
+            stops = {"emergency_stop", "paused", "loop_stall", "teleop_lost", "wheel_fault"}
             assert (halt(sup) is None) == (not stops & set(sup.reasons))
             assert (sup.manual_speed_limit is None) == (
                 not {"link_lost", "gps_lost", "geofence"} & set(sup.reasons)
@@ -247,3 +267,5 @@ def test_invariants_hold_for_any_sequence(steps: list[object]) -> None:
             assert (halt(sup) is None) == (not sup.reasons and sup.started)
             assert "teleop_lost" not in sup.reasons
         assert sup.aborted == aborted
+        if not isinstance(step, str):
+            assert ("wheel_fault" in sup.reasons) == bool(step["faults"])  # type: ignore[index]

@@ -167,6 +167,9 @@ def test_the_map_follows_the_work_and_the_vehicle_answers(
     page.locator("#alerts li").filter(
         has_text="av01 telemetry lost: no telemetry from av01 for 1 s"
     ).wait_for()
+    # a wheel controller gone silent: the motors are off, said in words
+    _heartbeat(base, creds, reasons=("wheel_fault",))
+    banner.filter(has_text="motor controller stopped answering").wait_for(timeout=15_000)
     # a safety stop on the vehicle: said in plain words, Resume at once (no pause first)
     _heartbeat(base, creds, reasons=("loop_stall",))
     banner.filter(has_text="control computer fell behind").wait_for(timeout=15_000)

@@ -123,6 +123,12 @@ class Platform(Protocol):
         """How late the last control tick started [s] (0 in simulated time)."""
         ...
 
+    @property
+    def faults(self) -> list[str]:
+        """The drive's own faults that keep propulsion off (a wheel controller gone silent),
+        in words; empty when there is none."""
+        ...
+
     def drive_leg(self, leg: MissionLeg, *, budget_s: float) -> float | None:
         """Drive `leg` to its end; the time it was completed, or None if it was not within
         `budget_s`. Asked again for the same leg, it goes on driving it (or, if it is done,

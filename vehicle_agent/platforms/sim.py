@@ -117,6 +117,10 @@ class SimPlatform:
     def tick_late_s(self) -> float:
         return 0.0  # simulated time never runs late
 
+    @property
+    def faults(self) -> list[str]:
+        return []  # the simulated drive does not fail
+
     def tick(self) -> None:
         """One control tick on whatever the vehicle is doing (holding, between legs)."""
         sim = self.sim
