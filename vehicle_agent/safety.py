@@ -11,7 +11,13 @@ active at once and the vehicle moves only when none is:
 - gps_lost: no fix for `gps_outage_limit_s`, or the position sigma above
   `position_sigma_max`; cleared by itself when the fix returns.
 - geofence: the estimate outside the fence; cleared by resume (refused while outside).
-- loop_stall: a control tick later than `loop_stall_s`; cleared by resume.
+- loop_stall: a control tick later than `loop_stall_s`; cleared by itself once the loop has
+  kept its rate for `loop_recover_s` (one slow tick on a busy computer must not end a job),
+  unless it is the `loop_stall_latch`-th stall within `loop_stall_window_s` (a computer too
+  busy to drive): then, and always, by resume.
+- wheel_fault: the platform's own fault that keeps propulsion off (a wheel controller gone
+  silent on the CAN bus); cleared by itself when the platform clears it (every wheel answers
+  again).
 - emergency_stop: an emergency_stop command; cleared by clear_emergency_stop, which leaves
   the vehicle paused (a resume is still needed).
 - aborted: an abort command; never cleared, the mission is over.
@@ -30,6 +36,7 @@ A lost base link, GPS or geofence does not stop a driver who sees the vehicle, b
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -41,13 +48,14 @@ Reason = Literal[
     "gps_lost",
     "geofence",
     "loop_stall",
+    "wheel_fault",
     "emergency_stop",
     "aborted",
     "teleop_lost",
 ]
 _BY_RESUME: tuple[Reason, ...] = ("paused", "link_lost", "geofence", "loop_stall")
 # what stops a vehicle in manual mode (besides the emergency stop, which unpowers it)
-_MANUAL_STOPS: tuple[Reason, ...] = ("paused", "loop_stall", "teleop_lost")
+_MANUAL_STOPS: tuple[Reason, ...] = ("paused", "loop_stall", "teleop_lost", "wheel_fault")
 # what limits it to a creep there: the operator sees it, the autonomy does not
 _MANUAL_CREEP: tuple[Reason, ...] = ("link_lost", "gps_lost", "geofence")
 
@@ -59,6 +67,9 @@ class SafetyConfig:
     gps_outage_limit_s: float = 5.0
     position_sigma_max: float = 0.30  # [m] beyond this the estimate is not good enough to drive
     loop_stall_s: float = 0.2  # a control tick this late stops the vehicle
+    loop_recover_s: float = 1.0  # punctual ticks for this long clear a stall
+    loop_stall_latch: int = 3  # this many stalls within the window need the operator's resume
+    loop_stall_window_s: float = 60.0
     teleop_timeout_s: float = 0.5  # in manual mode, no joystick state for this long stops it
     manual_creep_mps: float = 0.3  # manual speed limit without link, GPS or inside the fence
     wait_for_start: bool = False  # idle until a start command (else start at once)
@@ -82,6 +93,9 @@ class Supervisor:
     _link_ok: bool = True
     _last_fix_t: float | None = None
     _inside: bool = True
+    _stalls: list[float] = field(default_factory=list)  # when each loop stall began
+    _stall_latched: bool = False
+    _punctual_since: float = 0.0
     _changes: list[Change] = field(default_factory=list)
 
     def __post_init__(self) -> None:
@@ -118,7 +132,7 @@ class Supervisor:
             return "aborted"
         if self.manual:
             return "manual"
-        if "geofence" in r or "loop_stall" in r:
+        if "geofence" in r or "loop_stall" in r or "wheel_fault" in r:
             return "stopped"
         if "link_lost" in r or "gps_lost" in r:
             return "holding"
@@ -143,8 +157,10 @@ class Supervisor:
         inside_fence: bool = True,
         tick_late_s: float = 0.0,
         teleop_age_s: float = 0.0,
+        faults: Sequence[str] = (),
     ) -> None:
-        """`teleop_age_s`: in manual mode, how long since the joystick's last state."""
+        """`teleop_age_s`: in manual mode, how long since the joystick's last state.
+        `faults`: the platform's own, in words (`Platform.faults`)."""
         cfg = self.config
         link_ok = link_age_s <= cfg.link_timeout_s
         if not link_ok:
@@ -167,7 +183,17 @@ class Supervisor:
         if not inside_fence:
             self._set("geofence", "outside the geofence")
         if tick_late_s > cfg.loop_stall_s:
-            self._set("loop_stall", f"a control tick came {tick_late_s * 1e3:.0f} ms late")
+            self._stalled(t, tick_late_s)
+        elif (
+            "loop_stall" in self.reasons
+            and not self._stall_latched
+            and t - self._punctual_since >= cfg.loop_recover_s
+        ):
+            self._clear("loop_stall", f"the loop kept its rate for {cfg.loop_recover_s:g} s")
+        if faults:
+            self._set("wheel_fault", "; ".join(faults))
+        else:
+            self._clear("wheel_fault", "every wheel controller answers again")
         if self.manual:
             if teleop_age_s > cfg.teleop_timeout_s:
                 self._set("teleop_lost", f"no joystick input for {teleop_age_s:.1f} s")
@@ -231,6 +257,19 @@ class Supervisor:
         return True, None
 
     # --- internals ----------------------------------------------------------------------------
+
+    def _stalled(self, t: float, late_s: float) -> None:
+        self._punctual_since = t  # a late tick while stopped puts the recovery off
+        if "loop_stall" in self.reasons:
+            return
+        cfg = self.config
+        self._stalls = [s for s in self._stalls if t - s < cfg.loop_stall_window_s] + [t]
+        self._stall_latched = len(self._stalls) >= cfg.loop_stall_latch
+        detail = f"a control tick came {late_s * 1e3:.0f} ms late"
+        if self._stall_latched:
+            n, window = len(self._stalls), cfg.loop_stall_window_s
+            detail += f"; {n} stalls in {window:g} s: waiting for resume"
+        self._set("loop_stall", detail)
 
     def _outside_ok(self) -> bool:
         return "geofence" not in self.reasons or self._inside
