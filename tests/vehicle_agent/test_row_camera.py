@@ -23,7 +23,9 @@ finite = st.floats(-50, 50)
 angle = st.floats(-math.pi, math.pi)
 
 
-@given(finite, finite, angle, angle, st.floats(-0.2, 0.2))
+# drifts inside the follower's gate (0.4 of the 0.5 m spacing) with room for the skew: a
+# camera 2.5 degrees across the rows reads 0.2 m as 0.2002 m, which the gate rightly refuses
+@given(finite, finite, angle, angle, st.floats(-0.19, 0.19))
 def test_the_follower_recovers_a_drift_from_one_measurement(
     x: float, y: float, theta: float, heading: float, offset: float
 ) -> None:
