@@ -219,8 +219,14 @@ def test_a_restarted_base_shows_the_most_recent_job_from_what_it_stored(tmp_path
     )
     with TestClient(create_app(restarted)) as c:
         view = c.app.state.agbot.view  # type: ignore[attr-defined]
-        assert _wait(lambda: view.current is not None and view.live is not None, timeout=10)
-        assert view.current.job_id == job["id"] and view.ended
+
+        # the view's thread shows the job, then marks it ended: waited for under its lock
+        def shown() -> bool:
+            with view._lock:
+                return view.current is not None and view.live is not None and view.ended
+
+        assert _wait(shown, timeout=10)
+        assert view.current.job_id == job["id"]
         assert view._picker.value == view.current.label + ENDED
         assert view.server.scene.get_handle_by_name("/field/boundary") is not None
         trail = list(view.live.vehicle.trail_points)
