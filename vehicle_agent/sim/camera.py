@@ -92,24 +92,15 @@ class World:
         if not self.row_offsets:
             return None
         h = self.heading
-        c, s = self._trig
+        c, s = math.cos(h), math.sin(h)
         along = c * x + s * y
-        if self.drift_free:  # the drift's terms all zero: at() is 0.0, angle_at() 0.0
-            across = -s * x + c * y - 0.0
-            drift_angle = 0.0
-        else:
-            across = -s * x + c * y - float(self.drift.at(along))
-            drift_angle = self.drift.angle_at(along)
+        across = -s * x + c * y - float(self.drift.at(along))
+        drift_angle = self.drift.angle_at(along)
         if self.row_spacing is not None:
             row = nearest_row(across, self.row_offsets[0], self.row_spacing)
         else:
             row = min(self.row_offsets, key=lambda o: abs(o - across))
         return seen_from(row, across, theta, h, drift_angle)
-
-    @functools.cached_property
-    def _trig(self) -> tuple[float, float]:
-        """cos and sin of `heading`, taken once (a row camera asks every sample)."""
-        return math.cos(self.heading), math.sin(self.heading)
 
     @functools.cached_property
     def drift_free(self) -> bool:

@@ -275,7 +275,8 @@ def segments(mission: Mission, *, parts: int) -> list[range]:
     total = sum(times)
     parts = max(parts, math.ceil(total / _SEGMENT_MAX_S), 1)
     at_rest = [k for k in range(1, n) if isinstance(mission.legs[k - 1].done_when, AtRest)]
-    known = [k for k in range(1, n) if planned_start(mission, k) is not None]
+    # where the start is known: the leg before ends at a known pose (its heading not needed)
+    known = [k for k in range(1, n) if leg_end(mission.legs[k - 1].potential) is not None]
     cuts: list[int] = []
     acc = np.cumsum(times)
     for j in range(1, parts):
