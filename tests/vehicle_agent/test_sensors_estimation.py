@@ -2,9 +2,12 @@
 GPS drop-outs and wheel slip (the EKF's own tests are in test_ekf.py)."""
 
 import math
+from collections import deque
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from protocol import VehicleParams
 from protocol.vehicle import WheelMount
@@ -242,3 +245,57 @@ def test_radar_against_the_tachometers_flags_wheel_slip_and_keeps_dead_reckoning
     with_radar, without = log[-1][2], blind[-1][2]
     assert without > 2.0  # 30 % of about 9 m of spinning: the tachometers overstate it
     assert with_radar < without / 4
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    v=st.one_of(
+        st.floats(-1e17, 1e17, allow_nan=False),
+        st.integers(-4000, 4000).map(lambda k: k * 0.5),  # the ties
+        st.integers(-400, 400).map(lambda k: (k + 0.5) * math.radians(0.1)),
+    ),
+    q=st.sampled_from([math.radians(0.1), 0.5, 1.0, 1e-3, 7.0]),
+)
+def test_the_encoders_quantise_as_round_does(v, q):
+    """The steering encoders' native rounding is Python's `round` (ties to even)."""
+    for mod in _suites():
+        assert mod._quantised(v, q) == round(v / q) * q
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    dts=st.lists(st.floats(0.0, 0.05), min_size=1, max_size=300),
+    back=st.floats(-0.1, 2.0),
+    size=st.sampled_from([1, 2, 7, 256]),
+)
+def test_the_gps_latency_history_interpolates_as_a_deque_of_samples(dts, back, size):
+    """The ring of the last `size` samples reads as the deque it replaced: interpolated
+    between the two samples around the time asked for, the oldest before it begins."""
+    hist: deque[tuple[float, ...]] = deque(maxlen=size)
+    t = 0.0
+    rings = [mod._History(size) for mod in _suites()]
+    for k, dt in enumerate(dts):
+        t += dt
+        row = (t, k * 0.1, -k * 0.2, 0.3, -0.4, math.remainder(k * 1.3, 2.0 * math.pi))
+        hist.append(row)
+        for ring in rings:
+            ring.append(*row)
+    ask = t - back
+    want = hist[0]
+    if ask > hist[0][0]:
+        for i in range(len(hist) - 1, 0, -1):
+            a, b = hist[i - 1], hist[i]
+            if a[0] <= ask:
+                f = (ask - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 0.0
+                want = (ask, *(a[j] + f * (b[j] - a[j]) for j in range(1, 5)))
+                want += (a[5] + f * math.remainder(b[5] - a[5], 2.0 * math.pi),)
+                break
+    for ring in rings:
+        assert ring.at(ask) == want
+
+
+def _suites():
+    """The sensor suite's module, pure and compiled (when built)."""
+    from vehicle_agent import accel
+
+    return {accel.load("sensor_suite", accelerated=False), accel.load("sensor_suite")}

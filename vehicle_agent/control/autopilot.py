@@ -78,13 +78,22 @@ class LegSequencer:
         self._length = 0.0  # a line leg's path length, constant over the leg
         self._progress_of: Estimate | None = None  # the estimate `_line_progress` last took
         self._progress_at = 0.0
+        self.controller: ControllerSettings = legs[0].controller  # the leg's, from `begin`
+        self.follow_rows = False
+        self._tol = (0.0, 0.0, 0.0)  # the leg's tolerance: position, heading, speed
 
     @property
     def leg(self) -> DriveLeg:
         return self.legs[self.index]
 
     def begin(self, est: Estimate) -> None:
-        pot = self.leg.potential
+        leg = self.leg
+        # the leg's settings read once (each a pydantic look-up a tick otherwise)
+        self.controller = leg.controller
+        self.follow_rows = leg.follow_rows
+        tol = leg.tolerance
+        self._tol = (tol.position, tol.heading, tol.speed)
+        pot = leg.potential
         if isinstance(pot, ArcPotential) and pot.start_angle is None:
             pot = pot.model_copy(
                 update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)}
@@ -101,16 +110,16 @@ class LegSequencer:
         self._can_fade = (
             isinstance(pot, LinePotential | ArcPotential)
             and pot.stop_at_end
-            and self.leg.controller.v_ref is not None
+            and self.controller.v_ref is not None
         )
 
     def reached(self, est: Estimate) -> bool:
         pot = self.potential
         if isinstance(pot, PointPotential):
-            tol = self.leg.tolerance
+            position, heading, speed = self._tol
             d = math.hypot(est.x - pot.target.x, est.y - pot.target.y)
             e = abs(wrap_angle(est.theta - pot.target.theta))
-            return d <= tol.position and e <= tol.heading and est.speed <= tol.speed
+            return d <= position and e <= heading and est.speed <= speed
         if isinstance(pot, ArcPotential):
             psi = math.atan2(est.y - pot.center.y, est.x - pot.center.x)
             if self._arc_prev is not None:
@@ -125,8 +134,8 @@ class LegSequencer:
         end = self._stop_end
         if end is None or self._remaining(est) > self._fade:
             return False  # not in the fading pull yet (a closed arc begins at its end)
-        tol = self.leg.tolerance
-        return est.speed <= tol.speed and math.hypot(est.x - end[0], est.y - end[1]) <= tol.position
+        position, _, speed = self._tol
+        return est.speed <= speed and math.hypot(est.x - end[0], est.y - end[1]) <= position
 
     def _line_progress(self, pot: LinePotential, est: Estimate) -> float:
         """The progress along the leg's line at `est`, computed once per estimate (a tick
@@ -150,7 +159,7 @@ class LegSequencer:
         adaptive damping is frozen (holding v_ref there would fight the fade)."""
         if self._can_fade and self._remaining(est) <= self._fade:
             return self._fading[self.index]
-        return self.leg.controller
+        return self.controller
 
     def outside_hold(self, est: Estimate) -> bool:
         """True once a holding vehicle is more than twice its tolerance away from the end, and
@@ -212,6 +221,7 @@ class Autopilot:
         # while holding with the integral released (`_hold`): the integral state before it
         self._unreleased_p_i: float | None = None
         self.ctrl_us: list[float] = []
+        self.time_controller = True  # each tick's controller time into ctrl_us
         self.est: Estimate
         self.align_until: float | None = None  # aligning the steering until this time at most
         self.align_s = 0.0  # total time spent aligning
@@ -284,14 +294,16 @@ class Autopilot:
                 self.rows.update(row_meas[0], est.x, est.y, est.theta, row_meas[1])
             pot = self._follow_rows(pot)
         m = self._measured_of(est)
-        c0 = time.perf_counter()
+        timed = self.time_controller
+        c0 = time.perf_counter() if timed else 0.0
         settings = seq.settings(est)
         if self.overrides:
             settings = self._override(settings)
         ctrl = self.ctrl
         assert ctrl is not None  # begun above
         cmd, ctrl_next = self.controller(m, pot, settings, ctrl, params, self.dt)
-        self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
+        if timed:
+            self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if halt is not None:
             # the controller's state is frozen; the steering holds where it is
             cmd = self._halted(cmd, halt, est, beta_now, pair_now)
@@ -332,10 +344,11 @@ class Autopilot:
         )
 
     def _measured_of(self, est: Estimate) -> Measured:
-        # the tuple's own constructor: the NamedTuple's interpreted __new__ costs more
+        # the tuple's own constructor: the NamedTuple's interpreted __new__ costs more; its
+        # items as objects (compiled, a float field read is unboxed, and boxed again here)
+        e: tuple[object, ...] = est
         return tuple.__new__(  # type: ignore[no-any-return]
-            self._measured,
-            (est.x, est.y, est.theta, est.speed, est.beta, est.phidot, est.kin, est.pair, est.tilt),
+            self._measured, (e[1], e[2], e[3], e[7], e[9], e[10], e[15], e[16], e[17])
         )
 
     def _halted(
@@ -407,7 +420,7 @@ class Autopilot:
         rows = self.rows
         assert rows is not None
         shift = rows.shift
-        if not (self.seq.leg.follow_rows and isinstance(pot, LinePotential)) or shift is None:
+        if not (self.seq.follow_rows and isinstance(pot, LinePotential)) or shift is None:
             return pot
         cached = self._row_pot
         if cached is None or cached[0] is not pot or abs(cached[1] - shift) > 5e-4:

@@ -30,10 +30,14 @@ def propulsion_power_w(
     own back-emf would feed the battery; the controllers are taken not to recover it (a
     brushed-motor H-bridge without regeneration), so each motor counts at least zero."""
     m = params.propulsion_motor
+    return motor_power(volts, phidot, m.k_t, m.r_a)
+
+
+def motor_power(volts: Sequence[float], phidot: Sequence[float], k_t: float, r_a: float) -> float:
+    """`propulsion_power_w` with the motor's constants given (the simulator's per-tick sum)."""
     total = 0.0
     if len(volts) != len(phidot):
         raise ValueError(f"{len(volts)} voltages for {len(phidot)} wheel speeds")
-    k_t, r_a = m.k_t, m.r_a
     for i in range(len(volts)):  # indices, not zip(strict=True): compiled, that zip is slow
         v = volts[i]
         total += max(v * (v - k_t * phidot[i]) / r_a, 0.0)
@@ -45,7 +49,20 @@ def battery_power_w(
 ) -> float:
     """What the battery gives [W]: the motors' power through the motor controllers, and the
     always-on load."""
-    return (
-        propulsion_power_w(volts, phidot, params) / params.motor_controller_efficiency
-        + params.hotel_power_w
+    m = params.propulsion_motor
+    return battery_power(
+        volts, phidot, m.k_t, m.r_a, params.motor_controller_efficiency, params.hotel_power_w
     )
+
+
+def battery_power(
+    volts: Sequence[float],
+    phidot: Sequence[float],
+    k_t: float,
+    r_a: float,
+    efficiency: float,
+    hotel_w: float,
+) -> float:
+    """`battery_power_w` with the constants given: `efficiency`, the motor controllers';
+    `hotel_w`, the always-on load [W]."""
+    return motor_power(volts, phidot, k_t, r_a) / efficiency + hotel_w

@@ -26,10 +26,15 @@ from vehicle_agent.platforms.base import Photo, PlatformTelemetry, settled
 from vehicle_agent.sim.camera import CameraModel, SowingDrift, World, png_bytes, render
 from vehicle_agent.sim.scenario import Disturbances, Scenario
 from vehicle_agent.sim.sensors import SensorConfig
-from vehicle_agent.sim.simulator import Simulation
+from vehicle_agent.sim.simulator import ENDED, STOOD, TIMED_OUT, Simulation
 from vehicle_agent.sim.weeds import WeedField
 
 _MAX_S = 24 * 3600.0
+_WHY: dict[int, Literal["ended", "timed out", "stood"]] = {
+    ENDED: "ended",
+    TIMED_OUT: "timed out",
+    STOOD: "stood",
+}
 
 
 class SimPlatform:
@@ -82,10 +87,6 @@ class SimPlatform:
             scenario, params, stop_last=False, rows=rows, accelerated=accelerated, record=record
         )
         self.params = self.sim.params
-        self._r_w = self.params.r_w
-        self.energy_j = 0.0  # drawn from the battery since the start (the motor model's)
-        # compiled with the simulator when it is (a per-tick sum)
-        self._energy = accel.load("energy", accelerated=self.sim.implementation == "compiled")
         self.legs = LegFeed(self.sim, first.seq, lambda: self.time)
         self.world = world
         self.camera = camera or CameraModel()
@@ -129,18 +130,40 @@ class SimPlatform:
         sim = self.sim
         if self._k >= sim.n:
             raise RuntimeError("the simulation ran out of time")
-        st = sim.state
         sim.step(self._k)
         self._k += 1
-        cmd = sim.cmd
-        if st.kin is not None and cmd is not None:
-            # the tick's power: its voltages at its starting wheel speeds
-            k = st.kin
-            en = self._energy
-            phidot = en.wheel_speeds(k.x, k.upsilon, st.p1, self._r_w)
-            self.energy_j += en.battery_power_w(cmd.volts, phidot, self.params) * sim.dt
-        if len(self._ticked):  # the rehearsal listens to none
+        if len(self._ticked):
             self._ticked(self.time)
+
+    def drive_ticks(
+        self, *, budget_s: float, still_speed: float, still_s: float
+    ) -> Literal["ended", "timed out", "stood"]:
+        """Tick the leg being driven until it ends, `budget_s` has passed, or the vehicle has
+        stood (true speed below `still_speed` [m/s]) for `still_s`; say which. With no tick
+        listener (the rehearsal) the loop runs inside the simulator, compiled with it."""
+        sim = self.sim
+        if not len(self._ticked):
+            self._k, why = sim.drive(self._k, budget_s, still_speed, still_s)
+            return _WHY[why]
+        t0 = self.time
+        still_since: float | None = None
+        while self.leg_end() is None:
+            if self.time - t0 >= budget_s:
+                return "timed out"
+            self.tick()
+            if sim.speed < still_speed:
+                if still_since is None:
+                    still_since = self.time
+                elif self.time - still_since >= still_s:
+                    return "stood"
+            else:
+                still_since = None
+        return "ended"
+
+    @property
+    def energy_j(self) -> float:
+        """Drawn from the battery since the start [J] (the motor model's)."""
+        return self.sim.energy_j
 
     def on_tick(self, fn: Callable[[float], None]) -> Handle:
         """Call `fn` with the time [s] after every control tick (the agent publishes from it)."""

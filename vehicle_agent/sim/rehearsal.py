@@ -421,26 +421,16 @@ class _SegmentDriver:
         pf = self.platform
         sim = pf.sim
         budget = 60.0 + 3.0 * self.times[leg.seq]
-        t0 = pf.time
         t_start = self.time
         pf.begin_leg(leg)
         energy0 = pf.energy_j
-        still_since: float | None = None
         reason: str | None = None
         dt = sim.dt
-        while pf.leg_end() is None:
-            if pf.time - t0 >= budget:
-                reason = f"timed out after {budget:.0f} s (planned {self.times[leg.seq]:.0f} s)"
-                break
-            pf.tick()
-            if abs(sim.tel[-1][4]) < _STALL_SPEED:
-                if still_since is None:
-                    still_since = pf.time
-                elif pf.time - still_since >= _STALL_S:
-                    reason = self._stall_reason(leg)
-                    break
-            else:
-                still_since = None
+        why = pf.drive_ticks(budget_s=budget, still_speed=_STALL_SPEED, still_s=_STALL_S)
+        if why == "timed out":
+            reason = f"timed out after {budget:.0f} s (planned {self.times[leg.seq]:.0f} s)"
+        elif why == "stood":
+            reason = self._stall_reason(leg)
         end = pf.leg_end()
         tel = np.array(sim.tel, dtype=np.float64)
         # the leg's figures are taken: its telemetry goes (memory bounded by one leg)

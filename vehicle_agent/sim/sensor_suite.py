@@ -9,9 +9,9 @@ the compiled and the pure module give the same readings bit for bit.
 from __future__ import annotations
 
 import math
-from collections import deque
 
 import numpy as np
+from librt.vecs import vec
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.estimation.readings import GnssHeading, GpsFix, Readings
@@ -42,6 +42,70 @@ class Noise:
             i = 0
         self._i = i + 1
         return self._buf[i]
+
+
+def _quantised(v: float, q: float) -> float:
+    """`round(v / q) * q`, ties to even as `round`'s, in floats: compiled, `round` is a boxed
+    Python call. x - floor(x) is exact wherever the tie test needs it (|x| < 2^52)."""
+    x = v / q
+    if not abs(x) < 4503599627370496.0:  # 2^52: x is whole (or not finite: round's error)
+        return round(x) * q
+    f = float(math.floor(x))
+    d = x - f
+    if d > 0.5 or (d == 0.5 and f * 0.5 != float(math.floor(f * 0.5))):
+        f += 1.0
+    return f * q
+
+
+class _History:
+    """The last `size` (t, x, y, vx, vy, theta) samples in a ring of unboxed columns (a deque
+    of tuples allocated six floats a tick), oldest first by `at`."""
+
+    def __init__(self, size: int) -> None:
+        self.size = size
+        self.cols = [vec[float]([0.0] * size) for _ in range(6)]
+        self.count = 0
+        self.head = 0  # the slot the next sample goes to
+
+    def append(self, t: float, x: float, y: float, vx: float, vy: float, th: float) -> None:
+        i = self.head
+        c = self.cols
+        c[0][i], c[1][i], c[2][i], c[3][i], c[4][i], c[5][i] = t, x, y, vx, vy, th
+        self.head = i + 1 if i + 1 < self.size else 0
+        if self.count < self.size:
+            self.count += 1
+
+    def slot(self, k: int) -> int:
+        """The ring slot of the k-th oldest sample."""
+        i = self.head - self.count + k
+        return i + self.size if i < 0 else i
+
+    def row(self, k: int) -> tuple[float, float, float, float, float, float]:
+        i = self.slot(k)
+        c = self.cols
+        return (c[0][i], c[1][i], c[2][i], c[3][i], c[4][i], c[5][i])
+
+    def at(self, t: float) -> tuple[float, float, float, float, float, float]:
+        """Interpolated at time `t` (the oldest sample before the history begins)."""
+        ts = self.cols[0]
+        if t <= ts[self.slot(0)]:
+            return self.row(0)
+        for k in range(self.count - 1, 0, -1):
+            a = self.slot(k - 1)
+            if ts[a] <= t:
+                b = self.slot(k)
+                c = self.cols
+                f = (t - ts[a]) / (ts[b] - ts[a]) if ts[b] > ts[a] else 0.0
+                xs, ys, vxs, vys, ths = c[1], c[2], c[3], c[4], c[5]
+                return (
+                    t,
+                    xs[a] + f * (xs[b] - xs[a]),
+                    ys[a] + f * (ys[b] - ys[a]),
+                    vxs[a] + f * (vxs[b] - vxs[a]),
+                    vys[a] + f * (vys[b] - vys[a]),
+                    ths[a] + f * math.remainder(ths[b] - ths[a], 2.0 * math.pi),
+                )
+        return self.row(0)
 
 
 class _Schedule:
@@ -109,7 +173,7 @@ class SensorSuite:
         self._dual: float | None = None if config.ideal or dual is None else dual * DEG
         self._last_t = t0
         # (t, x, y, vx, vy, theta) history for the GPS latency
-        self._hist: deque[tuple[float, float, float, float, float, float]] = deque(maxlen=256)
+        self._hist = _History(256)
 
     def gps_available(self, t: float) -> bool:
         return not self._outages or all(not a <= t < b for a, b in self._outages)
@@ -143,7 +207,7 @@ class SensorSuite:
             k_w *= 1.0 + self.slip_at(t)
         kx = kin.x
         p0, p1, p2, p3 = kx[0] * k_w, kx[1] * k_w, kx[2] * k_w, kx[3] * k_w
-        self._hist.append((t, s.x, s.y, vx, vy, s.theta))
+        self._hist.append(t, s.x, s.y, vx, vy, s.theta)
         avail = self.gps_available(t)
         b = s.beta
         if self._ideal:
@@ -166,7 +230,7 @@ class SensorSuite:
         gps: GpsFix | None = None
         heading: GnssHeading | None = None
         if self._gps.due(t) and avail:
-            tv, hx, hy, hvx, hvy, hth = self._delayed(t - self._latency)
+            tv, hx, hy, hvx, hvy, hth = self._hist.at(t - self._latency)
             sg, sv = self._sg, self._sv
             gps = tuple.__new__(
                 GpsFix,
@@ -189,7 +253,7 @@ class SensorSuite:
             gyro = omega + self.gyro_bias + self._gyro_sigma * n.draw()
         q = self._q
         beta = (
-            (round(b[0] / q) * q, round(b[1] / q) * q, round(b[2] / q) * q, round(b[3] / q) * q)
+            (_quantised(b[0], q), _quantised(b[1], q), _quantised(b[2], q), _quantised(b[3], q))
             if q > 0
             else (b[0], b[1], b[2], b[3])
         )
@@ -217,23 +281,3 @@ class SensorSuite:
         return tuple.__new__(
             Readings, (t, gps, avail, compass, gyro, beta, tach, radar, tilt, heading)
         )
-
-    def _delayed(self, t: float) -> tuple[float, float, float, float, float, float]:
-        """The history interpolated at time `t` (its first entry before it begins)."""
-        h = self._hist
-        if t <= h[0][0]:
-            return h[0]
-        for k in range(len(h) - 1, 0, -1):
-            t0 = h[k - 1][0]
-            if t0 <= t:
-                a, b = h[k - 1], h[k]
-                f = (t - a[0]) / (b[0] - a[0]) if b[0] > a[0] else 0.0
-                return (
-                    t,
-                    a[1] + f * (b[1] - a[1]),
-                    a[2] + f * (b[2] - a[2]),
-                    a[3] + f * (b[3] - a[3]),
-                    a[4] + f * (b[4] - a[4]),
-                    a[5] + f * math.remainder(b[5] - a[5], 2.0 * math.pi),
-                )
-        return h[0]

@@ -28,6 +28,7 @@ from vehicle_agent.estimation.choose import Estimator, make_estimator
 from vehicle_agent.estimation.rows import RowFollower, RowPattern
 from vehicle_agent.estimation.simple import EstimatorConfig
 from vehicle_agent.model.dynamics import slope_force
+from vehicle_agent.model.energy import battery_power, wheel_speeds
 from vehicle_agent.sim.camera import World
 from vehicle_agent.sim.plant import (
     STATE_COLUMNS,
@@ -65,6 +66,8 @@ DIAGNOSTIC_COLUMNS = (
     "speed_est",
 )
 Array = NDArray[np.float64]
+# why `Simulation.drive` returned
+ENDED, TIMED_OUT, STOOD = 0, 1, 2
 
 
 @dataclass
@@ -187,7 +190,16 @@ class Simulation(Autopilot):
         self.tel: list[tuple[float, ...]] = []
         self.diag: list[tuple[float, ...]] = []
         self._full = record == "full"
+        self.time_controller = self._full
         self.cmd: Command | None = None  # the last tick's
+        self.speed = 0.0  # the true speed over the ground at the last tick's start [m/s]
+        # drawn from the battery since t = 0, each tick's voltages at its starting wheel
+        # speeds (the motor model's, `vehicle_agent.model.energy`) [J]
+        self.energy_j = 0.0
+        motor = params.propulsion_motor
+        self._motor = (motor.k_t, motor.r_a, params.motor_controller_efficiency)
+        self._hotel_w = params.hotel_power_w
+        self._r_w = params.r_w
         row_every = max(1, round(scenario.control_hz / row_camera_hz))
         row_rng: Noise = suite.Noise(np.random.default_rng(scenario.seed + 0xC0FFEE))
         row_noise = (0.0, 0.0) if sensors.ideal else (1e-3, math.radians(0.1))
@@ -215,6 +227,11 @@ class Simulation(Autopilot):
         kin = state.kin
         assert kin is not None
         ups_p = kin.upsilon * state.p1
+        speed = abs(ups_p) * kin.sxy
+        self.speed = speed
+        k_t, r_a, eff = self._motor
+        phidot = wheel_speeds(kin.x, kin.upsilon, state.p1, self._r_w)
+        self.energy_j += battery_power(cmd.volts, phidot, k_t, r_a, eff, self._hotel_w) * self.dt
         if full:
             seq = self.seq
             ctrl = self.ctrl
@@ -225,7 +242,7 @@ class Simulation(Autopilot):
                     state.x,
                     state.y,
                     state.theta,
-                    abs(ups_p) * kin.sxy,
+                    speed,
                     ups_p * kin.sigma[2],
                     *state.beta,
                     ctrl.kd,
@@ -239,7 +256,7 @@ class Simulation(Autopilot):
             )
             self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         else:
-            self.tel.append((t, state.x, state.y, state.theta, abs(ups_p) * kin.sxy))
+            self.tel.append((t, state.x, state.y, state.theta, speed))
         if k < self.n - 1:
             loads = self.loads_dragged if t >= self._drag_from else self.loads
             self.state = self._advance_held(
@@ -252,6 +269,30 @@ class Simulation(Autopilot):
                 loads,
                 self._substeps,
             )
+
+    def drive(self, k: int, budget_s: float, still_speed: float, still_s: float) -> tuple[int, int]:
+        """Tick from control tick `k` while the current leg is unfinished, at most `budget_s`
+        of simulated time, stopping early once the vehicle has stood (true speed below
+        `still_speed`) for `still_s`. Returns the next tick and why it stopped: `ENDED`,
+        `TIMED_OUT` or `STOOD` (the rehearsal's loop, compiled with the tick)."""
+        dt = self.dt
+        t0 = k * dt
+        still_since = -1.0  # < 0: moving
+        while self.records[-1].end_s is None:
+            if k * dt - t0 >= budget_s:
+                return k, TIMED_OUT
+            if k >= self.n:
+                raise RuntimeError("the simulation ran out of time")
+            self.step(k)
+            k += 1
+            if self.speed < still_speed:
+                if still_since < 0.0:
+                    still_since = k * dt
+                elif k * dt - still_since >= still_s:
+                    return k, STOOD
+            else:
+                still_since = -1.0
+        return k, ENDED
 
     def run(self) -> SimResult:
         # The loop allocates many small acyclic objects, which refcounting frees; the cyclic
