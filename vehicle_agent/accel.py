@@ -35,6 +35,7 @@ MODULES = {
     "potentials": "vehicle_agent.control.potentials",
     "pbc": "vehicle_agent.control.pbc",
     "ekf": "vehicle_agent.estimation.ekf",
+    "ground": "vehicle_agent.estimation.ground",
     "sensor_suite": "vehicle_agent.sim.sensor_suite",
     "energy": "vehicle_agent.model.energy",
     "rows": "vehicle_agent.estimation.rows",

@@ -42,7 +42,7 @@ from librt.vecs import vec
 from mypy_extensions import i64
 
 from protocol.vehicle import VehicleParams
-from vehicle_agent.estimation.common import SlipDetector, TiltFilter
+from vehicle_agent.estimation.ground import SlipDetector, TiltFilter
 from vehicle_agent.estimation.readings import Readings
 from vehicle_agent.estimation.settings import EkfConfig
 from vehicle_agent.estimation.simple import Estimate

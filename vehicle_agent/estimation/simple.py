@@ -25,7 +25,8 @@ from pydantic import Field
 from protocol.geometry import wrap_angle
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
-from vehicle_agent.estimation.common import GroundConfig, SlipDetector, TiltFilter
+from vehicle_agent.estimation.common import GroundConfig
+from vehicle_agent.estimation.ground import SlipDetector, TiltFilter
 from vehicle_agent.estimation.readings import Readings
 from vehicle_agent.model.kinematics import PAIR_12, Kin
 
