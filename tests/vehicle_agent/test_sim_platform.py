@@ -87,3 +87,54 @@ def test_a_resumed_mission_starts_on_the_leg_the_base_serves() -> None:
     assert len(p.sim.records) == 1 and p.sim.seq.leg.potential == legs[1].potential
     with pytest.raises(ValueError, match="legs have been driven"):
         p.sim.restart_with(p.sim.legs[0], p.time)
+
+
+@pytest.mark.parametrize("accelerated", [True, False])
+def test_ticking_a_leg_to_its_end_is_the_same_with_a_tick_listener_or_without(
+    accelerated: bool,
+) -> None:
+    """`drive_ticks` runs its loop inside the simulator unless a listener wants every tick;
+    both loops end each leg on the same tick with the same energy, and say why they ended:
+    the leg done, its time budget spent, or the vehicle standing still."""
+    plan = _plan()
+    legs = plan.mission.legs[:4]
+    runs = []
+    for listen in (False, True):
+        p = SimPlatform(
+            legs[0],
+            start=Pose2D(x=plan.start[0], y=plan.start[1], theta=plan.layout.frame.heading),
+            world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
+            accelerated=accelerated,
+        )
+        ticks: list[float] = []
+        if listen:
+            p.on_tick(ticks.append)
+        out = []
+        for leg in legs:
+            p.begin_leg(leg)
+            why = p.drive_ticks(budget_s=300.0, still_speed=0.01, still_s=20.0)
+            out.append((why, p.leg_end(), p.time, p.energy_j))
+        p.begin_leg(legs[-1])  # done: no tick
+        assert p.drive_ticks(budget_s=300.0, still_speed=0.01, still_s=20.0) == "ended"
+        assert not listen or len(ticks) == round(p.time / p.sim.dt)
+        runs.append(out)
+    assert runs[0] == runs[1]
+    assert [r[0] for r in runs[0]] == ["ended"] * len(legs)
+    assert all(r[3] > 0.0 for r in runs[0])
+    # a budget too short for the next leg; then a vehicle stopped by its brakes stands
+    for listen in (False, True):
+        p = SimPlatform(
+            legs[0],
+            start=Pose2D(x=plan.start[0], y=plan.start[1], theta=plan.layout.frame.heading),
+            world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
+            accelerated=accelerated,
+        )
+        if listen:
+            p.on_tick(lambda t: None)
+        p.begin_leg(legs[0])
+        assert p.drive_ticks(budget_s=1.0, still_speed=0.01, still_s=20.0) == "timed out"
+        assert p.time == pytest.approx(1.0, abs=p.sim.dt)
+        p.stop("brake")
+        t0 = p.time
+        assert p.drive_ticks(budget_s=300.0, still_speed=0.01, still_s=5.0) == "stood"
+        assert 5.0 <= p.time - t0 < 10.0
