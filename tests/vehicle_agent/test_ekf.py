@@ -57,11 +57,11 @@ def _unpack(p):
 def test_packed_covariance_steps_are_the_dense_algebra(cov, i, j, e, rows, a, b, r):
     m = _spd(cov)
     p = _pack(m)
-    if i != j:  # a shear: T P T^T with T = I + e E_ij
+    if j != ekf.ITH:  # a shear of the heading's row: T P T^T with T = I + e E_theta,j
         t = np.eye(N)
-        t[i, j] += e
+        t[ekf.ITH, j] += e
         q = list(p)
-        ekf._shear(q, i, j, e)
+        ekf._shear(q, j, e)
         np.testing.assert_allclose(_unpack(q), t @ m @ t.T, atol=1e-12)
     # the position step: F = I + E with rows x and y over (theta, p, s, b)
     f = np.eye(N)
@@ -70,7 +70,7 @@ def test_packed_covariance_steps_are_the_dense_algebra(cov, i, j, e, rows, a, b,
         f[0, col] += rows[k]
         f[1, col] += rows[n + k]
     q = list(p)
-    ekf._advance_xy(q, rows)
+    ekf._advance_xy(q, tuple(rows[:n]), tuple(rows[n:]))
     np.testing.assert_allclose(_unpack(q), f @ m @ f.T, atol=1e-12)
     # a scalar update with H = a e_i + b e_j
     h = np.zeros(N)

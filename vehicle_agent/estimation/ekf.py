@@ -36,6 +36,7 @@ stores): the module is compiled with the simulator's hot path (`vehicle_agent.ac
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from typing import Any, Final
 
 from librt.vecs import vec
@@ -63,6 +64,29 @@ ITH: Final = 2
 IP: Final = 3
 IB: Final = 4
 IS: Final = 5
+# where P[i][j] is in the packed covariance (the upper triangle, row by row: _ix), named by
+# the states' letters (x, y, theta, p, b, s): constant indices, no arithmetic per access
+_XX: Final = 0
+_XY: Final = 1
+_XT: Final = 2
+_XP: Final = 3
+_XB: Final = 4
+_XS: Final = 5
+_YY: Final = 6
+_YT: Final = 7
+_YP: Final = 8
+_YB: Final = 9
+_YS: Final = 10
+_TT: Final = 11
+_TP: Final = 12
+_TB: Final = 13
+_TS: Final = 14
+_PP: Final = 15
+_PB: Final = 16
+_PS: Final = 17
+_BB: Final = 18
+_BS: Final = 19
+_SS: Final = 20
 _GPS_POS: Final = 0
 _GPS_VEL: Final = 1
 _HEADING: Final = 2
@@ -71,13 +95,37 @@ _TWO_PI: Final = 2.0 * math.pi
 _MIN_RADAR_MPS: Final = 0.05  # below this the radar's speed tells little
 _MIN_CAL_SAMPLES: Final = 5
 _NP: Final = N * (N + 1) // 2  # the packed covariance's length
-_SRC: Final = (ITH, IP, IS, IB)  # what the position step reads
-_NSRC: Final = 4
+_SRC: Final = (ITH, IP, IS, IB)  # what the position step reads (its Jacobian rows' columns)
+_COMPACT: Final = 64  # dropped history ticks are removed from the list in batches of this
+# the fields passed on as they came (compiled, a NamedTuple's tuple field read by name is
+# unboxed into a C struct, then boxed afresh, a new tuple of new floats, wherever it goes on
+# as an object: to the kinematics, into the Estimate); read by position instead
+_R_BETA: Final = Readings._fields.index("beta")
+_R_PHIDOT: Final = Readings._fields.index("phidot")
+_KIN_SIGMA: Final = Kin._fields.index("sigma")
+# bound once: compiled, `math.hypot` (no native form) is a module look-up per call, and
+# `tuple.__new__` a method look-up
+_hypot: Final[Callable[[float, float], float]] = math.hypot
+_new_tuple: Final[Any] = tuple.__new__
+
+Row = tuple[float, float, float, float, float, float]  # compiled: a C struct, no objects
+Row4 = tuple[float, float, float, float]
 
 
 def _wrap(a: float) -> float:
-    """(-pi, pi], as protocol.geometry.wrap_angle (inlined for the compiled path)."""
-    w = math.fmod(a + math.pi, _TWO_PI)
+    """(-pi, pi], as protocol.geometry.wrap_angle: fmod(a + pi, 2 pi) then into (0, 2 pi].
+
+    Within two turns of the range, fmod is the sum itself or one 2 pi off it, both exact
+    (Sterbenz), so the same value natively (compiled, math.fmod is a Python call)."""
+    v = a + math.pi
+    if -_TWO_PI < v < _TWO_PI:
+        w = v
+    elif _TWO_PI <= v < 2.0 * _TWO_PI:
+        w = v - _TWO_PI
+    elif -2.0 * _TWO_PI < v <= -_TWO_PI:
+        w = v + _TWO_PI
+    else:
+        w = math.fmod(v, _TWO_PI)
     if w <= 0.0:
         w += _TWO_PI
     return w - math.pi
@@ -96,85 +144,167 @@ def _full(p: vec[float]) -> list[float]:
     return [p[_ix(i, j)] for i in range(N) for j in range(N)]
 
 
-def _shear(p: vec[float], i: int, j: int, e: float) -> None:
-    """P <- T P T^T with T = I + e E_ij (i != j): row i gains e times row j."""
+def _row(p: vec[float], i: i64) -> Row:
+    """Row (= column) i of the packed covariance."""
+    if i == IX:
+        return (p[_XX], p[_XY], p[_XT], p[_XP], p[_XB], p[_XS])
+    if i == IY:
+        return (p[_XY], p[_YY], p[_YT], p[_YP], p[_YB], p[_YS])
+    if i == ITH:
+        return (p[_XT], p[_YT], p[_TT], p[_TP], p[_TB], p[_TS])
+    if i == IP:
+        return (p[_XP], p[_YP], p[_TP], p[_PP], p[_PB], p[_PS])
+    if i == IB:
+        return (p[_XB], p[_YB], p[_TB], p[_PB], p[_BB], p[_BS])
+    return (p[_XS], p[_YS], p[_TS], p[_PS], p[_BS], p[_SS])
+
+
+def _at(r: Row, i: i64) -> float:
+    """r[i] (compiled, a fixed-length tuple indexed by a variable is boxed first)."""
+    if i == 0:
+        return r[0]
+    if i == 1:
+        return r[1]
+    if i == 2:
+        return r[2]
+    if i == 3:
+        return r[3]
+    if i == 4:
+        return r[4]
+    return r[5]
+
+
+def _shear(p: vec[float], j: i64, e: float) -> None:
+    """P <- T P T^T with T = I + e E_theta,j (j != theta): row theta gains e times row j."""
     if e == 0.0:
         return
-    pij = p[_ix(i, j)]
-    pjj = p[_ix(j, j)]
-    for c in range(N):
-        if c != i:
-            p[_ix(i, c)] += e * p[_ix(j, c)]
-    p[_ix(i, i)] += e * (2.0 * pij + e * pjj)
+    rj = _row(p, j)  # row j is not changed below (but its theta entry, read first)
+    pij = rj[ITH]
+    pjj = _at(rj, j)
+    p[_XT] += e * rj[IX]
+    p[_YT] += e * rj[IY]
+    p[_TP] += e * rj[IP]
+    p[_TB] += e * rj[IB]
+    p[_TS] += e * rj[IS]
+    p[_TT] += e * (2.0 * pij + e * pjj)
 
 
-def _advance_xy(p: vec[float], e: vec[float]) -> None:
-    """P <- F P F^T for F = I + E whose only rows are x (e[:4]) and y (e[4:]), over the
-    columns _SRC (theta, p, s, b): the position step."""
-    ax = vec[float]([0.0] * N)
-    ay = vec[float]([0.0] * N)
-    # once, unboxed: compiled, each use of the Final tuple builds it afresh
-    srcs = vec[i64](_SRC)
-    for c in range(N):
-        vx = 0.0
-        vy = 0.0
-        for q in range(_NSRC):
-            pk = p[_ix(srcs[q], c)]
-            vx += e[q] * pk
-            vy += e[_NSRC + q] * pk
-        ax[c] = vx
-        ay[c] = vy
-    exx = 0.0
-    exy = 0.0
-    eyy = 0.0
-    for q in range(_NSRC):
-        src = srcs[q]
-        exx += e[q] * ax[src]
-        exy += e[_NSRC + q] * ax[src]
-        eyy += e[_NSRC + q] * ay[src]
-    pxx = p[_ix(IX, IX)] + 2.0 * ax[IX] + exx
-    pxy = p[_ix(IX, IY)] + ax[IY] + ay[IX] + exy
-    pyy = p[_ix(IY, IY)] + 2.0 * ay[IY] + eyy
-    for c in range(2, N):
-        p[_ix(IX, c)] += ax[c]
-        p[_ix(IY, c)] += ay[c]
-    p[_ix(IX, IX)] = pxx
-    p[_ix(IX, IY)] = pxy
-    p[_ix(IY, IY)] = pyy
+def _dot(e: Row4, a: float, b: float, c: float, d: float) -> float:
+    """e . (a, b, c, d), summed from 0.0 in that order (as a loop would)."""
+    return 0.0 + e[0] * a + e[1] * b + e[2] * c + e[3] * d
+
+
+def _advance_xy(p: vec[float], ex: Row4, ey: Row4) -> None:
+    """P <- F P F^T for F = I + E whose only rows are x (ex) and y (ey), over the columns
+    _SRC (theta, p, s, b): the position step. A = E P (its rows ax, ay); then
+    F P F^T = P + A + A^T + E P E^T, of which only rows x and y change."""
+    t = _row(p, ITH)
+    q = _row(p, IP)
+    s = _row(p, IS)
+    b = _row(p, IB)
+    ax0 = _dot(ex, t[0], q[0], s[0], b[0])
+    ax1 = _dot(ex, t[1], q[1], s[1], b[1])
+    ax2 = _dot(ex, t[2], q[2], s[2], b[2])
+    ax3 = _dot(ex, t[3], q[3], s[3], b[3])
+    ax4 = _dot(ex, t[4], q[4], s[4], b[4])
+    ax5 = _dot(ex, t[5], q[5], s[5], b[5])
+    ay0 = _dot(ey, t[0], q[0], s[0], b[0])
+    ay1 = _dot(ey, t[1], q[1], s[1], b[1])
+    ay2 = _dot(ey, t[2], q[2], s[2], b[2])
+    ay3 = _dot(ey, t[3], q[3], s[3], b[3])
+    ay4 = _dot(ey, t[4], q[4], s[4], b[4])
+    ay5 = _dot(ey, t[5], q[5], s[5], b[5])
+    # A's columns _SRC, in its order
+    exx = _dot(ex, ax2, ax3, ax5, ax4)
+    exy = _dot(ey, ax2, ax3, ax5, ax4)
+    eyy = _dot(ey, ay2, ay3, ay5, ay4)
+    pxx = p[_XX] + 2.0 * ax0 + exx
+    pxy = p[_XY] + ax1 + ay0 + exy
+    pyy = p[_YY] + 2.0 * ay1 + eyy
+    p[_XT] += ax2
+    p[_YT] += ay2
+    p[_XP] += ax3
+    p[_YP] += ay3
+    p[_XB] += ax4
+    p[_YB] += ay4
+    p[_XS] += ax5
+    p[_YS] += ay5
+    p[_XX] = pxx
+    p[_XY] = pxy
+    p[_YY] = pyy
 
 
 def _update(
-    x: vec[float], p: vec[float], ia: int, a: float, ib: int, b: float, innov: float, r: float
+    x: vec[float], p: vec[float], ia: i64, a: float, ib: i64, b: float, innov: float, r: float
 ) -> None:
     """The scalar measurement update with H = a e_ia + b e_ib (ib < 0: none), the
     innovation and its variance r."""
-    ph = vec[float]([0.0] * N)
-    for c in range(N):
-        v = a * p[_ix(c, ia)]
-        if ib >= 0:
-            v += b * p[_ix(c, ib)]
-        ph[c] = v
-    s = r + a * ph[ia]
-    if ib >= 0:
-        s += b * ph[ib]
+    ra = _row(p, ia)
+    if ib < 0:
+        ph = (a * ra[0], a * ra[1], a * ra[2], a * ra[3], a * ra[4], a * ra[5])
+        s = r + a * _at(ph, ia)
+    else:
+        rb = _row(p, ib)
+        ph = (
+            a * ra[0] + b * rb[0],
+            a * ra[1] + b * rb[1],
+            a * ra[2] + b * rb[2],
+            a * ra[3] + b * rb[3],
+            a * ra[4] + b * rb[4],
+            a * ra[5] + b * rb[5],
+        )
+        s = r + a * _at(ph, ia) + b * _at(ph, ib)
     if s <= 0.0:
         return
     inv = 1.0 / s
     g = innov * inv
-    for c in range(N):
-        x[c] += ph[c] * g
-    k = 0
-    for i in range(N):
-        ai = ph[i] * inv
-        for j in range(i, N):
-            p[k] -= ai * ph[j]
-            k += 1
+    h0, h1, h2, h3, h4, h5 = ph
+    x[IX] += h0 * g
+    x[IY] += h1 * g
+    x[ITH] += h2 * g
+    x[IP] += h3 * g
+    x[IB] += h4 * g
+    x[IS] += h5 * g
+    # P <- P - K (P H)^T with K = P H / s: row by row of the upper triangle
+    k = h0 * inv
+    p[_XX] -= k * h0
+    p[_XY] -= k * h1
+    p[_XT] -= k * h2
+    p[_XP] -= k * h3
+    p[_XB] -= k * h4
+    p[_XS] -= k * h5
+    k = h1 * inv
+    p[_YY] -= k * h1
+    p[_YT] -= k * h2
+    p[_YP] -= k * h3
+    p[_YB] -= k * h4
+    p[_YS] -= k * h5
+    k = h2 * inv
+    p[_TT] -= k * h2
+    p[_TP] -= k * h3
+    p[_TB] -= k * h4
+    p[_TS] -= k * h5
+    k = h3 * inv
+    p[_PP] -= k * h3
+    p[_PB] -= k * h4
+    p[_PS] -= k * h5
+    k = h4 * inv
+    p[_BB] -= k * h4
+    p[_BS] -= k * h5
+    k = h5 * inv
+    p[_SS] -= k * h5
 
 
 def _nis(p: vec[float], i: int, r: float, innov: float) -> float:
     """The innovation of a measurement of state i, in standard deviations."""
     s = r + p[_ix(i, i)]
     return abs(innov) / math.sqrt(s) if s > 0.0 else 0.0
+
+
+def _wheel_var(xi: float, w: float, ks2: float, ka2: float) -> float:
+    """One wheel's share of the tachometers' momentum variance."""
+    a = min(1.0, abs(w))
+    return xi * xi * (ks2 * w * w + ka2 * a * a + 1e-10)
 
 
 class _Delayed:
@@ -189,7 +319,8 @@ class _Delayed:
 
 
 class _Tick:
-    """One control tick's inputs (enough to run it again) and the state after it."""
+    """One control tick's inputs (enough to run it again) and the state after it; plain
+    floats (compiled, a native class keeps them unboxed)."""
 
     def __init__(
         self,
@@ -209,8 +340,9 @@ class _Tick:
         self.gyro = gyro  # the yaw rate [rad/s]: the last gyro sample, carried along
         self.has_gyro = has_gyro  # False: no gyro at all, the odometry's yaw rate instead
         self.new_gyro = new_gyro  # a new sample this tick
-        self.twist = twist  # Upsilon Sigma: body velocity per unit momentum, this tick
-        self.prev_twist = prev_twist  # its (x, y) at the last tick
+        # Upsilon Sigma: body velocity per unit momentum, this tick, and its (x, y) at the last
+        self.bx, self.by, self.bt = twist
+        self.pbx, self.pby = prev_twist
         self.odo = odo  # the tachometers' momentum
         self.odo_var = odo_var
         self.d_odo = d_odo  # its change since the last tick
@@ -220,7 +352,7 @@ class _Tick:
         self.zupt = False  # at rest after the still phase: a new gyro sample measures b
         self.slip = False
         self.calibration: tuple[float, float] | None = None  # (bias, variance) set here
-        self.delayed: list[_Delayed] = []
+        self.delayed: list[_Delayed] | None = None  # made when one is
         self.x = vec[float]()
         self.p = vec[float]()
 
@@ -257,14 +389,15 @@ class EkfEstimator:
         self._gate_reset = config.gate_reset_count
         self._x = vec[float]([x, y, _wrap(theta), 0.0, 0.0, 1.0])
         p = vec[float]([0.0] * _NP)
-        p[_ix(IX, IX)] = p[_ix(IY, IY)] = config.initial_position_sigma_m**2
-        p[_ix(ITH, ITH)] = (config.initial_heading_sigma_deg * _DEG) ** 2
-        p[_ix(IP, IP)] = 1e-4
-        p[_ix(IB, IB)] = (config.gyro_bias_sigma_dps * _DEG) ** 2
-        p[_ix(IS, IS)] = config.odometry_scale_sigma**2
+        p[_XX] = p[_YY] = config.initial_position_sigma_m**2
+        p[_TT] = (config.initial_heading_sigma_deg * _DEG) ** 2
+        p[_PP] = 1e-4
+        p[_BB] = (config.gyro_bias_sigma_dps * _DEG) ** 2
+        p[_SS] = config.odometry_scale_sigma**2
         self._p = p  # packed: the upper triangle
-        self._e = vec[float]([0.0] * 8)  # the position step's Jacobian rows
+        # the ticks of the history are _hist[_h0:] (the list trimmed in batches)
         self._hist: list[_Tick] = []
+        self._h0 = 0
         self._pair = PAIR_12
         self._sigma: tuple[float, float, float] | None = None
         self._t_prev = math.nan
@@ -279,7 +412,12 @@ class EkfEstimator:
         self.refused_total = 0
         self.stale_total = 0  # delayed measurements older than the history
         self._tilt = TiltFilter(config.tilt_tau_s)
+        self._tilt_value: tuple[float, float] | None = self._tilt.value
         self._slip = SlipDetector(config)
+        # the detector's flag and last radar sample (its `slip`, `radar`), kept natively:
+        # compiled, each read of an interpreted object's attribute is a dictionary look-up
+        self._slip_flag = self._slip.slip
+        self._radar: float | None = self._slip.radar
         # the still phase: gyro samples' count, sum and sum of squares
         self._calibrating = config.calibration_s > 0.0
         self._cal_s = config.calibration_s
@@ -307,27 +445,30 @@ class EkfEstimator:
         t = r.t
         dt = 0.0 if math.isnan(self._t_prev) else t - self._t_prev
         self._t_prev = t
-        beta = r.beta
+        fields: tuple[Any, ...] = r
+        beta: Sequence[float] = fields[_R_BETA]  # the readings' tuple itself (_R_BETA)
         self._pair, raw = select_pair(beta, self._pair, self.geom)
         sigma = unit_sigma(beta, self._pair, self.geom, self._sigma, raw)
         kin = kin_from_sigma(sigma, beta, self.geom)
-        self._sigma = kin.sigma
-        odo, odo_var = self._odometry(kin, r.phidot)
+        kin_fields: tuple[Any, ...] = kin
+        self._sigma = kin_fields[_KIN_SIGMA]
+        phidot = r.phidot
+        odo, odo_var = self._odometry(kin, phidot)
         ups = kin.upsilon
         sx, sy, st = kin.sigma
         twist = (ups * sx, ups * sy, ups * st)
-        new_gyro = r.gyro is not None
+        gyro = r.gyro
+        new_gyro = gyro is not None
         yaw_odo = twist[2] * odo / self._x[IS]
-        if r.gyro is not None:
-            self._gyro = r.gyro
+        if gyro is not None:
+            self._gyro = gyro
             self._yaw_at_gyro = yaw_odo
         # between samples the wheels' change of yaw rate carries the held sample along
         rate = self._gyro + (yaw_odo - self._yaw_at_gyro)
         self._rate = rate
-        moving = False
-        for w in r.phidot:
-            if abs(w) > self._still_rad_s:
-                moving = True
+        w0, w1, w2, w3 = phidot
+        lim = self._still_rad_s
+        moving = abs(w0) > lim or abs(w1) > lim or abs(w2) > lim or abs(w3) > lim
         if moving:
             self._moving_t = t
         still = not moving and t - self._moving_t >= self._still_persist
@@ -346,46 +487,53 @@ class EkfEstimator:
         self._odo_prev = odo
         self._twist_prev = (twist[0], twist[1])
         tick.still = still
-        if r.compass is not None:
-            tick.compass = r.compass
-        slip = self._slip
-        if r.radar is not None:
-            slip.check(t, abs(odo * twist[0] / self._x[IS]), r.radar)
-            tick.radar = r.radar
-        tick.slip = slip.slip
-        if r.tilt is not None:
-            self._tilt.update(t, r.tilt)
+        compass = r.compass
+        if compass is not None:
+            tick.compass = compass
+        radar = r.radar
+        if radar is not None:
+            self._radar = radar
+            self._slip_flag = self._slip.check(t, abs(odo * twist[0] / self._x[IS]), radar)
+            tick.radar = radar
+        tick.slip = self._slip_flag
+        tilt = r.tilt
+        if tilt is not None:
+            self._tilt_value = self._tilt.update(t, tilt)
         if self._calibrating:
-            self._calibrate(tick, r.gyro, moving)
+            self._calibrate(tick, gyro, moving)
         tick.zupt = still and new_gyro and not self._calibrating
         self._process(tick)
         self._store(tick)
-        late: list[_Delayed] = []
-        if r.gps is not None:
-            g = r.gps
-            self._last_fix = g.t_valid
-            late.append(_Delayed(_GPS_POS, g.t_valid, g.x, g.y))
-            if self._r_vel > 0.0:
-                late.append(_Delayed(_GPS_VEL, g.t_valid, g.vx, g.vy))
-        if r.gnss_heading is not None:
-            gh = r.gnss_heading
-            late.append(_Delayed(_HEADING, gh.t_valid, gh.heading, 0.0))
-        if late:
+        gps = r.gps
+        heading = r.gnss_heading
+        if gps is not None or heading is not None:
+            late: list[_Delayed] = []
+            if gps is not None:
+                self._last_fix = gps.t_valid
+                late.append(_Delayed(_GPS_POS, gps.t_valid, gps.x, gps.y))
+                if self._r_vel > 0.0:
+                    late.append(_Delayed(_GPS_VEL, gps.t_valid, gps.vx, gps.vy))
+            if heading is not None:
+                late.append(_Delayed(_HEADING, heading.t_valid, heading.heading, 0.0))
             self._delay(late)
         return self._estimate(r, kin)
 
     def _odometry(self, kin: Kin, phidot: tuple[float, float, float, float]) -> tuple[float, float]:
-        """The tachometers' momentum (least squares over the four wheels) and its variance."""
-        xs = kin.x
-        xx = 0.0
-        xphi = 0.0
-        var = 0.0
-        for i in range(4):
-            xi, w = xs[i], phidot[i]
-            xx += xi * xi
-            xphi += xi * w
-            a = min(1.0, abs(w))
-            var += xi * xi * (self._ks2 * w * w + self._ka2 * a * a + 1e-10)
+        """The tachometers' momentum (least squares over the four wheels) and its variance;
+        summed wheel by wheel from 0.0 (unrolled: compiled, a tuple indexed by a variable
+        boxes its items)."""
+        x0, x1, x2, x3 = kin.x
+        w0, w1, w2, w3 = phidot
+        xx = 0.0 + x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
+        xphi = 0.0 + x0 * w0 + x1 * w1 + x2 * w2 + x3 * w3
+        ks2, ka2 = self._ks2, self._ka2
+        var = (
+            0.0
+            + _wheel_var(x0, w0, ks2, ka2)
+            + _wheel_var(x1, w1, ks2, ka2)
+            + _wheel_var(x2, w2, ks2, ka2)
+            + _wheel_var(x3, w3, ks2, ka2)
+        )
         k = self._r_w / (kin.upsilon * xx)
         return k * xphi, k * k * var
 
@@ -423,32 +571,32 @@ class EkfEstimator:
         x, p = self._x, self._p
         dt = k.dt
         th0 = x[ITH]
+        bx, by, bt = k.bx, k.by, k.bt
         # 1. heading, speed, bias and scale forward
         db0 = 0.0  # d theta_start / d b, for the position step
         if k.still:
             pass
         elif k.has_gyro:
             x[ITH] = th0 + dt * (k.gyro - x[IB])
-            _shear(p, ITH, IB, -dt)
-            p[_ix(ITH, ITH)] += self._q_gyro * dt
+            _shear(p, IB, -dt)
+            p[_TT] += self._q_gyro * dt
             db0 = dt
         else:
-            x[ITH] = th0 + dt * k.twist[2] * x[IP]
-            _shear(p, ITH, IP, dt * k.twist[2])
-            p[_ix(ITH, ITH)] += self._q_gyro * dt
+            x[ITH] = th0 + dt * bt * x[IP]
+            _shear(p, IP, dt * bt)
+            p[_TT] += self._q_gyro * dt
         x[ITH] = _wrap(x[ITH])
-        tw = k.twist
-        ups = math.sqrt(tw[0] * tw[0] + tw[1] * tw[1] + tw[2] * tw[2])
+        ups = math.sqrt(bx * bx + by * by + bt * bt)
         qa = self._accel / ups if ups > 0.0 else 0.0
-        p[_ix(IP, IP)] += qa * qa * dt
-        p[_ix(IB, IB)] += self._q_bias * dt
-        p[_ix(IS, IS)] += self._q_scale * dt
+        p[_PP] += qa * qa * dt
+        p[_BB] += self._q_bias * dt
+        p[_SS] += self._q_scale * dt
         cal = k.calibration
         if cal is not None:
             for i in range(N):
                 p[_ix(IB, i)] = 0.0
             x[IB] = cal[0]
-            p[_ix(IB, IB)] = cal[1]
+            p[_BB] = cal[1]
         # 2. speed: the tachometers, or the radar while the wheels slip
         d_odo = k.d_odo
         if not k.slip:
@@ -456,17 +604,16 @@ class EkfEstimator:
         else:
             d_odo = 0.0
             if not math.isnan(k.radar):
-                lon = tw[0] * x[IP]
+                lon = bx * x[IP]
                 if abs(lon) > _MIN_RADAR_MPS:
                     rr = self._radar_frac * k.radar
-                    h = tw[0] if lon > 0.0 else -tw[0]
+                    h = bx if lon > 0.0 else -bx
                     _update(x, p, IP, h, -1, 0.0, k.radar - abs(lon), rr * rr + 1e-4)
         # 3. position: the mid-interval velocity
         th1 = x[ITH]
         c1, s1 = math.cos(th1), math.sin(th1)
         c0, s0 = math.cos(th0), math.sin(th0)
-        bx, by = tw[0], tw[1]
-        pbx, pby = k.prev_twist
+        pbx, pby = k.pbx, k.pby
         u1x, u1y = c1 * bx - s1 * by, s1 * bx + c1 * by
         u0x, u0y = c0 * pbx - s0 * pby, s0 * pbx + c0 * pby
         ux, uy = 0.5 * (u0x + u1x), 0.5 * (u0y + u1y)
@@ -475,19 +622,14 @@ class EkfEstimator:
         x[IX] += dt * pm * ux
         x[IY] += dt * pm * uy
         ds = dt * 0.5 * d_odo / (sc * sc)
-        e = self._e
         # rows x and y over (theta, p, s, b)
-        e[0] = -dt * pm * uy
-        e[1] = dt * ux
-        e[2] = ds * ux
-        e[3] = -0.5 * dt * pm * u0y * db0
-        e[4] = dt * pm * ux
-        e[5] = dt * uy
-        e[6] = ds * uy
-        e[7] = 0.5 * dt * pm * u0x * db0
-        _advance_xy(p, e)
-        p[_ix(IX, IX)] += self._q_pos * dt
-        p[_ix(IY, IY)] += self._q_pos * dt
+        _advance_xy(
+            p,
+            (-dt * pm * uy, dt * ux, ds * ux, -0.5 * dt * pm * u0y * db0),
+            (dt * pm * ux, dt * uy, ds * uy, 0.5 * dt * pm * u0x * db0),
+        )
+        p[_XX] += self._q_pos * dt
+        p[_YY] += self._q_pos * dt
         # 4. at rest the gyro reads its bias
         if k.zupt:
             _update(x, p, IB, 1.0, -1, 0.0, k.gyro - x[IB], self._r_gyro)
@@ -501,34 +643,43 @@ class EkfEstimator:
         k.p = self._p[:]
         hist = self._hist
         hist.append(k)
+        h0 = self._h0
         horizon = k.t - self._history_s
-        if len(hist) > 8 and hist[0].t < horizon:
-            drop = 0
-            while drop < len(hist) - 2 and hist[drop].t < horizon:
-                drop += 1
-            del hist[:drop]
+        if len(hist) - h0 > 8 and hist[h0].t < horizon:
+            n = len(hist)
+            while h0 < n - 2 and hist[h0].t < horizon:
+                h0 += 1
+            if h0 >= _COMPACT:
+                del hist[:h0]
+                h0 = 0
+            self._h0 = h0
 
     # --- delayed measurements ---------------------------------------------------------------
 
     def _delay(self, late: list[_Delayed]) -> None:
         """Apply each of `late` at its own tick, then run the ticks after the earliest again."""
         hist = self._hist
+        h0 = self._h0  # the oldest tick, the anchor
         last = len(hist) - 1
         first = last
         for m in late:
             j = last
-            while j >= 0 and hist[j].t > m.t_valid + 1e-9:
+            while j >= h0 and hist[j].t > m.t_valid + 1e-9:
                 j -= 1
-            if j < 1 and last > 0:
+            if j < h0 + 1 and last > h0:
                 self.stale_total += 1  # older than the history (the oldest tick is the anchor)
                 continue
-            j = max(j, 0)
-            hist[j].delayed.append(m)
+            j = max(j, h0)
+            at = hist[j]
+            if at.delayed is None:
+                at.delayed = [m]
+            else:
+                at.delayed.append(m)
             first = min(first, j)
         if first == last:
             tick = hist[last]
             for m in late:
-                if m.accepted is None and m in tick.delayed:
+                if m.accepted is None and tick.delayed is not None and m in tick.delayed:
                     self._apply(tick, m)
             tick.x = self._x[:]
             tick.p = self._p[:]
@@ -538,8 +689,9 @@ class EkfEstimator:
         for i in range(first, last + 1):
             k = hist[i]
             self._process(k)
-            for d in k.delayed:
-                self._apply(k, d)
+            if k.delayed is not None:
+                for d in k.delayed:
+                    self._apply(k, d)
             k.x = self._x[:]
             k.p = self._p[:]
 
@@ -550,7 +702,7 @@ class EkfEstimator:
             x[ITH] = _wrap(x[ITH])
             return
         c, s = math.cos(x[ITH]), math.sin(x[ITH])
-        bx, by = k.twist[0], k.twist[1]
+        bx, by = k.bx, k.by
         ux, uy = c * bx - s * by, s * bx + c * by
         if m.kind == _GPS_VEL:
             vx, vy = x[IP] * ux, x[IP] * uy
@@ -574,8 +726,8 @@ class EkfEstimator:
                 self.refused_total += 1
                 if self._refused >= self._gate_reset:
                     # the estimate, not the fixes, is off: let the next fix in
-                    p[_ix(IX, IX)] += ex * ex
-                    p[_ix(IY, IY)] += ey * ey
+                    p[_XX] += ex * ex
+                    p[_YY] += ey * ey
                     self._refused = 0
         if not m.accepted:
             return
@@ -594,14 +746,15 @@ class EkfEstimator:
         vx = k * (c * sx - s * sy)
         vy = k * (s * sx + c * sy)
         omega = k * st if math.isnan(self._rate) else self._rate - x[IB]
-        a, b, d = p[_ix(IX, IX)], p[_ix(IX, IY)], p[_ix(IY, IY)]
-        big = 0.5 * (a + d) + math.sqrt(0.25 * (a - d) ** 2 + b * b)
-        slip = self._slip
-        # compiled, this is the compiled kinematics' Kin, which the compiled PBC expects
-        kin_out: Any = kin
+        a, b, d = p[_XX], p[_XY], p[_YY]
+        # math.pow: native when compiled (** on floats is a generic Python power), the same pow
+        big = 0.5 * (a + d) + math.sqrt(0.25 * math.pow(a - d, 2.0) + b * b)
+        fields: tuple[Any, ...] = r
         # positionally, by the tuple's own constructor: a NamedTuple's keywords cost
-        # microseconds, its interpreted __new__ most of the rest
-        return tuple.__new__(
+        # microseconds, its interpreted __new__ most of the rest; compiled, this is the
+        # compiled kinematics' Kin, which the compiled PBC expects, and the readings' own
+        # beta and phidot tuples
+        est: Estimate = _new_tuple(
             Estimate,
             (
                 r.t,
@@ -611,20 +764,21 @@ class EkfEstimator:
                 vx,
                 vy,
                 omega,
-                math.hypot(vx, vy),
+                _hypot(vx, vy),
                 x[IP],
-                r.beta,
-                r.phidot,
+                fields[_R_BETA],
+                fields[_R_PHIDOT],
                 r.gps_available,
                 r.t - self._last_fix,
                 x[IB],
                 math.sqrt(max(0.0, big)),
-                kin_out,
+                kin,
                 self._pair,
-                self._tilt.value,
-                slip.slip,
-                slip.radar,
+                self._tilt_value,
+                self._slip_flag,
+                self._radar,
                 x[IS],
                 self._calibrating,
             ),
         )
+        return est
