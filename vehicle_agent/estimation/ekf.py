@@ -189,11 +189,6 @@ def _shear(p: vec[float], j: i64, e: float) -> None:
     p[_TT] += e * (2.0 * pij + e * pjj)
 
 
-def _dot(e: Row4, a: float, b: float, c: float, d: float) -> float:
-    """e . (a, b, c, d), summed from 0.0 in that order (as a loop would)."""
-    return 0.0 + e[0] * a + e[1] * b + e[2] * c + e[3] * d
-
-
 def _advance_xy(p: vec[float], ex: Row4, ey: Row4) -> None:
     """P <- F P F^T for F = I + E whose only rows are x (ex) and y (ey), over the columns
     _SRC (theta, p, s, b): the position step. A = E P (its rows ax, ay); then
@@ -202,22 +197,25 @@ def _advance_xy(p: vec[float], ex: Row4, ey: Row4) -> None:
     q = _row(p, IP)
     s = _row(p, IS)
     b = _row(p, IB)
-    ax0 = _dot(ex, t[0], q[0], s[0], b[0])
-    ax1 = _dot(ex, t[1], q[1], s[1], b[1])
-    ax2 = _dot(ex, t[2], q[2], s[2], b[2])
-    ax3 = _dot(ex, t[3], q[3], s[3], b[3])
-    ax4 = _dot(ex, t[4], q[4], s[4], b[4])
-    ax5 = _dot(ex, t[5], q[5], s[5], b[5])
-    ay0 = _dot(ey, t[0], q[0], s[0], b[0])
-    ay1 = _dot(ey, t[1], q[1], s[1], b[1])
-    ay2 = _dot(ey, t[2], q[2], s[2], b[2])
-    ay3 = _dot(ey, t[3], q[3], s[3], b[3])
-    ay4 = _dot(ey, t[4], q[4], s[4], b[4])
-    ay5 = _dot(ey, t[5], q[5], s[5], b[5])
-    # A's columns _SRC, in its order
-    exx = _dot(ex, ax2, ax3, ax5, ax4)
-    exy = _dot(ey, ax2, ax3, ax5, ax4)
-    eyy = _dot(ey, ay2, ay3, ay5, ay4)
+    e0, e1, e2, e3 = ex
+    e4, e5, e6, e7 = ey
+    # each summed from 0.0 in _SRC's order, as a loop over it would
+    ax0 = 0.0 + e0 * t[0] + e1 * q[0] + e2 * s[0] + e3 * b[0]
+    ax1 = 0.0 + e0 * t[1] + e1 * q[1] + e2 * s[1] + e3 * b[1]
+    ax2 = 0.0 + e0 * t[2] + e1 * q[2] + e2 * s[2] + e3 * b[2]
+    ax3 = 0.0 + e0 * t[3] + e1 * q[3] + e2 * s[3] + e3 * b[3]
+    ax4 = 0.0 + e0 * t[4] + e1 * q[4] + e2 * s[4] + e3 * b[4]
+    ax5 = 0.0 + e0 * t[5] + e1 * q[5] + e2 * s[5] + e3 * b[5]
+    ay0 = 0.0 + e4 * t[0] + e5 * q[0] + e6 * s[0] + e7 * b[0]
+    ay1 = 0.0 + e4 * t[1] + e5 * q[1] + e6 * s[1] + e7 * b[1]
+    ay2 = 0.0 + e4 * t[2] + e5 * q[2] + e6 * s[2] + e7 * b[2]
+    ay3 = 0.0 + e4 * t[3] + e5 * q[3] + e6 * s[3] + e7 * b[3]
+    ay4 = 0.0 + e4 * t[4] + e5 * q[4] + e6 * s[4] + e7 * b[4]
+    ay5 = 0.0 + e4 * t[5] + e5 * q[5] + e6 * s[5] + e7 * b[5]
+    # E P E^T: A's columns _SRC
+    exx = 0.0 + e0 * ax2 + e1 * ax3 + e2 * ax5 + e3 * ax4
+    exy = 0.0 + e4 * ax2 + e5 * ax3 + e6 * ax5 + e7 * ax4
+    eyy = 0.0 + e4 * ay2 + e5 * ay3 + e6 * ay5 + e7 * ay4
     pxx = p[_XX] + 2.0 * ax0 + exx
     pxy = p[_XY] + ax1 + ay0 + exy
     pyy = p[_YY] + 2.0 * ay1 + eyy
@@ -320,9 +318,14 @@ class _Delayed:
 
 class _Tick:
     """One control tick's inputs (enough to run it again) and the state after it; plain
-    floats (compiled, a native class keeps them unboxed)."""
+    floats (compiled, a native class keeps them unboxed). Reused once out of the history."""
 
-    def __init__(
+    def __init__(self) -> None:
+        self.x = vec[float]([0.0] * N)  # the state and covariance after it
+        self.p = vec[float]([0.0] * _NP)
+        self.start(0.0, 0.0, 0.0, False, False, (0.0, 0.0, 0.0), (0.0, 0.0), 0.0, 0.0, 0.0)
+
+    def start(
         self,
         t: float,
         dt: float,
@@ -335,6 +338,7 @@ class _Tick:
         odo_var: float,
         d_odo: float,
     ) -> None:
+        """This tick's inputs; the rest as nothing happened."""
         self.t = t
         self.dt = dt
         self.gyro = gyro  # the yaw rate [rad/s]: the last gyro sample, carried along
@@ -353,8 +357,12 @@ class _Tick:
         self.slip = False
         self.calibration: tuple[float, float] | None = None  # (bias, variance) set here
         self.delayed: list[_Delayed] | None = None  # made when one is
-        self.x = vec[float]()
-        self.p = vec[float]()
+
+
+def _copy(dst: vec[float], src: vec[float]) -> None:
+    """dst[:] = src, in place (a fresh vec each tick would be allocated and freed)."""
+    for i in range(len(src)):
+        dst[i] = src[i]
 
 
 class EkfEstimator:
@@ -398,6 +406,10 @@ class EkfEstimator:
         # the ticks of the history are _hist[_h0:] (the list trimmed in batches)
         self._hist: list[_Tick] = []
         self._h0 = 0
+        self._spare: list[_Tick] = []  # ticks out of the history, to be reused
+        # the last angle's cosine and sine: the heading a tick ends at is the next one's start
+        self._trig_th = math.nan
+        self._trig = (1.0, 0.0)
         self._pair = PAIR_12
         self._sigma: tuple[float, float, float] | None = None
         self._t_prev = math.nan
@@ -472,7 +484,9 @@ class EkfEstimator:
         if moving:
             self._moving_t = t
         still = not moving and t - self._moving_t >= self._still_persist
-        tick = _Tick(
+        spare = self._spare
+        tick = spare.pop() if spare else _Tick()
+        tick.start(
             t,
             dt,
             0.0 if math.isnan(rate) else rate,
@@ -611,8 +625,8 @@ class EkfEstimator:
                     _update(x, p, IP, h, -1, 0.0, k.radar - abs(lon), rr * rr + 1e-4)
         # 3. position: the mid-interval velocity
         th1 = x[ITH]
-        c1, s1 = math.cos(th1), math.sin(th1)
-        c0, s0 = math.cos(th0), math.sin(th0)
+        c0, s0 = self._cos_sin(th0)
+        c1, s1 = self._cos_sin(th1)
         pbx, pby = k.pbx, k.pby
         u1x, u1y = c1 * bx - s1 * by, s1 * bx + c1 * by
         u0x, u0y = c0 * pbx - s0 * pby, s0 * pbx + c0 * pby
@@ -638,9 +652,18 @@ class EkfEstimator:
             _update(x, p, ITH, 1.0, -1, 0.0, _wrap(k.compass - x[ITH]), self._r_compass)
             x[ITH] = _wrap(x[ITH])
 
+    def _cos_sin(self, th: float) -> tuple[float, float]:
+        """(cos th, sin th), remembered for the last th (but 0.0, whose sign sin keeps)."""
+        if th == self._trig_th and th != 0.0:
+            return self._trig
+        cs = (math.cos(th), math.sin(th))
+        self._trig_th = th
+        self._trig = cs
+        return cs
+
     def _store(self, k: _Tick) -> None:
-        k.x = self._x[:]
-        k.p = self._p[:]
+        _copy(k.x, self._x)
+        _copy(k.p, self._p)
         hist = self._hist
         hist.append(k)
         h0 = self._h0
@@ -650,6 +673,7 @@ class EkfEstimator:
             while h0 < n - 2 and hist[h0].t < horizon:
                 h0 += 1
             if h0 >= _COMPACT:
+                self._spare.extend(hist[:h0])
                 del hist[:h0]
                 h0 = 0
             self._h0 = h0
@@ -681,19 +705,19 @@ class EkfEstimator:
             for m in late:
                 if m.accepted is None and tick.delayed is not None and m in tick.delayed:
                     self._apply(tick, m)
-            tick.x = self._x[:]
-            tick.p = self._p[:]
+            _copy(tick.x, self._x)
+            _copy(tick.p, self._p)
             return
-        self._x = hist[first - 1].x[:]
-        self._p = hist[first - 1].p[:]
+        _copy(self._x, hist[first - 1].x)
+        _copy(self._p, hist[first - 1].p)
         for i in range(first, last + 1):
             k = hist[i]
             self._process(k)
             if k.delayed is not None:
                 for d in k.delayed:
                     self._apply(k, d)
-            k.x = self._x[:]
-            k.p = self._p[:]
+            _copy(k.x, self._x)
+            _copy(k.p, self._p)
 
     def _apply(self, k: _Tick, m: _Delayed) -> None:
         x, p = self._x, self._p
@@ -701,13 +725,13 @@ class EkfEstimator:
             _update(x, p, ITH, 1.0, -1, 0.0, _wrap(m.a - x[ITH]), self._r_heading)
             x[ITH] = _wrap(x[ITH])
             return
-        c, s = math.cos(x[ITH]), math.sin(x[ITH])
+        c, s = self._cos_sin(x[ITH])
         bx, by = k.bx, k.by
         ux, uy = c * bx - s * by, s * bx + c * by
         if m.kind == _GPS_VEL:
             vx, vy = x[IP] * ux, x[IP] * uy
             _update(x, p, IP, ux, ITH, -vy, m.a - vx, self._r_vel)
-            c, s = math.cos(x[ITH]), math.sin(x[ITH])
+            c, s = self._cos_sin(x[ITH])
             ux, uy = c * bx - s * by, s * bx + c * by
             _update(x, p, IP, uy, ITH, x[IP] * ux, m.b - x[IP] * uy, self._r_vel)
             return
@@ -739,7 +763,7 @@ class EkfEstimator:
 
     def _estimate(self, r: Readings, kin: Kin) -> Estimate:
         x, p = self._x, self._p
-        c, s = math.cos(x[ITH]), math.sin(x[ITH])
+        c, s = self._cos_sin(x[ITH])
         ups = kin.upsilon
         sx, sy, st = kin.sigma
         k = ups * x[IP]
