@@ -60,31 +60,31 @@ def test_packed_covariance_steps_are_the_dense_algebra(cov, i, j, e, rows, a, b,
     if j != ekf.ITH:  # a shear of the heading's row: T P T^T with T = I + e E_theta,j
         t = np.eye(N)
         t[ekf.ITH, j] += e
-        q = list(p)
+        q = ekf._State([0.0] * N, p)
         ekf._shear(q, j, e)
-        np.testing.assert_allclose(_unpack(q), t @ m @ t.T, atol=1e-12)
+        np.testing.assert_allclose(_unpack(q.packed()), t @ m @ t.T, atol=1e-12)
     # the position step: F = I + E with rows x and y over (theta, p, s, b)
     f = np.eye(N)
     n = len(ekf._SRC)
     for k, col in enumerate(ekf._SRC):
         f[0, col] += rows[k]
         f[1, col] += rows[n + k]
-    q = list(p)
+    q = ekf._State([0.0] * N, p)
     ekf._advance_xy(q, tuple(rows[:n]), tuple(rows[n:]))
-    np.testing.assert_allclose(_unpack(q), f @ m @ f.T, atol=1e-12)
+    np.testing.assert_allclose(_unpack(q.packed()), f @ m @ f.T, atol=1e-12)
     # a scalar update with H = a e_i + b e_j
     h = np.zeros(N)
     h[i] += a
     jj = j if j != i else -1
     if jj >= 0:
         h[jj] += b
-    x = [0.0] * N
-    q = list(p)
-    ekf._update(x, q, i, a, jj, b if jj >= 0 else 0.0, 0.3, r)
+    q = ekf._State([0.0] * N, p)
+    ekf._update(q, i, a, jj, b if jj >= 0 else 0.0, 0.3, r)
     s = h @ m @ h + r
     k = m @ h / s
-    np.testing.assert_allclose(x, 0.3 * k, atol=1e-12)
-    np.testing.assert_allclose(_unpack(q), m - np.outer(k, h @ m), atol=1e-12)
+    np.testing.assert_allclose(q.state(), 0.3 * k, atol=1e-12)
+    np.testing.assert_allclose(_unpack(q.packed()), m - np.outer(k, h @ m), atol=1e-12)
+    assert q.packed() == [q.row(u)[v] for u in range(N) for v in range(u, N)]
 
 
 # --- open loop: straight ahead at 2 V --------------------------------------------------------

@@ -28,9 +28,10 @@ samples are averaged; at its end b is their mean and its variance their spread s
 their number. `Estimate.calibrating` says the phase is on (a platform holds the vehicle still
 meanwhile). Later stops keep the bias learnt (step 4).
 
-Plain floats, the covariance packed (its upper triangle, 21 floats), the state and covariance
-in `librt.vecs.vec[float]` (compiled, unboxed doubles: a list would box every float it
-stores): the module is compiled with the simulator's hot path (`vehicle_agent.accel`).
+Plain floats: the state and the covariance's upper triangle (21 floats) are the fields of a
+plain class, `_State` (compiled, a native class: unboxed doubles, read and written without an
+index's bounds check), its steps unrolled over named entries; the module is compiled with the
+simulator's hot path (`vehicle_agent.accel`).
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ import math
 from collections.abc import Callable, Sequence
 from typing import Any, Final
 
-from librt.vecs import vec
 from mypy_extensions import i64
 
 from protocol.vehicle import VehicleParams
@@ -64,29 +64,6 @@ ITH: Final = 2
 IP: Final = 3
 IB: Final = 4
 IS: Final = 5
-# where P[i][j] is in the packed covariance (the upper triangle, row by row: _ix), named by
-# the states' letters (x, y, theta, p, b, s): constant indices, no arithmetic per access
-_XX: Final = 0
-_XY: Final = 1
-_XT: Final = 2
-_XP: Final = 3
-_XB: Final = 4
-_XS: Final = 5
-_YY: Final = 6
-_YT: Final = 7
-_YP: Final = 8
-_YB: Final = 9
-_YS: Final = 10
-_TT: Final = 11
-_TP: Final = 12
-_TB: Final = 13
-_TS: Final = 14
-_PP: Final = 15
-_PB: Final = 16
-_PS: Final = 17
-_BB: Final = 18
-_BS: Final = 19
-_SS: Final = 20
 _GPS_POS: Final = 0
 _GPS_VEL: Final = 1
 _HEADING: Final = 2
@@ -96,6 +73,8 @@ _MIN_RADAR_MPS: Final = 0.05  # below this the radar's speed tells little
 _MIN_CAL_SAMPLES: Final = 5
 _NP: Final = N * (N + 1) // 2  # the packed covariance's length
 _SRC: Final = (ITH, IP, IS, IB)  # what the position step reads (its Jacobian rows' columns)
+_ZERO_X: Final[tuple[float, ...]] = (0.0,) * N
+_ZERO_P: Final[tuple[float, ...]] = (0.0,) * _NP
 _COMPACT: Final = 64  # dropped history ticks are removed from the list in batches of this
 # the fields passed on as they came (compiled, a NamedTuple's tuple field read by name is
 # unboxed into a C struct, then boxed afresh, a new tuple of new floats, wherever it goes on
@@ -139,24 +118,60 @@ def _ix(i: i64, j: i64) -> i64:
     return i * (2 * N - 1 - i) // 2 + j
 
 
-def _full(p: vec[float]) -> list[float]:
+def _full(p: Sequence[float]) -> list[float]:
     """The packed covariance as a flat row-major N x N."""
     return [p[_ix(i, j)] for i in range(N) for j in range(N)]
 
 
-def _row(p: vec[float], i: i64) -> Row:
-    """Row (= column) i of the packed covariance."""
-    if i == IX:
-        return (p[_XX], p[_XY], p[_XT], p[_XP], p[_XB], p[_XS])
-    if i == IY:
-        return (p[_XY], p[_YY], p[_YT], p[_YP], p[_YB], p[_YS])
-    if i == ITH:
-        return (p[_XT], p[_YT], p[_TT], p[_TP], p[_TB], p[_TS])
-    if i == IP:
-        return (p[_XP], p[_YP], p[_TP], p[_PP], p[_PB], p[_PS])
-    if i == IB:
-        return (p[_XB], p[_YB], p[_TB], p[_PB], p[_BB], p[_BS])
-    return (p[_XS], p[_YS], p[_TS], p[_PS], p[_BS], p[_SS])
+class _State:
+    """The state (x, y, theta, p, b, s) and its covariance's upper triangle, P[i][j] named
+    p + the two states' letters (t for theta): plain floats, which a compiled native class
+    keeps unboxed, and reads and writes without the bounds check of an index."""
+
+    def __init__(self, xs: Sequence[float], packed: Sequence[float]) -> None:
+        self.x, self.y, self.th, self.p, self.b, self.s = xs
+        self.pxx, self.pxy, self.pxt, self.pxp, self.pxb, self.pxs = packed[0:6]
+        self.pyy, self.pyt, self.pyp, self.pyb, self.pys = packed[6:11]
+        self.ptt, self.ptp, self.ptb, self.pts = packed[11:15]
+        self.ppp, self.ppb, self.pps = packed[15:18]
+        self.pbb, self.pbs = packed[18:20]
+        self.pss = packed[20]
+
+    def state(self) -> list[float]:
+        return [self.x, self.y, self.th, self.p, self.b, self.s]
+
+    def packed(self) -> list[float]:
+        """The covariance's upper triangle, row by row (where _ix says)."""
+        return [
+            *(self.pxx, self.pxy, self.pxt, self.pxp, self.pxb, self.pxs),
+            *(self.pyy, self.pyt, self.pyp, self.pyb, self.pys),
+            *(self.ptt, self.ptp, self.ptb, self.pts),
+            *(self.ppp, self.ppb, self.pps),
+            *(self.pbb, self.pbs, self.pss),
+        ]
+
+    def copy_from(self, o: _State) -> None:
+        self.x, self.y, self.th, self.p, self.b, self.s = o.x, o.y, o.th, o.p, o.b, o.s
+        self.pxx, self.pxy, self.pxt = o.pxx, o.pxy, o.pxt
+        self.pxp, self.pxb, self.pxs = o.pxp, o.pxb, o.pxs
+        self.pyy, self.pyt, self.pyp, self.pyb, self.pys = o.pyy, o.pyt, o.pyp, o.pyb, o.pys
+        self.ptt, self.ptp, self.ptb, self.pts = o.ptt, o.ptp, o.ptb, o.pts
+        self.ppp, self.ppb, self.pps = o.ppp, o.ppb, o.pps
+        self.pbb, self.pbs, self.pss = o.pbb, o.pbs, o.pss
+
+    def row(self, i: i64) -> Row:
+        """Row (= column) i of the covariance."""
+        if i == IX:
+            return (self.pxx, self.pxy, self.pxt, self.pxp, self.pxb, self.pxs)
+        if i == IY:
+            return (self.pxy, self.pyy, self.pyt, self.pyp, self.pyb, self.pys)
+        if i == ITH:
+            return (self.pxt, self.pyt, self.ptt, self.ptp, self.ptb, self.pts)
+        if i == IP:
+            return (self.pxp, self.pyp, self.ptp, self.ppp, self.ppb, self.pps)
+        if i == IB:
+            return (self.pxb, self.pyb, self.ptb, self.ppb, self.pbb, self.pbs)
+        return (self.pxs, self.pys, self.pts, self.pps, self.pbs, self.pss)
 
 
 def _at(r: Row, i: i64) -> float:
@@ -174,29 +189,29 @@ def _at(r: Row, i: i64) -> float:
     return r[5]
 
 
-def _shear(p: vec[float], j: i64, e: float) -> None:
+def _shear(st: _State, j: i64, e: float) -> None:
     """P <- T P T^T with T = I + e E_theta,j (j != theta): row theta gains e times row j."""
     if e == 0.0:
         return
-    rj = _row(p, j)  # row j is not changed below (but its theta entry, read first)
+    rj = st.row(j)  # row j is not changed below (but its theta entry, read first)
     pij = rj[ITH]
     pjj = _at(rj, j)
-    p[_XT] += e * rj[IX]
-    p[_YT] += e * rj[IY]
-    p[_TP] += e * rj[IP]
-    p[_TB] += e * rj[IB]
-    p[_TS] += e * rj[IS]
-    p[_TT] += e * (2.0 * pij + e * pjj)
+    st.pxt += e * rj[IX]
+    st.pyt += e * rj[IY]
+    st.ptp += e * rj[IP]
+    st.ptb += e * rj[IB]
+    st.pts += e * rj[IS]
+    st.ptt += e * (2.0 * pij + e * pjj)
 
 
-def _advance_xy(p: vec[float], ex: Row4, ey: Row4) -> None:
+def _advance_xy(st: _State, ex: Row4, ey: Row4) -> None:
     """P <- F P F^T for F = I + E whose only rows are x (ex) and y (ey), over the columns
     _SRC (theta, p, s, b): the position step. A = E P (its rows ax, ay); then
     F P F^T = P + A + A^T + E P E^T, of which only rows x and y change."""
-    t = _row(p, ITH)
-    q = _row(p, IP)
-    s = _row(p, IS)
-    b = _row(p, IB)
+    t = st.row(ITH)
+    q = st.row(IP)
+    s = st.row(IS)
+    b = st.row(IB)
     e0, e1, e2, e3 = ex
     e4, e5, e6, e7 = ey
     # each summed from 0.0 in _SRC's order, as a loop over it would
@@ -216,33 +231,31 @@ def _advance_xy(p: vec[float], ex: Row4, ey: Row4) -> None:
     exx = 0.0 + e0 * ax2 + e1 * ax3 + e2 * ax5 + e3 * ax4
     exy = 0.0 + e4 * ax2 + e5 * ax3 + e6 * ax5 + e7 * ax4
     eyy = 0.0 + e4 * ay2 + e5 * ay3 + e6 * ay5 + e7 * ay4
-    pxx = p[_XX] + 2.0 * ax0 + exx
-    pxy = p[_XY] + ax1 + ay0 + exy
-    pyy = p[_YY] + 2.0 * ay1 + eyy
-    p[_XT] += ax2
-    p[_YT] += ay2
-    p[_XP] += ax3
-    p[_YP] += ay3
-    p[_XB] += ax4
-    p[_YB] += ay4
-    p[_XS] += ax5
-    p[_YS] += ay5
-    p[_XX] = pxx
-    p[_XY] = pxy
-    p[_YY] = pyy
+    pxx = st.pxx + 2.0 * ax0 + exx
+    pxy = st.pxy + ax1 + ay0 + exy
+    pyy = st.pyy + 2.0 * ay1 + eyy
+    st.pxt += ax2
+    st.pyt += ay2
+    st.pxp += ax3
+    st.pyp += ay3
+    st.pxb += ax4
+    st.pyb += ay4
+    st.pxs += ax5
+    st.pys += ay5
+    st.pxx = pxx
+    st.pxy = pxy
+    st.pyy = pyy
 
 
-def _update(
-    x: vec[float], p: vec[float], ia: i64, a: float, ib: i64, b: float, innov: float, r: float
-) -> None:
+def _update(st: _State, ia: i64, a: float, ib: i64, b: float, innov: float, r: float) -> None:
     """The scalar measurement update with H = a e_ia + b e_ib (ib < 0: none), the
     innovation and its variance r."""
-    ra = _row(p, ia)
+    ra = st.row(ia)
     if ib < 0:
         ph = (a * ra[0], a * ra[1], a * ra[2], a * ra[3], a * ra[4], a * ra[5])
         s = r + a * _at(ph, ia)
     else:
-        rb = _row(p, ib)
+        rb = st.row(ib)
         ph = (
             a * ra[0] + b * rb[0],
             a * ra[1] + b * rb[1],
@@ -257,45 +270,45 @@ def _update(
     inv = 1.0 / s
     g = innov * inv
     h0, h1, h2, h3, h4, h5 = ph
-    x[IX] += h0 * g
-    x[IY] += h1 * g
-    x[ITH] += h2 * g
-    x[IP] += h3 * g
-    x[IB] += h4 * g
-    x[IS] += h5 * g
+    st.x += h0 * g
+    st.y += h1 * g
+    st.th += h2 * g
+    st.p += h3 * g
+    st.b += h4 * g
+    st.s += h5 * g
     # P <- P - K (P H)^T with K = P H / s: row by row of the upper triangle
     k = h0 * inv
-    p[_XX] -= k * h0
-    p[_XY] -= k * h1
-    p[_XT] -= k * h2
-    p[_XP] -= k * h3
-    p[_XB] -= k * h4
-    p[_XS] -= k * h5
+    st.pxx -= k * h0
+    st.pxy -= k * h1
+    st.pxt -= k * h2
+    st.pxp -= k * h3
+    st.pxb -= k * h4
+    st.pxs -= k * h5
     k = h1 * inv
-    p[_YY] -= k * h1
-    p[_YT] -= k * h2
-    p[_YP] -= k * h3
-    p[_YB] -= k * h4
-    p[_YS] -= k * h5
+    st.pyy -= k * h1
+    st.pyt -= k * h2
+    st.pyp -= k * h3
+    st.pyb -= k * h4
+    st.pys -= k * h5
     k = h2 * inv
-    p[_TT] -= k * h2
-    p[_TP] -= k * h3
-    p[_TB] -= k * h4
-    p[_TS] -= k * h5
+    st.ptt -= k * h2
+    st.ptp -= k * h3
+    st.ptb -= k * h4
+    st.pts -= k * h5
     k = h3 * inv
-    p[_PP] -= k * h3
-    p[_PB] -= k * h4
-    p[_PS] -= k * h5
+    st.ppp -= k * h3
+    st.ppb -= k * h4
+    st.pps -= k * h5
     k = h4 * inv
-    p[_BB] -= k * h4
-    p[_BS] -= k * h5
+    st.pbb -= k * h4
+    st.pbs -= k * h5
     k = h5 * inv
-    p[_SS] -= k * h5
+    st.pss -= k * h5
 
 
-def _nis(p: vec[float], i: int, r: float, innov: float) -> float:
+def _nis(st: _State, i: i64, r: float, innov: float) -> float:
     """The innovation of a measurement of state i, in standard deviations."""
-    s = r + p[_ix(i, i)]
+    s = r + _at(st.row(i), i)
     return abs(innov) / math.sqrt(s) if s > 0.0 else 0.0
 
 
@@ -321,8 +334,7 @@ class _Tick:
     floats (compiled, a native class keeps them unboxed). Reused once out of the history."""
 
     def __init__(self) -> None:
-        self.x = vec[float]([0.0] * N)  # the state and covariance after it
-        self.p = vec[float]([0.0] * _NP)
+        self.after = _State(_ZERO_X, _ZERO_P)  # the state and covariance after it
         self.start(0.0, 0.0, 0.0, False, False, (0.0, 0.0, 0.0), (0.0, 0.0), 0.0, 0.0, 0.0)
 
     def start(
@@ -359,12 +371,6 @@ class _Tick:
         self.delayed: list[_Delayed] | None = None  # made when one is
 
 
-def _copy(dst: vec[float], src: vec[float]) -> None:
-    """dst[:] = src, in place (a fresh vec each tick would be allocated and freed)."""
-    for i in range(len(src)):
-        dst[i] = src[i]
-
-
 class EkfEstimator:
     """The estimator the autopilot, the simulator and the hardware platform run by default;
     `update` has `SimpleEstimator`'s interface."""
@@ -395,14 +401,13 @@ class EkfEstimator:
         self._history_s = config.history_s
         self._gate = config.gate_sigma
         self._gate_reset = config.gate_reset_count
-        self._x = vec[float]([x, y, _wrap(theta), 0.0, 0.0, 1.0])
-        p = vec[float]([0.0] * _NP)
-        p[_XX] = p[_YY] = config.initial_position_sigma_m**2
-        p[_TT] = (config.initial_heading_sigma_deg * _DEG) ** 2
-        p[_PP] = 1e-4
-        p[_BB] = (config.gyro_bias_sigma_dps * _DEG) ** 2
-        p[_SS] = config.odometry_scale_sigma**2
-        self._p = p  # packed: the upper triangle
+        st = _State((x, y, _wrap(theta), 0.0, 0.0, 1.0), _ZERO_P)
+        st.pxx = st.pyy = config.initial_position_sigma_m**2
+        st.ptt = (config.initial_heading_sigma_deg * _DEG) ** 2
+        st.ppp = 1e-4
+        st.pbb = (config.gyro_bias_sigma_dps * _DEG) ** 2
+        st.pss = config.odometry_scale_sigma**2
+        self._st = st  # the live state
         # the ticks of the history are _hist[_h0:] (the list trimmed in batches)
         self._hist: list[_Tick] = []
         self._h0 = 0
@@ -445,11 +450,11 @@ class EkfEstimator:
 
     def state(self) -> list[float]:
         """(x, y, theta, p, b, s), a copy."""
-        return list(self._x)
+        return self._st.state()
 
     def covariance(self) -> list[float]:
         """The N x N covariance, flat and row-major, a copy."""
-        return _full(self._p)
+        return _full(self._st.packed())
 
     # --- one tick ---------------------------------------------------------------------------
 
@@ -467,11 +472,11 @@ class EkfEstimator:
         phidot = r.phidot
         odo, odo_var = self._odometry(kin, phidot)
         ups = kin.upsilon
-        sx, sy, st = kin.sigma
-        twist = (ups * sx, ups * sy, ups * st)
+        sx, sy, sth = kin.sigma
+        twist = (ups * sx, ups * sy, ups * sth)
         gyro = r.gyro
         new_gyro = gyro is not None
-        yaw_odo = twist[2] * odo / self._x[IS]
+        yaw_odo = twist[2] * odo / self._st.s
         if gyro is not None:
             self._gyro = gyro
             self._yaw_at_gyro = yaw_odo
@@ -507,7 +512,7 @@ class EkfEstimator:
         radar = r.radar
         if radar is not None:
             self._radar = radar
-            self._slip_flag = self._slip.check(t, abs(odo * twist[0] / self._x[IS]), radar)
+            self._slip_flag = self._slip.check(t, abs(odo * twist[0] / self._st.s), radar)
             tick.radar = radar
         tick.slip = self._slip_flag
         tilt = r.tilt
@@ -582,75 +587,74 @@ class EkfEstimator:
 
     def _process(self, k: _Tick) -> None:
         """Run tick `k` on the live state: everything but its delayed measurements."""
-        x, p = self._x, self._p
+        st = self._st
         dt = k.dt
-        th0 = x[ITH]
+        th0 = st.th
         bx, by, bt = k.bx, k.by, k.bt
         # 1. heading, speed, bias and scale forward
         db0 = 0.0  # d theta_start / d b, for the position step
         if k.still:
             pass
         elif k.has_gyro:
-            x[ITH] = th0 + dt * (k.gyro - x[IB])
-            _shear(p, IB, -dt)
-            p[_TT] += self._q_gyro * dt
+            st.th = th0 + dt * (k.gyro - st.b)
+            _shear(st, IB, -dt)
+            st.ptt += self._q_gyro * dt
             db0 = dt
         else:
-            x[ITH] = th0 + dt * bt * x[IP]
-            _shear(p, IP, dt * bt)
-            p[_TT] += self._q_gyro * dt
-        x[ITH] = _wrap(x[ITH])
+            st.th = th0 + dt * bt * st.p
+            _shear(st, IP, dt * bt)
+            st.ptt += self._q_gyro * dt
+        st.th = _wrap(st.th)
         ups = math.sqrt(bx * bx + by * by + bt * bt)
         qa = self._accel / ups if ups > 0.0 else 0.0
-        p[_PP] += qa * qa * dt
-        p[_BB] += self._q_bias * dt
-        p[_SS] += self._q_scale * dt
+        st.ppp += qa * qa * dt
+        st.pbb += self._q_bias * dt
+        st.pss += self._q_scale * dt
         cal = k.calibration
         if cal is not None:
-            for i in range(N):
-                p[_ix(IB, i)] = 0.0
-            x[IB] = cal[0]
-            p[_BB] = cal[1]
+            st.pxb = st.pyb = st.ptb = st.ppb = st.pbb = st.pbs = 0.0
+            st.b = cal[0]
+            st.pbb = cal[1]
         # 2. speed: the tachometers, or the radar while the wheels slip
         d_odo = k.d_odo
         if not k.slip:
-            _update(x, p, IP, x[IS], IS, x[IP], k.odo - x[IS] * x[IP], k.odo_var)
+            _update(st, IP, st.s, IS, st.p, k.odo - st.s * st.p, k.odo_var)
         else:
             d_odo = 0.0
             if not math.isnan(k.radar):
-                lon = bx * x[IP]
+                lon = bx * st.p
                 if abs(lon) > _MIN_RADAR_MPS:
                     rr = self._radar_frac * k.radar
                     h = bx if lon > 0.0 else -bx
-                    _update(x, p, IP, h, -1, 0.0, k.radar - abs(lon), rr * rr + 1e-4)
+                    _update(st, IP, h, -1, 0.0, k.radar - abs(lon), rr * rr + 1e-4)
         # 3. position: the mid-interval velocity
-        th1 = x[ITH]
+        th1 = st.th
         c0, s0 = self._cos_sin(th0)
         c1, s1 = self._cos_sin(th1)
         pbx, pby = k.pbx, k.pby
         u1x, u1y = c1 * bx - s1 * by, s1 * bx + c1 * by
         u0x, u0y = c0 * pbx - s0 * pby, s0 * pbx + c0 * pby
         ux, uy = 0.5 * (u0x + u1x), 0.5 * (u0y + u1y)
-        sc = x[IS]
-        pm = x[IP] - 0.5 * d_odo / sc
-        x[IX] += dt * pm * ux
-        x[IY] += dt * pm * uy
+        sc = st.s
+        pm = st.p - 0.5 * d_odo / sc
+        st.x += dt * pm * ux
+        st.y += dt * pm * uy
         ds = dt * 0.5 * d_odo / (sc * sc)
         # rows x and y over (theta, p, s, b)
         _advance_xy(
-            p,
+            st,
             (-dt * pm * uy, dt * ux, ds * ux, -0.5 * dt * pm * u0y * db0),
             (dt * pm * ux, dt * uy, ds * uy, 0.5 * dt * pm * u0x * db0),
         )
-        p[_XX] += self._q_pos * dt
-        p[_YY] += self._q_pos * dt
+        st.pxx += self._q_pos * dt
+        st.pyy += self._q_pos * dt
         # 4. at rest the gyro reads its bias
         if k.zupt:
-            _update(x, p, IB, 1.0, -1, 0.0, k.gyro - x[IB], self._r_gyro)
+            _update(st, IB, 1.0, -1, 0.0, k.gyro - st.b, self._r_gyro)
         # 5. the compass
         if not math.isnan(k.compass):
-            _update(x, p, ITH, 1.0, -1, 0.0, _wrap(k.compass - x[ITH]), self._r_compass)
-            x[ITH] = _wrap(x[ITH])
+            _update(st, ITH, 1.0, -1, 0.0, _wrap(k.compass - st.th), self._r_compass)
+            st.th = _wrap(st.th)
 
     def _cos_sin(self, th: float) -> tuple[float, float]:
         """(cos th, sin th), remembered for the last th (but 0.0, whose sign sin keeps)."""
@@ -662,8 +666,7 @@ class EkfEstimator:
         return cs
 
     def _store(self, k: _Tick) -> None:
-        _copy(k.x, self._x)
-        _copy(k.p, self._p)
+        k.after.copy_from(self._st)
         hist = self._hist
         hist.append(k)
         h0 = self._h0
@@ -705,43 +708,40 @@ class EkfEstimator:
             for m in late:
                 if m.accepted is None and tick.delayed is not None and m in tick.delayed:
                     self._apply(tick, m)
-            _copy(tick.x, self._x)
-            _copy(tick.p, self._p)
+            tick.after.copy_from(self._st)
             return
-        _copy(self._x, hist[first - 1].x)
-        _copy(self._p, hist[first - 1].p)
+        self._st.copy_from(hist[first - 1].after)
         for i in range(first, last + 1):
             k = hist[i]
             self._process(k)
             if k.delayed is not None:
                 for d in k.delayed:
                     self._apply(k, d)
-            _copy(k.x, self._x)
-            _copy(k.p, self._p)
+            k.after.copy_from(self._st)
 
     def _apply(self, k: _Tick, m: _Delayed) -> None:
-        x, p = self._x, self._p
+        st = self._st
         if m.kind == _HEADING:
-            _update(x, p, ITH, 1.0, -1, 0.0, _wrap(m.a - x[ITH]), self._r_heading)
-            x[ITH] = _wrap(x[ITH])
+            _update(st, ITH, 1.0, -1, 0.0, _wrap(m.a - st.th), self._r_heading)
+            st.th = _wrap(st.th)
             return
-        c, s = self._cos_sin(x[ITH])
+        c, s = self._cos_sin(st.th)
         bx, by = k.bx, k.by
         ux, uy = c * bx - s * by, s * bx + c * by
         if m.kind == _GPS_VEL:
-            vx, vy = x[IP] * ux, x[IP] * uy
-            _update(x, p, IP, ux, ITH, -vy, m.a - vx, self._r_vel)
-            c, s = self._cos_sin(x[ITH])
+            vx, vy = st.p * ux, st.p * uy
+            _update(st, IP, ux, ITH, -vy, m.a - vx, self._r_vel)
+            c, s = self._cos_sin(st.th)
             ux, uy = c * bx - s * by, s * bx + c * by
-            _update(x, p, IP, uy, ITH, x[IP] * ux, m.b - x[IP] * uy, self._r_vel)
+            _update(st, IP, uy, ITH, st.p * ux, m.b - st.p * uy, self._r_vel)
             return
         # the fix's position, the state moved on by the part of a tick it lags
         tau = max(0.0, m.t_valid - k.t)
-        ex = m.a - (x[IX] + tau * x[IP] * ux)
-        ey = m.b - (x[IY] + tau * x[IP] * uy)
+        ex = m.a - (st.x + tau * st.p * ux)
+        ey = m.b - (st.y + tau * st.p * uy)
         r = self._r_gps
         if m.accepted is None:
-            ok = _nis(p, IX, r, ex) <= self._gate and _nis(p, IY, r, ey) <= self._gate
+            ok = _nis(st, IX, r, ex) <= self._gate and _nis(st, IY, r, ey) <= self._gate
             m.accepted = ok
             if ok:
                 self._refused = 0
@@ -750,27 +750,27 @@ class EkfEstimator:
                 self.refused_total += 1
                 if self._refused >= self._gate_reset:
                     # the estimate, not the fixes, is off: let the next fix in
-                    p[_XX] += ex * ex
-                    p[_YY] += ey * ey
+                    st.pxx += ex * ex
+                    st.pyy += ey * ey
                     self._refused = 0
         if not m.accepted:
             return
-        _update(x, p, IX, 1.0, -1, 0.0, ex, r)
-        ey = m.b - (x[IY] + tau * x[IP] * uy)
-        _update(x, p, IY, 1.0, -1, 0.0, ey, r)
+        _update(st, IX, 1.0, -1, 0.0, ex, r)
+        ey = m.b - (st.y + tau * st.p * uy)
+        _update(st, IY, 1.0, -1, 0.0, ey, r)
 
     # --- the estimate -----------------------------------------------------------------------
 
     def _estimate(self, r: Readings, kin: Kin) -> Estimate:
-        x, p = self._x, self._p
-        c, s = self._cos_sin(x[ITH])
+        st = self._st
+        c, s = self._cos_sin(st.th)
         ups = kin.upsilon
-        sx, sy, st = kin.sigma
-        k = ups * x[IP]
+        sx, sy, sth = kin.sigma
+        k = ups * st.p
         vx = k * (c * sx - s * sy)
         vy = k * (s * sx + c * sy)
-        omega = k * st if math.isnan(self._rate) else self._rate - x[IB]
-        a, b, d = p[_XX], p[_XY], p[_YY]
+        omega = k * sth if math.isnan(self._rate) else self._rate - st.b
+        a, b, d = st.pxx, st.pxy, st.pyy
         # math.pow: native when compiled (** on floats is a generic Python power), the same pow
         big = 0.5 * (a + d) + math.sqrt(0.25 * math.pow(a - d, 2.0) + b * b)
         fields: tuple[Any, ...] = r
@@ -782,26 +782,26 @@ class EkfEstimator:
             Estimate,
             (
                 r.t,
-                x[IX],
-                x[IY],
-                x[ITH],
+                st.x,
+                st.y,
+                st.th,
                 vx,
                 vy,
                 omega,
                 _hypot(vx, vy),
-                x[IP],
+                st.p,
                 fields[_R_BETA],
                 fields[_R_PHIDOT],
                 r.gps_available,
                 r.t - self._last_fix,
-                x[IB],
+                st.b,
                 math.sqrt(max(0.0, big)),
                 kin,
                 self._pair,
                 self._tilt_value,
                 self._slip_flag,
                 self._radar,
-                x[IS],
+                st.s,
                 self._calibrating,
             ),
         )
