@@ -43,11 +43,12 @@ import math
 from collections.abc import Sequence
 from typing import Final, NamedTuple
 
+from librt.vecs import vec
+
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.potentials import gradient as potential_gradient
-from vehicle_agent.control.potentials import layout_of
+from vehicle_agent.control.potentials import layout_of, value_gradient
 from vehicle_agent.model.dynamics import GRAVITY
 from vehicle_agent.model.kinematics import (
     PAIR_12,
@@ -56,7 +57,6 @@ from vehicle_agent.model.kinematics import (
     choose_pair,
     geometry_of,
     kin_at,
-    nearest_mod_pi,
 )
 
 Vec3 = tuple[float, float, float]
@@ -72,6 +72,10 @@ _AT_ICR: Final = 1e-9
 _BRANCH_HYSTERESIS: Final = 0.2
 # Bisection steps for the furthest feasible configuration (the angle to go / 2^n).
 _BISECTIONS: Final = 8
+# Compiled, a Final is a C static: calling it skips the look-up of the name on its module or
+# type (math.atan2 has no native form; tuple.__new__ builds the NamedTuples, see pbc_step).
+_ATAN2: Final = math.atan2
+_TUPLE_NEW: Final = tuple.__new__
 
 
 class Measured(NamedTuple):
@@ -130,6 +134,15 @@ class Command(NamedTuple):
 DEFAULT_KD = 8.0
 
 
+class _Wheels:
+    """The wheels' body positions (px_i, py_i) as unboxed vectors (compiled, indexing the
+    geometry's fixed-length tuples re-boxes them)."""
+
+    def __init__(self, g: Geometry) -> None:
+        self.px = vec[float](g.px)
+        self.py = vec[float](g.py)
+
+
 class _Consts:
     """A leg's settings and the vehicle's constants as plain attributes, read once per
     settings object (compiled, a native class: each pydantic attribute is a Python look-up;
@@ -138,6 +151,9 @@ class _Consts:
     def __init__(self, settings: ControllerSettings, params: VehicleParams) -> None:
         self.settings = settings
         self.params = params
+        self.geom = geometry_of(params)
+        self.wheels = _Wheels(self.geom)
+        self.layout = layout_of(params)
         self.ki = settings.ki
         self.p1_bound = settings.integral_p1_bound
         self.force_bound = settings.integral_force_bound
@@ -159,16 +175,32 @@ class _Consts:
         self.v_max = params.voltage_max
 
 
-_CONSTS: dict[int, _Consts] = {}
+class _ConstsCache:
+    """The constants per settings object; the last ones looked up first (a leg's settings
+    are the same object tick after tick)."""
+
+    def __init__(self) -> None:
+        self.last: _Consts | None = None
+        self.table: dict[int, _Consts] = {}
+
+    def of(self, settings: ControllerSettings, params: VehicleParams) -> _Consts:
+        c = self.last
+        if c is not None and c.settings is settings and c.params is params:
+            return c
+        c = self.table.get(id(settings))
+        if c is None or c.settings is not settings or c.params is not params:
+            if len(self.table) > 256:
+                self.table.clear()
+            c = self.table[id(settings)] = _Consts(settings, params)
+        self.last = c
+        return c
+
+
+_CONSTS: Final = _ConstsCache()
 
 
 def _consts_of(settings: ControllerSettings, params: VehicleParams) -> _Consts:
-    c = _CONSTS.get(id(settings))
-    if c is None or c.settings is not settings or c.params is not params:
-        if len(_CONSTS) > 256:
-            _CONSTS.clear()
-        c = _CONSTS[id(settings)] = _Consts(settings, params)
-    return c
+    return _CONSTS.of(settings, params)
 
 
 def _pull_of(potential: Potential) -> float | None:
@@ -218,16 +250,36 @@ def torques_to_volts(
 ) -> Vec4:
     """The voltage trick (5.10 inverted): V = (tau + D2_est phidot) / D1, saturated."""
     d2 = params.d2 if d2_estimate is None else d2_estimate
-    return _volts(tau, phidot, d2, params.voltage_max, params.d1)
+    vmax, d1 = params.voltage_max, params.d1
+    return (
+        _volt(float(tau[0]), float(phidot[0]), d2, vmax, d1),
+        _volt(float(tau[1]), float(phidot[1]), d2, vmax, d1),
+        _volt(float(tau[2]), float(phidot[2]), d2, vmax, d1),
+        _volt(float(tau[3]), float(phidot[3]), d2, vmax, d1),
+    )
 
 
-def _volts(
-    tau: Sequence[float], phidot: Sequence[float], d2: float, vmax: float, d1: float
-) -> Vec4:
-    # indices, not zip(strict=True): compiled, that zip is a microsecond a call
-    v = [(tau[i] + d2 * phidot[i]) / d1 for i in range(4)]
-    v = [vmax if x > vmax else (-vmax if x < -vmax else x) for x in v]
-    return (v[0], v[1], v[2], v[3])
+def _volt(tau: float, phidot: float, d2: float, vmax: float, d1: float) -> float:
+    v = (tau + d2 * phidot) / d1
+    return vmax if v > vmax else (-vmax if v < -vmax else v)
+
+
+def _nearest_mod_pi(angle: float, current: float) -> float:
+    """kinematics.nearest_mod_pi, the same operations, with round() done in floats (compiled,
+    the builtin round is a boxed Python call of a thousand instructions)."""
+    d = angle - current
+    return current + d - math.pi * _round_half_even(d / math.pi)
+
+
+def _round_half_even(q: float) -> float:
+    """float(round(q)): the nearest integer, ties to even."""
+    if -0.5 <= q <= 0.5:
+        return 0.0  # round(+-0.5) is 0
+    f = float(math.floor(q))
+    r = q - f  # the fraction; exact for |q| >= 1, and on the right side of 1/2 below
+    if r > 0.5 or (r == 0.5 and f % 2.0 == 1.0):
+        return f + 1.0
+    return f
 
 
 def steering_references(
@@ -235,49 +287,81 @@ def steering_references(
 ) -> Vec4:
     """(7.13): each wheel along g_xy + kappa_i g_theta e_i, nearest modulo pi to its present
     angle; with no gradient the wheels hold their angles."""
-    return _steering_references(grad, theta, beta_now, geometry_of(params))
+    beta = (float(beta_now[0]), float(beta_now[1]), float(beta_now[2]), float(beta_now[3]))
+    r = _steering_references(
+        float(grad[0]),
+        float(grad[1]),
+        float(grad[2]),
+        theta,
+        math.cos(theta),
+        math.sin(theta),
+        beta,
+        _Wheels(geometry_of(params)),
+    )
+    return (r[0], r[1], r[2], r[3])
 
 
 def _steering_references(
-    grad: Sequence[float], theta: float, beta_now: Sequence[float], g: Geometry
-) -> Vec4:
-    gx, gy, gt = float(grad[0]), float(grad[1]), float(grad[2])
-    c, s = math.cos(theta), math.sin(theta)
-    # boxed once (compiled, indexing a fixed-length tuple attribute re-boxes it every time)
-    px: tuple[float, ...] = g.px
-    py: tuple[float, ...] = g.py
-    out = []
-    for i in range(4):
-        # kappa_i e_i = kappa_i (-sin(theta + gamma_i), cos(theta + gamma_i)) from the wheel's
-        # body position (px, py) rotated by theta.
-        ex = -(s * px[i] + c * py[i])
-        ey = c * px[i] - s * py[i]
-        vx = gx + ex * gt
-        vy = gy + ey * gt
-        if vx * vx + vy * vy < _GRAD_EPS:
-            out.append(float(beta_now[i]))
-        else:
-            out.append(nearest_mod_pi(math.atan2(vy, vx) - theta, float(beta_now[i])))
-    return (out[0], out[1], out[2], out[3])
+    gx: float, gy: float, gt: float, theta: float, c: float, s: float, b: Vec4, w: _Wheels
+) -> tuple[float, float, float, float, float]:
+    """(7.13)'s four references and the largest angle from a wheel to its own; c, s: cos and
+    sin of theta."""
+    px, py = w.px, w.py
+    r0 = _reference(gx, gy, gt, theta, c, s, px[0], py[0], b[0])
+    r1 = _reference(gx, gy, gt, theta, c, s, px[1], py[1], b[1])
+    r2 = _reference(gx, gy, gt, theta, c, s, px[2], py[2], b[2])
+    r3 = _reference(gx, gy, gt, theta, c, s, px[3], py[3], b[3])
+    err = max(0.0, abs(r0 - b[0]))
+    err = max(err, abs(r1 - b[1]))
+    err = max(err, abs(r2 - b[2]))
+    err = max(err, abs(r3 - b[3]))
+    return r0, r1, r2, r3, err
+
+
+def _reference(
+    gx: float,
+    gy: float,
+    gt: float,
+    theta: float,
+    c: float,
+    s: float,
+    px: float,
+    py: float,
+    b: float,
+) -> float:
+    # kappa_i e_i = kappa_i (-sin(theta + gamma_i), cos(theta + gamma_i)) from the wheel's body
+    # position (px, py) rotated by theta.
+    ex = -(s * px + c * py)
+    ey = c * px - s * py
+    vx = gx + ex * gt
+    vy = gy + ey * gt
+    if vx * vx + vy * vy < _GRAD_EPS:
+        return b
+    return _nearest_mod_pi(_ATAN2(vy, vx) - theta, b)
 
 
 def _config_angles(
-    sx: float, sy: float, st: float, beta: Sequence[float], g: Geometry
-) -> tuple[list[float], float]:
+    sx: float, sy: float, st: float, b: Vec4, w: _Wheels
+) -> tuple[float, float, float, float, float]:
     """The wheel angles of the body twist direction (sx, sy, st), each nearest modulo pi to
-    `beta`, and the largest change from `beta`. A wheel at the ICR keeps its angle."""
-    out = [0.0, 0.0, 0.0, 0.0]
-    worst = 0.0
-    px: tuple[float, ...] = g.px  # boxed once, as in _steering_references
-    py: tuple[float, ...] = g.py
-    for i in range(4):
-        vx = sx - py[i] * st
-        vy = sy + px[i] * st
-        b = float(beta[i])
-        a = b if vx * vx + vy * vy < _AT_ICR else nearest_mod_pi(math.atan2(vy, vx), b)
-        out[i] = a
-        worst = max(worst, abs(a - b))
-    return out, worst
+    `b`, and the largest change from `b`. A wheel at the ICR keeps its angle. (Four wheels
+    written out: compiled, the five floats come back unboxed.)"""
+    px, py = w.px, w.py
+    a0 = _wheel_angle(sx, sy, st, px[0], py[0], b[0])
+    a1 = _wheel_angle(sx, sy, st, px[1], py[1], b[1])
+    a2 = _wheel_angle(sx, sy, st, px[2], py[2], b[2])
+    a3 = _wheel_angle(sx, sy, st, px[3], py[3], b[3])
+    worst = max(0.0, abs(a0 - b[0]))
+    worst = max(worst, abs(a1 - b[1]))
+    worst = max(worst, abs(a2 - b[2]))
+    worst = max(worst, abs(a3 - b[3]))
+    return a0, a1, a2, a3, worst
+
+
+def _wheel_angle(sx: float, sy: float, st: float, px: float, py: float, b: float) -> float:
+    vx = sx - py * st
+    vy = sy + px * st
+    return b if vx * vx + vy * vy < _AT_ICR else _nearest_mod_pi(_ATAN2(vy, vx), b)
 
 
 def feasible_references(
@@ -293,51 +377,57 @@ def feasible_references(
 
     `sigma_now` is the present unit twist direction (sign-continuous), `branch` the last
     tick's (0: none yet)."""
-    return _feasible_references(
+    r = _feasible_references(
         float(grad[0]),
         float(grad[1]),
         float(grad[2]),
-        theta,
-        beta_now,
+        math.cos(theta),
+        math.sin(theta),
+        (float(beta_now[0]), float(beta_now[1]), float(beta_now[2]), float(beta_now[3])),
         (float(sigma_now[0]), float(sigma_now[1]), float(sigma_now[2])),
         branch,
-        geometry_of(params),
+        _Wheels(geometry_of(params)),
         params.steer_rate_max / params.steer_gain,
     )
+    return (r[0], r[1], r[2], r[3]), r[4], r[5]
 
 
 def _feasible_references(
     gx: float,
     gy: float,
     gt: float,
-    theta: float,
-    beta: Sequence[float],
+    c: float,
+    s: float,
+    b: Vec4,
     sig: Vec3,
     branch: float,
-    g: Geometry,
+    w: _Wheels,
     lead: float,
-) -> tuple[Vec4, float, float]:
-    c, s = math.cos(theta), math.sin(theta)
+) -> tuple[float, float, float, float, float, float]:
+    """`feasible_references`' four references, the angle to (7.13) and the branch, as six
+    floats (compiled, unboxed). c, s: cos and sin of the heading."""
     # (7.13) as a body twist direction: R g (each wheel along its own velocity under it)
     bx, by, bt = c * gx + s * gy, -s * gx + c * gy, gt
     n = math.sqrt(bx * bx + by * by + bt * bt)
-    b0, b1, b2, b3 = float(beta[0]), float(beta[1]), float(beta[2]), float(beta[3])
+    b0, b1, b2, b3 = b
     if n * n < _GRAD_EPS:
-        return (b0, b1, b2, b3), 0.0, branch
+        return b0, b1, b2, b3, 0.0, branch
     ux, uy, ut = bx / n, by / n, bt / n
-    dot = sig[0] * ux + sig[1] * uy + sig[2] * ut
+    s0, s1, s2 = sig
+    dot = s0 * ux + s1 * uy + s2 * ut
     if branch == 0.0:
         branch = 1.0 if dot >= 0.0 else -1.0
     elif branch * dot < -_BRANCH_HYSTERESIS:
         branch = -branch
     tx, ty, tt = branch * ux, branch * uy, branch * ut
-    goal, err = _config_angles(tx, ty, tt, beta, g)
+    goal = _config_angles(tx, ty, tt, b, w)
+    err = goal[4]
     if err <= lead:
-        return (goal[0], goal[1], goal[2], goal[3]), err, branch
+        return goal[0], goal[1], goal[2], goal[3], err, branch
     # Along the great circle from sig to the target, the furthest configuration that every
     # wheel is within `lead` of: cos(a) sig + sin(a) w, w the unit tangent towards the target.
     cos_a = max(-1.0, min(1.0, branch * dot))
-    wx, wy, wt = tx - cos_a * sig[0], ty - cos_a * sig[1], tt - cos_a * sig[2]
+    wx, wy, wt = tx - cos_a * s0, ty - cos_a * s1, tt - cos_a * s2
     wn = math.sqrt(wx * wx + wy * wy + wt * wt)
     best = goal
     if wn > 1e-12:
@@ -348,10 +438,8 @@ def _feasible_references(
         for _ in range(_BISECTIONS):
             mid = 0.5 * (lo + hi)
             ca, sa = math.cos(alpha * mid), math.sin(alpha * mid)
-            cand, step = _config_angles(
-                ca * sig[0] + sa * wx, ca * sig[1] + sa * wy, ca * sig[2] + sa * wt, beta, g
-            )
-            if step <= lead:
+            cand = _config_angles(ca * s0 + sa * wx, ca * s1 + sa * wy, ca * s2 + sa * wt, b, w)
+            if cand[4] <= lead:
                 lo, best, found = mid, cand, True
             else:
                 hi = mid
@@ -360,11 +448,14 @@ def _feasible_references(
     # No step is small enough for every wheel when one is at (or next to) the ICR: on the way
     # out its line is wherever the ICR leaves it. It turns there at its rate limit (a wheel
     # at the ICR barely rolls) while the others move by the smallest step.
-    out = [0.0, 0.0, 0.0, 0.0]
-    for i in range(4):
-        b = float(beta[i])
-        out[i] = max(b - lead, min(b + lead, best[i]))
-    return (out[0], out[1], out[2], out[3]), err, branch
+    return (
+        max(b0 - lead, min(b0 + lead, best[0])),
+        max(b1 - lead, min(b1 + lead, best[1])),
+        max(b2 - lead, min(b2 + lead, best[2])),
+        max(b3 - lead, min(b3 + lead, best[3])),
+        err,
+        branch,
+    )
 
 
 def alignment(sig_rg: float, gx: float, gy: float, gt: float, angle: float) -> float:
@@ -388,20 +479,9 @@ def _body_force(tilt: tuple[float, float], w: float) -> tuple[float, float]:
     return (-w * math.sin(tilt[0]), -w * math.sin(tilt[1]))
 
 
-def _add_gravity(
-    tau: list[float],
-    xs: Sequence[float],
-    xx: float,
-    sx: float,
-    sy: float,
-    tilt: tuple[float, float],
-    fraction: float,
-    r_w: float,
-    weight: float,
-) -> list[float]:
-    fx, fy = _body_force(tilt, weight)
-    g = -fraction * r_w * (sx * fx + sy * fy) / xx
-    return [tau[i] + g * xs[i] for i in range(4)]
+def _friction(tau: float, f: float, x: float) -> float:
+    """tau plus the friction feed-forward f on a wheel whose share of the twist is x."""
+    return tau + f * math.copysign(1.0, x) * min(1.0, abs(x) * 1e3)
 
 
 def pbc_step(
@@ -417,28 +497,30 @@ def pbc_step(
 ) -> tuple[Command, ControllerState]:
     """One control tick. See the module docstring for the law."""
     consts = _consts_of(settings, params)
-    geom = geometry_of(params)
-    grad = potential_gradient(potential, (m.x, m.y, m.theta), layout_of(params))
-    gx, gy, gt = grad
-    if m.kin is not None and m.pair is not None:
-        pair, kin = m.pair, m.kin
+    theta = m.theta
+    # the wheels' quantities as four floats each (compiled, unboxed; lists would box them)
+    beta = m.beta
+    _u, gx, gy, gt = value_gradient(potential, m.x, m.y, theta, consts.layout)
+    mkin = m.kin
+    pair = m.pair
+    if mkin is not None and pair is not None:
+        kin = mkin
         ref = state.sigma
-        if kin.sigma[0] * ref[0] + kin.sigma[1] * ref[1] + kin.sigma[2] * ref[2] < 0.0:
-            sg, kx = kin.sigma, kin.x
-            kin = Kin(
-                (-sg[0], -sg[1], -sg[2]), kin.upsilon, (-kx[0], -kx[1], -kx[2], -kx[3]), kin.sxy
-            )
+        sx, sy, st = kin.sigma
+        x0, x1, x2, x3 = kin.x
+        if sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
+            sx, sy, st = -sx, -sy, -st
+            x0, x1, x2, x3 = -x0, -x1, -x2, -x3
     else:
-        pair = choose_pair(m.beta, state.pair, params)
-        kin = kin_at(m.beta, pair, geom, state.sigma)
-    sx, sy, st = kin.sigma
+        pair = choose_pair(beta, state.pair, params)
+        kin = kin_at(beta, pair, consts.geom, state.sigma)
+        sx, sy, st = kin.sigma
+        x0, x1, x2, x3 = kin.x
     ups = kin.upsilon
-    xs: tuple[float, ...] = kin.x  # indexed by a variable below: boxed once, not each time
     r_w = consts.r_w
-    c, s = math.cos(m.theta), math.sin(m.theta)
+    c, s = math.cos(theta), math.sin(theta)
     # Sigma^T R g: the gradient's component along the allowed motion.
     sig_rg = sx * (c * gx + s * gy) + sy * (-s * gx + c * gy) + st * gt
-    x0, x1, x2, x3 = xs
     w0, w1, w2, w3 = m.phidot
     xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
     xphi = x0 * w0 + x1 * w1 + x2 * w2 + x3 * w3
@@ -461,7 +543,7 @@ def pbc_step(
     if consts.aligned:
         share = alignment(sig_rg, gx, gy, gt, consts.align_angle)
         es *= share
-    tau = [es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3]
+    t0, t1, t2, t3 = es * x0 - kd * w0, es * x1 - kd * w1, es * x2 - kd * w2, es * x3 - kd * w3
 
     if on:
         p_i += dt * (-ups * sig_rg)
@@ -470,7 +552,7 @@ def pbc_step(
         p_max = consts.force_bound * r_w * r_w / (kd * ki * ups * xx)
         p_i = max(-p_max, min(p_max, p_i))
         k = -kd * ki * ups / r_w * (p1 - p_i)
-        tau = [tau[i] + k * xs[i] for i in range(4)]
+        t0, t1, t2, t3 = t0 + k * x0, t1 + k * x1, t2 + k * x2, t3 + k * x3
 
     if consts.friction > 0.0:
         ts0 = consts.tau_s0 if tau_s0_estimate is None else tau_s0_estimate
@@ -480,15 +562,18 @@ def pbc_step(
             # At rest: along the pull, faded in over the last 5 % of the breakaway force.
             pull = -ups * sig_rg
             pull *= share
-            breakaway = ups * ts0 * sum(abs(xi) for xi in xs) / r_w
+            breakaway = ups * ts0 * (abs(x0) + abs(x1) + abs(x2) + abs(x3)) / r_w
             direction = max(-1.0, min(1.0, pull / (0.05 * breakaway + 1e-12)))
         f = consts.friction * ts0 * direction
-        tau = [
-            tau[i] + f * math.copysign(1.0, xs[i]) * min(1.0, abs(xs[i]) * 1e3) for i in range(4)
-        ]
+        t0, t1 = _friction(t0, f, x0), _friction(t1, f, x1)
+        t2, t3 = _friction(t2, f, x2), _friction(t3, f, x3)
 
-    if consts.gravity > 0.0 and m.tilt is not None:
-        tau = _add_gravity(tau, xs, xx, sx, sy, m.tilt, consts.gravity, r_w, consts.weight)
+    tilt = m.tilt
+    if consts.gravity > 0.0 and tilt is not None:
+        # tau_g (module docstring): along X, against gravity's pull along the motion
+        fx, fy = _body_force(tilt, consts.weight)
+        g = -consts.gravity * r_w * (sx * fx + sy * fy) / xx
+        t0, t1, t2, t3 = t0 + g * x0, t1 + g * x1, t2 + g * x2, t3 + g * x3
 
     v_ref = consts.v_ref
     if v_ref is not None:
@@ -497,32 +582,48 @@ def pbc_step(
         kd = min(consts.kd_max, max(consts.kd_min, kd))
 
     d2 = consts.d2 if d2_estimate is None else d2_estimate
-    volts = _volts(tau, m.phidot, d2, consts.v_max, consts.d1)
+    vmax, d1 = consts.v_max, consts.d1
+    volts = (
+        _volt(t0, w0, d2, vmax, d1),
+        _volt(t1, w1, d2, vmax, d1),
+        _volt(t2, w2, d2, vmax, d1),
+        _volt(t3, w3, d2, vmax, d1),
+    )
 
     branch = state.branch
+    sigma = (sx, sy, st)
     if consts.feasible:
-        refs, steer_err, branch = _feasible_references(
-            gx, gy, gt, m.theta, m.beta, kin.sigma, branch, geom, consts.lead
+        r0, r1, r2, r3, steer_err, branch = _feasible_references(
+            gx, gy, gt, c, s, beta, sigma, branch, consts.wheels, consts.lead
         )
     else:
-        refs = _steering_references(grad, m.theta, m.beta, geom)
-        steer_err = 0.0
-        for i in range(4):
-            steer_err = max(steer_err, abs(refs[i] - float(m.beta[i])))
+        r0, r1, r2, r3, steer_err = _steering_references(
+            gx, gy, gt, theta, c, s, beta, consts.wheels
+        )
+    refs = (r0, r1, r2, r3)
     # positionally, by the tuple's own constructor (in the fields' order): compiled, the
     # NamedTuples' keywords and interpreted __new__ cost more than the rest of this return
-    cmd: Command = tuple.__new__(
+    cmd: Command = _TUPLE_NEW(
         Command,
         (
             volts,  # volts
             pair,  # pair
-            (refs[pair[0]], refs[pair[1]]),  # pair_refs
+            (_pick(refs, pair[0]), _pick(refs, pair[1])),  # pair_refs
             refs,  # beta_ref
-            (tau[0], tau[1], tau[2], tau[3]),  # tau
+            (t0, t1, t2, t3),  # tau
             p1,  # p1
-            grad,  # grad
+            (gx, gy, gt),  # grad
             steer_err,  # steer_error
         ),
     )
-    nxt: ControllerState = tuple.__new__(ControllerState, (kd, p_i, on, kin.sigma, pair, branch))
+    nxt: ControllerState = _TUPLE_NEW(ControllerState, (kd, p_i, on, sigma, pair, branch))
     return cmd, nxt
+
+
+def _pick(v: Vec4, i: int) -> float:
+    """v[i] (compiled, indexing four unboxed floats by a variable would box them first)."""
+    if i == 0:
+        return v[0]
+    if i == 1:
+        return v[1]
+    return v[2] if i == 2 else v[3]

@@ -5,6 +5,11 @@ tick, and for 3-vectors the math module is several times faster than numpy.
 
 A pose is chi = (x, y, theta); a gradient is dU/dchi = (dU/dx, dU/dy, dU/dtheta) in the N
 frame. `Layout` is the wheel layout as ((kappa_1, gamma_1), ..., (kappa_4, gamma_4)).
+
+Each spec is read once into a term (`_term_of`, cached per spec object): a plain class whose
+constants are plain floats (compiled with the hot path, `vehicle_agent.accel`, a native class:
+its floats stay unboxed, where each attribute of the frozen pydantic spec is a Python look-up).
+The arithmetic is the specs' own, operation for operation.
 """
 
 from __future__ import annotations
@@ -13,7 +18,8 @@ import math
 from collections.abc import Sequence
 from typing import Final
 
-from protocol.geometry import wrap_angle
+from librt.vecs import vec
+
 from protocol.potentials import (
     ArcPotential,
     LinePotential,
@@ -27,6 +33,8 @@ Gradient = tuple[float, float, float]
 Layout = tuple[tuple[float, float], ...]
 
 TWO_PI: Final = 2.0 * math.pi
+# `_huber`'s e0 when the term has no cap
+_NO_CAP: Final = -1.0
 
 
 _LAYOUTS: dict[int, tuple[VehicleParams, Layout]] = {}
@@ -50,28 +58,22 @@ def evaluate(spec: Potential, pose: Sequence[float], layout: Layout) -> tuple[fl
     An arc whose `start_angle` is None is evaluated as if it started at the pose's own angle
     about the centre; runners resolve it once when the leg begins.
     """
-    x, y, th = float(pose[0]), float(pose[1]), float(pose[2])
-    if isinstance(spec, LinePotential):
-        return _line(spec, x, y, th, layout)
-    if isinstance(spec, ArcPotential):
-        return _arc(spec, x, y, th, layout)
-    if isinstance(spec, PointPotential):
-        return _point(spec, x, y, th)
-    if isinstance(spec, SumPotential):
-        u = gx = gy = gt = 0.0
-        for term in spec.terms:
-            ui, (ax, ay, at) = evaluate(term, (x, y, th), layout)
-            u += ui
-            gx += ax
-            gy += ay
-            gt += at
-        return u, (gx, gy, gt)
-    raise TypeError(f"unknown potential {type(spec).__name__}")
+    u, gx, gy, gt = value_gradient(spec, float(pose[0]), float(pose[1]), float(pose[2]), layout)
+    return u, (gx, gy, gt)
 
 
 def gradient(spec: Potential, pose: Sequence[float], layout: Layout) -> Gradient:
     """dU/dchi of `spec` at `pose`, shape (3,)."""
-    return evaluate(spec, pose, layout)[1]
+    _u, gx, gy, gt = value_gradient(spec, float(pose[0]), float(pose[1]), float(pose[2]), layout)
+    return (gx, gy, gt)
+
+
+def value_gradient(
+    spec: Potential, x: float, y: float, th: float, layout: Layout
+) -> tuple[float, float, float, float]:
+    """(U, dU/dx, dU/dy, dU/dtheta) of `spec` at the pose (x, y, th): `evaluate` without the
+    pose and the gradient as tuples (the controller's tick)."""
+    return _TERMS.of(spec).value_gradient(x, y, th, _TERMS.wheels_of(layout))
 
 
 def progress(spec: Potential, pose: Sequence[float]) -> float:
@@ -79,17 +81,7 @@ def progress(spec: Potential, pose: Sequence[float]) -> float:
 
     For a point potential: minus the remaining distance to the target.
     """
-    x, y = float(pose[0]), float(pose[1])
-    if isinstance(spec, LinePotential):
-        h = spec.heading
-        return math.cos(h) * (x - spec.origin.x) + math.sin(h) * (y - spec.origin.y)
-    if isinstance(spec, ArcPotential):
-        return spec.radius * _arc_angle(spec, x - spec.center.x, y - spec.center.y)
-    if isinstance(spec, PointPotential):
-        return -math.hypot(x - spec.target.x, y - spec.target.y)
-    if isinstance(spec, SumPotential):
-        return progress(spec.terms[0], pose)
-    raise TypeError(f"unknown potential {type(spec).__name__}")
+    return _TERMS.of(spec).progress(float(pose[0]), float(pose[1]))
 
 
 def path_length(spec: Potential) -> float:
@@ -153,169 +145,353 @@ def _pull_curvature(s: float, ka: float, length: float, stop: bool, fade: float)
     return ka / fade if stop and s > length - fade else 0.0
 
 
-def _huber(e: float, k: float, e0: float | None) -> tuple[float, float]:
-    """(1/2 k e^2, k e), continued linearly beyond |e| = e0 (None: no cap)."""
-    if e0 is None or abs(e) <= e0:
+def _huber(e: float, k: float, e0: float) -> tuple[float, float]:
+    """(1/2 k e^2, k e), continued linearly beyond |e| = e0 (e0 < 0, `_NO_CAP`: no cap)."""
+    if e0 < 0.0 or abs(e) <= e0:
         return 0.5 * k * e * e, k * e
     a = abs(e)
     return k * e0 * (a - 0.5 * e0), math.copysign(k * e0, e)
 
 
-def _cap(spec: LinePotential | ArcPotential, k: float, terms: int) -> float | None:
-    """Error at which the pull of `terms` equal springs of stiffness k reaches the cap."""
-    if spec.lateral_pull_max is None or k <= 0.0:
-        return None
-    return spec.lateral_pull_max / (terms * k)
+def _fmod_2pi(a: float) -> float:
+    """math.fmod(a, TWO_PI), exactly (compiled, math.fmod is a boxed Python call): within a
+    period of 0 it is `a`, in the next one up `a - TWO_PI` (exact, as fmod's result is)."""
+    if -TWO_PI < a < TWO_PI:
+        return a
+    if TWO_PI <= a < 2.0 * TWO_PI:
+        return a - TWO_PI
+    return math.fmod(a, TWO_PI)
 
 
-def _line(
-    spec: LinePotential, x: float, y: float, th: float, layout: Layout
-) -> tuple[float, Gradient]:
-    h = spec.heading
-    ch, sh = math.cos(h), math.sin(h)
-    dx, dy = x - spec.origin.x, y - spec.origin.y
-    s = ch * dx + sh * dy
-    lateral = -sh * dx + ch * dy
-    kc = spec.kc
-    n = len(layout)
-    # (8.2)'s sum 1/2 Kc sum_i e_i^2 split exactly into the wheels' mean offset from their lanes
-    # and each wheel's offset from that mean: 1/2 n Kc e_m^2 + 1/2 Kc sum_i (e_i - e_m)^2.
-    # lateral_pull_max caps the first, the pull towards the path; the second, which aligns
-    # the body with the lanes, is bounded by the layout and stays (8.2)'s. (Capping each
-    # wheel's term instead left a plateau facing against the line: the left and right wheels,
-    # each more than the cap from its lane on opposite sides, cancel in both force and torque.)
-    se = se2 = sd = sed = 0.0  # sums of e_i, e_i^2, de_i/dtheta, e_i de_i/dtheta
-    offs: tuple[float, ...] = spec.lane_offsets  # boxed once: indexed by a variable
-    for i in range(n):  # indices, not zip(strict=True): compiled, that zip is slow
-        kappa, gamma = layout[i]
-        delta = offs[i]
-        a = th + gamma - h
-        e = lateral + kappa * math.sin(a) - delta
-        de = kappa * math.cos(a)
-        se += e
-        se2 += e * e
-        sd += de
-        sed += e * de
-    e_m = se / n
-    u, f_m = _huber(e_m, n * kc, _cap(spec, kc, n))
-    u += 0.5 * kc * (se2 - n * e_m * e_m)
-    gth = f_m * sd / n + kc * (sed - e_m * sd)
-    a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
-    gx = f_m * (-sh) + a_der * ch
-    gy = f_m * ch + a_der * sh
-    return u + a_val, (gx, gy, gth)
+def _wrap(a: float) -> float:
+    """protocol.geometry.wrap_angle, to (-pi, pi], the same operations (compiled, the
+    protocol's is an interpreted call)."""
+    w = _fmod_2pi(a + math.pi)
+    if w <= 0.0:
+        w += TWO_PI
+    return w - math.pi
 
 
-def _arc_margin(spec: ArcPotential) -> float:
-    # Half the angle not covered by the arc lies "before" its start, half "after" its end.
-    return max(TWO_PI - spec.sweep, 0.5) / 2.0
+class _Wheels:
+    """A layout's kappa_i and gamma_i as unboxed vectors."""
+
+    def __init__(self, layout: Layout) -> None:
+        self.layout = layout
+        self.n = len(layout)
+        self.kappa = vec[float]([kappa for kappa, _ in layout])
+        self.gamma = vec[float]([gamma for _, gamma in layout])
 
 
-def _arc_angle(spec: ArcPotential, rx: float, ry: float) -> float:
-    """Angle travelled along the arc from its start, in [-margin, 2 pi - margin)."""
-    psi = math.atan2(ry, rx)
-    start = psi if spec.start_angle is None else spec.start_angle
-    m = _arc_margin(spec)
-    d = spec.direction * (psi - start)
-    return math.fmod(math.fmod(d + m, TWO_PI) + TWO_PI, TWO_PI) - m
+class _Term:
+    """One spec's constants (`spec`: the spec they were read from)."""
+
+    def __init__(self, spec: Potential) -> None:
+        self.spec = spec
+
+    def value_gradient(
+        self, x: float, y: float, th: float, w: _Wheels
+    ) -> tuple[float, float, float, float]:
+        raise NotImplementedError
+
+    def progress(self, x: float, y: float) -> float:
+        raise NotImplementedError
 
 
-def _arc(
-    spec: ArcPotential, x: float, y: float, th: float, layout: Layout
-) -> tuple[float, Gradient]:
-    rx, ry = x - spec.center.x, y - spec.center.y
-    r2 = rx * rx + ry * ry
-    if r2 < 1e-12:
-        # The centre is the potential's singular point (thesis 7.5.1): no defined direction.
-        return 0.0, (0.0, 0.0, 0.0)
-    r = math.sqrt(r2)
-    r0 = spec.radius
-    dpsi_x, dpsi_y = -ry / r2, rx / r2
-    u = 0.0
-    gx = gy = gth = 0.0
-    kc = spec.kc_value
-    if spec.form == "inter_row":
-        # As the line's: the pull towards the path (the wheels' mean offset from their rings)
-        # capped, each wheel's offset from that mean (7.19)'s own.
-        n = len(layout)
-        se = se2 = 0.0
-        sx = sy = st = sex = sey = set_ = 0.0  # sums of grad e_i and of e_i grad e_i
-        offs: tuple[float, ...] = spec.offsets
-        for i in range(n):  # indices, not zip(strict=True), as in _line
-            kappa, gamma = layout[i]
-            delta = offs[i]
-            a = th + gamma
-            wx, wy = rx + kappa * math.cos(a), ry + kappa * math.sin(a)
-            w = math.hypot(wx, wy)
-            e = w - (r0 + delta)
+class _PathTerm(_Term):
+    """The pull along a path and its fade, and the cap on the pull towards it."""
+
+    def __init__(self, spec: LinePotential | ArcPotential) -> None:
+        super().__init__(spec)
+        # each field read once: a pydantic attribute is a Python look-up
+        self.ka = spec.ka
+        self.length = spec.length
+        self.stop = spec.stop_at_end
+        self.fade = spec.fade_length
+        pull_max = spec.lateral_pull_max
+        self.capped = pull_max is not None
+        self.pull_max = 0.0 if pull_max is None else pull_max
+
+    def pull(self, s: float) -> tuple[float, float]:
+        return _pull(s, self.ka, self.length, self.stop, self.fade)
+
+    def cap(self, k: float, terms: int) -> float:
+        """Error at which the pull of `terms` equal springs of stiffness k reaches the cap."""
+        if not self.capped or k <= 0.0:
+            return _NO_CAP
+        return self.pull_max / (terms * k)
+
+
+class _Line(_PathTerm):
+    def __init__(self, spec: LinePotential) -> None:
+        super().__init__(spec)
+        h = self.h = spec.heading
+        self.ch = math.cos(h)
+        self.sh = math.sin(h)
+        origin = spec.origin
+        self.ox = origin.x
+        self.oy = origin.y
+        self.kc = spec.kc
+        self.offs: tuple[float, ...] = spec.lane_offsets
+
+    def value_gradient(
+        self, x: float, y: float, th: float, w: _Wheels
+    ) -> tuple[float, float, float, float]:
+        h, ch, sh = self.h, self.ch, self.sh
+        dx, dy = x - self.ox, y - self.oy
+        s = ch * dx + sh * dy
+        lateral = -sh * dx + ch * dy
+        kc = self.kc
+        n = w.n
+        # (8.2)'s sum 1/2 Kc sum_i e_i^2 split exactly into the wheels' mean offset from their
+        # lanes and each wheel's offset from that mean: 1/2 n Kc e_m^2 + 1/2 Kc sum_i (e_i -
+        # e_m)^2. lateral_pull_max caps the first, the pull towards the path; the second, which
+        # aligns the body with the lanes, is bounded by the layout and stays (8.2)'s. (Capping
+        # each wheel's term instead left a plateau facing against the line: the left and right
+        # wheels, each more than the cap from its lane on opposite sides, cancel in both force
+        # and torque.)
+        se = se2 = sd = sed = 0.0  # sums of e_i, e_i^2, de_i/dtheta, e_i de_i/dtheta
+        offs, kap, gam = self.offs, w.kappa, w.gamma
+        for i in range(n):
+            kappa = kap[i]
+            a = th + gam[i] - h
+            e = lateral + kappa * math.sin(a) - offs[i]
+            de = kappa * math.cos(a)
             se += e
             se2 += e * e
-            if w < 1e-12:
-                continue  # a wheel on the centre: its ring's direction is undefined
-            ex, ey = wx / w, wy / w
-            et = kappa * (-wx * math.sin(a) + wy * math.cos(a)) / w
-            sx += ex
-            sy += ey
-            st += et
-            sex += e * ex
-            sey += e * ey
-            set_ += e * et
+            sd += de
+            sed += e * de
         e_m = se / n
-        u, f_m = _huber(e_m, n * kc, _cap(spec, kc, n))
+        u, f_m = _huber(e_m, n * kc, self.cap(kc, n))
         u += 0.5 * kc * (se2 - n * e_m * e_m)
-        gx = f_m * sx / n + kc * (sex - e_m * sx)
-        gy = f_m * sy / n + kc * (sey - e_m * sy)
-        gth = f_m * st / n + kc * (set_ - e_m * st)
-    s = r0 * _arc_angle(spec, rx, ry)
-    a_val, a_der = _pull(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
-    if spec.form == "heading":
-        psi = math.atan2(ry, rx)
-        ur, fr = _huber(r - r0, kc, _cap(spec, kc, 1))
-        u += ur
-        gx += fr * rx / r
-        gy += fr * ry / r
-        d = spec.direction
-        tangent = psi + d * 0.5 * math.pi + spec.heading_offset
-        # d(theta_ref)/dx, d(theta_ref)/dy
-        tx, ty = dpsi_x, dpsi_y
-        kth = spec.kth
-        if spec.curvature_feedforward and kth > 0.0:
-            # The twist follows (g_x, g_y, g_theta) (7.13): turning at v/r0 on the circle needs
-            # g_theta = g_t / r0, with g_t = (P r0 - Kth ff) / r0 the tangential gradient of
-            # the pull and of this term itself, whence ff = P r0 / (Kth (r0^2 + 1)). It is
-            # taken at r0, not r, so that it adds no radial gradient (which would shift the
-            # equilibrium off the circle).
-            den = kth * (r0 * r0 + 1.0)
-            ff = -d * a_der * r0 / den
-            tangent += ff
-            # d(a_der)/ds is ka/fade inside the fade, 0 elsewhere; ds/dpsi = r0 * d.
-            a2 = _pull_curvature(s, spec.ka, spec.length, spec.stop_at_end, spec.fade_length)
-            dff_dpsi = -d * a2 * r0 * d * r0 / den
-            tx += dff_dpsi * dpsi_x
-            ty += dff_dpsi * dpsi_y
-        eth = wrap_angle(th - tangent)
+        gth = f_m * sd / n + kc * (sed - e_m * sd)
+        a_val, a_der = self.pull(s)
+        gx = f_m * (-sh) + a_der * ch
+        gy = f_m * ch + a_der * sh
+        return u + a_val, gx, gy, gth
+
+    def progress(self, x: float, y: float) -> float:
+        return self.ch * (x - self.ox) + self.sh * (y - self.oy)
+
+
+class _Arc(_PathTerm):
+    def __init__(self, spec: ArcPotential) -> None:
+        super().__init__(spec)
+        center = spec.center
+        self.cx = center.x
+        self.cy = center.y
+        self.r0 = spec.radius
+        self.kc = spec.kc_value
+        form = spec.form
+        self.inter_row = form == "inter_row"
+        self.heading = form == "heading"
+        self.offs: tuple[float, ...] = spec.offsets
+        # +-1.0, the int's value (the arithmetic below is the same in floats)
+        self.d = float(spec.direction)
+        start = spec.start_angle
+        self.resolved = start is not None
+        self.start = 0.0 if start is None else start
+        # Half the angle not covered by the arc lies "before" its start, half "after" its end.
+        self.margin = max(TWO_PI - spec.sweep, 0.5) / 2.0
+        kth = self.kth = spec.kth
+        self.heading_offset = spec.heading_offset
         cap = spec.heading_pull_max
-        uh, fh = _huber(eth, kth, None if cap is None or kth <= 0.0 else cap / kth)
-        u += uh
-        gx -= fh * tx
-        gy -= fh * ty
-        gth += fh
-    ds = a_der * r0 * spec.direction
-    return u + a_val, (gx + ds * dpsi_x, gy + ds * dpsi_y, gth)
+        self.heading_cap = _NO_CAP if cap is None or kth <= 0.0 else cap / kth
+        self.feedforward = spec.curvature_feedforward
+
+    def angle(self, psi: float) -> float:
+        """Angle travelled along the arc from its start to psi (the angle of the position about
+        the centre), in [-margin, 2 pi - margin)."""
+        start = self.start if self.resolved else psi
+        m = self.margin
+        d = self.d * (psi - start)
+        return _fmod_2pi(_fmod_2pi(d + m) + TWO_PI) - m
+
+    def value_gradient(
+        self, x: float, y: float, th: float, w: _Wheels
+    ) -> tuple[float, float, float, float]:
+        rx, ry = x - self.cx, y - self.cy
+        r2 = rx * rx + ry * ry
+        if r2 < 1e-12:
+            # The centre is the potential's singular point (thesis 7.5.1): no defined direction.
+            return 0.0, 0.0, 0.0, 0.0
+        r = math.sqrt(r2)
+        r0 = self.r0
+        dpsi_x, dpsi_y = -ry / r2, rx / r2
+        u = 0.0
+        gx = gy = gth = 0.0
+        kc = self.kc
+        if self.inter_row:
+            # As the line's: the pull towards the path (the wheels' mean offset from their
+            # rings) capped, each wheel's offset from that mean (7.19)'s own.
+            n = w.n
+            se = se2 = 0.0
+            sx = sy = st = sex = sey = set_ = 0.0  # sums of grad e_i and of e_i grad e_i
+            offs, kap, gam = self.offs, w.kappa, w.gamma
+            for i in range(n):
+                kappa = kap[i]
+                a = th + gam[i]
+                ca, sa = math.cos(a), math.sin(a)
+                wx, wy = rx + kappa * ca, ry + kappa * sa
+                wr = math.hypot(wx, wy)
+                e = wr - (r0 + offs[i])
+                se += e
+                se2 += e * e
+                if wr < 1e-12:
+                    continue  # a wheel on the centre: its ring's direction is undefined
+                ex, ey = wx / wr, wy / wr
+                et = kappa * (-wx * sa + wy * ca) / wr
+                sx += ex
+                sy += ey
+                st += et
+                sex += e * ex
+                sey += e * ey
+                set_ += e * et
+            e_m = se / n
+            u, f_m = _huber(e_m, n * kc, self.cap(kc, n))
+            u += 0.5 * kc * (se2 - n * e_m * e_m)
+            gx = f_m * sx / n + kc * (sex - e_m * sx)
+            gy = f_m * sy / n + kc * (sey - e_m * sy)
+            gth = f_m * st / n + kc * (set_ - e_m * st)
+        psi = math.atan2(ry, rx)
+        s = r0 * self.angle(psi)
+        a_val, a_der = self.pull(s)
+        d = self.d
+        if self.heading:
+            ur, fr = _huber(r - r0, kc, self.cap(kc, 1))
+            u += ur
+            gx += fr * rx / r
+            gy += fr * ry / r
+            tangent = psi + d * 0.5 * math.pi + self.heading_offset
+            # d(theta_ref)/dx, d(theta_ref)/dy
+            tx, ty = dpsi_x, dpsi_y
+            kth = self.kth
+            if self.feedforward and kth > 0.0:
+                # The twist follows (g_x, g_y, g_theta) (7.13): turning at v/r0 on the circle
+                # needs g_theta = g_t / r0, with g_t = (P r0 - Kth ff) / r0 the tangential
+                # gradient of the pull and of this term itself, whence ff = P r0 / (Kth (r0^2 +
+                # 1)). It is taken at r0, not r, so that it adds no radial gradient (which would
+                # shift the equilibrium off the circle).
+                den = kth * (r0 * r0 + 1.0)
+                ff = -d * a_der * r0 / den
+                tangent += ff
+                # d(a_der)/ds is ka/fade inside the fade, 0 elsewhere; ds/dpsi = r0 * d.
+                a2 = _pull_curvature(s, self.ka, self.length, self.stop, self.fade)
+                dff_dpsi = -d * a2 * r0 * d * r0 / den
+                tx += dff_dpsi * dpsi_x
+                ty += dff_dpsi * dpsi_y
+            eth = _wrap(th - tangent)
+            uh, fh = _huber(eth, kth, self.heading_cap)
+            u += uh
+            gx -= fh * tx
+            gy -= fh * ty
+            gth += fh
+        ds = a_der * r0 * d
+        return u + a_val, gx + ds * dpsi_x, gy + ds * dpsi_y, gth
+
+    def progress(self, x: float, y: float) -> float:
+        rx, ry = x - self.cx, y - self.cy
+        return self.r0 * self.angle(math.atan2(ry, rx))
 
 
-def _point(spec: PointPotential, x: float, y: float, th: float) -> tuple[float, Gradient]:
-    kx, ky, kt = spec.kp
-    ex, ey = x - spec.target.x, y - spec.target.y
-    et = wrap_angle(th - spec.target.theta)
-    rho2 = kx * ex * ex + ky * ey * ey
-    scale = 1.0
-    u_t = 0.5 * rho2
-    if spec.max_pull is not None:
+class _Point(_Term):
+    def __init__(self, spec: PointPotential) -> None:
+        super().__init__(spec)
+        self.kx, self.ky, self.kt = spec.kp
+        target = spec.target
+        self.tx = target.x
+        self.ty = target.y
+        self.tt = target.theta
+        max_pull = spec.max_pull
+        self.capped = max_pull is not None
         # Huber in the Kp metric: the pull never exceeds max_pull.
-        rho0 = spec.max_pull / math.sqrt(max(kx, ky))
-        rho = math.sqrt(rho2)
-        if rho > rho0:
-            scale = rho0 / rho
-            u_t = rho0 * rho - 0.5 * rho0 * rho0
-    return u_t + 0.5 * kt * et * et, (scale * kx * ex, scale * ky * ey, kt * et)
+        self.rho0 = 0.0 if max_pull is None else max_pull / math.sqrt(max(self.kx, self.ky))
+
+    def value_gradient(
+        self, x: float, y: float, th: float, w: _Wheels
+    ) -> tuple[float, float, float, float]:
+        kx, ky, kt = self.kx, self.ky, self.kt
+        ex, ey = x - self.tx, y - self.ty
+        et = _wrap(th - self.tt)
+        rho2 = kx * ex * ex + ky * ey * ey
+        scale = 1.0
+        u_t = 0.5 * rho2
+        if self.capped:
+            rho0 = self.rho0
+            rho = math.sqrt(rho2)
+            if rho > rho0:
+                scale = rho0 / rho
+                u_t = rho0 * rho - 0.5 * rho0 * rho0
+        return u_t + 0.5 * kt * et * et, scale * kx * ex, scale * ky * ey, kt * et
+
+    def progress(self, x: float, y: float) -> float:
+        return -math.hypot(x - self.tx, y - self.ty)
+
+
+class _Sum(_Term):
+    def __init__(self, spec: SumPotential) -> None:
+        super().__init__(spec)
+        self.terms = [_new_term(term) for term in spec.terms]
+
+    def value_gradient(
+        self, x: float, y: float, th: float, w: _Wheels
+    ) -> tuple[float, float, float, float]:
+        u = gx = gy = gt = 0.0
+        for term in self.terms:
+            ui, ax, ay, at = term.value_gradient(x, y, th, w)
+            u += ui
+            gx += ax
+            gy += ay
+            gt += at
+        return u, gx, gy, gt
+
+    def progress(self, x: float, y: float) -> float:
+        return self.terms[0].progress(x, y)
+
+
+def _new_term(spec: Potential) -> _Term:
+    if isinstance(spec, LinePotential):
+        return _Line(spec)
+    if isinstance(spec, ArcPotential):
+        return _Arc(spec)
+    if isinstance(spec, PointPotential):
+        return _Point(spec)
+    if isinstance(spec, SumPotential):
+        return _Sum(spec)
+    raise TypeError(f"unknown potential {type(spec).__name__}")
+
+
+class _Terms:
+    """The terms of the specs seen, per spec object (the specs are frozen); the last two
+    looked up first (each tick the controller's and the leg sequencer's, which may differ).
+    And the wheels of the layout last evaluated with."""
+
+    def __init__(self) -> None:
+        self.last: _Term | None = None
+        self.before: _Term | None = None
+        self.table: dict[int, _Term] = {}
+        self.wheels: _Wheels | None = None
+
+    def wheels_of(self, layout: Layout) -> _Wheels:
+        w = self.wheels
+        if w is None or w.layout is not layout:
+            w = self.wheels = _Wheels(layout)
+        return w
+
+    def of(self, spec: Potential) -> _Term:
+        t = self.last
+        if t is not None and t.spec is spec:
+            return t
+        t = self.before
+        if t is not None and t.spec is spec:
+            return t
+        t = self.table.get(id(spec))
+        if t is None or t.spec is not spec:
+            if len(self.table) > 256:
+                self.table.clear()
+            t = self.table[id(spec)] = _new_term(spec)
+        self.before = self.last
+        self.last = t
+        return t
+
+
+_TERMS: Final = _Terms()
