@@ -133,6 +133,10 @@ class Command(NamedTuple):
 
 DEFAULT_KD = 8.0
 
+# C statics (compiled) for pbc_step's return, not look-ups in the module's namespace
+_COMMAND: Final = Command
+_STATE: Final = ControllerState
+
 
 class _Wheels:
     """The wheels' body positions (px_i, py_i) as unboxed vectors (compiled, indexing the
@@ -604,7 +608,7 @@ def pbc_step(
     # positionally, by the tuple's own constructor (in the fields' order): compiled, the
     # NamedTuples' keywords and interpreted __new__ cost more than the rest of this return
     cmd: Command = _TUPLE_NEW(
-        Command,
+        _COMMAND,
         (
             volts,  # volts
             pair,  # pair
@@ -616,7 +620,7 @@ def pbc_step(
             steer_err,  # steer_error
         ),
     )
-    nxt: ControllerState = _TUPLE_NEW(ControllerState, (kd, p_i, on, sigma, pair, branch))
+    nxt: ControllerState = _TUPLE_NEW(_STATE, (kd, p_i, on, sigma, pair, branch))
     return cmd, nxt
 
 
