@@ -280,7 +280,7 @@ def _round_half_even(q: float) -> float:
     if -0.5 <= q <= 0.5:
         return 0.0  # round(+-0.5) is 0
     f = float(math.floor(q))
-    r = q - f  # the fraction; exact for |q| >= 1, and on the right side of 1/2 below
+    r = q - f  # the fraction, exact: for |q| > 1/2 it is a multiple of q's last digit
     if r > 0.5 or (r == 0.5 and f % 2.0 == 1.0):
         return f + 1.0
     return f
