@@ -32,7 +32,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from protocol.vehicle import VehicleParams
-from vehicle_agent.model.kinematics import PAIR_12, Kin, geometry_of, kinematics
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    IcrConfig,
+    Kin,
+    Vec4,
+    geometry_of,
+    kinematics,
+)
 
 Array = NDArray[np.float64]
 GRAVITY: Final = 9.81
@@ -163,20 +170,21 @@ def motor_consts(params: VehicleParams, *, static_friction: bool) -> MotorConsts
 def plant_rates(
     theta: float,
     p1: float,
-    kin: Kin,
-    volts: Sequence[float],
+    kin: IcrConfig,
+    volts: Vec4,
     fx: float,
     fy: float,
     drag: float,
     mc: MotorConsts,
     direction: float,
-) -> tuple[float, float, float, float]:
+) -> Vec4:
     """(xdot, ydot, thetadot, p1dot) under voltages `volts` (4,), saturated at +-v_max.
 
     (5.6) with (5.10); (fx, fy) is a translational generalised force in N (the slope). The
     Coulomb terms (static friction while rolling, drag) act against `direction`, the sign of
     the motion over the integration segment (0: none), which the integrator holds fixed so
-    that each segment's right-hand side is smooth.
+    that each segment's right-hand side is smooth. `kin`: the configuration's kinematics
+    (`kinematics.config_of` makes one of a Kin).
     """
     sx, sy, st = kin.sigma
     ups = kin.upsilon
@@ -203,8 +211,8 @@ def plant_rates(
 
 def drive_at_rest(
     theta: float,
-    kin: Kin,
-    volts: Sequence[float],
+    kin: IcrConfig,
+    volts: Vec4,
     fx: float,
     fy: float,
     drag: float,
@@ -218,13 +226,17 @@ def drive_at_rest(
     ups = kin.upsilon
     c, s = math.cos(theta), math.sin(theta)
     vm = mc.v_max
-    xv = 0.0
-    xabs = 0.0
-    xs: tuple[float, ...] = kin.x  # boxed once (compiled, a fixed-length one re-boxes)
-    for i in range(4):  # indices, not zip(strict=True): compiled, that zip is slow
-        xi, v = xs[i], volts[i]
-        xv += xi * (vm if v > vm else (-vm if v < -vm else v))
-        xabs += abs(xi)
+    x0, x1, x2, x3 = kin.x
+    v0, v1, v2, v3 = volts
+    # the sums from 0.0, wheel by wheel
+    xv = (
+        0.0
+        + x0 * (vm if v0 > vm else (-vm if v0 < -vm else v0))
+        + x1 * (vm if v1 > vm else (-vm if v1 < -vm else v1))
+        + x2 * (vm if v2 > vm else (-vm if v2 < -vm else v2))
+        + x3 * (vm if v3 > vm else (-vm if v3 < -vm else v3))
+    )
+    xabs = 0.0 + abs(x0) + abs(x1) + abs(x2) + abs(x3)
     drive = ups * (mc.d1 * xv / mc.r_w + sx * (c * fx + s * fy) + sy * (-s * fx + c * fy))
     return drive, ups * (mc.tau_s0 * xabs / mc.r_w + drag * kin.sxy)
 

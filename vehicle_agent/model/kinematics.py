@@ -46,6 +46,7 @@ _PARALLEL_TOL: Final = 1e-12
 _ICR_AT_WHEEL_TOL: Final = 1e-9
 
 Vec3 = tuple[float, float, float]
+Vec4 = tuple[float, float, float, float]
 Array = NDArray[np.float64]
 
 
@@ -210,7 +211,7 @@ def kin_at(
 
 def nearest_mod_pi(angle: float, current: float) -> float:
     """The angle equal to `angle` modulo pi that lies nearest to `current`."""
-    return current + (angle - current) - math.pi * round((angle - current) / math.pi)
+    return current + (angle - current) - math.pi * round_half_even((angle - current) / math.pi)
 
 
 def _wheel_angle(sig: Vec3, i: int, current: float, g: Geometry) -> float:
@@ -237,47 +238,146 @@ def follow_icr(
 def icr_config(
     beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
 ) -> tuple[list[float], Kin]:
-    """`follow_icr` and `kin_from_sigma` in one pass (the simulator's hot path).
+    """`follow_icr` and `kin_from_sigma` in one pass (`icr_steer` as a list and a Kin)."""
+    cfg = icr_steer(
+        (beta[0], beta[1], beta[2], beta[3]),
+        pair,
+        beta[pair[0]],
+        beta[pair[1]],
+        g,
+        (0.0, 0.0, 0.0) if ref is None else (ref[0], ref[1], ref[2]),  # zero: flips nothing
+    )
+    return cfg.beta_list(), cfg.kin()
 
-    The followers' cosines and sines come from their velocity directions, not from trig.
+
+class IcrConfig:
+    """A steering configuration consistent with one ICR and its kinematics, in plain floats:
+    the four angles `beta` and the fields of `Kin` (the simulator's integration step builds a
+    few a tick: compiled, a native class keeps its floats unboxed, where a Kin boxes each)."""
+
+    def __init__(self, beta: Vec4, sigma: Vec3, upsilon: float, x: Vec4, sxy: float) -> None:
+        self.beta = beta
+        self.sigma = sigma
+        self.upsilon = upsilon
+        self.x = x
+        self.sxy = sxy
+
+    def angle(self, k: int) -> float:
+        """beta[k]."""
+        return _nth(self.beta, k)
+
+    def kin(self) -> Kin:
+        return new_kin(self.sigma, self.upsilon, self.x, self.sxy)
+
+    def beta_list(self) -> list[float]:
+        b = self.beta
+        return [b[0], b[1], b[2], b[3]]
+
+    def mean_kin(self, other: IcrConfig) -> IcrConfig:
+        """This configuration's angles with the mean of its and `other`'s kinematics."""
+        sa, sb, xa, xb = self.sigma, other.sigma, self.x, other.x
+        return IcrConfig(
+            self.beta,
+            (0.5 * (sa[0] + sb[0]), 0.5 * (sa[1] + sb[1]), 0.5 * (sa[2] + sb[2])),
+            0.5 * (self.upsilon + other.upsilon),
+            (
+                0.5 * (xa[0] + xb[0]),
+                0.5 * (xa[1] + xb[1]),
+                0.5 * (xa[2] + xb[2]),
+                0.5 * (xa[3] + xb[3]),
+            ),
+            0.5 * (self.sxy + other.sxy),
+        )
+
+
+def config_of(beta: Sequence[float], kin: Kin) -> IcrConfig:
+    """The IcrConfig of angles `beta` (4,) and their kinematics `kin`."""
+    sig, x = kin.sigma, kin.x
+    return IcrConfig(
+        (beta[0], beta[1], beta[2], beta[3]),
+        (sig[0], sig[1], sig[2]),
+        kin.upsilon,
+        (x[0], x[1], x[2], x[3]),
+        kin.sxy,
+    )
+
+
+def icr_steer(
+    beta: Vec4, pair: tuple[int, int], bi: float, bj: float, g: Geometry, ref: Vec3
+) -> IcrConfig:
+    """The wheels of `pair` steered to (bi, bj), the others to the ICR they define (from their
+    angles in `beta`), with the kinematics there (`ref`: Sigma's sign reference, (0, 0, 0) for
+    none). The simulator's hot path: the followers' cosines and sines come from their velocity
+    directions, not from trig; every quantity is a plain float.
     """
     i, j = pair
-    px: tuple[float, ...] = g.px  # boxed once, as in _pair_trig
-    py: tuple[float, ...] = g.py
-    (sx, sy, st), cond, ci, si, cj, sj = _pair_trig(beta, pair, g)
-    if cond < _PARALLEL_TOL:
+    px, py = g.px, g.py
+    ci, si = math.cos(bi), math.sin(bi)
+    cj, sj = math.cos(bj), math.sin(bj)
+    # the pair's raw twist direction and conditioning, exactly as `_pair_trig`
+    ai = _nth(px, i) * ci + _nth(py, i) * si
+    aj = _nth(px, j) * cj + _nth(py, j) * sj
+    sx, sy, st = cj * ai - aj * ci, sj * ai - aj * si, cj * si - sj * ci
+    n = math.sqrt(sx * sx + sy * sy + st * st)
+    if n / math.sqrt((1.0 + ai * ai) * (1.0 + aj * aj)) < _PARALLEL_TOL:
         sx, sy, st = ci, si, 0.0  # parallel pair on its singular set: the crab
     n = math.sqrt(sx * sx + sy * sy + st * st)
     sx, sy, st = sx / n, sy / n, st / n
-    if ref is not None and sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
+    if sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
         sx, sy, st = -sx, -sy, -st
-    out = [beta[0], beta[1], beta[2], beta[3]]
-    cs = [0.0, 0.0, 0.0, 0.0]
-    ss = [0.0, 0.0, 0.0, 0.0]
-    cs[i], ss[i], cs[j], ss[j] = ci, si, cj, sj
-    for k in range(4):
-        if k in (i, j):
-            continue
-        vx = sx - py[k] * st
-        vy = sy + px[k] * st
-        v2 = vx * vx + vy * vy
-        if v2 < _ICR_AT_WHEEL_TOL:
-            cs[k], ss[k] = math.cos(out[k]), math.sin(out[k])  # at the ICR: keep its angle
-            continue
-        a = math.atan2(vy, vx)
-        turns = round((out[k] - a) / math.pi)
-        out[k] = a + math.pi * turns
-        v = math.sqrt(v2)
-        sgn = -1.0 if turns % 2 else 1.0
-        cs[k], ss[k] = sgn * vx / v, sgn * vy / v
-    x0 = cs[0] * sx + ss[0] * sy + (px[0] * ss[0] - py[0] * cs[0]) * st
-    x1 = cs[1] * sx + ss[1] * sy + (px[1] * ss[1] - py[1] * cs[1]) * st
-    x2 = cs[2] * sx + ss[2] * sy + (px[2] * ss[2] - py[2] * cs[2]) * st
-    x3 = cs[3] * sx + ss[3] * sy + (px[3] * ss[3] - py[3] * cs[3]) * st
+    # each wheel's (angle, cos, sin): the pair's own, the followers' on the ICR
+    wi, wj = (bi, ci, si), (bj, cj, sj)
+    w0 = wi if i == 0 else wj if j == 0 else _follow(beta[0], px[0], py[0], sx, sy, st)
+    w1 = wi if i == 1 else wj if j == 1 else _follow(beta[1], px[1], py[1], sx, sy, st)
+    w2 = wi if i == 2 else wj if j == 2 else _follow(beta[2], px[2], py[2], sx, sy, st)
+    w3 = wi if i == 3 else wj if j == 3 else _follow(beta[3], px[3], py[3], sx, sy, st)
+    x0 = w0[1] * sx + w0[2] * sy + (px[0] * w0[2] - py[0] * w0[1]) * st
+    x1 = w1[1] * sx + w1[2] * sy + (px[1] * w1[2] - py[1] * w1[1]) * st
+    x2 = w2[1] * sx + w2[2] * sy + (px[2] * w2[2] - py[2] * w2[1]) * st
+    x3 = w3[1] * sx + w3[2] * sy + (px[3] * w3[2] - py[3] * w3[1]) * st
     xx = x0 * x0 + x1 * x1 + x2 * x2 + x3 * x3
     sms = g.m * (sx * sx + sy * sy) + 2.0 * st * (g.m13 * sx + g.m23 * sy) + g.m33 * st * st
     ups = 1.0 / math.sqrt(sms + g.jr2 * xx)
-    return out, new_kin((sx, sy, st), ups, (x0, x1, x2, x3), math.sqrt(sx * sx + sy * sy))
+    return IcrConfig(
+        (w0[0], w1[0], w2[0], w3[0]),
+        (sx, sy, st),
+        ups,
+        (x0, x1, x2, x3),
+        math.sqrt(sx * sx + sy * sy),
+    )
+
+
+def _nth(t: Vec4, k: int) -> float:
+    """`t[k]` (compiled, indexing a fixed-length tuple by a variable boxes it)."""
+    return t[0] if k == 0 else t[1] if k == 1 else t[2] if k == 2 else t[3]
+
+
+def _follow(
+    current: float, pxk: float, pyk: float, sx: float, sy: float, st: float
+) -> tuple[float, float, float]:
+    """A wheel at (pxk, pyk) steered to the ICR of the unit twist (sx, sy, st): its angle
+    modulo pi nearest to `current`, and that angle's cosine and sine."""
+    vx = sx - pyk * st
+    vy = sy + pxk * st
+    v2 = vx * vx + vy * vy
+    if v2 < _ICR_AT_WHEEL_TOL:
+        return current, math.cos(current), math.sin(current)  # at the ICR: keep its angle
+    a = math.atan2(vy, vx)
+    turns = round_half_even((current - a) / math.pi)
+    v = math.sqrt(v2)
+    sgn = -1.0 if turns % 2 else 1.0
+    return a + math.pi * turns, sgn * vx / v, sgn * vy / v
+
+
+def round_half_even(q: float) -> int:
+    """`round(q)`, ties to even, without the boxed call (compiled, `round` is a Python call
+    and `math.floor` a native one). q - floor(q) is exact, so the comparisons decide as
+    round's own."""
+    f = math.floor(q)
+    d = q - f
+    if d > 0.5 or (d == 0.5 and f % 2 == 1):
+        return f + 1
+    return f
 
 
 def choose_pair(

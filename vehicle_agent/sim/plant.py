@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Final
 
 from protocol.vehicle import VehicleParams
@@ -21,10 +21,14 @@ from vehicle_agent.model.dynamics import MotorConsts, drive_at_rest, motor_const
 from vehicle_agent.model.kinematics import (
     PAIR_12,
     Geometry,
+    IcrConfig,
     Kin,
+    Vec3,
+    Vec4,
+    config_of,
     geometry_of,
     icr_config,
-    new_kin,
+    icr_steer,
 )
 
 MasterPath = Callable[[float], tuple[float, float]]
@@ -37,38 +41,46 @@ _MAX_EVENTS: Final = 6
 _SMALL_STEER: Final = 2e-3  # [rad] of master-wheel motion in one step
 
 
-def _mean_kin(a: Kin, b: Kin) -> Kin:
-    sa, sb, xa, xb = a.sigma, b.sigma, a.x, b.x
-    return new_kin(
-        (0.5 * (sa[0] + sb[0]), 0.5 * (sa[1] + sb[1]), 0.5 * (sa[2] + sb[2])),
-        0.5 * (a.upsilon + b.upsilon),
-        (
-            0.5 * (xa[0] + xb[0]),
-            0.5 * (xa[1] + xb[1]),
-            0.5 * (xa[2] + xb[2]),
-            0.5 * (xa[3] + xb[3]),
-        ),
-        0.5 * (a.sxy + b.sxy),
-    )
-
-
-@dataclass
+# init=False: the dataclass's generated __init__ is interpreted Python, a keyword call when
+# compiled; this one is native (the plant builds a state a tick)
+@dataclass(init=False)
 class PlantState:
     """True state of the simulated vehicle.
 
     beta: the four steering angles (always ICR-consistent); pair: the two wheels whose angles
     define the ICR; sigma: the unit twist direction, the sign reference that keeps p1
-    continuous; phi: integrated wheel angles (for tachometer/encoder simulation).
+    continuous (once settled, kin's); phi: integrated wheel angles (for tachometer/encoder
+    simulation).
     """
 
-    x: float = 0.0
-    y: float = 0.0
-    theta: float = 0.0
-    p1: float = 0.0
-    beta: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0, 0.0])
-    pair: tuple[int, int] = PAIR_12
-    sigma: tuple[float, float, float] = (1.0, 0.0, 0.0)
-    kin: Kin | None = None
+    x: float
+    y: float
+    theta: float
+    p1: float
+    beta: list[float]
+    pair: tuple[int, int]
+    sigma: Vec3
+    kin: Kin | None
+
+    def __init__(
+        self,
+        x: float = 0.0,
+        y: float = 0.0,
+        theta: float = 0.0,
+        p1: float = 0.0,
+        beta: list[float] | None = None,
+        pair: tuple[int, int] = PAIR_12,
+        sigma: Vec3 = (1.0, 0.0, 0.0),
+        kin: Kin | None = None,
+    ) -> None:
+        self.x = x
+        self.y = y
+        self.theta = theta
+        self.p1 = p1
+        self.beta = [0.0, 0.0, 0.0, 0.0] if beta is None else beta
+        self.pair = pair
+        self.sigma = sigma
+        self.kin = kin
 
     def copy(self) -> PlantState:
         return PlantState(
@@ -85,14 +97,83 @@ class Loads:
     drag: float = 0.0
 
 
-class _Config:
-    """The steering configuration at a point of a plant step (a plain class: compiled, a
-    native one, built without the NamedTuple's interpreted constructor; internal)."""
+class SteerPath:
+    """The pair's master-wheel angles over a plant step, t in [0, h]: a `MasterPath` (call
+    it), whose `at` the plant calls directly (compiled, a native method on plain floats, where
+    a closure is a generic call on boxed ones)."""
 
-    def __init__(self, beta: list[float], sigma: tuple[float, float, float], kin: Kin) -> None:
-        self.beta = beta
-        self.sigma = sigma
-        self.kin = kin
+    def at(self, t: float) -> tuple[float, float]:
+        raise NotImplementedError
+
+    def __call__(self, t: float) -> tuple[float, float]:
+        return self.at(t)
+
+
+class MotorPath(SteerPath):
+    """Two steering motors tracking `refs` from `b0` (`steer_motor`), `time_scale` slowing
+    both."""
+
+    def __init__(
+        self,
+        b0: tuple[float, float],
+        refs: tuple[float, float],
+        gain: float,
+        rate: float,
+        time_scale: float = 1.0,
+    ) -> None:
+        self.b0 = b0
+        self.refs = refs
+        self.gain = gain
+        self.rate = rate
+        self.time_scale = time_scale
+        # the last angles asked for (the step's end is asked for more than once)
+        self._last_t = math.nan
+        self._last = (0.0, 0.0)
+
+    def at(self, t: float) -> tuple[float, float]:
+        if t == self._last_t:
+            return self._last
+        ts = t * self.time_scale
+        b0, refs = self.b0, self.refs
+        a = steer_motor(b0[0], refs[0], ts, self.gain, self.rate)
+        b = steer_motor(b0[1], refs[1], ts, self.gain, self.rate)
+        self._last_t, self._last = t, (a, b)
+        return (a, b)
+
+
+class LinearPath(SteerPath):
+    """Master-wheel angles imposed linearly in time from b0 (t=0) to b1 (t=h)."""
+
+    def __init__(self, b0: tuple[float, float], b1: tuple[float, float], h: float) -> None:
+        self.b0 = b0
+        self.b1 = b1
+        self.h = h
+
+    def at(self, t: float) -> tuple[float, float]:
+        b0, b1 = self.b0, self.b1
+        f = t / self.h
+        return (b0[0] + f * (b1[0] - b0[0]), b0[1] + f * (b1[1] - b0[1]))
+
+
+class _Shifted(SteerPath):
+    """`path` from time `t0` on."""
+
+    def __init__(self, path: SteerPath, t0: float) -> None:
+        self.path = path
+        self.t0 = t0
+
+    def at(self, t: float) -> tuple[float, float]:
+        return self.path.at(self.t0 + t)
+
+
+class _Called(SteerPath):
+    """Any other MasterPath, called."""
+
+    def __init__(self, path: MasterPath) -> None:
+        self.path = path
+
+    def at(self, t: float) -> tuple[float, float]:
+        return self.path(t)
 
 
 class Plant:
@@ -120,13 +201,17 @@ class Plant:
         """`beta` (4,) with the wheels outside `pair` steered to the ICR that pair defines."""
         return icr_config(beta, pair, self.geom, ref)[0]
 
+    def steer(
+        self, beta: Vec4, ref: Vec3, pair: tuple[int, int], masters: tuple[float, float]
+    ) -> IcrConfig:
+        """`beta` with the pair at `masters` and the others on their ICR (`ref`: Sigma's sign
+        reference)."""
+        return icr_steer(beta, pair, masters[0], masters[1], self.geom, ref)
+
     def _config(
-        self, masters: tuple[float, float], prev: _Config, pair: tuple[int, int]
-    ) -> _Config:
-        beta = list(prev.beta)
-        beta[pair[0]], beta[pair[1]] = masters
-        beta, kin = icr_config(beta, pair, self.geom, prev.sigma)
-        return _Config(beta, kin.sigma, kin)
+        self, masters: tuple[float, float], prev: IcrConfig, pair: tuple[int, int]
+    ) -> IcrConfig:
+        return icr_steer(prev.beta, pair, masters[0], masters[1], self.geom, prev.sigma)
 
     def advance(
         self,
@@ -140,8 +225,9 @@ class Plant:
         if state.kin is None:
             self.settle(state)
         assert state.kin is not None
-        v = [float(u) for u in volts]
-        cfg = _Config(list(state.beta), state.sigma, state.kin)
+        path = masters if isinstance(masters, SteerPath) else _Called(masters)
+        v = (float(volts[0]), float(volts[1]), float(volts[2]), float(volts[3]))
+        cfg = config_of(state.beta, state.kin)
         y = (state.x, state.y, state.theta, state.p1)
         t = 0.0
         pair = state.pair
@@ -153,11 +239,11 @@ class Plant:
             direction = 0.0
             if coulomb_on:
                 if y[3] == 0.0:
-                    drive, brk = drive_at_rest(y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc)
+                    drive, brk = drive_at_rest(y[2], cfg, v, loads.fx, loads.fy, loads.drag, mc)
                     if abs(drive) <= brk:
-                        end = self._config(masters(h), cfg, pair)
+                        end = self._config(path.at(h), cfg, pair)
                         drive1, brk1 = drive_at_rest(
-                            y[2], end.kin, v, loads.fx, loads.fy, loads.drag, mc
+                            y[2], end, v, loads.fx, loads.fy, loads.drag, mc
                         )
                         if abs(drive1) <= brk1:
                             cfg, t = (
@@ -167,14 +253,12 @@ class Plant:
                             break
                         m0, m1 = abs(drive) - brk, abs(drive1) - brk1
                         tb = t + (h - t) * m0 / (m0 - m1)
-                        cfg, t = self._config(masters(tb), cfg, pair), tb
-                        drive, _ = drive_at_rest(
-                            y[2], cfg.kin, v, loads.fx, loads.fy, loads.drag, mc
-                        )
+                        cfg, t = self._config(path.at(tb), cfg, pair), tb
+                        drive, _ = drive_at_rest(y[2], cfg, v, loads.fx, loads.fy, loads.drag, mc)
                     direction = 1.0 if drive > 0.0 else -1.0
                 else:
                     direction = 1.0 if y[3] > 0.0 else -1.0
-            y1, end = self._segment(y, cfg, t, h, v, loads, masters, pair, direction)
+            y1, end = self._segment(y, cfg, t, h, v, loads, path, pair, direction)
             if direction != 0.0 and y1[3] * direction <= 0.0:
                 # Friction brought p1 to zero inside the segment: find the instant (secant on
                 # re-integrated segments) and stop there.
@@ -182,7 +266,7 @@ class Plant:
                 yc, cc = y1, end
                 for _ in range(4):
                     tc = lo + (hi - lo) * plo / (plo - phi) if plo != phi else hi
-                    yc, cc = self._segment(y, cfg, t, tc, v, loads, masters, pair, direction)
+                    yc, cc = self._segment(y, cfg, t, tc, v, loads, path, pair, direction)
                     if abs(yc[3]) <= 1e-12 * (1.0 + abs(y[3])):
                         break
                     if yc[3] * direction > 0.0:
@@ -193,42 +277,42 @@ class Plant:
                 continue
             y, cfg, t = y1, end, h
         if t < h:  # event budget used up: finish the step as one segment
-            y, cfg = self._segment(y, cfg, t, h, v, loads, masters, pair, 0.0)
-        return PlantState(y[0], y[1], y[2], y[3], cfg.beta, pair, cfg.sigma, cfg.kin)
+            y, cfg = self._segment(y, cfg, t, h, v, loads, path, pair, 0.0)
+        kin = cfg.kin()
+        return PlantState(y[0], y[1], y[2], y[3], cfg.beta_list(), pair, kin.sigma, kin)
 
     def _segment(
         self,
-        y: tuple[float, float, float, float],
-        cfg: _Config,
+        y: Vec4,
+        cfg: IcrConfig,
         t0: float,
         t1: float,
-        v: list[float],
+        v: Vec4,
         loads: Loads,
-        masters: MasterPath,
+        path: SteerPath,
         pair: tuple[int, int],
         direction: float,
-    ) -> tuple[tuple[float, float, float, float], _Config]:
+    ) -> tuple[Vec4, IcrConfig]:
         """One classical RK4 step from t0 to t1, the steering evaluated at the stage times."""
         h = t1 - t0
         if h <= 0.0:
             return y, cfg
-        m1 = masters(t1)
-        b0, b1 = cfg.beta[pair[0]], cfg.beta[pair[1]]
-        if abs(m1[0] - b0) + abs(m1[1] - b1) < _SMALL_STEER:
+        m1 = path.at(t1)
+        if abs(m1[0] - cfg.angle(pair[0])) + abs(m1[1] - cfg.angle(pair[1])) < _SMALL_STEER:
             # The wheels barely turn in this step: the mid-step kinematics are the mean of the
             # ends to O(dbeta^2), about 1e-6 relative here.
             end = self._config(m1, cfg, pair)
-            mid = _Config(cfg.beta, cfg.sigma, _mean_kin(cfg.kin, end.kin))
+            mid = cfg.mean_kin(end)
         else:
-            mid = self._config(masters(0.5 * (t0 + t1)), cfg, pair)
+            mid = self._config(path.at(0.5 * (t0 + t1)), cfg, pair)
             end = self._config(m1, mid, pair)
         mc, fx, fy, dr = self.mc, loads.fx, loads.fy, loads.drag
         x0, y0, th0, p0 = y
-        a = plant_rates(th0, p0, cfg.kin, v, fx, fy, dr, mc, direction)
+        a = plant_rates(th0, p0, cfg, v, fx, fy, dr, mc, direction)
         hh = 0.5 * h
-        b = plant_rates(th0 + hh * a[2], p0 + hh * a[3], mid.kin, v, fx, fy, dr, mc, direction)
-        c = plant_rates(th0 + hh * b[2], p0 + hh * b[3], mid.kin, v, fx, fy, dr, mc, direction)
-        d = plant_rates(th0 + h * c[2], p0 + h * c[3], end.kin, v, fx, fy, dr, mc, direction)
+        b = plant_rates(th0 + hh * a[2], p0 + hh * a[3], mid, v, fx, fy, dr, mc, direction)
+        c = plant_rates(th0 + hh * b[2], p0 + hh * b[3], mid, v, fx, fy, dr, mc, direction)
+        d = plant_rates(th0 + h * c[2], p0 + h * c[3], end, v, fx, fy, dr, mc, direction)
         h6 = h / 6.0
         return (
             x0 + h6 * (a[0] + 2.0 * b[0] + 2.0 * c[0] + d[0]),
@@ -263,28 +347,34 @@ def motor_masters(
     time_scale: float = 1.0,
 ) -> MasterPath:
     """Master-wheel trajectories of two steering motors tracking `refs` from `b0`."""
-    last: list[float] = [math.nan, 0.0, 0.0]  # the step's end is asked for more than once
-
-    def at(t: float) -> tuple[float, float]:
-        if t == last[0]:
-            return (last[1], last[2])
-        ts = t * time_scale
-        a = steer_motor(b0[0], refs[0], ts, gain, rate)
-        b = steer_motor(b0[1], refs[1], ts, gain, rate)
-        last[0], last[1], last[2] = t, a, b
-        return (a, b)
-
-    return at
+    return MotorPath(b0, refs, gain, rate, time_scale)
 
 
 def linear_masters(b0: tuple[float, float], b1: tuple[float, float], h: float) -> MasterPath:
     """Master-wheel angles imposed linearly in time from b0 (t=0) to b1 (t=h)."""
+    return LinearPath(b0, b1, h)
 
-    def at(t: float) -> tuple[float, float]:
-        f = t / h
-        return (b0[0] + f * (b1[0] - b0[0]), b0[1] + f * (b1[1] - b0[1]))
 
-    return at
+def _time_scale(
+    plant: Plant, state: PlantState, pair: tuple[int, int], m1: tuple[float, float], dt: float
+) -> float:
+    """1.0, or the factor that slows the pair's motors as a whole if a following wheel would
+    have to turn faster than the steering rate limit while the pair goes to `m1` in `dt`."""
+    beta = state.beta
+    limit = plant.steer_rate * dt
+    b0, b1 = beta[pair[0]], beta[pair[1]]
+    if abs(m1[0] - b0) + abs(m1[1] - b1) < 0.05 * limit:
+        return 1.0  # the wheels barely move: the followers cannot outrun the limit
+    now = (beta[0], beta[1], beta[2], beta[3])
+    end = plant.steer(now, state.sigma, pair, m1)
+    worst = math.nan  # max() over the followers, in their order
+    first = True
+    for k in range(4):
+        if k != pair[0] and k != pair[1]:
+            turn = abs(end.angle(k) - beta[k])
+            if first or turn > worst:
+                worst, first = turn, False
+    return limit / worst if worst > limit * 1.001 else 1.0
 
 
 def steering_path(
@@ -300,17 +390,19 @@ def steering_path(
     gain, rate = plant.steer_gain, plant.steer_rate
     b0 = (state.beta[pair[0]], state.beta[pair[1]])
     path = masters(b0, refs, gain, rate)
-    limit = rate * dt
-    m1 = path(dt)
-    if abs(m1[0] - b0[0]) + abs(m1[1] - b0[1]) < 0.05 * limit:
-        return path  # the wheels barely move: the followers cannot outrun the limit
-    end = list(state.beta)
-    end[pair[0]], end[pair[1]] = m1
-    end = plant.icr(end, pair, state.sigma)
-    worst = max(abs(end[i] - state.beta[i]) for i in range(4) if i not in pair)
-    if worst > limit * 1.001:
-        return masters(b0, refs, gain, rate, time_scale=limit / worst)
-    return path
+    scale = _time_scale(plant, state, pair, path(dt), dt)
+    return path if scale == 1.0 else masters(b0, refs, gain, rate, time_scale=scale)
+
+
+def _motor_path(
+    plant: Plant, state: PlantState, pair: tuple[int, int], refs: tuple[float, float], dt: float
+) -> MotorPath:
+    """`steering_path` of the motors (`motor_masters`), built and called natively."""
+    gain, rate = plant.steer_gain, plant.steer_rate
+    b0 = (state.beta[pair[0]], state.beta[pair[1]])
+    path = MotorPath(b0, refs, gain, rate)
+    scale = _time_scale(plant, state, pair, path.at(dt), dt)
+    return path if scale == 1.0 else MotorPath(b0, refs, gain, rate, scale)
 
 
 def advance_held(
@@ -328,19 +420,10 @@ def advance_held(
     if pair != state.pair:
         state = state.copy()
         state.pair = pair
-    path = steering_path(plant, state, pair, refs, dt)
+    path = _motor_path(plant, state, pair, refs, dt)
     if substeps == 1:
         return plant.advance(state, dt, volts, loads, path)
     h = dt / substeps
     for j in range(substeps):
-        state = plant.advance(state, h, volts, loads, _from(path, j * h))
+        state = plant.advance(state, h, volts, loads, _Shifted(path, j * h))
     return state
-
-
-def _from(path: MasterPath, t0: float) -> MasterPath:
-    """`path` from time `t0` on."""
-
-    def at(t: float) -> tuple[float, float]:
-        return path(t0 + t)
-
-    return at
