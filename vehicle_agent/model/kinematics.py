@@ -44,6 +44,10 @@ SWITCH_BELOW: Final = 0.35
 SWITCH_MARGIN: Final = 0.15
 _PARALLEL_TOL: Final = 1e-12
 _ICR_AT_WHEEL_TOL: Final = 1e-9
+# Compiled, these are Python calls (mypyc has no native atan2, and a tuple subclass is built
+# by tuple's own __new__): held once, each call skips a look-up
+_ATAN2: Final = math.atan2
+_TUPLE_NEW: Final = tuple.__new__
 
 Vec3 = tuple[float, float, float]
 Vec4 = tuple[float, float, float, float]
@@ -130,7 +134,7 @@ def new_kin(sigma: Vec3, upsilon: float, x: tuple[float, float, float, float], s
     """`Kin(sigma, upsilon, x, sxy)`, built by the tuple's own constructor: the same object,
     without the NamedTuple's interpreted `__new__` (compiled, that call is most of its cost;
     the hot path builds three a tick)."""
-    return tuple.__new__(Kin, (sigma, upsilon, x, sxy))
+    return _TUPLE_NEW(Kin, (sigma, upsilon, x, sxy))
 
 
 def _c1_row(b: float, i: int, g: Geometry) -> Vec3:
@@ -362,7 +366,7 @@ def _follow(
     v2 = vx * vx + vy * vy
     if v2 < _ICR_AT_WHEEL_TOL:
         return current, math.cos(current), math.sin(current)  # at the ICR: keep its angle
-    a = math.atan2(vy, vx)
+    a = _ATAN2(vy, vx)
     turns = round_half_even((current - a) / math.pi)
     v = math.sqrt(v2)
     sgn = -1.0 if turns % 2 else 1.0

@@ -186,6 +186,10 @@ class Plant:
         # plain floats for `steering_path`, every tick (a pydantic attribute is a look-up)
         self.steer_gain: float = params.steer_gain
         self.steer_rate: float = params.steer_rate_max
+        # the configuration of the last state `advance` returned and that state's kin: the
+        # next step usually starts there (reused, not read back from the state's boxed floats)
+        self._last_cfg: IcrConfig | None = None
+        self._last_kin: Kin | None = None
 
     def settle(self, state: PlantState) -> PlantState:
         """Make `state` consistent: wheels outside the pair on the ICR, Sigma and kin cached."""
@@ -227,7 +231,7 @@ class Plant:
         assert state.kin is not None
         path = masters if isinstance(masters, SteerPath) else _Called(masters)
         v = (float(volts[0]), float(volts[1]), float(volts[2]), float(volts[3]))
-        cfg = config_of(state.beta, state.kin)
+        cfg = self._start(state, state.kin)
         y = (state.x, state.y, state.theta, state.p1)
         t = 0.0
         pair = state.pair
@@ -279,7 +283,17 @@ class Plant:
         if t < h:  # event budget used up: finish the step as one segment
             y, cfg = self._segment(y, cfg, t, h, v, loads, path, pair, 0.0)
         kin = cfg.kin()
+        self._last_cfg, self._last_kin = cfg, kin
         return PlantState(y[0], y[1], y[2], y[3], cfg.beta_list(), pair, kin.sigma, kin)
+
+    def _start(self, state: PlantState, kin: Kin) -> IcrConfig:
+        """The configuration `state` is at (`kin`: its kin)."""
+        last, b = self._last_cfg, state.beta
+        if last is not None and kin is self._last_kin and len(b) == 4:
+            lb = last.beta
+            if b[0] == lb[0] and b[1] == lb[1] and b[2] == lb[2] and b[3] == lb[3]:
+                return last  # the state this plant returned last
+        return config_of(b, kin)
 
     def _segment(
         self,
