@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from protocol import VehicleParams
 from protocol.vehicle import WheelMount
+from vehicle_agent import accel
 from vehicle_agent.model import (
     PAIR_12,
     PAIR_14,
@@ -163,3 +164,28 @@ def test_steering_for_a_twist_realises_it(vx, vy, w, now):
         np.abs(np.remainder(beta - np.array(now) + math.pi / 2, math.pi) - math.pi / 2)
         <= math.pi / 2 + 1e-12
     )
+
+
+# the pure module, and the compiled one when built
+KIN_MODULES = [accel.load("kinematics", accelerated=False), accel.load("kinematics")]
+
+
+@pytest.mark.parametrize("k", KIN_MODULES, ids=lambda m: m.__name__)
+@given(st.floats(-1e6, 1e6) | st.integers(-100, 100).map(lambda n: n / 2))
+def test_round_half_even_is_round(k, q):
+    """The native replacement of `round` gives its integer, ties to even included."""
+    assert k.round_half_even(q) == round(q)
+
+
+@pytest.mark.parametrize("k", KIN_MODULES, ids=lambda m: m.__name__)
+@given(st.lists(st.floats(-7, 7), min_size=4, max_size=4), ang, ang)
+def test_icr_steer_is_icr_config_of_the_moved_pair(k, beta, bi, bj):
+    """The plant's unboxed configuration: the same angles and kinematics as icr_config."""
+    g = k.geometry_of(P)
+    for pair in (PAIR_12, PAIR_14):
+        moved = list(beta)
+        moved[pair[0]], moved[pair[1]] = bi, bj
+        ref = (0.3, -0.2, 0.5)
+        cfg = k.icr_steer(tuple(beta), pair, bi, bj, g, ref)
+        out, kin = k.icr_config(moved, pair, g, ref)
+        assert cfg.beta_list() == out and cfg.kin() == kin
