@@ -247,21 +247,6 @@ def test_radar_against_the_tachometers_flags_wheel_slip_and_keeps_dead_reckoning
     assert with_radar < without / 4
 
 
-@settings(max_examples=400, deadline=None)
-@given(
-    v=st.one_of(
-        st.floats(-1e17, 1e17, allow_nan=False),
-        st.integers(-4000, 4000).map(lambda k: k * 0.5),  # the ties
-        st.integers(-400, 400).map(lambda k: (k + 0.5) * math.radians(0.1)),
-    ),
-    q=st.sampled_from([math.radians(0.1), 0.5, 1.0, 1e-3, 7.0]),
-)
-def test_the_encoders_quantise_as_round_does(v, q):
-    """The steering encoders' native rounding is Python's `round` (ties to even)."""
-    for mod in _suites():
-        assert mod._quantised(v, q) == round(v / q) * q
-
-
 @settings(max_examples=100, deadline=None)
 @given(
     dts=st.lists(st.floats(0.0, 0.05), min_size=1, max_size=300),

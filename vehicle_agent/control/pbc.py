@@ -57,6 +57,7 @@ from vehicle_agent.model.kinematics import (
     choose_pair,
     geometry_of,
     kin_at,
+    nearest_mod_pi,
 )
 
 Vec3 = tuple[float, float, float]
@@ -268,24 +269,6 @@ def _volt(tau: float, phidot: float, d2: float, vmax: float, d1: float) -> float
     return vmax if v > vmax else (-vmax if v < -vmax else v)
 
 
-def _nearest_mod_pi(angle: float, current: float) -> float:
-    """kinematics.nearest_mod_pi, the same operations, with round() done in floats (compiled,
-    the builtin round is a boxed Python call of a thousand instructions)."""
-    d = angle - current
-    return current + d - math.pi * _round_half_even(d / math.pi)
-
-
-def _round_half_even(q: float) -> float:
-    """float(round(q)): the nearest integer, ties to even."""
-    if -0.5 <= q <= 0.5:
-        return 0.0  # round(+-0.5) is 0
-    f = float(math.floor(q))
-    r = q - f  # the fraction, exact: for |q| > 1/2 it is a multiple of q's last digit
-    if r > 0.5 or (r == 0.5 and f % 2.0 == 1.0):
-        return f + 1.0
-    return f
-
-
 def steering_references(
     grad: Sequence[float], theta: float, beta_now: Sequence[float], params: VehicleParams
 ) -> Vec4:
@@ -341,7 +324,7 @@ def _reference(
     vy = gy + ey * gt
     if vx * vx + vy * vy < _GRAD_EPS:
         return b
-    return _nearest_mod_pi(_ATAN2(vy, vx) - theta, b)
+    return nearest_mod_pi(_ATAN2(vy, vx) - theta, b)
 
 
 def _config_angles(
@@ -365,7 +348,7 @@ def _config_angles(
 def _wheel_angle(sx: float, sy: float, st: float, px: float, py: float, b: float) -> float:
     vx = sx - py * st
     vy = sy + px * st
-    return b if vx * vx + vy * vy < _AT_ICR else _nearest_mod_pi(_ATAN2(vy, vx), b)
+    return b if vx * vx + vy * vy < _AT_ICR else nearest_mod_pi(_ATAN2(vy, vx), b)
 
 
 def feasible_references(

@@ -15,6 +15,7 @@ from librt.vecs import vec
 
 from protocol.vehicle import VehicleParams
 from vehicle_agent.estimation.readings import GnssHeading, GpsFix, Readings
+from vehicle_agent.model.kinematics import round_half_even
 from vehicle_agent.sim.plant import PlantState
 from vehicle_agent.sim.sensor_config import DEG, SensorConfig
 
@@ -42,19 +43,6 @@ class Noise:
             i = 0
         self._i = i + 1
         return self._buf[i]
-
-
-def _quantised(v: float, q: float) -> float:
-    """`round(v / q) * q`, ties to even as `round`'s, in floats: compiled, `round` is a boxed
-    Python call. x - floor(x) is exact wherever the tie test needs it (|x| < 2^52)."""
-    x = v / q
-    if not abs(x) < 4503599627370496.0:  # 2^52: x is whole (or not finite: round's error)
-        return round(x) * q
-    f = float(math.floor(x))
-    d = x - f
-    if d > 0.5 or (d == 0.5 and f * 0.5 != float(math.floor(f * 0.5))):
-        f += 1.0
-    return f * q
 
 
 class _History:
@@ -253,7 +241,12 @@ class SensorSuite:
             gyro = omega + self.gyro_bias + self._gyro_sigma * n.draw()
         q = self._q
         beta = (
-            (_quantised(b[0], q), _quantised(b[1], q), _quantised(b[2], q), _quantised(b[3], q))
+            (
+                round_half_even(b[0] / q) * q,
+                round_half_even(b[1] / q) * q,
+                round_half_even(b[2] / q) * q,
+                round_half_even(b[3] / q) * q,
+            )
             if q > 0
             else (b[0], b[1], b[2], b[3])
         )
