@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 import serial
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from bench.cases import circle
@@ -56,6 +56,8 @@ utc0 = st.floats(0.0, DAY_S)  # the time of day at the platform's zero: crosses 
 
 
 @given(utc0, fix_at, latency)
+# a fix arriving on the edge itself, which the edge's stamp reads 1e-16 s after the arrival
+@example(1 / 3, 1 / 3, 1 / 3)
 def test_the_pps_edge_puts_the_fix_at_its_own_time(u0: float, t_fix: float, lat: float) -> None:
     clock = Clock(u0)
     rc = ReceiverClock(clock=clock, utc_now=None, pps=Pps(clock))

@@ -26,6 +26,9 @@ from typing import Protocol
 
 DAY_S = 86400.0
 _STAMP_S = 0.01  # NMEA gives the time of day in hundredths of a second
+# an edge this little after a fix's arrival came with it: the two stamps differ by the clocks'
+# rounding (an edge and an arrival on the same instant read 1e-16 s apart)
+_EDGE_SLACK_S = 1e-6
 
 
 def seconds_of_day(stamp: dt.time) -> float:
@@ -127,7 +130,7 @@ class ReceiverClock:
 
     def _from_pps(self, utc_s: float, arrival: float) -> float | None:
         edge = self.pps.edge() if self.pps is not None else None
-        if edge is None or not 0.0 <= arrival - edge < 1.0 + self.max_age_s:
+        if edge is None or not -_EDGE_SLACK_S <= arrival - edge < 1.0 + self.max_age_s:
             return None
         # the edge's whole second: the fix's time less its age since the edge, rounded (the
         # latency is well under half a second)
