@@ -9,6 +9,7 @@ import pytest
 from planner.field import local_polygon
 from planner.mission import Plan, plan_mission
 from protocol.geometry import Pose2D
+from protocol.mission import MissionLeg
 from protocol.plan import CropSpec, SamplingSpec
 from protocol.vehicle import VehicleParams
 from vehicle_agent.platforms.sim import SimPlatform, world_for
@@ -59,11 +60,21 @@ def test_legs_fed_one_by_one_all_complete_and_photos_are_taken_at_rest() -> None
     assert len(p.sim.records) == len(legs)
 
 
-def _platform(plan: Plan) -> SimPlatform:
+def _platform(
+    plan: Plan,
+    legs: list[MissionLeg] | None = None,
+    *,
+    theta: float = 0.0,
+    accelerated: bool = True,
+) -> SimPlatform:
+    """A simulated vehicle at the plan's start facing `theta`, on the rows of `legs` (default
+    the mission's)."""
+    legs = plan.mission.legs if legs is None else legs
     return SimPlatform(
-        plan.mission.legs[0],
-        start=Pose2D(x=plan.start[0], y=plan.start[1], theta=0.0),
-        world=world_for(plan.mission.legs, row_spacing=0.5, track=VehicleParams().track),
+        legs[0],
+        start=Pose2D(x=plan.start[0], y=plan.start[1], theta=theta),
+        world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
+        accelerated=accelerated,
     )
 
 
@@ -100,12 +111,7 @@ def test_ticking_a_leg_to_its_end_is_the_same_with_a_tick_listener_or_without(
     legs = plan.mission.legs[:4]
     runs = []
     for listen in (False, True):
-        p = SimPlatform(
-            legs[0],
-            start=Pose2D(x=plan.start[0], y=plan.start[1], theta=plan.layout.frame.heading),
-            world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
-            accelerated=accelerated,
-        )
+        p = _platform(plan, legs, theta=plan.layout.frame.heading, accelerated=accelerated)
         ticks: list[float] = []
         if listen:
             p.on_tick(ticks.append)
@@ -123,12 +129,7 @@ def test_ticking_a_leg_to_its_end_is_the_same_with_a_tick_listener_or_without(
     assert all(r[3] > 0.0 for r in runs[0])
     # a budget too short for the next leg; then a vehicle stopped by its brakes stands
     for listen in (False, True):
-        p = SimPlatform(
-            legs[0],
-            start=Pose2D(x=plan.start[0], y=plan.start[1], theta=plan.layout.frame.heading),
-            world=world_for(legs, row_spacing=0.5, track=VehicleParams().track),
-            accelerated=accelerated,
-        )
+        p = _platform(plan, legs, theta=plan.layout.frame.heading, accelerated=accelerated)
         if listen:
             p.on_tick(lambda t: None)
         p.begin_leg(legs[0])
