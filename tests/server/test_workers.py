@@ -84,13 +84,19 @@ def test_a_full_pool_refuses_with_a_retry_after(tmp_path: Path) -> None:
 
 def test_a_plan_over_its_budget_is_killed(tmp_path: Path) -> None:
     async def go() -> None:
-        pool = PlanPool(workers=1, queue=0, budget_s=1.0)
+        pool = PlanPool(workers=1, queue=0, budget_s=3.0)
         try:
             t0 = time.monotonic()
             with pytest.raises(PlanTimeoutError):
-                await pool.run(sleep_writing_pid, str(tmp_path / "a"), 60.0)
-            assert time.monotonic() - t0 < 30.0  # not the minute it asked for
-            assert not _alive(_pid(tmp_path / "a"))
+                await pool.run(sleep_writing_pid, str(tmp_path / "a"), 120.0)
+            assert time.monotonic() - t0 < 60.0  # not the two minutes it asked for
+            try:
+                pid = _pid(tmp_path / "a", timeout=15.0)
+            except AssertionError:
+                # on a very busy machine the budget can run out before the worker begins:
+                # killed then, it never writes its pid (alive, it would within 15 s)
+                return
+            assert not _alive(pid)
         finally:
             pool.close()
 

@@ -204,7 +204,7 @@ def test_the_compiled_chain_drives_the_legs_as_the_pure_python_one() -> None:
 
 def test_the_path_record_keeps_the_full_records_pose_speed_and_energy() -> None:
     """The rehearsal's slim recording (`record="path"`) logs the full one's first columns,
-    tick for tick, and the same energy; no diagnostics."""
+    tick for tick (`Simulation.path()` in either), and the same energy; no diagnostics."""
     m = _first(2)
     start = planned_start(m, 0)
     assert start is not None
@@ -213,11 +213,13 @@ def test_the_path_record_keeps_the_full_records_pose_speed_and_energy() -> None:
         world = world_for(m.legs, row_spacing=0.5, track=VehicleParams().track)
         pf = SimPlatform(m.legs[0], start=start, world=world, record=record)
         ends = [pf.drive_leg(leg, budget_s=120.0) for leg in m.legs]
-        runs.append((np.array(pf.sim.tel), len(pf.sim.diag), pf.energy_j, ends))
-    (full, n_diag, e_full, ends_full), (path, n_none, e_path, ends_path) = runs
+        sim = pf.sim
+        runs.append((np.array(sim.tel), sim.path(), len(sim.diag), pf.energy_j, ends))
+    (full, full_path, n_diag, e_full, ends_full), (empty, path, n_none, e_path, ends_path) = runs
     assert None not in ends_full and ends_full == ends_path and len(full) > 500
-    assert path.shape == (len(full), len(PATH_COLUMNS)) and (n_diag, n_none) == (len(full), 0)
-    assert np.array_equal(full[:, : len(PATH_COLUMNS)], path)
+    assert path.shape == (len(full), len(PATH_COLUMNS))
+    assert (n_diag, n_none, len(empty)) == (len(full), 0, 0)
+    assert np.array_equal(full[:, : len(PATH_COLUMNS)], path) and np.array_equal(full_path, path)
     assert e_path == e_full > 0.0
 
 

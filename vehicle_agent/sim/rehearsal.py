@@ -432,12 +432,9 @@ class _SegmentDriver:
         elif why == "stood":
             reason = self._stall_reason(leg)
         end = pf.leg_end()
-        tel = np.array(sim.tel, dtype=np.float64)
+        tel = sim.path()
         # the leg's figures are taken: its telemetry goes (memory bounded by one leg)
-        sim.tel.clear()
-        sim.diag.clear()
-        sim.est_us.clear()
-        sim.ctrl_us.clear()
+        sim.clear_logs()
         energy_j = pf.energy_j - energy0
         lane_rms, max_off, reason = self._figures(leg, tel, reason)
         if reason is not None:

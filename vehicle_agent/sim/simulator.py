@@ -12,6 +12,7 @@ from __future__ import annotations
 import gc
 import math
 import time
+from array import array
 from dataclasses import dataclass, field
 from types import ModuleType
 from typing import Any, Literal
@@ -113,9 +114,10 @@ class Simulation(Autopilot):
         `append_leg`). `rows`: the world as sown and the rows as planned, for a crop-row camera
         (`row_camera_hz`, 1 mm and 0.1 degree noise with realistic sensors) whose measurement
         moves `follow_rows` legs onto the real rows (`vehicle_agent.estimation.rows`).
-        `record`: "full" logs every tick's telemetry (`TELEMETRY_COLUMNS`), diagnostics and
-        the estimator's time; "path" only the telemetry's first `PATH_COLUMNS` (what the
-        rehearsal reduces a leg to), and no diagnostics (`cmd`: the last tick's command)."""
+        `record`: "full" logs every tick's telemetry (`TELEMETRY_COLUMNS`) in `tel`,
+        diagnostics and the estimator's time; "path" only the telemetry's first
+        `PATH_COLUMNS` (what the rehearsal reduces a leg to: `path()`), `tel` and the
+        diagnostics left empty (`cmd`: the last tick's command)."""
         self.scenario = scenario
         plant_mod = accel.load("plant", accelerated=accelerated)
         pbc: ModuleType = accel.load("pbc", accelerated=accelerated)
@@ -188,6 +190,9 @@ class Simulation(Autopilot):
         self._drag_from = dist.drag_start_s if dist.drag_n > 0.0 else math.inf
         self._substeps = scenario.plant_substeps
         self.tel: list[tuple[float, ...]] = []
+        # the path record's PATH_COLUMNS, tick after tick, flat (a tuple a tick costs more to
+        # build, and much more for numpy to read back, than its five floats appended)
+        self._path: list[float] = []
         self.diag: list[tuple[float, ...]] = []
         self._full = record == "full"
         self.time_controller = self._full
@@ -256,7 +261,12 @@ class Simulation(Autopilot):
             )
             self.diag.append((t, *cmd.volts, *cmd.tau, *cmd.beta_ref, *cmd.grad, cmd.p1, est.speed))
         else:
-            self.tel.append((t, state.x, state.y, state.theta, speed))
+            path = self._path
+            path.append(t)
+            path.append(state.x)
+            path.append(state.y)
+            path.append(state.theta)
+            path.append(speed)
         if k < self.n - 1:
             loads = self.loads_dragged if t >= self._drag_from else self.loads
             self.state = self._advance_held(
@@ -269,6 +279,26 @@ class Simulation(Autopilot):
                 loads,
                 self._substeps,
             )
+
+    def path(self) -> Array:
+        """(n, 5): the ticks' `PATH_COLUMNS` logged since the last `clear_logs()`, in either
+        record."""
+        if self._full:
+            return np.array(self.tel, dtype=np.float64).reshape(-1, len(TELEMETRY_COLUMNS))[
+                :, : len(PATH_COLUMNS)
+            ]
+        # array("d") reads the floats in one C loop, numpy's own conversion of a list is slow
+        return np.frombuffer(array("d", self._path), dtype=np.float64).reshape(
+            -1, len(PATH_COLUMNS)
+        )
+
+    def clear_logs(self) -> None:
+        """Forget the ticks logged so far (a rehearsal keeps one leg's at a time)."""
+        self.tel.clear()
+        self._path.clear()
+        self.diag.clear()
+        self.est_us.clear()
+        self.ctrl_us.clear()
 
     def drive(self, k: int, budget_s: float, still_speed: float, still_s: float) -> tuple[int, int]:
         """Tick from control tick `k` while the current leg is unfinished, at most `budget_s`
