@@ -37,7 +37,7 @@ simulator's hot path (`vehicle_agent.accel`).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, Final
 
 from mypy_extensions import i64
@@ -81,11 +81,15 @@ _COMPACT: Final = 64  # dropped history ticks are removed from the list in batch
 # as an object: to the kinematics, into the Estimate); read by position instead
 _R_BETA: Final = Readings._fields.index("beta")
 _R_PHIDOT: Final = Readings._fields.index("phidot")
+_R_RADAR: Final = Readings._fields.index("radar")
 _KIN_SIGMA: Final = Kin._fields.index("sigma")
 # bound once: compiled, `math.hypot` (no native form) is a module look-up per call, and
 # `tuple.__new__` a method look-up
-_hypot: Final[Callable[[float, float], float]] = math.hypot
 _new_tuple: Final[Any] = tuple.__new__
+# Any: called with the boxed floats the Estimate keeps, its result kept boxed for it
+_hypot: Final[Any] = math.hypot
+# a static (compiled, the imported class is a look-up in the module's dictionary per use)
+_ESTIMATE: Final[Any] = Estimate
 
 Row = tuple[float, float, float, float, float, float]  # compiled: a C struct, no objects
 Row4 = tuple[float, float, float, float]
@@ -108,6 +112,11 @@ def _wrap(a: float) -> float:
     if w <= 0.0:
         w += _TWO_PI
     return w - math.pi
+
+
+def _same(a: float, b: float) -> bool:
+    """The same float: == but telling 0.0 from -0.0 (sin keeps the sign); never NaN."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
 
 
 def _ix(i: i64, j: i64) -> i64:
@@ -416,7 +425,15 @@ class EkfEstimator:
         self._trig_th = math.nan
         self._trig = (1.0, 0.0)
         self._pair = PAIR_12
+        self._pair_obj: object = PAIR_12  # boxed once per change, for the Estimate
         self._sigma: tuple[float, float, float] | None = None
+        # the last kinematics computed (see _kinematics): the encoders' angles and the pair
+        # it started from, the pair and the Kin it gave (None: none yet) and that Kin's sigma
+        self._kb0 = self._kb1 = self._kb2 = self._kb3 = math.nan
+        self._kpair_in = PAIR_12
+        self._kpair = PAIR_12
+        self._kin: Kin | None = None
+        self._ksig = (0.0, 0.0, 0.0)
         self._t_prev = math.nan
         self._gyro = math.nan  # the last gyro sample
         self._yaw_at_gyro = 0.0  # the odometry's yaw rate then
@@ -463,16 +480,11 @@ class EkfEstimator:
         dt = 0.0 if math.isnan(self._t_prev) else t - self._t_prev
         self._t_prev = t
         fields: tuple[Any, ...] = r
-        beta: Sequence[float] = fields[_R_BETA]  # the readings' tuple itself (_R_BETA)
-        self._pair, raw = select_pair(beta, self._pair, self.geom)
-        sigma = unit_sigma(beta, self._pair, self.geom, self._sigma, raw)
-        kin = kin_from_sigma(sigma, beta, self.geom)
-        kin_fields: tuple[Any, ...] = kin
-        self._sigma = kin_fields[_KIN_SIGMA]
+        kin = self._kinematics(r)
         phidot = r.phidot
         odo, odo_var = self._odometry(kin, phidot)
         ups = kin.upsilon
-        sx, sy, sth = kin.sigma
+        sx, sy, sth = self._ksig
         twist = (ups * sx, ups * sy, ups * sth)
         gyro = r.gyro
         new_gyro = gyro is not None
@@ -511,7 +523,7 @@ class EkfEstimator:
             tick.compass = compass
         radar = r.radar
         if radar is not None:
-            self._radar = radar
+            self._radar = fields[_R_RADAR]  # the readings' float itself (radar: unboxed)
             self._slip_flag = self._slip.check(t, abs(odo * twist[0] / self._st.s), radar)
             tick.radar = radar
         tick.slip = self._slip_flag
@@ -535,7 +547,54 @@ class EkfEstimator:
             if heading is not None:
                 late.append(_Delayed(_HEADING, heading.t_valid, heading.heading, 0.0))
             self._delay(late)
-        return self._estimate(r, kin)
+        return self._estimate(r, kin, ups, sx, sy, sth)
+
+    def _kinematics(self, r: Readings) -> Kin:
+        """The wheel pair, sigma (sign-aligned with the last) and Kin at the encoders' angles.
+
+        The encoders are quantised: at rest or on a straight the angles repeat. The pair and
+        the unaligned sigma u are functions of the angles and the pair started from; the
+        last result is v = +-u, and aligning u with the reference gives v when v . ref > 0
+        (negating is exact: (-u) . ref = -(u . ref)). The reference is the last Kin's sigma,
+        v itself: then the last pair and Kin stand."""
+        b0, b1, b2, b3 = r.beta
+        ref = self._sigma  # the last Kin's sigma (None before the first)
+        kin = self._kin
+        pair = self._pair
+        kp = self._kpair_in
+        if (
+            kin is not None
+            and pair[0] == kp[0]
+            and pair[1] == kp[1]
+            and _same(b0, self._kb0)
+            and _same(b1, self._kb1)
+            and _same(b2, self._kb2)
+            and _same(b3, self._kb3)
+        ):
+            v0, v1, v2 = self._ksig  # ref's own floats
+            if v0 * v0 + v1 * v1 + v2 * v2 > 0.0:  # v . ref, as unit_sigma sums it
+                self._set_pair(self._kpair)
+                return kin
+        fields: tuple[Any, ...] = r
+        beta: Sequence[float] = fields[_R_BETA]  # the readings' tuple itself (_R_BETA)
+        new_pair, raw = select_pair(beta, pair, self.geom)
+        self._set_pair(new_pair)
+        sigma = unit_sigma(beta, new_pair, self.geom, ref, raw)
+        kin = kin_from_sigma(sigma, beta, self.geom)
+        kin_fields: tuple[Any, ...] = kin
+        self._sigma = kin_fields[_KIN_SIGMA]
+        self._kb0, self._kb1, self._kb2, self._kb3 = b0, b1, b2, b3
+        self._kpair_in = pair
+        self._kpair = new_pair
+        self._kin = kin
+        self._ksig = sigma
+        return kin
+
+    def _set_pair(self, pair: tuple[int, int]) -> None:
+        old = self._pair
+        if pair[0] != old[0] or pair[1] != old[1]:
+            self._pair = pair
+            self._pair_obj = pair
 
     def _odometry(self, kin: Kin, phidot: tuple[float, float, float, float]) -> tuple[float, float]:
         """The tachometers' momentum (least squares over the four wheels) and its variance;
@@ -761,43 +820,46 @@ class EkfEstimator:
 
     # --- the estimate -----------------------------------------------------------------------
 
-    def _estimate(self, r: Readings, kin: Kin) -> Estimate:
+    def _estimate(
+        self, r: Readings, kin: Kin, ups: float, sx: float, sy: float, sth: float
+    ) -> Estimate:
+        """The Estimate; ups and (sx, sy, sth): kin's upsilon and sigma, as floats."""
         st = self._st
         c, s = self._cos_sin(st.th)
-        ups = kin.upsilon
-        sx, sy, sth = kin.sigma
         k = ups * st.p
-        vx = k * (c * sx - s * sy)
-        vy = k * (s * sx + c * sy)
+        # boxed once: the Estimate keeps them, and hypot takes them as they are
+        vx: object = k * (c * sx - s * sy)
+        vy: object = k * (s * sx + c * sy)
         omega = k * sth if math.isnan(self._rate) else self._rate - st.b
         a, b, d = st.pxx, st.pxy, st.pyy
         # math.pow: native when compiled (** on floats is a generic Python power), the same pow
         big = 0.5 * (a + d) + math.sqrt(0.25 * math.pow(a - d, 2.0) + b * b)
         fields: tuple[Any, ...] = r
+        t = r.t
         # positionally, by the tuple's own constructor: a NamedTuple's keywords cost
         # microseconds, its interpreted __new__ most of the rest; compiled, this is the
         # compiled kinematics' Kin, which the compiled PBC expects, and the readings' own
-        # beta and phidot tuples
+        # t, beta and phidot objects
         est: Estimate = _new_tuple(
-            Estimate,
+            _ESTIMATE,
             (
-                r.t,
+                fields[0],
                 st.x,
                 st.y,
                 st.th,
                 vx,
                 vy,
                 omega,
-                _hypot(vx, vy),
+                _hypot(vx, vy),  # Any: kept as it comes
                 st.p,
                 fields[_R_BETA],
                 fields[_R_PHIDOT],
                 r.gps_available,
-                r.t - self._last_fix,
+                t - self._last_fix,
                 st.b,
                 math.sqrt(max(0.0, big)),
                 kin,
-                self._pair,
+                self._pair_obj,
                 self._tilt_value,
                 self._slip_flag,
                 self._radar,
