@@ -529,7 +529,9 @@ class EkfEstimator:
         tick.slip = self._slip_flag
         tilt = r.tilt
         if tilt is not None:
-            self._tilt_value = self._tilt.update(t, tilt)
+            self._tilt.update(t, tilt)
+            # the filter's own (boxed) value: compiled, the returned pair would be boxed anew
+            self._tilt_value = self._tilt.value
         if self._calibrating:
             self._calibrate(tick, gyro, moving)
         tick.zupt = still and new_gyro and not self._calibrating
