@@ -14,6 +14,13 @@ from bench.cases import circle, line
 from protocol import VehicleParams
 from vehicle_agent.estimation import EkfConfig, EkfEstimator, ekf
 from vehicle_agent.estimation.readings import GpsFix, Readings
+from vehicle_agent.model.kinematics import (
+    PAIR_12,
+    geometry_of,
+    kin_from_sigma,
+    select_pair,
+    unit_sigma,
+)
 from vehicle_agent.sim.analysis import arc_errors
 from vehicle_agent.sim.plant import Loads, Plant, PlantState, motor_masters
 from vehicle_agent.sim.sensors import SensorConfig, SensorSuite
@@ -175,6 +182,30 @@ def test_a_multipath_fix_is_refused_and_a_wrong_start_is_let_in():
     for k in range(15):
         e = est.update(at(0.1 * k, 0.0, 0.0))
     assert abs(e.x) < 0.05 and est.refused_total == cfg.gate_reset_count
+
+
+def _bits(v):
+    """A Kin (nested tuples of floats) as text: repr tells -0.0 from 0.0."""
+    return repr(tuple(_bits(x) for x in v)) if isinstance(v, tuple) else repr(v)
+
+
+def test_the_kinematics_are_reused_only_for_the_same_angles():
+    # repeats, zeros of the other sign, a pair switch (the front pair near parallel) and back
+    b = (0.1, 0.0, -0.1, -0.0)
+    nb = (0.1, -0.0, -0.1, 0.0)
+    crab = (1.2, 1.2, 1.2, 1.2)
+    seq = [b, b, b, nb, nb, b, crab, crab, crab, b, b, (0.2, 0.1, 0.0, -0.1), b, b]
+    est = EkfEstimator(P, EkfConfig(calibration_s=0.0), x=0.0, y=0.0, theta=0.0)
+    g = geometry_of(P)
+    pair, ref = PAIR_12, None
+    for k, beta in enumerate(seq):
+        r = Readings(0.02 * k, None, True, None, None, beta, (0.0,) * 4, None, None)
+        e = est.update(r)
+        pair, raw = select_pair(beta, pair, g)
+        sigma = unit_sigma(beta, pair, g, ref, raw)
+        kin = kin_from_sigma(sigma, beta, g)
+        ref = kin.sigma
+        assert e.pair == pair and _bits(e.kin) == _bits(kin), k
 
 
 def test_a_dual_antenna_heading_halves_the_heading_error():
