@@ -189,3 +189,35 @@ def test_icr_steer_is_icr_config_of_the_moved_pair(k, beta, bi, bj):
         cfg = k.icr_steer(tuple(beta), pair, bi, bj, g, ref)
         out, kin = k.icr_config(moved, pair, g, ref)
         assert cfg.beta_list() == out and cfg.kin() == kin
+
+
+ENERGY_MODULES = [accel.load("energy", accelerated=False), accel.load("energy")]
+
+
+@pytest.mark.parametrize("k", KIN_MODULES, ids=lambda m: m.__name__)
+@given(st.lists(st.floats(-7, 7), min_size=4, max_size=4), st.sampled_from([PAIR_12, PAIR_14]))
+def test_tuple_arguments_are_read_as_sequences(k, beta, pair):
+    """The 4-tuple fast paths (`as_vec4`, unboxed at once when compiled) give what a list of
+    the same angles gives, bit for bit."""
+    g = k.geometry_of(P)
+    ref = [0.3, -0.2, 0.5]
+    assert k.as_vec4(beta) == tuple(beta) == k.as_vec4(tuple(beta))
+    assert k.select_pair(tuple(beta), pair, g) == k.select_pair(beta, pair, g)
+    raw = k.select_pair(beta, pair, g)[1]
+    sig = k.unit_sigma(tuple(beta), pair, g, tuple(ref), raw)
+    assert sig == k.unit_sigma(beta, pair, g, ref, raw)
+    assert k.kin_from_sigma(sig, tuple(beta), g) == k.kin_from_sigma(sig, beta, g)
+    assert k.icr_config(tuple(beta), pair, g, tuple(ref)) == k.icr_config(beta, pair, g, ref)
+
+
+@pytest.mark.parametrize("e", ENERGY_MODULES, ids=lambda m: m.__name__)
+@given(
+    st.lists(st.floats(-30, 30), min_size=4, max_size=4),
+    st.lists(st.floats(-50, 50), min_size=4, max_size=4),
+)
+def test_motor_power_of_four_tuples_is_the_loop(e, volts, phidot):
+    """The unrolled four-motor sum is the general loop's, bit for bit."""
+    assert e.motor_power(tuple(volts), tuple(phidot), 0.5, 0.3) == e.motor_power(
+        volts, phidot, 0.5, 0.3
+    )
+    assert e.wheel_speeds(tuple(volts), 0.7, 1.3, 0.2) == e.wheel_speeds(volts, 0.7, 1.3, 0.2)

@@ -36,7 +36,7 @@ from protocol.vehicle import VehicleParams
 
 PAIR_12 = (0, 1)
 PAIR_14 = (0, 3)
-_PAIRS = (PAIR_12, PAIR_14)
+_PAIRS: Final = (PAIR_12, PAIR_14)
 
 # Conditioning (sine of the angle between the pair's C1 rows) below which a pair is switched
 # away from, and the margin the other pair must beat it by (hysteresis).
@@ -130,11 +130,14 @@ class Kin(NamedTuple):
     sxy: float
 
 
+_KIN: Final = Kin  # compiled, a C static (the class's name is a look-up in the namespace)
+
+
 def new_kin(sigma: Vec3, upsilon: float, x: tuple[float, float, float, float], sxy: float) -> Kin:
     """`Kin(sigma, upsilon, x, sxy)`, built by the tuple's own constructor: the same object,
     without the NamedTuple's interpreted `__new__` (compiled, that call is most of its cost;
     the hot path builds three a tick)."""
-    return _TUPLE_NEW(Kin, (sigma, upsilon, x, sxy))
+    return _TUPLE_NEW(_KIN, (sigma, upsilon, x, sxy))
 
 
 def _c1_row(b: float, i: int, g: Geometry) -> Vec3:
@@ -142,19 +145,39 @@ def _c1_row(b: float, i: int, g: Geometry) -> Vec3:
     return (-s, c, g.px[i] * c + g.py[i] * s)
 
 
+def as_vec4(b: Sequence[float]) -> Vec4:
+    """`b`'s first four items as a fixed-length tuple: compiled, a 4-tuple is unboxed at once
+    (indexing a Sequence is a generic look-up with a boxed index each)."""
+    if isinstance(b, tuple) and len(b) == 4:
+        return b
+    return (b[0], b[1], b[2], b[3])
+
+
+def _as_vec3(r: Sequence[float]) -> Vec3:
+    """`as_vec4` of a 3-vector."""
+    if isinstance(r, tuple) and len(r) == 3:
+        return r
+    return (r[0], r[1], r[2])
+
+
 def _pair_trig(
     beta: Sequence[float], pair: tuple[int, int], g: Geometry
 ) -> tuple[Vec3, float, float, float, float, float]:
     """Raw twist direction of `pair` (row_j x row_i of C1), its conditioning (the sine of the
     angle between the two rows), and the pair's cosines and sines."""
-    i, j = pair
-    ci, si = math.cos(beta[i]), math.sin(beta[i])
-    cj, sj = math.cos(beta[j]), math.sin(beta[j])
-    # boxed once (compiled, indexing a fixed-length tuple attribute re-boxes it every time)
-    px: tuple[float, ...] = g.px
-    py: tuple[float, ...] = g.py
-    ai = px[i] * ci + py[i] * si
-    aj = px[j] * cj + py[j] * sj
+    return _pair_trig4(as_vec4(beta), pair[0], pair[1], g)
+
+
+def _pair_trig4(
+    b: Vec4, i: int, j: int, g: Geometry
+) -> tuple[Vec3, float, float, float, float, float]:
+    """`_pair_trig` of the four angles `b` and the pair (i, j)."""
+    bi, bj = _nth(b, i), _nth(b, j)
+    ci, si = math.cos(bi), math.sin(bi)
+    cj, sj = math.cos(bj), math.sin(bj)
+    px, py = g.px, g.py
+    ai = _nth(px, i) * ci + _nth(py, i) * si
+    aj = _nth(px, j) * cj + _nth(py, j) * sj
     # row_i = (-si, ci, ai), row_j = (-sj, cj, aj); both have |(-s, c)| = 1
     s = (cj * ai - aj * ci, sj * ai - aj * si, cj * si - sj * ci)
     n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
@@ -184,19 +207,22 @@ def unit_sigma(
         s = (math.cos(b), math.sin(b), 0.0)
     n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
     sx, sy, st = s[0] / n, s[1] / n, s[2] / n
-    if ref is not None and sx * ref[0] + sy * ref[1] + st * ref[2] < 0.0:
-        sx, sy, st = -sx, -sy, -st
+    if ref is not None:
+        r = _as_vec3(ref)
+        if sx * r[0] + sy * r[1] + st * r[2] < 0.0:
+            sx, sy, st = -sx, -sy, -st
     return (sx, sy, st)
 
 
 def kin_from_sigma(sig: Vec3, beta: Sequence[float], g: Geometry) -> Kin:
     sx, sy, st = sig
     px, py = g.px, g.py
+    b0, b1, b2, b3 = as_vec4(beta)
     # math.cos itself, not an alias: compiled, that is the C function, an alias a Python call
-    c0, s0 = math.cos(beta[0]), math.sin(beta[0])
-    c1, s1 = math.cos(beta[1]), math.sin(beta[1])
-    c2, s2 = math.cos(beta[2]), math.sin(beta[2])
-    c3, s3 = math.cos(beta[3]), math.sin(beta[3])
+    c0, s0 = math.cos(b0), math.sin(b0)
+    c1, s1 = math.cos(b1), math.sin(b1)
+    c2, s2 = math.cos(b2), math.sin(b2)
+    c3, s3 = math.cos(b3), math.sin(b3)
     x0 = c0 * sx + s0 * sy + (px[0] * s0 - py[0] * c0) * st
     x1 = c1 * sx + s1 * sy + (px[1] * s1 - py[1] * c1) * st
     x2 = c2 * sx + s2 * sy + (px[2] * s2 - py[2] * c2) * st
@@ -243,13 +269,14 @@ def icr_config(
     beta: Sequence[float], pair: tuple[int, int], g: Geometry, ref: Sequence[float] | None
 ) -> tuple[list[float], Kin]:
     """`follow_icr` and `kin_from_sigma` in one pass (`icr_steer` as a list and a Kin)."""
+    b = as_vec4(beta)
     cfg = icr_steer(
-        (beta[0], beta[1], beta[2], beta[3]),
+        b,
         pair,
-        beta[pair[0]],
-        beta[pair[1]],
+        _nth(b, pair[0]),
+        _nth(b, pair[1]),
         g,
-        (0.0, 0.0, 0.0) if ref is None else (ref[0], ref[1], ref[2]),  # zero: flips nothing
+        (0.0, 0.0, 0.0) if ref is None else _as_vec3(ref),  # zero: flips nothing
     )
     return cfg.beta_list(), cfg.kin()
 
@@ -298,7 +325,7 @@ def config_of(beta: Sequence[float], kin: Kin) -> IcrConfig:
     """The IcrConfig of angles `beta` (4,) and their kinematics `kin`."""
     sig, x = kin.sigma, kin.x
     return IcrConfig(
-        (beta[0], beta[1], beta[2], beta[3]),
+        as_vec4(beta),
         (sig[0], sig[1], sig[2]),
         kin.upsilon,
         (x[0], x[1], x[2], x[3]),
@@ -395,15 +422,17 @@ def select_pair(
     beta: Sequence[float], current: tuple[int, int], g: Geometry
 ) -> tuple[tuple[int, int], tuple[Vec3, float]]:
     """`choose_pair` on a Geometry, also returning the chosen pair's raw `_pair_sigma`."""
-    raw = _pair_sigma(beta, current, g)
+    b = as_vec4(beta)  # unboxed once for every pair tried
+    trig = _pair_trig4(b, current[0], current[1], g)
+    raw = (trig[0], trig[1])
     if raw[1] >= SWITCH_BELOW:
         return current, raw
     best, best_raw = current, raw
     for p in _PAIRS:
         if p != current:
-            r = _pair_sigma(beta, p, g)
-            if r[1] > best_raw[1] + SWITCH_MARGIN:
-                best, best_raw = p, r
+            t = _pair_trig4(b, p[0], p[1], g)
+            if t[1] > best_raw[1] + SWITCH_MARGIN:
+                best, best_raw = p, (t[0], t[1])
     return best, best_raw
 
 

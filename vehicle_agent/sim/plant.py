@@ -25,6 +25,7 @@ from vehicle_agent.model.kinematics import (
     Kin,
     Vec3,
     Vec4,
+    as_vec4,
     config_of,
     geometry_of,
     icr_config,
@@ -230,7 +231,8 @@ class Plant:
             self.settle(state)
         assert state.kin is not None
         path = masters if isinstance(masters, SteerPath) else _Called(masters)
-        v = (float(volts[0]), float(volts[1]), float(volts[2]), float(volts[3]))
+        v0, v1, v2, v3 = as_vec4(volts)  # compiled, a 4-tuple unboxed at once
+        v = (float(v0), float(v1), float(v2), float(v3))
         cfg = self._start(state, state.kin)
         y = (state.x, state.y, state.theta, state.p1)
         t = 0.0
@@ -284,7 +286,7 @@ class Plant:
             y, cfg = self._segment(y, cfg, t, h, v, loads, path, pair, 0.0)
         kin = cfg.kin()
         self._last_cfg, self._last_kin = cfg, kin
-        return PlantState(y[0], y[1], y[2], y[3], cfg.beta_list(), pair, kin.sigma, kin)
+        return PlantState(y[0], y[1], y[2], y[3], cfg.beta_list(), pair, cfg.sigma, kin)
 
     def _start(self, state: PlantState, kin: Kin) -> IcrConfig:
         """The configuration `state` is at (`kin`: its kin)."""

@@ -9,6 +9,7 @@ the compiled and the pure module give the same readings bit for bit.
 from __future__ import annotations
 
 import math
+from typing import Final
 
 import numpy as np
 from librt.vecs import vec
@@ -18,6 +19,12 @@ from vehicle_agent.estimation.readings import GnssHeading, GpsFix, Readings
 from vehicle_agent.model.kinematics import round_half_even
 from vehicle_agent.sim.plant import PlantState
 from vehicle_agent.sim.sensor_config import DEG, SensorConfig
+
+# Compiled, C statics: `tuple.__new__` is otherwise a method look-up on `tuple` a call, and
+# the NamedTuples look-ups in the module's namespace
+_TUPLE_NEW: Final = tuple.__new__
+_GPS_FIX: Final = GpsFix
+_READINGS: Final = Readings
 
 
 class Noise:
@@ -220,8 +227,8 @@ class SensorSuite:
         if self._gps.due(t) and avail:
             tv, hx, hy, hvx, hvy, hth = self._hist.at(t - self._latency)
             sg, sv = self._sg, self._sv
-            gps = tuple.__new__(
-                GpsFix,
+            gps = _TUPLE_NEW(
+                _GPS_FIX,
                 (
                     tv,
                     hx + sg * n.draw(),
@@ -271,6 +278,6 @@ class SensorSuite:
             pitch, roll = self.tilt_at(s.theta)
             tilt = (pitch + ts * n.draw(), roll + ts * n.draw())
         # the tuple's own constructor: the NamedTuple's interpreted __new__ costs more
-        return tuple.__new__(
-            Readings, (t, gps, avail, compass, gyro, beta, tach, radar, tilt, heading)
+        return _TUPLE_NEW(
+            _READINGS, (t, gps, avail, compass, gyro, beta, tach, radar, tilt, heading)
         )
