@@ -9,16 +9,18 @@ zero: the drift adds exactly 0.0) and asks the world itself otherwise.
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Final
 
+from vehicle_agent.model.kinematics import round_half_even
 from vehicle_agent.sim.sensor_suite import Noise
 
-_HALF_PI = math.pi / 2
+_HALF_PI: Final = math.pi / 2
 
 
 def nearest_row(across: float, phase: float, spacing: float) -> float:
     """Where across the rows the nearest row lies, the rows at phase + k spacing [m]."""
-    return phase + round((across - phase) / spacing) * spacing
+    # round_half_even: `round`'s integer (compiled, round is a Python call)
+    return phase + round_half_even((across - phase) / spacing) * spacing
 
 
 def seen_from(
@@ -64,16 +66,20 @@ class RowCamera:
         if the camera takes one this tick."""
         if k % self._every != 0:
             return None
-        meas: tuple[float, float] | None
         if self._plain:
+            # compiled, the sample stays two unboxed floats until returned
             across = -self._sin * x + self._cos * y - 0.0
             row = nearest_row(across, self._phase, self._spacing)
-            meas = seen_from(row, across, theta, self._heading, 0.0)
-        else:
-            meas = self._world.row_offset(x, y, theta)
+            seen = seen_from(row, across, theta, self._heading, 0.0)
+            return (self._noisy(seen) if self._sigma_off > 0.0 else seen), self._period
+        meas: tuple[float, float] | None = self._world.row_offset(x, y, theta)
         if meas is not None and self._sigma_off > 0.0:
-            n = self._noise
-            e0 = n.draw()
-            e1 = n.draw()
-            meas = (meas[0] + self._sigma_off * e0, meas[1] + self._sigma_ang * e1)
+            meas = self._noisy(meas)
         return meas, self._period
+
+    def _noisy(self, meas: tuple[float, float]) -> tuple[float, float]:
+        """`meas` with the camera's noise added (the distance's draw first)."""
+        n = self._noise
+        e0 = n.draw()
+        e1 = n.draw()
+        return (meas[0] + self._sigma_off * e0, meas[1] + self._sigma_ang * e1)
