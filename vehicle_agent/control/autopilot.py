@@ -19,17 +19,16 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
-from typing import Any, Literal
+from typing import Any, Final, Literal
 
 from protocol.control import ControllerSettings
-from protocol.geometry import wrap_angle
 from protocol.potentials import ArcPotential, LinePotential, PointPotential, Potential
 from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.legs import DriveLeg
 from vehicle_agent.control.manual import ManualInput, ManualState, manual_step
 from vehicle_agent.control.pbc import Command, ControllerState, Measured
-from vehicle_agent.control.potentials import leg_end, path_end
+from vehicle_agent.control.potentials import leg_end, path_end, wrap_angle
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
 from vehicle_agent.model.kinematics import Kin
@@ -39,12 +38,26 @@ _AT_REST_MPS = 0.1  # a leg begun slower than this may stop to steer first; fast
 # damping, about doubling it; with static friction 1 m/s comes to rest in well under a second.
 BRAKE_GAIN = 0.3  # [V s / rad]
 Halt = Literal["brake", "off"]
+# `LegSequencer._kind`: the leg's potential's type, tested each tick (an int, not isinstance)
+_POINT: Final = 0
+_ARC: Final = 1
+_LINE: Final = 2
+_OTHER: Final = 3
+# a C static (compiled): math.atan2 has no native form, this skips the look-up of the name
+_ATAN2: Final = math.atan2
 # A hold is left once the estimate is this many of its standard deviations beyond twice the
 # tolerance: the noise of a vehicle at rest is not a push.
 _HOLD_SIGMAS = 3.0
 # (measured, potential, settings, state, params, dt) -> (command, next state), as `pbc_step`
 ControllerFn = Callable[
     [Measured, Potential, ControllerSettings, ControllerState, VehicleParams, float],
+    tuple[Command, ControllerState],
+]
+
+# (measured, line, shift, settings, state, params, dt) -> (command, next state), as
+# `pbc_row_step`: `ControllerFn` on the line moved `shift` across (`rows.shifted`)
+RowControllerFn = Callable[
+    [Measured, LinePotential, float, ControllerSettings, ControllerState, VehicleParams, float],
     tuple[Command, ControllerState],
 ]
 
@@ -59,12 +72,11 @@ class LegRecord:
 
 class LegSequencer:
     """Which leg is active; resolves arcs that start where the vehicle is. `potentials`: the
-    module whose `progress` and `path_length` it calls every tick (the compiled one beside a
-    compiled PBC, `vehicle_agent.accel`)."""
+    module whose `path_length` it calls on each leg (the compiled one beside a compiled PBC,
+    `vehicle_agent.accel`)."""
 
     def __init__(self, legs: list[DriveLeg], potentials: ModuleType | None = None) -> None:
         mod = potentials or accel.load("potentials", accelerated=False)
-        self._progress: Callable[[Potential, Sequence[float]], float] = mod.progress
         self._path_length: Callable[[Potential], float] = mod.path_length
         self.legs = legs
         self.index = 0
@@ -81,6 +93,16 @@ class LegSequencer:
         self.controller: ControllerSettings = legs[0].controller  # the leg's, from `begin`
         self.follow_rows = False
         self._tol = (0.0, 0.0, 0.0)  # the leg's tolerance: position, heading, speed
+        # the potential's fields `reached` reads each tick, read once per leg (compiled,
+        # native floats; each pydantic attribute is a Python look-up): its kind, a point's
+        # target (tx, ty, tt), an arc's centre (cx, cy), direction and sweep and radius, a
+        # line's origin (ox, oy) and heading's cosine and sine (ch, sh)
+        self._kind = _OTHER
+        self._tx = self._ty = self._tt = 0.0
+        self._cx = self._cy = self._dir = self._sweep = self._radius = 0.0
+        self._ox = self._oy = self._ch = self._sh = 0.0
+        self._end: tuple[float, float, float] | None = None  # `leg_end` of the potential
+        self._read(legs[0], self.potential)
 
     @property
     def leg(self) -> DriveLeg:
@@ -91,14 +113,13 @@ class LegSequencer:
         # the leg's settings read once (each a pydantic look-up a tick otherwise)
         self.controller = leg.controller
         self.follow_rows = leg.follow_rows
-        tol = leg.tolerance
-        self._tol = (tol.position, tol.heading, tol.speed)
         pot = leg.potential
         if isinstance(pot, ArcPotential) and pot.start_angle is None:
             pot = pot.model_copy(
                 update={"start_angle": math.atan2(est.y - pot.center.y, est.x - pot.center.x)}
             )
         self.potential = pot
+        self._read(leg, pot)
         self._arc_travel = 0.0
         self._arc_prev = None
         # resolved once per leg, not per tick
@@ -113,21 +134,46 @@ class LegSequencer:
             and self.controller.v_ref is not None
         )
 
-    def reached(self, est: Estimate) -> bool:
-        pot = self.potential
+    def _read(self, leg: DriveLeg, pot: Potential) -> None:
+        """The leg's tolerance and the potential's fields, read once (see `__init__`)."""
+        tol = leg.tolerance
+        self._tol = (tol.position, tol.heading, tol.speed)
+        self._end = leg_end(pot)
         if isinstance(pot, PointPotential):
+            self._kind = _POINT
+            target = pot.target
+            self._tx, self._ty, self._tt = target.x, target.y, target.theta
+        elif isinstance(pot, ArcPotential):
+            self._kind = _ARC
+            center = pot.center
+            self._cx, self._cy = center.x, center.y
+            # +-1.0, the int's value (a float times it is the same)
+            self._dir = float(pot.direction)
+            self._sweep, self._radius = pot.sweep, pot.radius
+        elif isinstance(pot, LinePotential):
+            self._kind = _LINE
+            origin, h = pot.origin, pot.heading
+            # as `potentials.progress` takes it: the same floats, the same operations
+            self._ox, self._oy, self._ch, self._sh = origin.x, origin.y, math.cos(h), math.sin(h)
+        else:
+            self._kind = _OTHER
+
+    def reached(self, est: Estimate) -> bool:
+        kind = self._kind
+        if kind == _POINT:
             position, heading, speed = self._tol
-            d = math.hypot(est.x - pot.target.x, est.y - pot.target.y)
-            e = abs(wrap_angle(est.theta - pot.target.theta))
+            d = math.hypot(est.x - self._tx, est.y - self._ty)
+            e = abs(wrap_angle(est.theta - self._tt))
             return d <= position and e <= heading and est.speed <= speed
-        if isinstance(pot, ArcPotential):
-            psi = math.atan2(est.y - pot.center.y, est.x - pot.center.x)
-            if self._arc_prev is not None:
-                self._arc_travel += pot.direction * wrap_angle(psi - self._arc_prev)
+        if kind == _ARC:
+            psi = _ATAN2(est.y - self._cy, est.x - self._cx)
+            prev = self._arc_prev
+            if prev is not None:
+                self._arc_travel += self._dir * wrap_angle(psi - prev)
             self._arc_prev = psi
-            return self._arc_travel >= pot.sweep or self._stopped_near_end(est)
-        if isinstance(pot, LinePotential):
-            return self._line_progress(pot, est) >= self._length or self._stopped_near_end(est)
+            return self._arc_travel >= self._sweep or self._stopped_near_end(est)
+        if kind == _LINE:
+            return self._line_progress(est) >= self._length or self._stopped_near_end(est)
         return False
 
     def _stopped_near_end(self, est: Estimate) -> bool:
@@ -137,21 +183,21 @@ class LegSequencer:
         position, _, speed = self._tol
         return est.speed <= speed and math.hypot(est.x - end[0], est.y - end[1]) <= position
 
-    def _line_progress(self, pot: LinePotential, est: Estimate) -> float:
-        """The progress along the leg's line at `est`, computed once per estimate (a tick
-        asks for it up to three times)."""
+    def _line_progress(self, est: Estimate) -> float:
+        """The progress along the leg's line at `est` (`potentials.progress`'s arithmetic),
+        computed once per estimate (a tick asks for it up to three times)."""
         if est is not self._progress_of:
-            self._progress_at = self._progress(pot, (est.x, est.y, est.theta))
+            self._progress_at = self._ch * (est.x - self._ox) + self._sh * (est.y - self._oy)
             self._progress_of = est
         return self._progress_at
 
     def _remaining(self, est: Estimate) -> float:
         """Path left to travel on a line or arc leg [m]."""
-        pot = self.potential
-        if isinstance(pot, LinePotential):
-            return self._length - self._line_progress(pot, est)
-        if isinstance(pot, ArcPotential):
-            return pot.radius * (pot.sweep - self._arc_travel)
+        kind = self._kind
+        if kind == _LINE:
+            return self._length - self._line_progress(est)
+        if kind == _ARC:
+            return self._radius * (self._sweep - self._arc_travel)
         return 0.0
 
     def settings(self, est: Estimate) -> ControllerSettings:
@@ -165,14 +211,13 @@ class LegSequencer:
         """True once a holding vehicle is more than twice its tolerance away from the end, and
         further than the estimate's own noise explains (a vehicle at rest 8 mm from a target
         with a 5 mm tolerance reads up to 1 cm off with the 15 mm RTK: that is no push)."""
-        pot = self.potential
-        tol = self.leg.tolerance
-        target = leg_end(pot)
+        target = self._end
         if target is None:
             return False
+        position, heading, _ = self._tol
         d = math.hypot(est.x - target[0], est.y - target[1])
-        e = abs(wrap_angle(est.theta - target[2])) if isinstance(pot, PointPotential) else 0.0
-        return d > 2.0 * tol.position + _HOLD_SIGMAS * est.position_sigma or e > 2.0 * tol.heading
+        e = abs(wrap_angle(est.theta - target[2])) if self._kind == _POINT else 0.0
+        return d > 2.0 * position + _HOLD_SIGMAS * est.position_sigma or e > 2.0 * heading
 
     def append(self, leg: DriveLeg) -> None:
         self.legs.append(leg)
@@ -208,6 +253,9 @@ class Autopilot:
         self.dt = dt
         self._pbc = pbc
         self.controller: ControllerFn = controller or pbc.pbc_step
+        # the default controller, and its form for a line moved onto the rows (`_follow_rows`)
+        self._pbc_step: ControllerFn = pbc.pbc_step
+        self._pbc_row_step: RowControllerFn = pbc.pbc_row_step
         self._measured = pbc.Measured
         self.legs = legs
         self.align_steering_rad = align_steering_rad
@@ -228,7 +276,10 @@ class Autopilot:
         # "brake": a controlled stop and hold; "off": propulsion unpowered (emergency stop)
         self.halt: Halt | None = None
         self.rows = rows
-        self._row_pot: tuple[Potential, float, Potential] | None = None
+        # `_follow_rows`': the lane's line, the follower's shift and the line's (signed) shift
+        # it was moved by, and the moved line once built (only a controller not the default
+        # one needs it)
+        self._row_pot: tuple[LinePotential, float, float, Potential | None] | None = None
         # True until a platform fed legs one by one hands over its first (it holds till then)
         self.waiting = False
         # live tuning: controller settings applied over every leg's own (validated upstream)
@@ -289,10 +340,11 @@ class Autopilot:
             self._unreleased_p_i = None
         self.est = est
         pot = seq.potential
+        row: tuple[LinePotential, float, float, Potential | None] | None = None
         if self.rows is not None:
             if row_meas is not None:
                 self.rows.update(row_meas[0], est.x, est.y, est.theta, row_meas[1])
-            pot = self._follow_rows(pot)
+            row = self._follow_rows(pot)
         m = self._measured_of(est)
         timed = self.time_controller
         c0 = time.perf_counter() if timed else 0.0
@@ -301,7 +353,15 @@ class Autopilot:
             settings = self._override(settings)
         ctrl = self.ctrl
         assert ctrl is not None  # begun above
-        cmd, ctrl_next = self.controller(m, pot, settings, ctrl, params, self.dt)
+        if row is None:
+            cmd, ctrl_next = self.controller(m, pot, settings, ctrl, params, self.dt)
+        elif self.controller is self._pbc_step:
+            # the line moved onto the rows, as the PBC's term (no potential built each move)
+            cmd, ctrl_next = self._pbc_row_step(m, row[0], row[2], settings, ctrl, params, self.dt)
+        else:
+            cmd, ctrl_next = self.controller(
+                m, self._row_line(row), settings, ctrl, params, self.dt
+            )
         if timed:
             self.ctrl_us.append((time.perf_counter() - c0) * 1e6)
         if halt is not None:
@@ -415,18 +475,30 @@ class Autopilot:
             self._overridden[id(s)] = hit
         return hit[1]
 
-    def _follow_rows(self, pot: Potential) -> Potential:
-        """The potential the controller should see: a lane leg's line on the rows as sown."""
+    def _follow_rows(
+        self, pot: Potential
+    ) -> tuple[LinePotential, float, float, Potential | None] | None:
+        """On a lane leg following the rows: the line `pot`, the follower's shift and how far
+        the line is moved across to lie on the rows as sown (kept until the shift moves by
+        more than 0.5 mm); None where the controller sees `pot` itself."""
         rows = self.rows
         assert rows is not None
         shift = rows.shift
         if not (self.seq.follow_rows and isinstance(pot, LinePotential)) or shift is None:
-            return pot
+            return None
         cached = self._row_pot
         if cached is None or cached[0] is not pot or abs(cached[1] - shift) > 5e-4:
             sign = 1.0 if math.cos(pot.heading - rows.pattern.heading) >= 0.0 else -1.0
-            self._row_pot = cached = (pot, shift, shifted(pot, sign * shift))
-        return cached[2]
+            self._row_pot = cached = (pot, shift, sign * shift, None)
+        return cached
+
+    def _row_line(self, row: tuple[LinePotential, float, float, Potential | None]) -> Potential:
+        """The moved line of `_follow_rows` as a potential (`rows.shifted`), built once."""
+        line = row[3]
+        if line is None:
+            line = shifted(row[0], row[2])
+            self._row_pot = (row[0], row[1], row[2], line)
+        return line
 
     def _switch(self, est: Estimate, t: float) -> bool:
         """Begin the next leg, if there is one."""

@@ -48,7 +48,13 @@ from librt.vecs import vec
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.potentials import layout_of, value_gradient
+from vehicle_agent.control.potentials import (
+    Term,
+    layout_of,
+    shifted_term,
+    term_of,
+    term_value_gradient,
+)
 from vehicle_agent.model.dynamics import GRAVITY
 from vehicle_agent.model.kinematics import (
     PAIR_12,
@@ -483,11 +489,39 @@ def pbc_step(
     tau_s0_estimate: float | None = None,
 ) -> tuple[Command, ControllerState]:
     """One control tick. See the module docstring for the law."""
+    return _step(m, term_of(potential), settings, state, params, dt, d2_estimate, tau_s0_estimate)
+
+
+def pbc_row_step(
+    m: Measured,
+    line: LinePotential,
+    shift: float,
+    settings: ControllerSettings,
+    state: ControllerState,
+    params: VehicleParams,
+    dt: float,
+) -> tuple[Command, ControllerState]:
+    """`pbc_step` on `vehicle_agent.estimation.rows.shifted(line, shift)`, the lane's line
+    on the rows as sown, without building that potential (the same floats)."""
+    return _step(m, shifted_term(line, shift), settings, state, params, dt, None, None)
+
+
+def _step(
+    m: Measured,
+    term: Term,
+    settings: ControllerSettings,
+    state: ControllerState,
+    params: VehicleParams,
+    dt: float,
+    d2_estimate: float | None,
+    tau_s0_estimate: float | None,
+) -> tuple[Command, ControllerState]:
+    """`pbc_step` on the potential read into `term`."""
     consts = _consts_of(settings, params)
     theta = m.theta
     # the wheels' quantities as four floats each (compiled, unboxed; lists would box them)
     beta = m.beta
-    _u, gx, gy, gt = value_gradient(potential, m.x, m.y, theta, consts.layout)
+    _u, gx, gy, gt = term_value_gradient(term, m.x, m.y, theta, consts.layout)
     mkin = m.kin
     pair = m.pair
     if mkin is not None and pair is not None:

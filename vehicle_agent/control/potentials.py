@@ -76,6 +76,26 @@ def value_gradient(
     return _TERMS.of(spec).value_gradient(x, y, th, _TERMS.wheels_of(layout))
 
 
+def term_of(spec: Potential) -> Term:
+    """The term `spec` is read into (cached per spec object)."""
+    return _TERMS.of(spec)
+
+
+def shifted_term(line: LinePotential, shift: float) -> Term:
+    """The term of `line` moved `shift` [m] across, as `vehicle_agent.estimation.rows.shifted`
+    moves it (the same floats), without building that spec: a lane's line on the rows as sown
+    moves with the filtered shift, and a new spec and term each time cost more than the tick.
+    One such term, kept and moved: valid until the next call."""
+    return _TERMS.shifted(line, shift)
+
+
+def term_value_gradient(
+    term: Term, x: float, y: float, th: float, layout: Layout
+) -> tuple[float, float, float, float]:
+    """`value_gradient` of the spec `term` was read from (or `shifted_term`'s line)."""
+    return term.value_gradient(x, y, th, _TERMS.wheels_of(layout))
+
+
 def progress(spec: Potential, pose: Sequence[float]) -> float:
     """Distance travelled along a path potential's path [m] (0 at its start).
 
@@ -163,7 +183,7 @@ def _fmod_2pi(a: float) -> float:
     return math.fmod(a, TWO_PI)
 
 
-def _wrap(a: float) -> float:
+def wrap_angle(a: float) -> float:
     """protocol.geometry.wrap_angle, to (-pi, pi], the same operations (compiled, the
     protocol's is an interpreted call)."""
     w = _fmod_2pi(a + math.pi)
@@ -182,7 +202,7 @@ class _Wheels:
         self.gamma = vec[float]([gamma for _, gamma in layout])
 
 
-class _Term:
+class Term:
     """One spec's constants (`spec`: the spec they were read from)."""
 
     def __init__(self, spec: Potential) -> None:
@@ -197,7 +217,7 @@ class _Term:
         raise NotImplementedError
 
 
-class _PathTerm(_Term):
+class _PathTerm(Term):
     """The pull along a path and its fade, and the cap on the pull towards it."""
 
     def __init__(self, spec: LinePotential | ArcPotential) -> None:
@@ -231,7 +251,8 @@ class _Line(_PathTerm):
         self.ox = origin.x
         self.oy = origin.y
         self.kc = spec.kc
-        self.offs: tuple[float, ...] = spec.lane_offsets
+        # unboxed (compiled, indexing a tuple[float, ...] boxes the index and the item)
+        self.offs = vec[float](spec.lane_offsets)
 
     def value_gradient(
         self, x: float, y: float, th: float, w: _Wheels
@@ -284,7 +305,7 @@ class _Arc(_PathTerm):
         form = spec.form
         self.inter_row = form == "inter_row"
         self.heading = form == "heading"
-        self.offs: tuple[float, ...] = spec.offsets
+        self.offs = vec[float](spec.offsets)
         # +-1.0, the int's value (the arithmetic below is the same in floats)
         self.d = float(spec.direction)
         start = spec.start_angle
@@ -379,7 +400,7 @@ class _Arc(_PathTerm):
                 dff_dpsi = -d * a2 * r0 * d * r0 / den
                 tx += dff_dpsi * dpsi_x
                 ty += dff_dpsi * dpsi_y
-            eth = _wrap(th - tangent)
+            eth = wrap_angle(th - tangent)
             uh, fh = _huber(eth, kth, self.heading_cap)
             u += uh
             gx -= fh * tx
@@ -393,7 +414,7 @@ class _Arc(_PathTerm):
         return self.r0 * self.angle(math.atan2(ry, rx))
 
 
-class _Point(_Term):
+class _Point(Term):
     def __init__(self, spec: PointPotential) -> None:
         super().__init__(spec)
         self.kx, self.ky, self.kt = spec.kp
@@ -411,7 +432,7 @@ class _Point(_Term):
     ) -> tuple[float, float, float, float]:
         kx, ky, kt = self.kx, self.ky, self.kt
         ex, ey = x - self.tx, y - self.ty
-        et = _wrap(th - self.tt)
+        et = wrap_angle(th - self.tt)
         rho2 = kx * ex * ex + ky * ey * ey
         scale = 1.0
         u_t = 0.5 * rho2
@@ -427,7 +448,7 @@ class _Point(_Term):
         return -math.hypot(x - self.tx, y - self.ty)
 
 
-class _Sum(_Term):
+class _Sum(Term):
     def __init__(self, spec: SumPotential) -> None:
         super().__init__(spec)
         self.terms = [_new_term(term) for term in spec.terms]
@@ -448,7 +469,7 @@ class _Sum(_Term):
         return self.terms[0].progress(x, y)
 
 
-def _new_term(spec: Potential) -> _Term:
+def _new_term(spec: Potential) -> Term:
     if isinstance(spec, LinePotential):
         return _Line(spec)
     if isinstance(spec, ArcPotential):
@@ -466,10 +487,13 @@ class _Terms:
     And the wheels of the layout last evaluated with."""
 
     def __init__(self) -> None:
-        self.last: _Term | None = None
-        self.before: _Term | None = None
-        self.table: dict[int, _Term] = {}
+        self.last: Term | None = None
+        self.before: Term | None = None
+        self.table: dict[int, Term] = {}
         self.wheels: _Wheels | None = None
+        # `shifted`'s: the line's own term, moved across, and its origin before the move
+        self.moved: _Line | None = None
+        self.ox = self.oy = 0.0
 
     def wheels_of(self, layout: Layout) -> _Wheels:
         w = self.wheels
@@ -477,7 +501,7 @@ class _Terms:
             w = self.wheels = _Wheels(layout)
         return w
 
-    def of(self, spec: Potential) -> _Term:
+    def of(self, spec: Potential) -> Term:
         t = self.last
         if t is not None and t.spec is spec:
             return t
@@ -491,6 +515,20 @@ class _Terms:
             t = self.table[id(spec)] = _new_term(spec)
         self.before = self.last
         self.last = t
+        return t
+
+    def shifted(self, line: LinePotential, shift: float) -> Term:
+        t = self.moved
+        if t is None or t.spec is not line:
+            t = self.moved = _Line(line)  # its own, not the cached one: it is moved
+            self.ox, self.oy = t.ox, t.oy
+        # rows.shifted's origin, o.x - sin(h) * shift, o.y + cos(h) * shift (two products:
+        # cheaper than remembering the last shift), finite as its Point2D must be
+        ox = self.ox - t.sh * shift
+        oy = self.oy + t.ch * shift
+        if not (math.isfinite(ox) and math.isfinite(oy)):
+            raise ValueError(f"a line moved {shift} m across has no finite origin")
+        t.ox, t.oy = ox, oy
         return t
 
 
