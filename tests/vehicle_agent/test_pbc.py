@@ -17,7 +17,8 @@ from protocol import (
     VehicleParams,
 )
 from vehicle_agent.control import ControllerState, Measured, pbc_step, steering_references
-from vehicle_agent.control.pbc import alignment, feasible_references
+from vehicle_agent.control.pbc import alignment, feasible_references, pbc_row_step
+from vehicle_agent.estimation.rows import shifted
 from vehicle_agent.model import c1_matrix, c2_matrix, icr_steering, kinematics, sigma_thesis
 
 P = VehicleParams(voltage_max=1e6)  # no saturation unless a test asks for it
@@ -325,3 +326,27 @@ def test_aligned_propulsion_scales_the_energy_shaping_by_the_alignment(b1, b2, t
     share = max(0.0, (cos_phi - math.cos(angle)) / (1 - math.cos(angle)))
     np.testing.assert_allclose(cmd.tau, share * np.array(thesis.tau), rtol=1e-9, atol=1e-9)
     assert alignment(float(np.dot(k.sigma, g)), *thesis.grad, angle) == pytest.approx(share)
+
+
+@given(ang, st.floats(-0.3, 0.3), st.floats(-2, 2), st.floats(-2, 2), ang)
+def test_the_row_step_is_the_step_on_the_shifted_line(h, shift, x, y, th):
+    """`pbc_row_step` gives what `pbc_step` gives on `rows.shifted(line, shift)`, bit for bit,
+    shift after shift on the same line (the term is moved, not rebuilt)."""
+    line = LinePotential(origin=Point2D(x=0.5, y=-1.0), heading=h, length=30, stop_at_end=True)
+    s = ControllerSettings(kd=8.0, feasible_steering=True)
+    beta = (0.1, -0.2, 0.3, 0.05)
+    m = measured(x, y, th, beta, [0.5, 0.4, 0.6, 0.5], speed=0.3)
+    state = ControllerState(kd=8.0)
+    for d in (shift, -shift, 0.0, shift):
+        assert pbc_row_step(m, line, d, s, state, P, 0.02) == pbc_step(
+            m, shifted(line, d), s, state, P, 0.02
+        )
+
+
+def test_a_row_step_without_a_finite_line_is_refused():
+    line = LinePotential(origin=Point2D(x=0.0, y=0.0), heading=0.0, length=30)
+    m = measured(0, 0, 0, [0.0] * 4, [0.0] * 4)
+    with pytest.raises(ValueError):
+        pbc_row_step(
+            m, line, math.nan, ControllerSettings(kd=8.0), ControllerState(kd=8.0), P, 0.02
+        )

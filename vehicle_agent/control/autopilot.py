@@ -27,7 +27,13 @@ from protocol.vehicle import VehicleParams
 from vehicle_agent import accel
 from vehicle_agent.control.legs import DriveLeg
 from vehicle_agent.control.manual import ManualInput, ManualState, manual_step
-from vehicle_agent.control.pbc import Command, ControllerState, Measured
+from vehicle_agent.control.pbc import (
+    Command,
+    ControllerState,
+    Measured,
+    pbc_row_step,
+    pbc_step,
+)
 from vehicle_agent.control.potentials import leg_end, path_end, wrap_angle
 from vehicle_agent.estimation.rows import RowFollower, shifted
 from vehicle_agent.estimation.simple import Estimate
@@ -256,6 +262,9 @@ class Autopilot:
         # the default controller, and its form for a line moved onto the rows (`_follow_rows`)
         self._pbc_step: ControllerFn = pbc.pbc_step
         self._pbc_row_step: RowControllerFn = pbc.pbc_row_step
+        # whether that is this module's own PBC (compiled, then a native call: through the
+        # attributes above, each call parses and checks its arguments as a Python call does)
+        self._own_pbc = pbc.pbc_step is pbc_step
         self._measured = pbc.Measured
         self.legs = legs
         self.align_steering_rad = align_steering_rad
@@ -353,11 +362,20 @@ class Autopilot:
             settings = self._override(settings)
         ctrl = self.ctrl
         assert ctrl is not None  # begun above
+        default = self.controller is self._pbc_step
         if row is None:
-            cmd, ctrl_next = self.controller(m, pot, settings, ctrl, params, self.dt)
-        elif self.controller is self._pbc_step:
+            if default and self._own_pbc:
+                cmd, ctrl_next = pbc_step(m, pot, settings, ctrl, params, self.dt)
+            else:
+                cmd, ctrl_next = self.controller(m, pot, settings, ctrl, params, self.dt)
+        elif default:
             # the line moved onto the rows, as the PBC's term (no potential built each move)
-            cmd, ctrl_next = self._pbc_row_step(m, row[0], row[2], settings, ctrl, params, self.dt)
+            if self._own_pbc:
+                cmd, ctrl_next = pbc_row_step(m, row[0], row[2], settings, ctrl, params, self.dt)
+            else:
+                cmd, ctrl_next = self._pbc_row_step(
+                    m, row[0], row[2], settings, ctrl, params, self.dt
+                )
         else:
             cmd, ctrl_next = self.controller(
                 m, self._row_line(row), settings, ctrl, params, self.dt

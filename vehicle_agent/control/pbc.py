@@ -621,15 +621,18 @@ def _step(
         r0, r1, r2, r3, steer_err = _steering_references(
             gx, gy, gt, theta, c, s, beta, consts.wheels
         )
-    refs = (r0, r1, r2, r3)
+    # boxed once each, as objects: compiled, every use of an unboxed tuple as an object
+    # builds a new one (and picking a reference by the wheel's index would box it again)
+    refs: tuple[object, ...] = (r0, r1, r2, r3)
+    pair_obj: tuple[object, ...] = pair
     # positionally, by the tuple's own constructor (in the fields' order): compiled, the
     # NamedTuples' keywords and interpreted __new__ cost more than the rest of this return
     cmd: Command = _TUPLE_NEW(
         _COMMAND,
         (
             volts,  # volts
-            pair,  # pair
-            (_pick(refs, pair[0]), _pick(refs, pair[1])),  # pair_refs
+            pair_obj,  # pair
+            (refs[pair[0]], refs[pair[1]]),  # pair_refs
             refs,  # beta_ref
             (t0, t1, t2, t3),  # tau
             p1,  # p1
@@ -637,14 +640,5 @@ def _step(
             steer_err,  # steer_error
         ),
     )
-    nxt: ControllerState = _TUPLE_NEW(_STATE, (kd, p_i, on, sigma, pair, branch))
+    nxt: ControllerState = _TUPLE_NEW(_STATE, (kd, p_i, on, sigma, pair_obj, branch))
     return cmd, nxt
-
-
-def _pick(v: Vec4, i: int) -> float:
-    """v[i] (compiled, indexing four unboxed floats by a variable would box them first)."""
-    if i == 0:
-        return v[0]
-    if i == 1:
-        return v[1]
-    return v[2] if i == 2 else v[3]

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 from protocol.geometry import Point2D
 from protocol.potentials import LinePotential
+from vehicle_agent.model.kinematics import round_half_even
 
 
 @dataclass(frozen=True)
@@ -39,7 +40,8 @@ class RowPattern:
         """What the camera should see at (x, y, theta) if the rows were where planned."""
         h = self.heading
         across = -math.sin(h) * x + math.cos(h) * y
-        row = self.phase + round((across - self.phase) / self.spacing) * self.spacing
+        # round_half_even: `round` itself, without the boxed call (compiled)
+        row = self.phase + round_half_even((across - self.phase) / self.spacing) * self.spacing
         sign = 1.0 if math.cos(theta - h) >= 0.0 else -1.0
         angle = (h - theta + math.pi / 2) % math.pi - math.pi / 2
         return sign * (row - across), angle
