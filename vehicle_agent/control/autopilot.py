@@ -502,12 +502,19 @@ class Autopilot:
         rows = self.rows
         assert rows is not None
         shift = rows.shift
-        if not (self.seq.follow_rows and isinstance(pot, LinePotential)) or shift is None:
+        if not self.seq.follow_rows or shift is None:
             return None
         cached = self._row_pot
-        if cached is None or cached[0] is not pot or abs(cached[1] - shift) > 5e-4:
-            sign = 1.0 if math.cos(pot.heading - rows.pattern.heading) >= 0.0 else -1.0
-            self._row_pot = cached = (pot, shift, sign * shift, None)
+        if cached is not None and cached[0] is pot:
+            line = cached[0]  # a line, known (isinstance on a pydantic class is a Python call)
+            if not abs(cached[1] - shift) > 5e-4:  # (a NaN shift keeps it, as it did)
+                return cached
+        elif isinstance(pot, LinePotential):
+            line = pot
+        else:
+            return None
+        sign = 1.0 if math.cos(line.heading - rows.pattern.heading) >= 0.0 else -1.0
+        self._row_pot = cached = (line, shift, sign * shift, None)
         return cached
 
     def _row_line(self, row: tuple[LinePotential, float, float, Potential | None]) -> Potential:

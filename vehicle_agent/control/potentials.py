@@ -35,6 +35,7 @@ Layout = tuple[tuple[float, float], ...]
 TWO_PI: Final = 2.0 * math.pi
 # `_huber`'s e0 when the term has no cap
 _NO_CAP: Final = -1.0
+_INF: Final = math.inf
 
 
 _LAYOUTS: dict[int, tuple[VehicleParams, Layout]] = {}
@@ -526,7 +527,7 @@ class _Terms:
         # cheaper than remembering the last shift), finite as its Point2D must be
         ox = self.ox - t.sh * shift
         oy = self.oy + t.ch * shift
-        if not (math.isfinite(ox) and math.isfinite(oy)):
+        if not (abs(ox) < _INF and abs(oy) < _INF):  # math.isfinite: a Python call, compiled
             raise ValueError(f"a line moved {shift} m across has no finite origin")
         t.ox, t.oy = ox, oy
         return t
