@@ -48,7 +48,13 @@ from librt.vecs import vec
 from protocol.control import ControllerSettings
 from protocol.potentials import ArcPotential, LinePotential, Potential, SumPotential
 from protocol.vehicle import VehicleParams
-from vehicle_agent.control.potentials import layout_of, value_gradient
+from vehicle_agent.control.potentials import (
+    Term,
+    layout_of,
+    shifted_term,
+    term_of,
+    term_value_gradient,
+)
 from vehicle_agent.model.dynamics import GRAVITY
 from vehicle_agent.model.kinematics import (
     PAIR_12,
@@ -483,11 +489,39 @@ def pbc_step(
     tau_s0_estimate: float | None = None,
 ) -> tuple[Command, ControllerState]:
     """One control tick. See the module docstring for the law."""
+    return _step(m, term_of(potential), settings, state, params, dt, d2_estimate, tau_s0_estimate)
+
+
+def pbc_row_step(
+    m: Measured,
+    line: LinePotential,
+    shift: float,
+    settings: ControllerSettings,
+    state: ControllerState,
+    params: VehicleParams,
+    dt: float,
+) -> tuple[Command, ControllerState]:
+    """`pbc_step` on `vehicle_agent.estimation.rows.shifted(line, shift)`, the lane's line
+    on the rows as sown, without building that potential (the same floats)."""
+    return _step(m, shifted_term(line, shift), settings, state, params, dt, None, None)
+
+
+def _step(
+    m: Measured,
+    term: Term,
+    settings: ControllerSettings,
+    state: ControllerState,
+    params: VehicleParams,
+    dt: float,
+    d2_estimate: float | None,
+    tau_s0_estimate: float | None,
+) -> tuple[Command, ControllerState]:
+    """`pbc_step` on the potential read into `term`."""
     consts = _consts_of(settings, params)
     theta = m.theta
     # the wheels' quantities as four floats each (compiled, unboxed; lists would box them)
     beta = m.beta
-    _u, gx, gy, gt = value_gradient(potential, m.x, m.y, theta, consts.layout)
+    _u, gx, gy, gt = term_value_gradient(term, m.x, m.y, theta, consts.layout)
     mkin = m.kin
     pair = m.pair
     if mkin is not None and pair is not None:
@@ -587,15 +621,18 @@ def pbc_step(
         r0, r1, r2, r3, steer_err = _steering_references(
             gx, gy, gt, theta, c, s, beta, consts.wheels
         )
-    refs = (r0, r1, r2, r3)
+    # boxed once each, as objects: compiled, every use of an unboxed tuple as an object
+    # builds a new one (and picking a reference by the wheel's index would box it again)
+    refs: tuple[object, ...] = (r0, r1, r2, r3)
+    pair_obj: tuple[object, ...] = pair
     # positionally, by the tuple's own constructor (in the fields' order): compiled, the
     # NamedTuples' keywords and interpreted __new__ cost more than the rest of this return
     cmd: Command = _TUPLE_NEW(
         _COMMAND,
         (
             volts,  # volts
-            pair,  # pair
-            (_pick(refs, pair[0]), _pick(refs, pair[1])),  # pair_refs
+            pair_obj,  # pair
+            (refs[pair[0]], refs[pair[1]]),  # pair_refs
             refs,  # beta_ref
             (t0, t1, t2, t3),  # tau
             p1,  # p1
@@ -603,14 +640,5 @@ def pbc_step(
             steer_err,  # steer_error
         ),
     )
-    nxt: ControllerState = _TUPLE_NEW(_STATE, (kd, p_i, on, sigma, pair, branch))
+    nxt: ControllerState = _TUPLE_NEW(_STATE, (kd, p_i, on, sigma, pair_obj, branch))
     return cmd, nxt
-
-
-def _pick(v: Vec4, i: int) -> float:
-    """v[i] (compiled, indexing four unboxed floats by a variable would box them first)."""
-    if i == 0:
-        return v[0]
-    if i == 1:
-        return v[1]
-    return v[2] if i == 2 else v[3]
