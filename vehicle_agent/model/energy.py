@@ -13,8 +13,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from protocol.vehicle import VehicleParams
-
-_Vec4 = tuple[float, float, float, float]
+from vehicle_agent.model.kinematics import Vec4, as_vec4
 
 
 def wheel_speeds(
@@ -22,11 +21,8 @@ def wheel_speeds(
 ) -> tuple[float, float, float, float]:
     """phidot = C2 Sigma Upsilon p1 / r_w (5.6), from the kinematics' X = C2 Sigma [rad/s]."""
     k = upsilon * p1 / r_w
-    if isinstance(x, tuple) and len(x) == 4:
-        # compiled, a 4-tuple unboxed at once: indexing a Sequence is a generic look-up each
-        x4: _Vec4 = x
-        return (x4[0] * k, x4[1] * k, x4[2] * k, x4[3] * k)
-    return (x[0] * k, x[1] * k, x[2] * k, x[3] * k)
+    x0, x1, x2, x3 = as_vec4(x)  # compiled, unboxed at once
+    return (x0 * k, x1 * k, x2 * k, x3 * k)
 
 
 def propulsion_power_w(
@@ -41,18 +37,18 @@ def propulsion_power_w(
 
 def motor_power(volts: Sequence[float], phidot: Sequence[float], k_t: float, r_a: float) -> float:
     """`propulsion_power_w` with the motor's constants given (the simulator's per-tick sum)."""
-    if isinstance(volts, tuple) and isinstance(phidot, tuple) and len(volts) == len(phidot) == 4:
-        return _motor_power4(volts, phidot, k_t, r_a)
-    total = 0.0
     if len(volts) != len(phidot):
         raise ValueError(f"{len(volts)} voltages for {len(phidot)} wheel speeds")
+    if len(volts) == 4:  # the vehicle's: unrolled on unboxed floats
+        return _motor_power4(as_vec4(volts), as_vec4(phidot), k_t, r_a)
+    total = 0.0
     for i in range(len(volts)):  # indices, not zip(strict=True): compiled, that zip is slow
         v = volts[i]
         total += max(v * (v - k_t * phidot[i]) / r_a, 0.0)
     return total
 
 
-def _motor_power4(volts: _Vec4, phidot: _Vec4, k_t: float, r_a: float) -> float:
+def _motor_power4(volts: Vec4, phidot: Vec4, k_t: float, r_a: float) -> float:
     """`motor_power` of four motors, unrolled on unboxed floats (the same sum, in order)."""
     v0, v1, v2, v3 = volts
     w0, w1, w2, w3 = phidot
